@@ -1,0 +1,48 @@
+"""The ``dcs-gcs`` command: one sub-command module per stage of the mission.
+
+Each module in ``COMMAND_MODULES`` has ``register(subparsers)``, which adds its
+sub-commands with ``set_defaults(func=...)``; a command function takes the parsed
+arguments and returns an exit code. Modules import heavy libraries inside their command
+functions so that ``dcs-gcs --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from dcs_gcs import __version__
+from dcs_gcs.errors import DcsError
+
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dcs-gcs",
+        description="Ground-control mission planner for dynamic compressed sensing of flows.",
+    )
+    parser.add_argument("--version", action="version", version=f"dcs-gcs {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; bad input is one line on stderr and a non-zero exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DcsError as exc:
+        print(f"dcs-gcs {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"dcs-gcs {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

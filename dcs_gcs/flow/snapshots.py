@@ -1,0 +1,94 @@
+"""Snapshot matrices: a flow sampled on its grid, the input of POD and sensing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from dcs_gcs.flow.base import FlowField, Grid
+
+
+@dataclass(frozen=True)
+class Snapshots:
+    """A flow sampled on a grid.
+
+    ``u``, ``v`` are shaped ``(T, ny, nx)`` (NaN at invalid cells); ``valid`` is ``(ny, nx)``.
+    The *candidate locations* are the valid cells, in row-major (y, x) order: ``points``
+    ``(n, 2)`` holds their ``(x, y)``, ``cells`` their flat index ``iy * nx + ix``.
+
+    The snapshot matrix (:meth:`matrix`) is ``(2n, T)``: row ``i`` is u at location ``i``
+    and row ``n + i`` is v at location ``i``, so a location owns rows ``i`` and ``n + i``.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    t: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape ``(ny, nx)``."""
+        return self.y.size, self.x.size
+
+    @cached_property
+    def cells(self) -> np.ndarray:
+        return np.flatnonzero(self.valid.ravel())
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        xx, yy = np.meshgrid(self.x, self.y)
+        return np.column_stack([xx.ravel()[self.cells], yy.ravel()[self.cells]])
+
+    @property
+    def n_locations(self) -> int:
+        return int(self.cells.size)
+
+    @property
+    def n_snapshots(self) -> int:
+        return int(self.t.size)
+
+    def matrix(self) -> np.ndarray:
+        """The ``(2n, T)`` snapshot matrix, u rows then v rows."""
+        T = self.t.size
+        u = self.u.reshape(T, -1)[:, self.cells]
+        v = self.v.reshape(T, -1)[:, self.cells]
+        return np.concatenate([u, v], axis=1).T.copy()
+
+    def to_grid(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stacked rows ``(2n, ...)`` back to grids ``u, v`` of ``(..., ny, nx)``, NaN off-grid."""
+        rows = np.asarray(rows)
+        n = self.n_locations
+        tail = rows.shape[1:]
+        out = []
+        for part in (rows[:n], rows[n:]):
+            full = np.full((self.valid.size, *tail), np.nan)
+            full[self.cells] = part
+            out.append(np.moveaxis(full, 0, -1).reshape(*tail, *self.shape))
+        return out[0], out[1]
+
+
+def sample(flow: FlowField, grid: Grid | None = None) -> Snapshots:
+    """Sample ``flow`` on ``grid`` (default: the flow's own grid).
+
+    A gridded flow sampled on its own grid keeps its data and validity mask exactly.
+    """
+    native = flow.grid()
+    grid = grid or native
+    data_u = getattr(flow, "u", None)
+    if (
+        data_u is not None
+        and grid.x is native.x and grid.y is native.y and grid.t is native.t
+    ):
+        return Snapshots(grid.x, grid.y, grid.t, flow.u, flow.v, flow.valid)
+    shape = (grid.t.size, grid.y.size, grid.x.size)
+    u, v = flow.velocity(grid.x[None, None, :], grid.y[None, :, None], grid.t[:, None, None])
+    u = np.broadcast_to(u, shape).astype(float)
+    v = np.broadcast_to(v, shape).astype(float)
+    valid = getattr(flow, "valid", None)
+    if valid is None or valid.shape != (grid.y.size, grid.x.size):
+        valid = np.ones((grid.y.size, grid.x.size), dtype=bool)
+    return Snapshots(grid.x, grid.y, grid.t, u, v, valid)

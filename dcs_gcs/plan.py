@@ -1,0 +1,214 @@
+"""The Plan: what the planner produces and every later stage consumes, saved as JSON.
+
+A :class:`Trajectory` is a C1 cubic Hermite spline through time nodes: node ``i`` has time
+``t[i]`` (flow time), position ``xy[i]`` and ground velocity ``velocity[i]`` (domain units),
+and between nodes position is the cubic Hermite interpolant of those values. That
+interpolant *is* the trajectory: costs, constraints and the vehicle's setpoints all refer
+to it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcs_gcs import __version__
+from dcs_gcs.errors import SpecError
+from dcs_gcs.spec import MissionSpec
+
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class Trajectory:
+    """Time nodes ``t`` (N,), positions ``xy`` (N, 2), ground velocities ``velocity`` (N, 2).
+
+    ``waypoint_nodes`` (m + 2,) are the node indices of the start, of each sensing waypoint
+    in visiting order, and of the goal.
+    """
+
+    t: np.ndarray
+    xy: np.ndarray
+    velocity: np.ndarray
+    waypoint_nodes: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, dtype=float)
+        self.xy = np.asarray(self.xy, dtype=float).reshape(-1, 2)
+        self.velocity = np.asarray(self.velocity, dtype=float).reshape(-1, 2)
+        self.waypoint_nodes = np.asarray(self.waypoint_nodes, dtype=int)
+        n = self.t.size
+        if n < 2 or self.xy.shape[0] != n or self.velocity.shape[0] != n:
+            raise ValueError(
+                f"trajectory needs matching t, xy, velocity with >= 2 nodes; got "
+                f"{self.t.shape}, {self.xy.shape}, {self.velocity.shape}"
+            )
+        if not np.all(np.diff(self.t) > 0):
+            raise ValueError("trajectory times must increase strictly")
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def at(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Position (..., 2) and ground velocity (..., 2) at times ``t`` (clamped to the span)."""
+        t = np.clip(np.asarray(t, dtype=float), self.t[0], self.t[-1])
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        h = (self.t[k + 1] - self.t[k])[..., None]
+        s = ((t - self.t[k]) / h[..., 0])[..., None]
+        p0, p1 = self.xy[k], self.xy[k + 1]
+        m0, m1 = self.velocity[k] * h, self.velocity[k + 1] * h
+        s2, s3 = s * s, s * s * s
+        pos = (
+            (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0
+            + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
+        )
+        vel = (
+            (6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0
+            + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1
+        ) / h
+        return pos, vel
+
+    def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Times, positions and velocities every ``dt`` (the last node included)."""
+        times = np.arange(self.t[0], self.t[-1], dt)
+        times = np.append(times, self.t[-1])
+        pos, vel = self.at(times)
+        return times, pos, vel
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t": self.t.tolist(),
+            "xy": self.xy.tolist(),
+            "velocity": self.velocity.tolist(),
+            "waypoint_nodes": self.waypoint_nodes.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Trajectory:
+        return cls(data["t"], data["xy"], data["velocity"], data["waypoint_nodes"])
+
+
+@dataclass
+class OrderingResult:
+    """One waypoint ordering the planner solved: costs and solver outcome.
+
+    ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``.
+    """
+
+    order: list[int]
+    source: str
+    D: float
+    E: float
+    F: float
+    J: float
+    success: bool
+    iterations: int = 0
+    seconds: float = 0.0
+
+
+@dataclass
+class Plan:
+    """Algorithm 1's output and all its inputs.
+
+    ``waypoints`` (m, 2) in domain units, as selected; ``indices`` their candidate-location
+    indices; ``order`` the visiting order (indices into ``waypoints``); ``costs`` has
+    ``D``, ``E``, ``F``, ``J`` of the chosen trajectory; ``selection`` the waypoint
+    method's report (``method``, ``error``, ``pod_floor``, ``modes``, ...); ``solver`` the
+    NLP statistics.
+    """
+
+    spec: MissionSpec
+    waypoints: np.ndarray
+    indices: np.ndarray
+    order: list[int]
+    trajectory: Trajectory
+    costs: dict[str, float]
+    orderings: list[OrderingResult] = field(default_factory=list)
+    selection: dict[str, Any] = field(default_factory=dict)
+    solver: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.waypoints = np.asarray(self.waypoints, dtype=float).reshape(-1, 2)
+        self.indices = np.asarray(self.indices, dtype=int)
+
+    @property
+    def ordered_waypoints(self) -> np.ndarray:
+        """Waypoints in visiting order, (m, 2)."""
+        return self.waypoints[self.order]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "dcs_gcs_version": __version__,
+            "spec": self.spec.to_dict(),
+            "waypoints": self.waypoints.tolist(),
+            "indices": self.indices.tolist(),
+            "order": list(map(int, self.order)),
+            "trajectory": self.trajectory.to_dict(),
+            "costs": {k: float(v) for k, v in self.costs.items()},
+            "orderings": [vars(o) for o in self.orderings],
+            "selection": _jsonable(self.selection),
+            "solver": _jsonable(self.solver),
+            "seconds": float(self.seconds),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "plan") -> Plan:
+        if not isinstance(data, dict):
+            raise SpecError(f"{where}: expected a JSON object")
+        version = data.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise SpecError(
+                f"{where}: schema_version {version!r} is not supported (expected "
+                f"{SCHEMA_VERSION})"
+            )
+        try:
+            return cls(
+                spec=MissionSpec.from_dict(data["spec"], where=f"{where}: spec"),
+                waypoints=data["waypoints"],
+                indices=data["indices"],
+                order=[int(i) for i in data["order"]],
+                trajectory=Trajectory.from_dict(data["trajectory"]),
+                costs={k: float(v) for k, v in data["costs"].items()},
+                orderings=[OrderingResult(**o) for o in data.get("orderings", [])],
+                selection=data.get("selection", {}),
+                solver=data.get("solver", {}),
+                seconds=float(data.get("seconds", 0.0)),
+            )
+        except KeyError as exc:
+            raise SpecError(f"{where}: missing field {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"{where}: malformed plan ({exc})") from None
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Plan:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise SpecError(f"{path}: no such file") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise SpecError(f"{path}: not valid JSON ({exc})") from None
+        return cls.from_dict(data, where=str(path))
+
+
+def _jsonable(value: Any) -> Any:
+    """Numpy scalars and arrays inside nested dicts/lists as plain JSON values."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,60 @@
+"""Progress reporting shared by the library, the CLI and the TUI.
+
+Long-running library calls take an optional ``progress`` callable, called as
+``progress(done, total, label)``. A callback may raise :class:`dcs_gcs.errors.Cancelled`
+to abort the work.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import TextIO
+
+ProgressFn = Callable[[int, int, str], None]
+
+
+def report(progress: ProgressFn | None, done: int, total: int, label: str = "") -> None:
+    """Call ``progress`` if one was given."""
+    if progress is not None:
+        progress(done, total, label)
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr, for the CLI.
+
+    Draws only on a terminal (or when ``force``); redraws at most every 0.1 s.
+    Use as a context manager and pass the instance as a ``progress`` callback.
+    """
+
+    def __init__(self, stream: TextIO | None = None, width: int = 30, force: bool = False):
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.enabled = force or self.stream.isatty()
+        self._last = 0.0
+        self._start = time.perf_counter()
+        self._drawn = False
+
+    def __call__(self, done: int, total: int, label: str = "") -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if done < total and now - self._last < 0.1:
+            return
+        self._last = now
+        frac = 0.0 if total <= 0 else min(1.0, done / total)
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "-" * (self.width - filled)
+        elapsed = now - self._start
+        self.stream.write(f"\r[{bar}] {done}/{total} {label[:30]:<30} {elapsed:6.1f}s")
+        self.stream.flush()
+        self._drawn = True
+
+    def __enter__(self) -> ProgressBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
