@@ -64,12 +64,16 @@ class Trajectory:
         m0, m1 = self.velocity[k] * h, self.velocity[k + 1] * h
         s2, s3 = s * s, s * s * s
         pos = (
-            (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0
-            + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
+            (2 * s3 - 3 * s2 + 1) * p0
+            + (s3 - 2 * s2 + s) * m0
+            + (-2 * s3 + 3 * s2) * p1
+            + (s3 - s2) * m1
         )
         vel = (
-            (6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0
-            + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1
+            (6 * s2 - 6 * s) * p0
+            + (3 * s2 - 4 * s + 1) * m0
+            + (-6 * s2 + 6 * s) * p1
+            + (3 * s2 - 2 * s) * m1
         ) / h
         return pos, vel
 
@@ -165,8 +169,7 @@ class Plan:
         version = data.get("schema_version")
         if version != SCHEMA_VERSION:
             raise SpecError(
-                f"{where}: schema_version {version!r} is not supported (expected "
-                f"{SCHEMA_VERSION})"
+                f"{where}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})"
             )
         try:
             return cls(

@@ -44,7 +44,7 @@ class ProgressBar:
             return
         self._last = now
         frac = 0.0 if total <= 0 else min(1.0, done / total)
-        filled = int(round(frac * self.width))
+        filled = round(frac * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
         elapsed = now - self._start
         self.stream.write(f"\r[{bar}] {done}/{total} {label[:30]:<30} {elapsed:6.1f}s")

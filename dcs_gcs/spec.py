@@ -40,8 +40,9 @@ class FlowSpec:
     omega: float | None = None
 
     def double_gyre_params(self) -> dict[str, float]:
-        return {k: getattr(self, k) for k in ("A", "epsilon", "omega") if getattr(self, k)
-                is not None}
+        return {
+            k: getattr(self, k) for k in ("A", "epsilon", "omega") if getattr(self, k) is not None
+        }
 
 
 @dataclass
@@ -167,7 +168,9 @@ class MissionSpec:
         for i, box in enumerate(p.keep_out):
             need(
                 len(box) == 4 and box[0] < box[1] and box[2] < box[3],
-                f"planner.keep_out[{i}]", "[xmin, xmax, ymin, ymax] with min < max", box,
+                f"planner.keep_out[{i}]",
+                "[xmin, xmax, ymin, ymax] with min < max",
+                box,
             )
         for key in ("start", "goal"):
             value = getattr(t, key)
@@ -175,17 +178,26 @@ class MissionSpec:
         need(t.v_max > 0, "trajectory.v_max", "a number > 0", t.v_max)
         need(
             len(t.weights) == 3 and all(w >= 0 for w in t.weights) and any(t.weights),
-            "trajectory.weights", "[a1, a2, a3], non-negative, not all zero", t.weights,
+            "trajectory.weights",
+            "[a1, a2, a3], non-negative, not all zero",
+            t.weights,
         )
-        need(t.speed_limit in SPEED_LIMITS, "trajectory.speed_limit", f"one of {SPEED_LIMITS}",
-             t.speed_limit)
+        need(
+            t.speed_limit in SPEED_LIMITS,
+            "trajectory.speed_limit",
+            f"one of {SPEED_LIMITS}",
+            t.speed_limit,
+        )
         need(_is_int(t.nodes) and t.nodes >= 2, "trajectory.nodes", "an integer >= 2", t.nodes)
-        need(m.acceptance_radius > 0, "mission.acceptance_radius", "a number > 0",
-             m.acceptance_radius)
+        need(
+            m.acceptance_radius > 0,
+            "mission.acceptance_radius",
+            "a number > 0",
+            m.acceptance_radius,
+        )
         need(m.hold_time >= 0, "mission.hold_time", "a number >= 0", m.hold_time)
         need(m.spacing > 0, "mission.spacing", "a number > 0", m.spacing)
-        need(m.autopilot in AUTOPILOTS, "mission.autopilot", f"one of {AUTOPILOTS}",
-             m.autopilot)
+        need(m.autopilot in AUTOPILOTS, "mission.autopilot", f"one of {AUTOPILOTS}", m.autopilot)
 
 
 _SECTIONS: dict[str, type] = {

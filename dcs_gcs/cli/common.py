@@ -15,8 +15,9 @@ def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) 
     """FLOW: ``double-gyre`` (default) or a ``.npz`` / ``.nc`` file."""
     help_text = "'double-gyre' (default) or a .npz / .nc flow file"
     if positional:
-        parser.add_argument("flow", nargs="?", default="double-gyre", metavar="FLOW",
-                            help=help_text)
+        parser.add_argument(
+            "flow", nargs="?", default="double-gyre", metavar="FLOW", help=help_text
+        )
     else:
         parser.add_argument("--flow", default="double-gyre", metavar="FLOW", help=help_text)
 

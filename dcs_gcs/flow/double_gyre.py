@@ -54,7 +54,7 @@ class DoubleGyre:
         return u, v
 
     def grid(self) -> Grid:
-        n_t = int(round(self.t_end / self.dt)) + 1
+        n_t = round(self.t_end / self.dt) + 1
         return Grid(
             x=np.linspace(self.bounds.xmin, self.bounds.xmax, self.nx),
             y=np.linspace(self.bounds.ymin, self.bounds.ymax, self.ny),

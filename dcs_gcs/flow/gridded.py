@@ -73,13 +73,10 @@ class GriddedFlow:
             if np.isinf(arr).any():
                 it, iy, ix = (int(i[0]) for i in np.nonzero(np.isinf(arr)))
                 raise FlowDataError(
-                    f"{where}: '{name}' has an infinite value at (t, y, x) index "
-                    f"({it}, {iy}, {ix})"
+                    f"{where}: '{name}' has an infinite value at (t, y, x) index ({it}, {iy}, {ix})"
                 )
         if t.size < MIN_SNAPSHOTS:
-            raise FlowDataError(
-                f"{where}: {t.size} snapshots, at least {MIN_SNAPSHOTS} are needed"
-            )
+            raise FlowDataError(f"{where}: {t.size} snapshots, at least {MIN_SNAPSHOTS} are needed")
         # Flip decreasing axes so that every axis increases.
         if x[0] > x[-1]:
             x, u, v = x[::-1], u[:, :, ::-1], v[:, :, ::-1]

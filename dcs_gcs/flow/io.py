@@ -30,9 +30,7 @@ def load_flow(source: str | Path, **double_gyre: float) -> FlowField:
         return DoubleGyre(**double_gyre)
     path = Path(text)
     if not path.exists():
-        raise FlowDataError(
-            f"{path}: no such file (FLOW is 'double-gyre' or a .npz / .nc file)"
-        )
+        raise FlowDataError(f"{path}: no such file (FLOW is 'double-gyre' or a .npz / .nc file)")
     suffix = path.suffix.lower()
     if suffix == ".npz":
         return load_npz(path)
@@ -59,8 +57,13 @@ def load_npz(path: str | Path) -> GriddedFlow:
         )
     period = float(arrays["period"]) if "period" in arrays else None
     return GriddedFlow(
-        arrays["x"], arrays["y"], arrays["t"], arrays["u"], arrays["v"],
-        period=period, source=str(path),
+        arrays["x"],
+        arrays["y"],
+        arrays["t"],
+        arrays["u"],
+        arrays["v"],
+        period=period,
+        source=str(path),
     )
 
 
@@ -135,8 +138,7 @@ def load_netcdf(path: str | Path, depth_index: int = 0) -> GriddedFlow:
         hx, hy = (londim, latdim) if geographic else (xdim, ydim)
         if tdim is None or hx is None or hy is None:
             raise FlowDataError(
-                f"{path}: '{east}' has dimensions {u_var.dims}; expected time and "
-                f"lon/lat or x/y"
+                f"{path}: '{east}' has dimensions {u_var.dims}; expected time and lon/lat or x/y"
             )
         others = [d for d in u_var.dims if d not in (tdim, hy, hx)]
         if others:

@@ -79,10 +79,7 @@ def sample(flow: FlowField, grid: Grid | None = None) -> Snapshots:
     native = flow.grid()
     grid = grid or native
     data_u = getattr(flow, "u", None)
-    if (
-        data_u is not None
-        and grid.x is native.x and grid.y is native.y and grid.t is native.t
-    ):
+    if data_u is not None and grid.x is native.x and grid.y is native.y and grid.t is native.t:
         return Snapshots(grid.x, grid.y, grid.t, flow.u, flow.v, flow.valid)
     shape = (grid.t.size, grid.y.size, grid.x.size)
     u, v = flow.velocity(grid.x[None, None, :], grid.y[None, :, None], grid.t[:, None, None])
