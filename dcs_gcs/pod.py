@@ -1,0 +1,138 @@
+"""Proper orthogonal decomposition (POD) of a snapshot matrix, by SVD.
+
+The snapshot matrix ``X`` is ``(2n, T)`` (u rows then v rows, see
+:class:`dcs_gcs.flow.Snapshots`). POD subtracts the temporal mean and takes the SVD
+``X - mean = U S V^T``: the columns of ``U`` are the modes, ``S V^T`` the coefficients.
+The covariance eigendecomposition of the paper (eqs. 6-7) squares the condition number and
+loses modes past the sixth, so it is not offered.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from dcs_gcs.flow import Snapshots
+
+Method = Literal["exact", "randomized"]
+
+
+class POD:
+    """POD by exact (LAPACK) or randomised SVD.
+
+    Parameters
+    ----------
+    n_modes
+        Modes to keep. ``None`` keeps all (exact) or ``min(50, rank bound)`` (randomized).
+    method
+        ``"exact"``: full thin SVD, every singular value. ``"randomized"``: Gaussian sketch of
+        ``n_modes + oversample`` columns with ``power_iterations`` subspace iterations
+        (Halko et al. 2011); the leading singular values match the exact ones closely.
+    seed
+        Seed of the randomised sketch.
+
+    Attributes (after :meth:`fit`)
+    ------------------------------
+    mean_ : (2n,) temporal mean.
+    modes_ : (2n, k) orthonormal modes.
+    singular_values_ : (k,) in decreasing order.
+    coefficients_ : (k, T) time coefficients ``S V^T`` of the fitted snapshots.
+    total_energy_ : squared Frobenius norm of the mean-subtracted snapshots.
+    energy_ : (k,) cumulative fraction of ``total_energy_`` held by the first 1..k modes.
+    """
+
+    def __init__(
+        self,
+        n_modes: int | None = None,
+        method: Method = "randomized",
+        oversample: int = 10,
+        power_iterations: int = 2,
+        seed: int = 0,
+    ):
+        if method not in ("exact", "randomized"):
+            raise ValueError(f"unknown POD method {method!r} (exact or randomized)")
+        if n_modes is not None and n_modes < 1:
+            raise ValueError(f"n_modes must be >= 1, got {n_modes}")
+        self.n_modes = n_modes
+        self.method = method
+        self.oversample = oversample
+        self.power_iterations = power_iterations
+        self.seed = seed
+
+    def fit(self, X: Snapshots | np.ndarray) -> POD:
+        """Fit to snapshots ``(2n, T)`` (an array or a :class:`Snapshots`)."""
+        X = X.matrix() if isinstance(X, Snapshots) else np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] < 2:
+            raise ValueError(f"snapshot matrix must be (2n, T) with T >= 2, got {X.shape}")
+        self.mean_ = X.mean(axis=1)
+        Xc = X - self.mean_[:, None]
+        self.total_energy_ = float(np.einsum("ij,ij->", Xc, Xc))
+        rank_bound = min(Xc.shape[0], Xc.shape[1] - 1)  # mean removal costs one rank
+        if self.method == "exact":
+            U, s, Vt = np.linalg.svd(Xc, full_matrices=False)
+            self._tail = np.concatenate([np.cumsum((s**2)[::-1])[::-1], [0.0]])
+            k = rank_bound if self.n_modes is None else min(self.n_modes, rank_bound)
+        else:
+            k = min(self.n_modes or 50, rank_bound)
+            U, s, Vt = self._randomized_svd(Xc, k)
+            self._tail = None
+        self.modes_ = U[:, :k]
+        self.singular_values_ = s[:k]
+        self.coefficients_ = s[:k, None] * Vt[:k]
+        if self.total_energy_ > 0:
+            self.energy_ = np.cumsum(self.singular_values_**2) / self.total_energy_
+        else:
+            self.energy_ = np.ones(k)
+        return self
+
+    def _randomized_svd(self, Xc: np.ndarray, k: int):
+        rng = np.random.default_rng(self.seed)
+        ell = min(k + self.oversample, min(Xc.shape))
+        Q, _ = np.linalg.qr(Xc @ rng.standard_normal((Xc.shape[1], ell)))
+        for _ in range(self.power_iterations):
+            Z, _ = np.linalg.qr(Xc.T @ Q)
+            Q, _ = np.linalg.qr(Xc @ Z)
+        Ub, s, Vt = np.linalg.svd(Q.T @ Xc, full_matrices=False)
+        return Q @ Ub, s, Vt
+
+    @property
+    def rank(self) -> int:
+        """Numerical rank among the kept modes (singular values above rounding level)."""
+        s = self.singular_values_
+        if s.size == 0 or s[0] == 0:
+            return 0
+        tol = s[0] * max(self.modes_.shape) * np.finfo(float).eps
+        return int(np.sum(s > tol))
+
+    def modes_for(self, fraction: float) -> int:
+        """Fewest modes holding at least ``fraction`` of the fluctuation energy."""
+        if not 0 < fraction <= 1:
+            raise ValueError(f"energy fraction must be in (0, 1], got {fraction}")
+        hit = np.flatnonzero(self.energy_ >= fraction - 1e-15)
+        return int(hit[0]) + 1 if hit.size else int(self.energy_.size)
+
+    def truncation_error(self, r: int) -> float:
+        """Relative error ``||X' - P_r X'||_F / ||X'||_F`` of the best rank-``r`` fit.
+
+        Exact from the tail of the spectrum for ``method="exact"``; from the total energy
+        minus the kept modes' energy for ``"randomized"`` (rounding level about 1e-8).
+        """
+        if self.total_energy_ == 0:
+            return 0.0
+        r = max(0, min(r, self.singular_values_.size))
+        if self._tail is not None:
+            tail = self._tail[r]
+        else:
+            tail = max(self.total_energy_ - float(np.sum(self.singular_values_[:r] ** 2)), 0.0)
+        return float(np.sqrt(tail / self.total_energy_))
+
+    def transform(self, X: np.ndarray, r: int | None = None) -> np.ndarray:
+        """Coefficients ``(r, T)`` of snapshots ``(2n, T)`` in the first ``r`` modes."""
+        return self.modes_[:, :r].T @ (np.asarray(X) - self.mean_[:, None])
+
+    def inverse_transform(self, coefficients: np.ndarray) -> np.ndarray:
+        """Snapshots ``(2n, T)`` from coefficients ``(r, T)``."""
+        coefficients = np.asarray(coefficients)
+        r = coefficients.shape[0]
+        return self.mean_[:, None] + self.modes_[:, :r] @ coefficients
