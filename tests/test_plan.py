@@ -1,0 +1,107 @@
+import json
+
+import numpy as np
+import pytest
+
+from dcs_gcs.errors import SpecError
+from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.spec import MissionSpec
+
+
+def _trajectory() -> Trajectory:
+    t = np.linspace(0.0, 2.0, 9)
+    xy = np.column_stack([0.1 + 0.9 * t, 0.1 + 0.4 * np.sin(t)])
+    vel = np.column_stack([np.full_like(t, 0.9), 0.4 * np.cos(t)])
+    return Trajectory(t, xy, vel, [0, 4, 8])
+
+
+def test_hermite_is_exact_at_nodes_and_c1():
+    traj = _trajectory()
+    pos, vel = traj.at(traj.t)
+    np.testing.assert_allclose(pos, traj.xy, atol=1e-12)
+    np.testing.assert_allclose(vel, traj.velocity, atol=1e-12)
+    eps = 1e-7
+    left = traj.at(traj.t[3] - eps)[1]
+    right = traj.at(traj.t[3] + eps)[1]
+    np.testing.assert_allclose(left, right, atol=1e-5)
+
+
+def test_hermite_reproduces_cubic_exactly():
+    t = np.array([0.0, 0.7, 1.5, 3.0])
+    f = lambda s: np.column_stack([s**3 - s, 2 * s**2])  # noqa: E731
+    df = lambda s: np.column_stack([3 * s**2 - 1, 4 * s])  # noqa: E731
+    traj = Trajectory(t, f(t), df(t), [0, 3])
+    s = np.linspace(0, 3, 101)
+    pos, vel = traj.at(s)
+    np.testing.assert_allclose(pos, f(s), atol=1e-12)
+    np.testing.assert_allclose(vel, df(s), atol=1e-11)
+
+
+def test_velocity_is_derivative_of_position():
+    traj = _trajectory()
+    s = np.linspace(0.01, 1.99, 57)
+    h = 1e-6
+    numeric = (traj.at(s + h)[0] - traj.at(s - h)[0]) / (2 * h)
+    np.testing.assert_allclose(traj.at(s)[1], numeric, atol=1e-6)
+
+
+def test_sample_includes_last_node():
+    times, pos, _ = _trajectory().sample(0.3)
+    assert times[-1] == 2.0 and np.allclose(pos[-1], _trajectory().xy[-1])
+
+
+def test_rejects_inconsistent_nodes():
+    with pytest.raises(ValueError):
+        Trajectory([0.0, 0.0], [[0, 0], [1, 1]], [[0, 0], [0, 0]], [0, 1])
+    with pytest.raises(ValueError):
+        Trajectory([0.0, 1.0], [[0, 0]], [[0, 0], [0, 0]], [0, 1])
+
+
+def _plan() -> Plan:
+    return Plan(
+        spec=MissionSpec(),
+        waypoints=[[0.5, 0.5], [1.2, 0.3]],
+        indices=[10, 20],
+        order=[1, 0],
+        trajectory=_trajectory(),
+        costs={"D": 2.0, "E": 0.1, "F": 0.5, "J": 2.15},
+        selection={"method": "optimal", "error": np.float64(1e-3)},
+    )
+
+
+def test_plan_json_round_trip(tmp_path):
+    plan = _plan()
+    path = tmp_path / "plan.json"
+    plan.save(path)
+    back = Plan.load(path)
+    assert back.spec == plan.spec
+    np.testing.assert_array_equal(back.waypoints, plan.waypoints)
+    np.testing.assert_array_equal(back.trajectory.xy, plan.trajectory.xy)
+    np.testing.assert_array_equal(back.ordered_waypoints, [[1.2, 0.3], [0.5, 0.5]])
+    assert back.costs == plan.costs and back.selection["error"] == 1e-3
+
+
+@pytest.mark.parametrize(
+    ("mutate", "fragment"),
+    [
+        (lambda d: d.update(schema_version=99), "schema_version 99"),
+        (lambda d: d.pop("trajectory"), "missing field 'trajectory'"),
+        (lambda d: d["trajectory"].update(t=[0, 0]), "malformed plan"),
+        (lambda d: d["spec"]["planner"].update(m=-1), "planner.m"),
+    ],
+)
+def test_bad_plan_files(tmp_path, mutate, fragment):
+    data = _plan().to_dict()
+    mutate(data)
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SpecError) as info:
+        Plan.load(path)
+    assert fragment in str(info.value) and str(path) in str(info.value)
+
+
+def test_not_json(tmp_path):
+    path = tmp_path / "plan.json"
+    path.write_text("{not json")
+    with pytest.raises(SpecError, match="not valid JSON"):
+        Plan.load(path)

@@ -1,0 +1,55 @@
+import pytest
+
+from dcs_gcs.errors import SpecError
+from dcs_gcs.spec import MissionSpec
+
+
+def test_default_round_trip(tmp_path):
+    spec = MissionSpec()
+    path = tmp_path / "spec.toml"
+    spec.save(path)
+    assert MissionSpec.load(path) == spec
+
+
+def test_partial_file_keeps_defaults(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text('name = "lake"\n[planner]\nm = 3\n[geo]\nlat = 10\n')
+    spec = MissionSpec.load(path)
+    assert spec.name == "lake" and spec.planner.m == 3 and spec.geo.lat == 10.0
+    assert spec.trajectory.v_max == MissionSpec().trajectory.v_max
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("[planner]\nm = 'five'\n", "planner.m: expected an integer"),
+        ("[planner]\nm = 0\n", "planner.m must be an integer >= 1"),
+        ("[planner]\nmethod = 'magic'\n", "planner.method must be one of"),
+        ("[planner]\nmm = 3\n", "planner.mm: unknown key"),
+        ("[bogus]\n", "unknown key 'bogus'"),
+        ("[trajectory]\nstart = [1.0]\n", "trajectory.start must be [x, y]"),
+        ("[trajectory]\nv_max = -1\n", "trajectory.v_max must be a number > 0"),
+        ("[trajectory]\nweights = [0, 0, 0]\n", "trajectory.weights"),
+        ("[geo]\nlat = 123\n", "not a valid lat/lon"),
+        ("[mission]\nautopilot = 'inav'\n", "mission.autopilot must be one of"),
+        ("[planner]\nkeep_out = [[1, 0, 0, 1]]\n", "planner.keep_out[0]"),
+        ("[planner\nm = 3\n", "not valid TOML"),
+    ],
+)
+def test_bad_specs_name_file_and_key(tmp_path, text, fragment):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as info:
+        MissionSpec.load(path)
+    assert fragment in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(SpecError, match="no such file"):
+        MissionSpec.load(tmp_path / "nope.toml")
+
+
+def test_double_gyre_overrides():
+    spec = MissionSpec.from_dict({"flow": {"source": "double-gyre", "epsilon": 0.1}})
+    assert spec.flow.double_gyre_params() == {"epsilon": 0.1}
