@@ -1,0 +1,28 @@
+"""``dcs-gcs tui``: the operator's terminal UI."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "tui",
+        help="the operator's terminal UI (flow, plan, vehicle, reconstruct)",
+        description="Keyboard-first terminal UI over the same library calls as the CLI. "
+        "Press F1 or ? inside it for every key.",
+    )
+    p.add_argument("--spec", metavar="SPEC.toml", help="mission spec to load at start")
+    p.add_argument(
+        "--flow",
+        metavar="FLOW",
+        help="'double-gyre' or a .npz / .nc flow file (default: the spec's flow source)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dcs_gcs.tui.app import DcsApp
+
+    DcsApp(spec_path=args.spec, flow=args.flow).run()
+    return 0

@@ -1,0 +1,1 @@
+"""The operator's Textual terminal UI (``dcs-gcs tui``)."""

@@ -1,0 +1,131 @@
+"""The operator's terminal UI: Flow, Plan, Vehicle and Reconstruct views over the library.
+
+Every view is a thin layer over the same library calls as the CLI. Long work (loading a
+flow, planning, the vehicle link, reconstruction) runs in thread workers; workers talk to
+the UI only by posting messages (``post_message`` is thread-safe) or through
+``call_from_thread``, never by touching widgets.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import ClassVar
+
+from rich.text import Text
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.widgets import Footer, RichLog, TabbedContent, TabPane, Tabs
+
+from dcs_gcs.tui.views.flow import FlowView
+from dcs_gcs.tui.views.plan import PlanView
+
+#: (tab id, title, view class), in tab order; the digit keys 1.. select them.
+VIEWS = (
+    ("flow", "Flow", FlowView),
+    ("plan", "Plan", PlanView),
+)
+
+_SEVERITY_STYLE = {"information": "", "warning": "yellow", "error": "bold red"}
+
+
+class DcsApp(App[None]):
+    """The dcs-gcs operator console.
+
+    Parameters
+    ----------
+    spec_path
+        Mission spec (TOML) to load at start; errors are shown and the defaults kept.
+    flow
+        Flow to load at start (``double-gyre`` or a path); default: the spec's flow source.
+    workdir
+        Directory of the file pickers and of relative output paths (default: the cwd).
+    timestamps
+        Prefix log lines with the wall-clock time (off for reproducible screenshots).
+    """
+
+    CSS_PATH = "app.tcss"
+    TITLE = "dcs-gcs"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("f1,question_mark", "help", "Help", tooltip="Show every key"),
+        *[
+            Binding(str(i + 1), f"tab('{tab}')", title, show=False, tooltip=f"{title} view")
+            for i, (tab, title, _) in enumerate(VIEWS)
+        ],
+        Binding("ctrl+l", "toggle_log", "Log", show=False, tooltip="Show or hide the log panel"),
+        Binding("escape", "leave_input", "Leave field", show=False),
+        Binding("ctrl+q", "quit", "Quit", tooltip="Quit (stops the SITL and the link)"),
+    ]
+
+    def __init__(
+        self,
+        spec_path: str | Path | None = None,
+        flow: str | None = None,
+        *,
+        workdir: str | Path | None = None,
+        timestamps: bool = True,
+    ) -> None:
+        super().__init__()
+        self.spec_path = Path(spec_path) if spec_path else None
+        self.initial_flow = flow
+        self.workdir = Path(workdir) if workdir else Path.cwd()
+        self.timestamps = timestamps
+        self.flow_data = None  # the FlowData of the Flow view, once loaded
+
+    def compose(self) -> ComposeResult:
+        with TabbedContent(id="tabs"):
+            for i, (tab, title, view) in enumerate(VIEWS):
+                with TabPane(f"{i + 1} {title}", id=tab):
+                    yield view(id=f"{tab}-view")
+        yield RichLog(id="log", markup=False, wrap=True, max_lines=500)
+        yield Footer(show_command_palette=False)
+
+    def on_mount(self) -> None:
+        self.query_one(Tabs).can_focus = False
+        plan = self.query_one(PlanView)
+        if self.spec_path is not None:
+            plan.load_spec(self.spec_path)
+        source = self.initial_flow or plan.form.spec.flow.source
+        self.query_one(FlowView).load(source)
+        self.query_one(FlowView).focus_default()
+
+    # ------------------------------------------------------------------ messages
+    def say(self, text: str, severity: str = "information") -> None:
+        """Log ``text`` in the log panel; warnings and errors also pop up a notification."""
+        log = self.query_one("#log", RichLog)
+        line = Text()
+        if self.timestamps:
+            line.append(time.strftime("%H:%M:%S "), "dim")
+        line.append(text, _SEVERITY_STYLE.get(severity, ""))
+        log.write(line)
+        if severity != "information":
+            self.notify(text, severity=severity, timeout=6)
+
+    def on_flow_view_loaded(self, event: FlowView.Loaded) -> None:
+        self.flow_data = event.data
+        self.query_one(PlanView).flow_changed(event.data)
+
+    # ------------------------------------------------------------------ actions
+    def active_view(self):
+        tab = self.query_one(TabbedContent).active
+        return self.query_one(f"#{tab}-view")
+
+    def action_tab(self, tab: str) -> None:
+        self.query_one(TabbedContent).active = tab
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        self.active_view().focus_default()
+
+    def action_leave_input(self) -> None:
+        self.active_view().focus_default()
+
+    def action_toggle_log(self) -> None:
+        log = self.query_one("#log")
+        log.display = not log.display
+
+    def action_help(self) -> None:
+        from dcs_gcs.tui.screens.help import HelpScreen
+
+        groups = [("Global", list(self.BINDINGS))]
+        groups += [(title, list(view.BINDINGS)) for _, title, view in VIEWS]
+        self.push_screen(HelpScreen(groups))

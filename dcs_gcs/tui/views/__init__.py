@@ -1,0 +1,1 @@
+"""views of the terminal UI."""

@@ -1,0 +1,200 @@
+"""The Flow view: load a flow, look at it over time, see its POD energy spectrum."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.message import Message
+from textual.widgets import Input, Label, Sparkline, Static
+
+from dcs_gcs.tui.widgets.field_map import FieldMap
+
+#: POD modes computed for the spectrum (the CLI's `modes` command reports the same energies).
+SPECTRUM_MODES = 10
+
+
+class FlowData:
+    """A loaded flow with its snapshots and POD (what the other views draw and plan on)."""
+
+    def __init__(self, source: str, flow, snapshots, pod):
+        self.source = source
+        self.flow = flow
+        self.snapshots = snapshots
+        self.pod = pod
+        t = snapshots.t
+        self.t_min, self.t_max = float(t[0]), float(t[-1])
+        speed = np.hypot(snapshots.u, snapshots.v)
+        self.speed_max = float(np.nanmax(speed)) if np.isfinite(speed).any() else 1.0
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Grid axes and velocity ``u``, ``v`` (ny, nx) at time ``t`` (NaN off the valid cells)."""
+        s = self.snapshots
+        u, v = self.flow.velocity(s.x[None, :], s.y[:, None], t)
+        shape = (s.y.size, s.x.size)
+        u = np.broadcast_to(u, shape).astype(float)
+        v = np.broadcast_to(v, shape).astype(float)
+        u[~s.valid] = np.nan
+        v[~s.valid] = np.nan
+        return s.x, s.y, u, v
+
+    @property
+    def time_step(self) -> float:
+        """Step of the time keys: a twentieth of the period, or a fortieth of the span."""
+        period = self.flow.period
+        return period / 20 if period else (self.t_max - self.t_min) / 40
+
+
+def load_flow_data(source: str) -> FlowData:
+    """Load, sample and decompose a flow (runs in a worker thread)."""
+    from dcs_gcs.cli.common import open_flow
+    from dcs_gcs.flow import sample
+    from dcs_gcs.pod import POD
+
+    flow = open_flow(source)
+    snapshots = sample(flow)
+    pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots)
+    return FlowData(source, flow, snapshots, pod)
+
+
+def draw_flow(view_map: FieldMap, data: FlowData, t: float) -> None:
+    """Speed as colour and flow arrows at time ``t`` on ``view_map``."""
+    x, y, u, v = data.at(t)
+    view_map.set_field(
+        x,
+        y,
+        np.hypot(u, v),
+        u,
+        v,
+        label="|u|",
+        vmin=0.0,
+        vmax=data.speed_max,
+        bounds=data.flow.bounds,
+    )
+
+
+class FlowView(Vertical):
+    """Flow source, the field at a chosen time, and the POD energy spectrum."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("d", "load('double-gyre')", "Double gyre", tooltip="Load the built-in double gyre"),
+        Binding("o", "open", "Open", tooltip="Open a .npz / .nc flow file"),
+        Binding("left_square_bracket", "step(-1)", "t-", tooltip="Earlier time"),
+        Binding("right_square_bracket", "step(1)", "t+", tooltip="Later time"),
+    ]
+
+    class Loaded(Message):
+        """A flow finished loading."""
+
+        def __init__(self, data: FlowData) -> None:
+            super().__init__()
+            self.data = data
+
+    class Failed(Message):
+        """A flow could not be loaded."""
+
+        def __init__(self, source: str, error: str) -> None:
+            super().__init__()
+            self.source = source
+            self.error = error
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.data: FlowData | None = None
+        self.time = 0.0
+
+    def compose(self) -> ComposeResult:
+        with Horizontal():
+            yield FieldMap(id="flow-map")
+            with Vertical(id="flow-side", classes="side"):
+                yield Label("Flow source", classes="heading")
+                yield Input(
+                    placeholder="double-gyre or a .npz / .nc path", id="flow-path", compact=True
+                )
+                yield Static("no flow", id="flow-info")
+                yield Label("POD energy per mode (log)", classes="heading")
+                yield Sparkline([], id="flow-spectrum")
+                yield Static("", id="flow-energy")
+
+    def focus_default(self) -> None:
+        self.query_one("#flow-map").focus()
+
+    # ------------------------------------------------------------------ actions
+    def action_load(self, source: str) -> None:
+        self.load(source)
+
+    def action_open(self) -> None:
+        from dcs_gcs.tui.screens.pick import FilePicker
+
+        self.app.push_screen(
+            FilePicker(self.app.workdir, (".npz", ".nc"), title="Open a flow file"),
+            lambda path: self.load(str(path)) if path else None,
+        )
+
+    def action_step(self, direction: int) -> None:
+        if self.data is None:
+            self.app.say("no flow loaded: press d for the double gyre or o to open a file")
+            return
+        t = self.time + direction * self.data.time_step
+        self.show_time(min(max(t, self.data.t_min), self.data.t_max))
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        if event.input.id == "flow-path" and event.value.strip():
+            self.load(event.value.strip())
+
+    # ------------------------------------------------------------------ loading
+    def load(self, source: str) -> None:
+        self.query_one("#flow-path", Input).value = source
+        self.query_one("#flow-info", Static).update(f"loading {source} ...")
+        self.app.say(f"loading flow {source}")
+        self._load_worker(source)
+
+    @work(thread=True, exclusive=True, group="flow")
+    def _load_worker(self, source: str) -> None:
+        from dcs_gcs.errors import DcsError
+
+        try:
+            data = load_flow_data(source)
+        except DcsError as exc:
+            self.post_message(self.Failed(source, str(exc)))
+            return
+        except Exception as exc:  # any unreadable input stays in the UI
+            self.post_message(self.Failed(source, f"{source}: {type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.Loaded(data))
+
+    def on_flow_view_failed(self, event: Failed) -> None:
+        keep = f"(keeping {self.data.source})" if self.data else "(no flow loaded)"
+        self.query_one("#flow-info", Static).update(f"[red]load failed[/] {keep}")
+        self.app.say(event.error, severity="error")
+
+    def on_flow_view_loaded(self, event: Loaded) -> None:
+        self.data = data = event.data
+        pod, snaps = data.pod, data.snapshots
+        per_mode = np.diff(np.concatenate([[0.0], pod.energy_]))
+        logs = np.log10(np.clip(per_mode, 1e-16, None)) + 16
+        self.query_one("#flow-spectrum", Sparkline).data = list(logs)
+        lines = [f"{k + 1:>2}: {100 * e:.4f} %" for k, e in enumerate(pod.energy_[:4])]
+        lines.append(f"99 %: {pod.modes_for(0.99)} modes")
+        self.query_one("#flow-energy", Static).update("\n".join(lines))
+        b = data.flow.bounds
+        self.query_one("#flow-info", Static).update(
+            f"{snaps.n_locations} locations\n{snaps.n_snapshots} snapshots\n"
+            f"x {b.xmin:g}..{b.xmax:g}  y {b.ymin:g}..{b.ymax:g}\n"
+            f"t {data.t_min:g}..{data.t_max:g}"
+        )
+        self.app.say(
+            f"flow loaded: {data.flow.source}: {snaps.n_locations} locations, "
+            f"{snaps.n_snapshots} snapshots; 99 % energy in {pod.modes_for(0.99)} modes"
+        )
+        self.show_time(data.t_min)
+
+    def show_time(self, t: float) -> None:
+        self.time = t
+        fmap = self.query_one("#flow-map", FieldMap)
+        draw_flow(fmap, self.data, t)
+        fmap.set_caption(f"t = {t:.2f}")

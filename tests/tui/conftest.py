@@ -1,0 +1,61 @@
+"""Fixtures to drive the TUI with Textual's pilot from plain (synchronous) tests."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from dcs_gcs.tui.app import DcsApp
+
+
+class Driver:
+    """Starts apps in ``workdir`` and drives them; helpers for waiting and reading the UI."""
+
+    def __init__(self, workdir: Path) -> None:
+        self.workdir = workdir
+
+    def app(self, **kwargs) -> DcsApp:
+        kwargs.setdefault("workdir", self.workdir)
+        kwargs.setdefault("timestamps", False)
+        return DcsApp(**kwargs)
+
+    @staticmethod
+    def run(app: DcsApp, scenario: Callable, size: tuple[int, int] = (80, 24)) -> None:
+        """Run ``await scenario(app, pilot)`` inside ``app.run_test`` at terminal ``size``."""
+
+        async def main() -> None:
+            async with app.run_test(size=size) as pilot:
+                await scenario(app, pilot)
+
+        asyncio.run(main())
+
+    @staticmethod
+    async def until(pilot, condition: Callable[[], bool], timeout: float = 20.0, what: str = ""):
+        """Let the app run until ``condition()`` holds; fail after ``timeout`` seconds."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            await pilot.pause(0.05)
+
+    async def flow_loaded(self, app: DcsApp, pilot) -> None:
+        await self.until(pilot, lambda: app.flow_data is not None, what="the flow to load")
+        await pilot.pause()
+
+    @staticmethod
+    def log_text(app: DcsApp) -> str:
+        """Everything the log panel shows, wrapped lines joined by single spaces."""
+        return " ".join(" ".join(s.text.split()) for s in app.query_one("#log").lines)
+
+    @staticmethod
+    def notifications(app: DcsApp) -> list[str]:
+        return [n.message for n in app._notifications]
+
+
+@pytest.fixture
+def tui(tmp_path) -> Driver:
+    return Driver(tmp_path)
