@@ -52,7 +52,7 @@ def test_form_validates_saves_and_loads(tui, tmp_path):
         assert saved.planner.m == 4 and saved.planner.method == "qr"
         assert saved.trajectory.start == [0.2, 0.3]
         # the start marker follows the form
-        start = [mk for mk in app.query_one("#plan-map").markers if mk.text == "S"][0]
+        start = next(mk for mk in app.query_one("#plan-map").markers if mk.text == "S")
         assert (start.x, start.y) == (0.2, 0.3)
 
     tui.run(tui.app(flow="double-gyre"), scenario)
