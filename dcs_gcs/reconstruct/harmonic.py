@@ -126,6 +126,8 @@ class HarmonicModel:
     theta_best_ : (p,) that best ``theta``.
     fluctuation_energy_ : mean over the snapshots of ``||x(t) - mean||^2`` (sum over the
         ``2n`` grid rows): the normaliser of the relative errors.
+    velocity_rms_ : RMS of the snapshots' velocity components u and v (domain velocity
+        units); "1 % noise" in this package means ``sigma = 0.01 * velocity_rms_``.
     coef_rms_ : (r,) RMS of each POD coefficient over the snapshots.
     prior_precision_ : (p,) diagonal prior precision (see ``prior_scale``).
     gram_ : (p,) diagonal of ``Q``: 1 for a constant, 1/2 for a cos or sin (the Gram matrix
@@ -193,6 +195,7 @@ class HarmonicModel:
             k_max = max(k_max, r)
         A = pod.modes_[:, :k_max].T @ Xc  # (k_max, T) true coefficients
         self.fluctuation_energy_ = total / times.size
+        self.velocity_rms_ = float(np.sqrt(np.mean(X**2)))
         self.bounds_ = Bounds(
             float(snapshots.x[0]),
             float(snapshots.x[-1]),
@@ -261,13 +264,15 @@ class HarmonicModel:
         return theta
 
     def _build_splines(self, snapshots: Snapshots) -> None:
+        ny, nx = snapshots.shape
+        empty = np.empty((0, ny, nx))
+        self._grid = Snapshots(snapshots.x, snapshots.y, np.empty(0), empty, empty, snapshots.valid)
         n = snapshots.n_locations
         stacked = np.concatenate(
             [self.modes_[:n], self.modes_[n:], self.mean_[:n, None], self.mean_[n:, None]], axis=1
         )  # (n, 2r + 2): phi_u, phi_v, mean_u, mean_v
         grid = np.zeros((snapshots.valid.size, stacked.shape[1]))
         grid[snapshots.cells] = stacked
-        ny, nx = snapshots.shape
         values = grid.reshape(ny, nx, -1).transpose(1, 0, 2)  # (nx, ny, F)
         self._spline = _Spline2D.interpolate(
             np.asarray(snapshots.x, float), np.asarray(snapshots.y, float), values
@@ -287,6 +292,37 @@ class HarmonicModel:
     def field(self, theta: np.ndarray, t: np.ndarray | float) -> np.ndarray:
         """Snapshot rows ``(2n, T)`` (grid locations, u rows then v rows) at times ``t``."""
         return self.mean_[:, None] + self.modes_ @ self.coefficients(theta, t)
+
+    def to_grid(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Snapshot rows ``(2n, ...)`` to grids ``u, v`` ``(..., ny, nx)`` (NaN at masked cells)."""
+        return self._grid.to_grid(rows)
+
+    @property
+    def grid_x(self) -> np.ndarray:
+        """Grid axis x (nx,) of the fitted snapshots."""
+        return self._grid.x
+
+    @property
+    def grid_y(self) -> np.ndarray:
+        """Grid axis y (ny,) of the fitted snapshots."""
+        return self._grid.y
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Validity mask (ny, nx) of the fitted snapshots' grid."""
+        return self._grid.valid
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """True where ``(x, y)`` is in the domain (within 1e-9 of its size) and the nearest
+        grid cell is valid (not masked)."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        b = self.bounds_
+        tol = 1e-9 * max(b.width, b.height)
+        inside = b.contains(x, y, tol) & np.isfinite(x) & np.isfinite(y)
+        gx, gy = self._grid.x, self._grid.y
+        ix = np.abs(np.where(inside, x, gx[0])[..., None] - gx).argmin(axis=-1)
+        iy = np.abs(np.where(inside, y, gy[0])[..., None] - gy).argmin(axis=-1)
+        return inside & self._grid.valid[iy, ix]
 
     def _clamp(self, x, y) -> tuple[np.ndarray, np.ndarray]:
         b = self.bounds_
