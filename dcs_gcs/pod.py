@@ -65,6 +65,8 @@ class POD:
         X = X.matrix() if isinstance(X, Snapshots) else np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] < 2:
             raise ValueError(f"snapshot matrix must be (2n, T) with T >= 2, got {X.shape}")
+        if not np.isfinite(X).all():
+            raise ValueError("snapshot matrix has NaN or infinite values")
         self.mean_ = X.mean(axis=1)
         Xc = X - self.mean_[:, None]
         self.total_energy_ = float(np.einsum("ij,ij->", Xc, Xc))
@@ -76,10 +78,15 @@ class POD:
         else:
             k = min(self.n_modes or 50, rank_bound)
             U, s, Vt = self._randomized_svd(Xc, k)
-            self._tail = None
         self.modes_ = U[:, :k]
         self.singular_values_ = s[:k]
         self.coefficients_ = s[:k, None] * Vt[:k]
+        if self.method == "randomized":
+            # Energy beyond the kept modes, from the residual itself: ``total - kept`` would
+            # cancel catastrophically (relative accuracy 1e-8 instead of rounding level).
+            resid = Xc - self.modes_ @ self.coefficients_
+            beyond = float(np.einsum("ij,ij->", resid, resid))
+            self._tail = np.concatenate([np.cumsum((s[:k] ** 2)[::-1])[::-1], [0.0]]) + beyond
         if self.total_energy_ > 0:
             self.energy_ = np.cumsum(self.singular_values_**2) / self.total_energy_
         else:
@@ -106,7 +113,11 @@ class POD:
         return int(np.sum(s > tol))
 
     def modes_for(self, fraction: float) -> int:
-        """Fewest modes holding at least ``fraction`` of the fluctuation energy."""
+        """Fewest modes holding at least ``fraction`` of the fluctuation energy.
+
+        If the kept modes hold less than ``fraction``, the number kept (fit more modes to
+        know more).
+        """
         if not 0 < fraction <= 1:
             raise ValueError(f"energy fraction must be in (0, 1], got {fraction}")
         hit = np.flatnonzero(self.energy_ >= fraction - 1e-15)
@@ -115,17 +126,14 @@ class POD:
     def truncation_error(self, r: int) -> float:
         """Relative error ``||X' - P_r X'||_F / ||X'||_F`` of the best rank-``r`` fit.
 
-        Exact from the tail of the spectrum for ``method="exact"``; from the total energy
-        minus the kept modes' energy for ``"randomized"`` (rounding level about 1e-8).
+        From the tail of the spectrum; for ``"randomized"`` the energy beyond the kept modes
+        is the measured residual ``||X' - U_k C_k||_F^2``, so the value is accurate to
+        rounding level even when tiny. ``r`` beyond the kept modes is clipped to them.
         """
         if self.total_energy_ == 0:
             return 0.0
         r = max(0, min(r, self.singular_values_.size))
-        if self._tail is not None:
-            tail = self._tail[r]
-        else:
-            tail = max(self.total_energy_ - float(np.sum(self.singular_values_[:r] ** 2)), 0.0)
-        return float(np.sqrt(tail / self.total_energy_))
+        return float(np.sqrt(self._tail[r] / self.total_energy_))
 
     def transform(self, X: np.ndarray, r: int | None = None) -> np.ndarray:
         """Coefficients ``(r, T)`` of snapshots ``(2n, T)`` in the first ``r`` modes."""

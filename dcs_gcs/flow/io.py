@@ -10,27 +10,42 @@ from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import FlowField
 from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import GriddedFlow
+from dcs_gcs.flow.multi_gyre import MultiGyre
 from dcs_gcs.flow.snapshots import sample
 
-#: Names accepted for the built-in flow.
-BUILTIN_FLOWS = ("double-gyre",)
+#: The built-in analytic flows by name.
+BUILTIN_FLOWS: dict[str, type] = {"double-gyre": DoubleGyre, "multi-gyre": MultiGyre}
 
 _EAST_NAMES = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocity")
 _NORTH_NAMES = ("northward_sea_water_velocity", "surface_northward_sea_water_velocity")
 _EARTH_RADIUS = 6_371_008.8  # mean Earth radius, metres
 
 
-def load_flow(source: str | Path, **double_gyre: float) -> FlowField:
-    """The flow named by ``source``: ``double-gyre`` or a path to a ``.npz`` / ``.nc`` file.
+def load_flow(source: str | Path, **params: float) -> FlowField:
+    """The flow named by ``source``: a built-in name (``double-gyre``, ``multi-gyre``) or a
+    path to a ``.npz`` / ``.nc`` file.
 
-    Keyword arguments set double-gyre parameters (``A``, ``epsilon``, ``omega``, grid).
+    Keyword arguments set the built-in flow's parameters (``A``, ``epsilon``, ``omega``,
+    grid ``nx``, ``ny``, ``t_end``, ``dt``); they are an error for files.
     """
     text = str(source)
+    names = "', '".join(BUILTIN_FLOWS)
     if text in BUILTIN_FLOWS:
-        return DoubleGyre(**double_gyre)
+        kind = BUILTIN_FLOWS[text]
+        try:
+            return kind(**params)
+        except TypeError:
+            known = ", ".join(f for f in kind.__dataclass_fields__ if f != "bounds")
+            raise FlowDataError(
+                f"{text}: unknown parameter(s) {', '.join(sorted(params))} (known: {known})"
+            ) from None
+    if params:
+        raise FlowDataError(
+            f"{text}: parameters {', '.join(sorted(params))} apply to the built-in flows only"
+        )
     path = Path(text)
     if not path.exists():
-        raise FlowDataError(f"{path}: no such file (FLOW is 'double-gyre' or a .npz / .nc file)")
+        raise FlowDataError(f"{path}: no such file (FLOW is '{names}' or a .npz / .nc file)")
     suffix = path.suffix.lower()
     if suffix == ".npz":
         return load_npz(path)

@@ -1,0 +1,97 @@
+"""The paper's compressed-sensing selection, read literally (Sections II-A and III-A).
+
+What it does, per trial:
+
+1. ``Psi`` is the full orthonormal basis ``U`` of the SVD ``X' = U S V^T`` (``2n x 2n``, as
+   MATLAB's ``svd`` returns it): the kept POD modes first, completed by an orthonormal basis of
+   their complement (LAPACK's completion; the paper's ``Psi`` is square).
+2. ``C`` is a random Gaussian measurement matrix ``m x 2n`` (entries ``N(0, 1/m)``) and
+   ``y = C x'`` for one snapshot ``x'`` drawn at random (mean removed).
+3. ``s = argmin ||s||_1  s.t.  C Psi s = y`` (eq. 4), solved as a linear program
+   (``s = s+ - s-``) by HiGHS through :func:`scipy.optimize.linprog`.
+4. The entries of ``s`` are sorted by magnitude and the indices of the largest are read as
+   locations (index ``j`` is row ``j`` of ``x``, i.e. location ``j mod n``), skipping
+   repeats and kept-out locations, until ``m`` are found. A basic LP solution has at most
+   ``m`` non-zeros; if they name fewer than ``m`` usable locations the rest are drawn at
+   random (reported in :attr:`fills`).
+
+The best of ``trials`` sets by the search error is returned with every trial's error.
+
+Why this is ambiguous: in ``x = Psi s`` the vector ``s`` is indexed by *mode*, not by place,
+so its support names POD mode numbers. Read as locations, they are the first few cells in
+the candidate order (for a flow that is sparse in its leading modes, basis pursuit recovers
+exactly those mode indices), not places chosen for what they observe. The method is kept as
+the paper-faithful baseline; expect errors far above the floor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linprog
+
+from dcs_gcs.errors import DcsError
+from dcs_gcs.progress import ProgressFn, report
+from dcs_gcs.sensing.problem import SensingProblem
+
+
+def full_basis(modes: np.ndarray) -> np.ndarray:
+    """Orthonormal ``(2n, 2n)`` basis whose first columns span ``modes`` ``(2n, k)``."""
+    q, _ = np.linalg.qr(modes, mode="complete")
+    q[:, : modes.shape[1]] = modes  # the modes themselves, not +- copies
+    return q
+
+
+def l1_solution(theta: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``argmin ||s||_1 s.t. theta s = y`` by the LP ``min 1^T (p + q), theta (p - q) = y``."""
+    N = theta.shape[1]
+    res = linprog(
+        np.ones(2 * N),
+        A_eq=np.hstack([theta, -theta]),
+        b_eq=y,
+        bounds=(0, None),
+        method="highs",
+    )
+    if res.status != 0:
+        raise DcsError(f"cs: the L1 problem failed ({res.message})")
+    return res.x[:N] - res.x[N:]
+
+
+def select_cs(
+    problem: SensingProblem,
+    trials: int,
+    rng: np.random.Generator,
+    progress: ProgressFn | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Best of ``trials`` literal CS trials (see the module docstring).
+
+    Returns the chosen set, every trial's search error and the number of locations that had
+    to be filled at random over all trials.
+    """
+    n, m = problem.n, problem.m
+    Psi = full_basis(problem.pod.modes_)
+    Xc = problem.X - problem.pod.mean_[:, None]
+    sets = np.empty((trials, m), dtype=int)
+    fills = 0
+    for trial in range(trials):
+        report(progress, trial, trials, "cs trials")
+        C = rng.standard_normal((m, 2 * n)) / np.sqrt(m)
+        y = C @ Xc[:, rng.integers(problem.T)]
+        s = l1_solution(C @ Psi, y)
+        order = np.argsort(-np.abs(s), kind="stable")
+        order = order[np.abs(s[order]) > 0]
+        picked: list[int] = []
+        for j in order:
+            loc = int(j % n)
+            if problem.allowed[loc] and loc not in picked:
+                picked.append(loc)
+                if len(picked) == m:
+                    break
+        if len(picked) < m:
+            rest = np.setdiff1d(np.flatnonzero(problem.allowed), picked)
+            extra = rng.choice(rest, m - len(picked), replace=False)
+            fills += m - len(picked)
+            picked.extend(int(e) for e in extra)
+        sets[trial] = picked
+    report(progress, trials, trials, "cs trials")
+    errors = problem.search_errors(sets)
+    return sets[int(np.argmin(errors))], errors, fills
