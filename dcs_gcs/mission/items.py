@@ -1,0 +1,369 @@
+"""MAVLink mission items, and the conversion of a Plan into a mission (and back).
+
+A plan's trajectory (a C1 cubic Hermite spline in domain units and flow time) becomes a list
+of ``MISSION_ITEM_INT``-shaped items::
+
+    [home]           ArduPilot only: item 0, NAV_WAYPOINT at the start, MAV_FRAME_GLOBAL_INT,
+                     z = the geo origin's altitude (ArduPilot treats item 0 as home)
+    start            NAV_WAYPOINT at the trajectory's first node
+    DO_CHANGE_SPEED  ground speed (m/s) of the next leg
+    NAV_WAYPOINT     path items about ``spec.mission.spacing`` metres apart along the spline
+    ...              (a DO_CHANGE_SPEED before a leg whose speed differs by more than
+                     ``speed_tolerance`` from the speed in force)
+    sensing point    NAV_WAYPOINT exactly at ``plan.ordered_waypoints[k]``, hold time
+                     ``spec.mission.hold_time`` s
+    ...
+    goal             NAV_WAYPOINT at the trajectory's last node
+
+Positional items use ``MAV_FRAME_GLOBAL_RELATIVE_ALT_INT`` (x, y = lat, lon * 1e7 as ints,
+z = ``spec.mission.altitude`` metres above home), param1 the hold time, param2 the acceptance
+radius ``spec.mission.acceptance_radius``, param3 0 (fly through), param4 NaN (keep yaw).
+
+Timing: between two consecutive NAV items the vehicle flies the straight chord; the speed
+set for a leg is ``chord / planned time`` of that leg, so a vehicle that holds the commanded
+ground speed arrives at every item at the planned time (hold times add to that). All
+conversions go through :class:`dcs_gcs.geo.GeoFrame`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from dcs_gcs.errors import SpecError
+from dcs_gcs.geo import GeoFrame
+from dcs_gcs.plan import Plan
+
+MISSION_TYPES = {
+    "mission": mavlink.MAV_MISSION_TYPE_MISSION,
+    "fence": mavlink.MAV_MISSION_TYPE_FENCE,
+    "rally": mavlink.MAV_MISSION_TYPE_RALLY,
+}
+
+#: Frames whose x/y are latitude/longitude (int degrees * 1e7 in MISSION_ITEM_INT).
+GLOBAL_FRAMES = frozenset(
+    {
+        mavlink.MAV_FRAME_GLOBAL,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        mavlink.MAV_FRAME_GLOBAL_INT,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+        mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+    }
+)
+#: Frames whose altitude is absolute (AMSL), not relative to home.
+ABSOLUTE_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT})
+
+#: Commands whose x/y/z are a position.
+POSITION_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_NAV_WAYPOINT,
+        mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+        mavlink.MAV_CMD_NAV_LOITER_TURNS,
+        mavlink.MAV_CMD_NAV_LOITER_TIME,
+        mavlink.MAV_CMD_NAV_LAND,
+        mavlink.MAV_CMD_NAV_TAKEOFF,
+        mavlink.MAV_CMD_NAV_LOITER_TO_ALT,
+        mavlink.MAV_CMD_NAV_SPLINE_WAYPOINT,
+    }
+)
+
+# Files (QGC .plan, WPL) use the float frames; the wire uses the _INT ones.
+_TO_FILE_FRAME = {
+    mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
+_TO_WIRE_FRAME = {v: k for k, v in _TO_FILE_FRAME.items()}
+
+_FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
+#: Fields compared when checking a downloaded mission against the uploaded one.
+COMPARED_FIELDS = (
+    "frame",
+    "command",
+    "autocontinue",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+)
+
+
+@dataclass
+class MissionItem:
+    """One mission item, field for field a ``MISSION_ITEM_INT``.
+
+    For global frames ``x``, ``y`` are latitude and longitude in degrees * 1e7 (ints);
+    otherwise they are plain numbers. ``z`` is the altitude in metres (relative to home in
+    the ``RELATIVE_ALT`` frames).
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int | float = 0
+    y: int | float = 0
+    z: float = 0.0
+    mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+
+    @property
+    def is_global(self) -> bool:
+        return self.frame in GLOBAL_FRAMES
+
+    @property
+    def has_position(self) -> bool:
+        """Whether x/y/z are a geographic position (a NAV command in a global frame)."""
+        return self.is_global and self.command in POSITION_COMMANDS
+
+    @property
+    def lat(self) -> float:
+        """Latitude in degrees (global frames only)."""
+        return self.x / 1e7
+
+    @property
+    def lon(self) -> float:
+        """Longitude in degrees (global frames only)."""
+        return self.y / 1e7
+
+    @property
+    def params(self) -> tuple[float, float, float, float]:
+        return (self.param1, self.param2, self.param3, self.param4)
+
+    def file_frame(self) -> int:
+        """The frame number as mission files write it (``*_INT`` frames -> float frames)."""
+        return _TO_FILE_FRAME.get(self.frame, self.frame)
+
+    @staticmethod
+    def wire_frame(frame: int) -> int:
+        """The frame to use on the wire for a frame read from a file (float -> ``*_INT``)."""
+        return _TO_WIRE_FRAME.get(frame, frame)
+
+    def with_seq(self, seq: int) -> MissionItem:
+        return replace(self, seq=seq)
+
+
+def same_value(name: str, a: float, b: float) -> bool:
+    """Equality as the wire sees it: float fields as float32 (NaN equals NaN), x/y exact."""
+    if name in _FLOAT_FIELDS:
+        fa, fb = np.float32(a), np.float32(b)
+        return bool(fa == fb or (np.isnan(fa) and np.isnan(fb)))
+    return round(float(a)) == round(float(b))
+
+
+def first_difference(
+    a: MissionItem, b: MissionItem, fields_: tuple[str, ...] = COMPARED_FIELDS
+) -> str | None:
+    """Name of the first field in ``fields_`` where ``a`` and ``b`` differ, else None.
+
+    ``current`` is not compared by default: vehicles report their own current item.
+    """
+    for name in fields_:
+        if not same_value(name, getattr(a, name), getattr(b, name)):
+            return name
+    return None
+
+
+@dataclass
+class Mission:
+    """Mission items plus what files and displays need to know about them.
+
+    ``home`` is (lat, lon, alt AMSL) of the planned home (the plan's start); for
+    ``autopilot == "ardupilot"`` ``items[0]`` is that home. ``sensing_seq`` are the seq
+    numbers of the sensing waypoints; ``arrival`` (len(items),) the planned arrival flow
+    time of each NAV item (NaN for the others and for home).
+    """
+
+    items: list[MissionItem]
+    home: tuple[float, float, float]
+    autopilot: str = "px4"
+    sensing_seq: list[int] = field(default_factory=list)
+    arrival: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    @property
+    def has_home_item(self) -> bool:
+        return self.autopilot == "ardupilot"
+
+    @property
+    def path_items(self) -> list[MissionItem]:
+        """Positional items without the ArduPilot home item."""
+        skip = 1 if self.has_home_item else 0
+        return [it for it in self.items[skip:] if it.has_position]
+
+    def geodetic(self) -> np.ndarray:
+        """(K, 3) lat, lon (degrees), z (metres) of :attr:`path_items`."""
+        return items_to_geodetic(self.path_items)
+
+    def domain(self, geo: GeoFrame) -> np.ndarray:
+        """(K, 2) domain positions of :attr:`path_items`."""
+        return items_to_domain(self.path_items, geo)
+
+
+# --------------------------------------------------------------------------- plan -> items
+def plan_to_mission(plan: Plan, *, speed_tolerance: float = 0.05, resolution: int = 64) -> Mission:
+    """Turn a plan into mission items (see the module docstring for the layout).
+
+    ``speed_tolerance``: relative speed change below which no new DO_CHANGE_SPEED item is
+    emitted (0 emits one before every leg); ``resolution``: samples per spline segment used
+    to measure arc length. Raises :class:`SpecError` for a plan whose trajectory does not
+    pass through its ordered waypoints.
+    """
+    spec, traj = plan.spec, plan.trajectory
+    geo, params = spec.geo, spec.mission
+    nodes = np.asarray(traj.waypoint_nodes, dtype=int)
+    sensing = plan.ordered_waypoints
+    if nodes.size != sensing.shape[0] + 2:
+        raise SpecError(
+            f"plan: trajectory has {nodes.size} waypoint nodes, expected "
+            f"{sensing.shape[0] + 2} (start, {sensing.shape[0]} waypoints, goal)"
+        )
+    if np.any(np.diff(nodes) <= 0) or nodes[0] != 0 or nodes[-1] != traj.t.size - 1:
+        raise SpecError(f"plan: trajectory waypoint_nodes {nodes.tolist()} are not increasing")
+    off = np.abs(traj.xy[nodes[1:-1]] - sensing).max(initial=0.0)
+    if off > 1e-6:
+        raise SpecError(f"plan: trajectory misses its waypoints by {off:.3g} domain units")
+
+    # Targets: the exact node positions (sensing waypoints from the plan itself).
+    anchors = traj.xy[nodes].copy()
+    anchors[1:-1] = sensing
+
+    points: list[np.ndarray] = [anchors[0]]
+    times: list[float] = [float(traj.t[nodes[0]])]
+    kinds: list[str] = ["start"]
+    for leg in range(nodes.size - 1):
+        a, b = nodes[leg], nodes[leg + 1]
+        pts, taus = _densify(traj, a, b, anchors[leg + 1], geo, params.spacing, resolution)
+        points.extend(pts)
+        times.extend(taus)
+        kinds.extend(["path"] * (len(pts) - 1))
+        kinds.append("sensing" if leg + 1 < nodes.size - 1 else "goal")
+    xy = np.array(points)
+    lat, lon = geo.domain_to_geodetic(xy[:, 0], xy[:, 1], params.altitude)
+    north, east = geo.domain_to_ned(xy[:, 0], xy[:, 1])
+    chord = np.hypot(np.diff(north), np.diff(east))
+    seconds = geo.to_seconds(np.diff(times))
+    speed = np.divide(chord, seconds, out=np.zeros_like(chord), where=seconds > 0)
+
+    items: list[MissionItem] = []
+    arrival: list[float] = []
+    sensing_seq: list[int] = []
+    home_x, home_y = _e7(lat[0]), _e7(lon[0])
+    home = (home_x / 1e7, home_y / 1e7, float(geo.alt))
+    if params.autopilot == "ardupilot":
+        items.append(
+            MissionItem(
+                0,
+                mavlink.MAV_FRAME_GLOBAL_INT,
+                mavlink.MAV_CMD_NAV_WAYPOINT,
+                x=home_x,
+                y=home_y,
+                z=float(geo.alt),
+            )
+        )
+        arrival.append(math.nan)
+    in_force = None
+    for i, kind in enumerate(kinds):
+        if i > 0 and speed[i - 1] > 0:
+            v = float(speed[i - 1])
+            if in_force is None or abs(v - in_force) > speed_tolerance * in_force:
+                items.append(_speed_item(len(items), v))
+                arrival.append(math.nan)
+                in_force = v
+        hold = params.hold_time if kind == "sensing" else 0.0
+        if kind == "sensing":
+            sensing_seq.append(len(items))
+        items.append(
+            MissionItem(
+                len(items),
+                mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                mavlink.MAV_CMD_NAV_WAYPOINT,
+                param1=float(hold),
+                param2=float(params.acceptance_radius),
+                param3=0.0,
+                param4=math.nan,
+                x=_e7(lat[i]),
+                y=_e7(lon[i]),
+                z=float(params.altitude),
+            )
+        )
+        arrival.append(times[i])
+    items[0].current = 1
+    return Mission(items, home, params.autopilot, sensing_seq, np.array(arrival))
+
+
+def _densify(traj, a: int, b: int, end: np.ndarray, geo: GeoFrame, spacing: float, res: int):
+    """Points (after node ``a``, up to and including node ``b``) about ``spacing`` m apart."""
+    t_a, t_b = float(traj.t[a]), float(traj.t[b])
+    tau = np.linspace(t_a, t_b, res * (b - a) + 1)
+    pos, _ = traj.at(tau)
+    north, east = geo.domain_to_ned(pos[:, 0], pos[:, 1])
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(north), np.diff(east)))])
+    count = max(1, round(s[-1] / spacing))
+    if s[-1] > 0:
+        taus = np.interp(s[-1] * np.arange(1, count + 1) / count, s, tau)
+    else:
+        taus = np.full(count, t_b)
+    taus[-1] = t_b
+    pts = list(traj.at(taus)[0])
+    pts[-1] = np.asarray(end, dtype=float)
+    return pts, [float(t) for t in taus]
+
+
+def _speed_item(seq: int, speed: float) -> MissionItem:
+    return MissionItem(
+        seq,
+        mavlink.MAV_FRAME_MISSION,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED,
+        param1=1.0,  # ground speed
+        param2=speed,
+        param3=-1.0,  # throttle unchanged
+        param4=0.0,
+    )
+
+
+def plain_xy(frame: int, x: float, y: float) -> tuple[int | float, int | float]:
+    """x/y of a non-global item read from a file: MAV_FRAME_MISSION params are ints on the
+    wire (MISSION_ITEM_INT), local coordinates stay numbers."""
+    if frame == mavlink.MAV_FRAME_MISSION and not (math.isnan(x) or math.isnan(y)):
+        return round(x), round(y)
+    return x, y
+
+
+def _e7(deg: float) -> int:
+    return round(float(deg) * 1e7)
+
+
+# --------------------------------------------------------------------------- items -> points
+def items_to_geodetic(items: list[MissionItem]) -> np.ndarray:
+    """(K, 3) lat, lon (degrees) and z (metres) of the positional items, in order."""
+    rows = [(it.lat, it.lon, float(it.z)) for it in items if it.has_position]
+    return np.array(rows, dtype=float).reshape(-1, 3)
+
+
+def items_to_domain(items: list[MissionItem], geo: GeoFrame) -> np.ndarray:
+    """(K, 2) domain positions of the positional items, in order (via ``geo``)."""
+    pos = [it for it in items if it.has_position]
+    if not pos:
+        return np.zeros((0, 2))
+    lat = np.array([it.lat for it in pos])
+    lon = np.array([it.lon for it in pos])
+    height = np.array(
+        [float(it.z) - geo.alt if it.frame in ABSOLUTE_FRAMES else float(it.z) for it in pos]
+    )
+    x, y = geo.geodetic_to_domain(lat, lon, height)
+    return np.column_stack([x, y])
