@@ -58,6 +58,11 @@ class Snapshots:
         v = self.v.reshape(T, -1)[:, self.cells]
         return np.concatenate([u, v], axis=1).T.copy()
 
+    def rows(self, locations: np.ndarray) -> np.ndarray:
+        """Matrix rows ``(2m,)`` of candidate ``locations`` ``(m,)``: their u rows, then v rows."""
+        locations = np.asarray(locations, dtype=int)
+        return np.concatenate([locations, self.n_locations + locations])
+
     def to_grid(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Stacked rows ``(2n, ...)`` back to grids ``u, v`` of ``(..., ny, nx)``, NaN off-grid."""
         rows = np.asarray(rows)

@@ -6,7 +6,8 @@ Sensors at a set ``L`` of locations measure u and v (rows ``L`` and ``n + L`` of
 matrix ``X`` ``(2n, T)``) at every snapshot, with additive Gaussian noise of standard deviation
 ``sigma`` (velocity units of the flow). The POD coefficients of the first ``r`` modes ``Phi``
 are fitted by least squares, ``A = pinv(Phi_L) (y_L - mean_L)`` (pseudo-inverse truncated at
-``RCOND``), and the field is
+``RCOND = 1e-6`` of the largest singular value: a nearly blind set reads as missing those
+modes instead of amplifying the residual a millionfold), and the field is
 ``X_hat = mean + Phi A``. The error is the full-field relative L2 error over all snapshots,
 relative to the *fluctuation* norm (the stricter choice)::
 
@@ -42,14 +43,11 @@ import numpy as np
 from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import Snapshots
 from dcs_gcs.pod import POD
+from dcs_gcs.reconstruct.static import RCOND, noise_draw
 from dcs_gcs.sensing.mask import KeepOut, allowed_candidates
 
 #: Modes kept for the search criterion beyond the ``r`` used (at least this many in all).
 MIN_BASIS_MODES = 40
-#: Singular values of ``Phi_L`` below this fraction of the largest count as zero: the fit
-#: uses the truncated pseudo-inverse, so a nearly blind set reads as missing those modes
-#: instead of amplifying the residual a millionfold.
-RCOND = 1e-6
 
 
 class SensingProblem:
@@ -221,8 +219,7 @@ class SensingProblem:
             return 0.0, 0.0
         expected = clean + self.T * self.noise**2 * float(np.einsum("ij,ij->", pinv, pinv))
         if self.noise > 0:
-            rng = np.random.default_rng([self.seed, 0x5E115])
-            E = rng.standard_normal((rows.size, self.T))
+            E = noise_draw(self.seed, (rows.size, self.T))
             Dn = D + self.noise * (pinv @ E)
             realised = float(np.einsum("ij,ij->", Dn, Dn))
         else:
