@@ -126,7 +126,7 @@ class StaticReconstructor:
         return self
 
     def coefficients(self, measurements: np.ndarray) -> np.ndarray:
-        """POD coefficients ``(r, T)`` from measurements ``(2m, T)`` (or ``(r,)`` from ``(2m,)``)."""
+        """POD coefficients ``(r, T)`` from measurements ``(2m, T)`` (``(r,)`` from ``(2m,)``)."""
         y = np.asarray(measurements, dtype=float)
         if y.shape[0] != self.rows_.size:
             raise DcsError(
