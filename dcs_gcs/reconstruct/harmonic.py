@@ -239,7 +239,9 @@ class HarmonicModel:
         self.gram_ = np.where(terms[:, 1] == 0, 1.0, 0.5)
         fit = self.modes_ @ self.coefficients(self.theta_best_, times)
         per = np.linalg.norm(Xc - fit, axis=0)
-        self.floor_over_time_ = per / np.sqrt(self.fluctuation_energy_) if total > 0 else per
+        self.floor_over_time_ = (
+            np.zeros(times.size) if steady else per / np.sqrt(total / times.size)
+        )
         self.floor_ = float(np.sqrt(np.mean(self.floor_over_time_**2)))
         self._build_splines(snapshots)
         self._casadi_cache: dict = {}
@@ -251,7 +253,8 @@ class HarmonicModel:
         if not meet:
             best = min(s[2] for s in size)
             meet = [s for s in size if s[2] <= 1.1 * best]
-        return min(meet, key=lambda s: (len(s[1]), s[2]))
+        # equal term sets reached from different r tie up to rounding: prefer fewer modes
+        return min(meet, key=lambda s: (len(s[1]), float(f"{s[2]:.9g}"), s[0]))
 
     def _least_squares_theta(self, A: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Best ``theta`` for true coefficients ``A`` (r, T) at ``times`` (per-mode LS)."""
@@ -565,7 +568,8 @@ class _TermSearch:
         terms = [(k, j) for k in range(r) for j in self._columns(k, chosen[k])]
         res = self.tail[r - 1] + sum(self.residual(k, chosen[k]) for k in range(r))
         floor = float(np.sqrt(max(res, 0.0) / self.total))
-        return r, np.array(terms, dtype=int).reshape(-1, 2), floor
+        used = 1 + max((k for k, _ in terms), default=0)  # modes without terms are not used
+        return used, np.array(terms, dtype=int).reshape(-1, 2), floor
 
     def full_states(self, r: int | None, H: int | None):
         """Every mode with every harmonic ``0..H``, for each ``(r, H)`` allowed."""

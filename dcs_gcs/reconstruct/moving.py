@@ -109,6 +109,7 @@ class ReconstructionReport:
     any ``theta`` can do). ``predicted_over_time`` (T,) is the estimate's own predicted error
     from its covariance (noise only), or None. ``error_map`` (ny, nx) is the RMS over time of
     the velocity-error magnitude at each cell (domain velocity units, NaN at masked cells).
+    ``sample_span`` is the first and last sample time.
     """
 
     times: np.ndarray
@@ -122,6 +123,7 @@ class ReconstructionReport:
     method: str
     model: str
     predicted_over_time: np.ndarray | None = None
+    sample_span: tuple[float, float] | None = None
 
     @property
     def ratio(self) -> float:
@@ -138,6 +140,7 @@ class ReconstructionReport:
             "samples": self.samples,
             "dropped": dict(self.dropped),
             "max_error_over_time": float(np.max(self.error_over_time)),
+            "sample_span": None if self.sample_span is None else list(self.sample_span),
             "model": self.model,
         }
 
@@ -224,6 +227,7 @@ class MovingEstimate:
             method=self.method,
             model=m.describe(),
             predicted_over_time=predicted,
+            sample_span=self.t_span,
         )
 
 
@@ -349,7 +353,8 @@ class KalmanReconstructor:
                     grow = self.process_noise * (s.t[i] - self.t_last)
                     self.covariance[np.diag_indices_from(self.covariance)] += grow * prior_cov
                 self._fuse(H[[i, n + i]], z[[i, n + i]])
-                self.t_last = float(s.t[i]) if self.t_last is None else max(self.t_last, s.t[i])
+                ti = float(s.t[i])
+                self.t_last = ti if self.t_last is None else max(self.t_last, ti)
         self.samples += n
         self.t_last = float(s.t[-1]) if self.t_last is None else max(self.t_last, float(s.t[-1]))
         t0 = float(s.t[0])

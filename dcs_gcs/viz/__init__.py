@@ -1,0 +1,1 @@
+"""Figures (PNG via matplotlib Agg; matplotlib is imported inside the functions)."""
