@@ -1,0 +1,157 @@
+"""``dcs-gcs export`` and ``dcs-gcs upload``: a plan as a mission, in files or on a vehicle.
+
+``upload`` backends are functions ``(mission, args, progress) -> dict`` listed in
+:data:`UPLOADERS` (``--via`` offers their names); the dict holds at least ``items``,
+``seconds``, ``retries`` and ``verified``. A second backend plugs in by adding one entry.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.errors import DcsError
+from dcs_gcs.progress import ProgressBar, ProgressFn
+
+FORMATS = {"plan": ".plan", "wpl": ".waypoints"}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "export",
+        help="write a plan's mission as QGC .plan and/or QGC WPL 110 .waypoints",
+        description="Convert DIR/plan.json into mission items and write them to files.",
+    )
+    p.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
+    p.add_argument("--format", choices=("plan", "wpl", "both"), default="both")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT",
+        help="output path without extension, or a directory (default: DIR/mission)",
+    )
+    add_json_flag(p)
+    p.set_defaults(func=cmd_export)
+
+    u = subparsers.add_parser(
+        "upload",
+        help="upload a plan's mission to a vehicle and verify it by downloading it back",
+        description="Upload DIR/plan.json as a mission, download it back and compare.",
+    )
+    u.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
+    add_link_arguments(u)
+    u.add_argument("--via", choices=sorted(UPLOADERS), default="pymavlink", help="upload backend")
+    add_json_flag(u)
+    u.set_defaults(func=cmd_upload)
+
+
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--connect``, ``--target``, ``--signing-key``, ``--baud``, ``--timeout``, ``--tlog``."""
+    parser.add_argument(
+        "--connect",
+        required=True,
+        metavar="URL",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
+        "(MAVSDK's udpin://HOST:PORT forms too)",
+    )
+    parser.add_argument(
+        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
+    )
+    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
+    parser.add_argument("--baud", type=int, help="serial baud rate (default 57600)")
+    parser.add_argument(
+        "--timeout", type=float, default=5.0, help="seconds to wait for a heartbeat (5)"
+    )
+    parser.add_argument("--tlog", metavar="FILE", help="record the link to a .tlog")
+
+
+def load_plan(path: str):
+    """A plan from ``DIR/plan.json`` or ``DIR``."""
+    from dcs_gcs.plan import Plan
+
+    p = Path(path)
+    return Plan.load(p / "plan.json" if p.is_dir() else p)
+
+
+# --------------------------------------------------------------------------- export
+def export_paths(plan_path: str, output: str | None, fmt: str) -> list[Path]:
+    """The files ``export`` writes for ``--format fmt`` and ``-o output``."""
+    base = Path(plan_path)
+    plan_dir = base if base.is_dir() else base.parent
+    if output is None:
+        stem = plan_dir / "mission"
+    else:
+        out = Path(output)
+        if out.is_dir():
+            stem = out / "mission"
+        elif out.suffix in FORMATS.values():
+            stem = out.with_suffix("")
+        else:
+            stem = out
+    kinds = ("plan", "wpl") if fmt == "both" else (fmt,)
+    return [Path(f"{stem}{FORMATS[k]}") for k in kinds]
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from dcs_gcs.mission import plan_to_mission, write_plan, write_wpl
+
+    plan = load_plan(args.plan)
+    mission = plan_to_mission(plan)
+    paths = export_paths(args.plan, args.output, args.format)
+    for path in paths:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            (write_plan if path.suffix == ".plan" else write_wpl)(path, mission)
+        except OSError as exc:
+            raise DcsError(f"{path}: cannot write ({exc.strerror})") from None
+    files = [str(p) for p in paths]
+    text = f"{len(mission)} mission items ({len(mission.sensing_seq)} sensing waypoints)\n"
+    text += "".join(f"wrote {f}\n" for f in files)
+    emit(args, {"items": len(mission), "sensing": mission.sensing_seq, "files": files}, text)
+    return 0
+
+
+# --------------------------------------------------------------------------- upload
+def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressFn) -> dict:
+    """Upload with the pymavlink mission client and verify by download."""
+    from dcs_gcs.link.connection import connect, parse_target
+    from dcs_gcs.link.mission_client import MissionClient
+
+    conn = connect(
+        args.connect,
+        timeout=args.timeout,
+        target=parse_target(args.target),
+        signing_key=args.signing_key,
+        tlog=args.tlog,
+        baud=args.baud,
+    )
+    with conn:
+        result = MissionClient(conn).upload(
+            mission.items, home_item=mission.has_home_item, progress=progress
+        )
+    return result.to_dict()
+
+
+#: ``--via`` backends: name -> function(mission, args, progress) -> summary dict.
+UPLOADERS: dict[str, Callable[[Any, argparse.Namespace, ProgressFn], dict]] = {
+    "pymavlink": upload_pymavlink,
+}
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    from dcs_gcs.mission import plan_to_mission
+
+    mission = plan_to_mission(load_plan(args.plan))
+    with ProgressBar() as bar:
+        summary = UPLOADERS[args.via](mission, args, bar)
+    summary = {"via": args.via, **summary}
+    text = (
+        f"uploaded {summary['items']} items via {args.via} in {summary['seconds']:.3f} s, "
+        f"{summary['retries']} retries, "
+        + ("verified by download" if summary["verified"] else "not verified")
+    )
+    emit(args, summary, text)
+    return 0

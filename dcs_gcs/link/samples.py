@@ -1,0 +1,240 @@
+"""Flow samples and the vehicle track, from a live link or from a ``.tlog``.
+
+The vehicle's flow sensor reports WIND_COV (``wind_x`` north, ``wind_y`` east, m/s; no
+MAVLink message carries water current), its position GLOBAL_POSITION_INT (preferred) or
+LOCAL_POSITION_NED (assumed to be NED about the geo origin). :class:`SampleExtractor` turns
+them into :class:`FlowSamples` (the reconstructor's input) and a :class:`Track`, in flow
+time and domain units, through :class:`~dcs_gcs.geo.GeoFrame` only.
+
+Time: every stamp is the *vehicle's* clock (``WIND_COV.time_usec``, ``time_boot_ms``),
+assumed to be one clock, in seconds since the vehicle started. The vehicle's clock reads
+``time_origin`` seconds (default 0: its start) at flow time ``t0`` (the plan's
+``spec.trajectory.t0``), so a stamp ``s`` is flow time ``t0 + (s - time_origin) /
+time_scale``. Pass the ``time_origin`` you know when the vehicle did not start at ``t0``.
+
+Position of a sample: linear interpolation between the position fixes around its time
+stamp, or, after the last fix, the last fix moved on by its velocity if it is at most
+``max_age`` seconds old. Samples with no usable fix are dropped (``dropped`` counts them).
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.tlog import read_tlog
+
+SAMPLE_MESSAGES = ("WIND_COV", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+
+
+@dataclass
+class FlowSamples:
+    """Flow measurements along the path, each (N,): flow time ``t``, domain position ``x``,
+    ``y`` and domain flow velocity ``u``, ``v`` (domain units per flow-time unit)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(N, 2) sample positions."""
+        return np.column_stack([self.x, self.y])
+
+
+@dataclass
+class Track:
+    """The vehicle's position fixes, each (N,): flow time ``t``, domain ``x``, ``y``."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+
+class SampleExtractor:
+    """Collect WIND_COV and position messages; :meth:`samples` and :meth:`track` convert.
+
+    ``source`` is the (system, component) whose messages count (None: any); ``position`` is
+    ``"auto"`` (GLOBAL_POSITION_INT if any arrived, else LOCAL_POSITION_NED), ``"global"`` or
+    ``"local"``.
+    """
+
+    def __init__(
+        self,
+        geo: GeoFrame,
+        *,
+        t0: float = 0.0,
+        time_origin: float = 0.0,
+        source: tuple[int, int] | None = (1, 1),
+        position: str = "auto",
+        max_age: float = 1.0,
+    ):
+        if position not in ("auto", "global", "local"):
+            raise ValueError(f"position must be auto, global or local, got {position!r}")
+        self.geo = geo
+        self.t0 = float(t0)
+        self.time_origin = float(time_origin)
+        self.source = source
+        self.position = position
+        self.max_age = float(max_age)
+        self._wind: list[tuple[float, float, float]] = []
+        self._global: list[tuple[float, float, float, float, float]] = []
+        self._local: list[tuple[float, float, float, float, float]] = []
+        self.dropped = 0
+
+    def add(self, msg: Any) -> None:
+        """Take one message (others than WIND_COV and the position messages are ignored)."""
+        if self.source is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != tuple(
+            self.source
+        ):
+            return
+        kind = msg.get_type()
+        if kind == "WIND_COV":
+            self._wind.append((msg.time_usec * 1e-6, msg.wind_x, msg.wind_y))
+        elif kind == "GLOBAL_POSITION_INT":
+            fix = (msg.time_boot_ms * 1e-3, msg.lat * 1e-7, msg.lon * 1e-7)
+            self._global.append((*fix, msg.vx / 100, msg.vy / 100))
+        elif kind == "LOCAL_POSITION_NED":
+            self._local.append((msg.time_boot_ms * 1e-3, msg.x, msg.y, msg.vx, msg.vy))
+
+    def __len__(self) -> int:
+        return len(self._wind)
+
+    def flow_time(self, seconds: np.ndarray) -> np.ndarray:
+        """Vehicle seconds -> flow time (see the module docstring)."""
+        return self.t0 + self.geo.to_flow_time(np.asarray(seconds, dtype=float) - self.time_origin)
+
+    def _fixes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Position fixes as (seconds, north, east, v_north, v_east), sorted, one per stamp."""
+        use_global = self.position == "global" or (self.position == "auto" and self._global)
+        rows = np.array(self._global if use_global else self._local, dtype=float).reshape(-1, 5)
+        if use_global and rows.size:
+            north, east, _ = self.geo.geodetic_to_ned(rows[:, 1], rows[:, 2])
+            rows[:, 1], rows[:, 2] = north, east
+        order = np.argsort(rows[:, 0], kind="stable")
+        rows = rows[order]
+        keep = np.append(np.diff(rows[:, 0]) > 0, True)  # the last fix of equal stamps
+        rows = rows[keep]
+        return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
+
+    def track(self) -> Track:
+        s, north, east, _, _ = self._fixes()
+        x, y = self.geo.ned_to_domain(north, east)
+        return Track(self.flow_time(s), np.asarray(x, float), np.asarray(y, float))
+
+    def samples(self) -> FlowSamples:
+        wind = np.array(self._wind, dtype=float).reshape(-1, 3)
+        s, north, east, vn, ve = self._fixes()
+        ws = wind[:, 0]
+        n_pos = np.full(ws.size, np.nan)
+        e_pos = np.full(ws.size, np.nan)
+        if s.size:
+            k = np.searchsorted(s, ws, side="right") - 1
+            inside = (k >= 0) & (k < s.size - 1)
+            ki = k[inside]
+            gap_ok = s[ki + 1] - s[ki] <= 2 * self.max_age
+            idx = np.flatnonzero(inside)[gap_ok]
+            ki = ki[gap_ok]
+            w = (ws[idx] - s[ki]) / (s[ki + 1] - s[ki])
+            n_pos[idx] = north[ki] + w * (north[ki + 1] - north[ki])
+            e_pos[idx] = east[ki] + w * (east[ki + 1] - east[ki])
+            after = (k == s.size - 1) & (ws - s[-1] <= self.max_age)
+            dt = ws[after] - s[-1]
+            n_pos[after] = north[-1] + vn[-1] * dt
+            e_pos[after] = east[-1] + ve[-1] * dt
+        ok = ~np.isnan(n_pos)
+        self.dropped = int(ws.size - ok.sum())
+        x, y = self.geo.ned_to_domain(n_pos[ok], e_pos[ok])
+        u, v = self.geo.ned_to_flow(wind[ok, 1], wind[ok, 2])
+        return FlowSamples(
+            self.flow_time(ws[ok]),
+            np.asarray(x, float),
+            np.asarray(y, float),
+            np.asarray(u, float),
+            np.asarray(v, float),
+        )
+
+
+def samples_from_tlog(
+    path: str | Path,
+    geo: GeoFrame,
+    *,
+    t0: float = 0.0,
+    time_origin: float = 0.0,
+    source: tuple[int, int] | None = (1, 1),
+    position: str = "auto",
+) -> tuple[FlowSamples, Track]:
+    """Flow samples and track from a ``.tlog`` (a log cut off mid-record is read up to its
+    last complete record)."""
+    extractor = SampleExtractor(
+        geo, t0=t0, time_origin=time_origin, source=source, position=position
+    )
+    for _, msg in read_tlog(path):
+        if msg.get_type() in SAMPLE_MESSAGES:
+            extractor.add(msg)
+    return extractor.samples(), extractor.track()
+
+
+class SampleRecorder:
+    """Feed a :class:`SampleExtractor` from a live ``MavConnection`` on a background thread.
+
+    Use as a context manager; :meth:`samples` / :meth:`track` may be called at any time.
+    """
+
+    def __init__(self, conn: Any, extractor: SampleExtractor):
+        self.conn = conn
+        self.extractor = extractor
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._sub = None
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> SampleRecorder:
+        self._sub = self.conn.subscribe(SAMPLE_MESSAGES, from_target=False)
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="samples", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self._sub.get(0.1)
+            if msg is not None:
+                with self._lock:
+                    self.extractor.add(msg)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._sub is not None:
+            self._sub.close()
+            self._sub = None
+
+    def samples(self) -> FlowSamples:
+        with self._lock:
+            return self.extractor.samples()
+
+    def track(self) -> Track:
+        with self._lock:
+            return self.extractor.track()
+
+    def __enter__(self) -> SampleRecorder:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

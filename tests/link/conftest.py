@@ -1,0 +1,162 @@
+"""Fixtures for the link tests: synthetic plans, free ports, MAVSDK as a vehicle, and a
+scripted pymavlink peer for protocol corner cases no real vehicle produces on demand."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+HERE = Path(__file__).parent
+
+
+def _mission_fixtures():
+    spec = importlib.util.spec_from_file_location(
+        "mission_fixtures", HERE.parent / "mission" / "conftest.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+make_plan = _mission_fixtures().make_plan
+
+
+@pytest.fixture
+def plan_factory():
+    return make_plan
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def free_port() -> int:
+    return free_udp_port()
+
+
+class MavsdkVehicle:
+    """A MAVSDK MissionRawServer in a child process; ``missions`` gets what it received."""
+
+    def __init__(self) -> None:
+        self.port = free_udp_port()
+        self.url = f"udpout:127.0.0.1:{self.port}"
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / "mavsdk_vehicle.py"), f"udpin://127.0.0.1:{self.port}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+        if self.next_line(10.0) != "ready":
+            raise RuntimeError("MAVSDK vehicle did not start")
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.strip())
+
+    def next_line(self, timeout: float = 5.0) -> str | None:
+        try:
+            return self.lines.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def stop(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def mavsdk_vehicle():
+    vehicle = MavsdkVehicle()
+    try:
+        yield vehicle
+    finally:
+        vehicle.stop()
+
+
+class ScriptedPeer:
+    """A pymavlink endpoint (system 1 component 1 by default) on a thread, answering each
+    message it receives with ``script(peer, msg)``. It sends a HEARTBEAT every 0.2 s."""
+
+    def __init__(
+        self,
+        script: Callable[[ScriptedPeer, object], None] | None = None,
+        system: int = 1,
+        component: int = 1,
+        signing_key: bytes | None = None,
+    ):
+        self.port = free_udp_port()
+        self.url = f"udpout:127.0.0.1:{self.port}"
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{self.port}",
+            source_system=system,
+            source_component=component,
+            dialect="common",
+        )
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.script = script
+        self.received: list = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @property
+    def mav(self):
+        return self.conn.mav
+
+    def _run(self) -> None:
+        next_beat = 0.0
+        while not self._stop.is_set():
+            if time.monotonic() >= next_beat and self.conn.clients:
+                self.mav.heartbeat_send(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 0
+                )
+                next_beat = time.monotonic() + 0.2
+            msg = self.conn.recv_match(blocking=True, timeout=0.02)
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.received.append(msg)
+            if self.script is not None and msg.get_type() != "HEARTBEAT":
+                self.script(self, msg)
+
+    def of_type(self, kind: str) -> list:
+        return [m for m in self.received if m.get_type() == kind]
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.conn.close()
+
+
+@pytest.fixture
+def scripted_peer():
+    peers: list[ScriptedPeer] = []
+
+    def start(script=None, **kwargs) -> ScriptedPeer:
+        peers.append(ScriptedPeer(script, **kwargs))
+        return peers[-1]
+
+    try:
+        yield start
+    finally:
+        for peer in peers:
+            peer.stop()

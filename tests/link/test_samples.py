@@ -1,0 +1,155 @@
+"""Flow samples and track from a .tlog (whole or cut off) and from a live link."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from dcs_gcs.flow import DoubleGyre
+from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.connection import MavConnection, mavlink
+from dcs_gcs.link.samples import SampleExtractor, SampleRecorder, samples_from_tlog
+from dcs_gcs.link.tlog import TlogWriter, packet_length
+
+GEO = GeoFrame()
+FLOW = DoubleGyre()
+T0 = 2.0  # flow time at which the vehicle's clock reads 0
+
+
+def path(s):
+    """A straight track across the domain, vehicle seconds -> domain (x, y)."""
+    s = np.asarray(s, float)
+    return 0.2 + 0.01 * s, 0.3 + 0.005 * s
+
+
+def vehicle_messages(n_wind=40, local=False, system=1):
+    """Position fixes at 5 Hz and WIND_COV at 10 Hz offset by 0.05 s, as the vehicle sends."""
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+    events = []
+    for k in range(n_wind // 2 + 1):
+        s = 0.2 * k
+        x, y = path(s)
+        north, east = GEO.domain_to_ned(x, y)
+        vn, ve = GEO.flow_to_ned(0.01 * GEO.time_scale, 0.005 * GEO.time_scale)
+        if local:
+            msg = mavlink.MAVLink_local_position_ned_message(
+                int(s * 1000), north, east, -10, vn, ve, 0
+            )
+        else:
+            lat, lon = GEO.domain_to_geodetic(x, y, 10.0)
+            msg = mavlink.MAVLink_global_position_int_message(
+                round(s * 1000),
+                round(lat * 1e7),
+                round(lon * 1e7),
+                10000,
+                10000,
+                round(vn * 100),
+                round(ve * 100),
+                0,
+                0,
+            )
+        events.append((s, msg))
+    for k in range(n_wind):
+        s = 0.05 + 0.1 * k
+        x, y = path(s)
+        u, v = FLOW.velocity(x, y, T0 + s / GEO.time_scale)
+        wn, we = GEO.flow_to_ned(u, v)
+        events.append(
+            (s, mavlink.MAVLink_wind_cov_message(round(s * 1e6), wn, we, 0, 0.01, 0, 10, 0, 0))
+        )
+    events.sort(key=lambda e: e[0])
+    return [msg.pack(mav) for _, msg in events], [msg for _, msg in events]
+
+
+def write_log(tmp_path, packets):
+    log_path = tmp_path / "flight.tlog"
+    with TlogWriter(log_path) as log:
+        for p in packets:
+            log.write(p)
+    return log_path
+
+
+def expected(n):
+    s = 0.05 + 0.1 * np.arange(n)
+    x, y = path(s)
+    u, v = FLOW.velocity(x, y, T0 + s / GEO.time_scale)
+    return T0 + s / GEO.time_scale, x, y, u, v
+
+
+@pytest.mark.parametrize("local", [False, True])
+def test_samples_from_a_log(tmp_path, local):
+    packets, _ = vehicle_messages(local=local)
+    samples, track = samples_from_tlog(write_log(tmp_path, packets), GEO, t0=T0)
+    t, x, y, u, v = expected(40)
+    assert len(samples) == 40 and samples.points.shape == (40, 2)
+    assert np.allclose(samples.t, t, atol=1e-9)
+    assert np.abs(samples.x - x).max() < 2e-4 and np.abs(samples.y - y).max() < 2e-4  # 1 cm
+    assert np.allclose(samples.u, u, atol=1e-6) and np.allclose(samples.v, v, atol=1e-6)
+    assert len(track) == 21 and np.allclose(track.t, T0 + 0.2 * np.arange(21) / GEO.time_scale)
+    tx, ty = path(0.2 * np.arange(21))
+    assert np.abs(track.x - tx).max() < 2e-4 and np.abs(track.y - ty).max() < 2e-4
+
+
+def test_time_origin_and_source_filter(tmp_path):
+    packets, _ = vehicle_messages()
+    other, _ = vehicle_messages(system=7)
+    log_path = write_log(tmp_path, packets + other)
+    samples, _ = samples_from_tlog(log_path, GEO, t0=T0, time_origin=1.5)
+    assert len(samples) == 40
+    assert np.allclose(samples.t, expected(40)[0] - 1.5 / GEO.time_scale)
+    everyone, _ = samples_from_tlog(log_path, GEO, t0=T0, source=None)
+    assert len(everyone) == 80
+
+
+def test_cut_log_yields_every_complete_sample(tmp_path):
+    packets, msgs = vehicle_messages()
+    data = write_log(tmp_path, packets).read_bytes()
+    starts, offset = [], 0
+    while offset < len(data):
+        starts.append(offset)
+        offset += 8 + packet_length(data, offset + 8)
+    last_wind = max(i for i, m in enumerate(msgs) if m.get_type() == "WIND_COV")
+    cut_path = tmp_path / "cut.tlog"
+    for cut in (starts[last_wind] + 4, starts[last_wind] + 8 + 10):
+        cut_path.write_bytes(data[:cut])
+        samples, _ = samples_from_tlog(cut_path, GEO, t0=T0)
+        complete = sum(m.get_type() == "WIND_COV" for m in msgs[:last_wind])
+        assert len(samples) == complete == 39
+        assert np.allclose(samples.u, expected(39)[3], atol=1e-6)
+
+
+def test_samples_without_a_fix_are_dropped():
+    _, msgs = vehicle_messages(n_wind=10)
+    extractor = SampleExtractor(GEO, t0=T0, max_age=0.15)
+    for m in msgs:
+        if m.get_type() == "WIND_COV" or m.time_boot_ms >= 400:
+            extractor.add(m)
+    samples = extractor.samples()
+    assert extractor.dropped == 4 and len(samples) == 6  # winds before the first fix at 0.4 s
+    assert samples.t[0] == pytest.approx(T0 + 0.45 / GEO.time_scale)
+
+
+def test_live_link_recording(free_port):
+    port = free_port
+    receiver = MavConnection(f"udpin:127.0.0.1:{port}", heartbeat_interval=0).open()
+    try:
+        sender = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
+        )
+        packets, _ = vehicle_messages(n_wind=20)
+        with SampleRecorder(receiver, SampleExtractor(GEO, t0=T0)) as rec:
+            for p in packets:
+                sender.write(p)
+                time.sleep(0.001)
+            deadline = time.monotonic() + 3.0
+            while len(rec.samples()) < 20 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            samples = rec.samples()
+        sender.close()
+    finally:
+        receiver.close()
+    assert len(samples) == 20
+    assert np.allclose(samples.v, expected(20)[4], atol=1e-6)
