@@ -12,8 +12,8 @@ from dcs_gcs.flow.base import Bounds, Grid
 MIN_SNAPSHOTS = 3
 
 
-def _check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
-    """A strictly increasing finite 1-D axis (a decreasing one is an error for the caller)."""
+def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
+    """A finite, strictly monotonic 1-D axis of at least 2 values (decreasing is allowed)."""
     values = np.asarray(values, dtype=float)
     if values.ndim != 1:
         raise FlowDataError(f"{where}: axis '{name}' must be 1-D, got shape {values.shape}")
@@ -59,9 +59,9 @@ class GriddedFlow:
         units: str = "domain",
     ):
         where = source
-        x = _check_axis("x", x, where)
-        y = _check_axis("y", y, where)
-        t = _check_axis("t", t, where)
+        x = check_axis("x", x, where)
+        y = check_axis("y", y, where)
+        t = check_axis("t", t, where)
         u = np.asarray(u, dtype=float)
         v = np.asarray(v, dtype=float)
         expected = (t.size, y.size, x.size)
@@ -102,9 +102,19 @@ class GriddedFlow:
         filled_v = np.nan_to_num(self.v, nan=0.0)
         self._interp_u = RegularGridInterpolator((t, y, x), filled_u)
         self._interp_v = RegularGridInterpolator((t, y, x), filled_v)
+        self._interp_valid = RegularGridInterpolator((y, x), valid.astype(float))
 
     def grid(self) -> Grid:
         return Grid(self.x, self.y, self.t)
+
+    def valid_at(self, x, y) -> np.ndarray:
+        """True where ``(x, y)`` is interpolated from valid cells only (inside the domain)."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        inside = self.bounds.contains(x, y)
+        pts = np.stack(
+            [np.clip(y, self.y[0], self.y[-1]), np.clip(x, self.x[0], self.x[-1])], axis=-1
+        )
+        return inside & (self._interp_valid(pts) > 1 - 1e-9)
 
     def velocity(self, x, y, t) -> tuple[np.ndarray, np.ndarray]:
         x, y, t = np.broadcast_arrays(

@@ -9,16 +9,16 @@ import numpy as np
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import FlowField
 from dcs_gcs.flow.double_gyre import DoubleGyre
-from dcs_gcs.flow.gridded import GriddedFlow
+from dcs_gcs.flow.gridded import GriddedFlow, check_axis
 from dcs_gcs.flow.multi_gyre import MultiGyre
 from dcs_gcs.flow.snapshots import sample
+from dcs_gcs.geo import GeoFrame
 
 #: The built-in analytic flows by name.
 BUILTIN_FLOWS: dict[str, type] = {"double-gyre": DoubleGyre, "multi-gyre": MultiGyre}
 
 _EAST_NAMES = ("eastward_sea_water_velocity", "surface_eastward_sea_water_velocity")
 _NORTH_NAMES = ("northward_sea_water_velocity", "surface_northward_sea_water_velocity")
-_EARTH_RADIUS = 6_371_008.8  # mean Earth radius, metres
 
 
 def load_flow(source: str | Path, **params: float) -> FlowField:
@@ -125,10 +125,13 @@ def load_netcdf(path: str | Path, depth_index: int = 0) -> GriddedFlow:
     """A flow from a CF NetCDF file (CMEMS ``uo``/``vo``, HYCOM ``water_u``/``water_v``, ...).
 
     Velocity variables are found by CF ``standard_name`` or, failing that, named ``u``/``v``.
-    Horizontal axes are ``lon``/``lat`` (converted to metres east/north of the grid's
-    south-west corner by the local tangent-plane projection, so the domain is in metres and
-    ``origin`` holds the corner's (lat, lon)) or ``x``/``y`` as they are. A depth axis is
-    reduced to level ``depth_index``. Times become seconds since the first snapshot.
+    Horizontal axes are ``lon``/``lat`` (``longitude``/``latitude`` or by standard_name),
+    converted to metres east/north of the grid's south-west corner by
+    :class:`dcs_gcs.geo.GeoFrame` (longitudes along the corner's parallel, latitudes along its
+    meridian), so the domain is in metres and ``origin`` holds the corner's (lat, lon); or
+    ``x``/``y`` as they are. A depth axis is reduced to level ``depth_index``. Times become
+    seconds since the first snapshot (datetimes) or stay as given (numbers). Cells that are
+    NaN or fill values in any snapshot (land) are dropped from the candidates.
     """
     import xarray as xr
 
@@ -171,9 +174,15 @@ def load_netcdf(path: str | Path, depth_index: int = 0) -> GriddedFlow:
     origin = None
     units = "domain"
     if geographic:
+        ax = check_axis(hx, ax, str(path))
+        ay = check_axis(hy, ay, str(path))
         lat0, lon0 = float(np.min(ay)), float(np.min(ax))
-        x = np.radians(ax - lon0) * _EARTH_RADIUS * np.cos(np.radians(lat0))
-        y = np.radians(ay - lat0) * _EARTH_RADIUS
+        if not (lat0 >= -90 and np.max(ay) <= 90 and lon0 >= -180 and np.max(ax) <= 360):
+            raise FlowDataError(f"{path}: '{hy}' / '{hx}' are not latitudes / longitudes")
+        lon0 = (lon0 + 180) % 360 - 180
+        frame = GeoFrame(lat=lat0, lon=lon0, length_scale=1.0, time_scale=1.0)
+        x, _ = frame.geodetic_to_domain(np.full_like(ax, lat0), ax)
+        _, y = frame.geodetic_to_domain(ay, np.full_like(ay, lon0))
         origin, units = (lat0, lon0), "m"
     else:
         x, y = ax, ay

@@ -79,7 +79,8 @@ class Snapshots:
 def sample(flow: FlowField, grid: Grid | None = None) -> Snapshots:
     """Sample ``flow`` on ``grid`` (default: the flow's own grid).
 
-    A gridded flow sampled on its own grid keeps its data and validity mask exactly.
+    A gridded flow sampled on its own grid keeps its data and validity mask exactly; on
+    another grid a point is valid where it is interpolated from valid cells only.
     """
     native = flow.grid()
     grid = grid or native
@@ -90,7 +91,11 @@ def sample(flow: FlowField, grid: Grid | None = None) -> Snapshots:
     u, v = flow.velocity(grid.x[None, None, :], grid.y[None, :, None], grid.t[:, None, None])
     u = np.broadcast_to(u, shape).astype(float)
     v = np.broadcast_to(v, shape).astype(float)
-    valid = getattr(flow, "valid", None)
-    if valid is None or valid.shape != (grid.y.size, grid.x.size):
+    valid_at = getattr(flow, "valid_at", None)
+    if valid_at is None:
         valid = np.ones((grid.y.size, grid.x.size), dtype=bool)
+    else:
+        valid = valid_at(grid.x[None, :], grid.y[:, None])
+        u = np.where(valid, u, np.nan)
+        v = np.where(valid, v, np.nan)
     return Snapshots(grid.x, grid.y, grid.t, u, v, valid)

@@ -4,7 +4,8 @@ What it does, per trial:
 
 1. ``Psi`` is the full orthonormal basis ``U`` of the SVD ``X' = U S V^T`` (``2n x 2n``, as
    MATLAB's ``svd`` returns it): the kept POD modes first, completed by an orthonormal basis of
-   their complement (LAPACK's completion; the paper's ``Psi`` is square).
+   their complement (LAPACK's Householder completion, kept implicit so ``C Psi`` costs
+   O(m n k); the paper's ``Psi`` is square).
 2. ``C`` is a random Gaussian measurement matrix ``m x 2n`` (entries ``N(0, 1/m)``) and
    ``y = C x'`` for one snapshot ``x'`` drawn at random (mean removed).
 3. ``s = argmin ||s||_1  s.t.  C Psi s = y`` (eq. 4), solved as a linear program
@@ -13,20 +14,23 @@ What it does, per trial:
    locations (index ``j`` is row ``j`` of ``x``, i.e. location ``j mod n``), skipping
    repeats and kept-out locations, until ``m`` are found. A basic LP solution has at most
    ``m`` non-zeros; if they name fewer than ``m`` usable locations the rest are drawn at
-   random (reported in :attr:`fills`).
+   random (counted in ``Selection.fills``).
 
 The best of ``trials`` sets by the search error is returned with every trial's error.
 
 Why this is ambiguous: in ``x = Psi s`` the vector ``s`` is indexed by *mode*, not by place,
-so its support names POD mode numbers. Read as locations, they are the first few cells in
-the candidate order (for a flow that is sparse in its leading modes, basis pursuit recovers
-exactly those mode indices), not places chosen for what they observe. The method is kept as
-the paper-faithful baseline; expect errors far above the floor.
+so its support names basis-vector numbers, and reading them as locations is arbitrary. With
+``m`` measurements basis pursuit does not recover the flow's coefficients; the support falls
+almost entirely on the completion columns (measured: 4 of 100 support entries among the ten
+leading POD modes for m = 5 on the double gyre), so the sets are effectively random and the
+best of ``trials`` behaves like the ``random`` method (the paper's Fig. 3 shows such scattered
+sets). The method is kept as the paper-faithful baseline.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack, qr
 from scipy.optimize import linprog
 
 from dcs_gcs.errors import DcsError
@@ -34,11 +38,28 @@ from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.sensing.problem import SensingProblem
 
 
-def full_basis(modes: np.ndarray) -> np.ndarray:
-    """Orthonormal ``(2n, 2n)`` basis whose first columns span ``modes`` ``(2n, k)``."""
-    q, _ = np.linalg.qr(modes, mode="complete")
-    q[:, : modes.shape[1]] = modes  # the modes themselves, not +- copies
-    return q
+class FullBasis:
+    """The orthonormal ``(2n, 2n)`` basis ``Psi`` whose first columns are ``modes`` ``(2n, k)``.
+
+    Held as the Householder reflectors of ``modes`` (the completion LAPACK gives), never
+    formed: :meth:`left_multiply` computes ``C Psi`` directly.
+    """
+
+    def __init__(self, modes: np.ndarray):
+        (self._qr, self._tau), r = qr(modes, mode="raw")
+        self._k = modes.shape[1]
+        self._signs = np.sign(np.diag(r))  # Q[:, :k] diag(signs) = modes
+
+    def left_multiply(self, C: np.ndarray) -> np.ndarray:
+        """``C @ Psi`` for ``C`` ``(p, 2n)``."""
+        C = np.array(C, dtype=float, order="F")
+        out, _work, info = lapack.dormqr(
+            "R", "N", self._qr, self._tau, C, lwork=max(1, C.shape[0]) * 64
+        )
+        if info != 0:
+            raise RuntimeError(f"dormqr failed (info {info})")
+        out[:, : self._k] *= self._signs
+        return out
 
 
 def l1_solution(theta: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -68,7 +89,7 @@ def select_cs(
     to be filled at random over all trials.
     """
     n, m = problem.n, problem.m
-    Psi = full_basis(problem.pod.modes_)
+    Psi = FullBasis(problem.pod.modes_)
     Xc = problem.X - problem.pod.mean_[:, None]
     sets = np.empty((trials, m), dtype=int)
     fills = 0
@@ -76,7 +97,7 @@ def select_cs(
         report(progress, trial, trials, "cs trials")
         C = rng.standard_normal((m, 2 * n)) / np.sqrt(m)
         y = C @ Xc[:, rng.integers(problem.T)]
-        s = l1_solution(C @ Psi, y)
+        s = l1_solution(Psi.left_multiply(C), y)
         order = np.argsort(-np.abs(s), kind="stable")
         order = order[np.abs(s[order]) > 0]
         picked: list[int] = []
