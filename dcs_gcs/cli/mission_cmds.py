@@ -44,6 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     u.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     add_link_arguments(u)
     u.add_argument("--via", choices=sorted(UPLOADERS), default="pymavlink", help="upload backend")
+    u.add_argument(
+        "--attempts",
+        type=int,
+        default=3,
+        help="start a transfer again after a timeout or a vehicle cancel, up to N times (3)",
+    )
     add_json_flag(u)
     u.set_defaults(func=cmd_upload)
 
@@ -129,7 +135,7 @@ def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressF
         baud=args.baud,
     )
     with conn:
-        result = MissionClient(conn).upload(
+        result = MissionClient(conn, attempts=args.attempts).upload(
             mission.items, home_item=mission.has_home_item, progress=progress
         )
     return result.to_dict()
@@ -150,7 +156,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
     summary = {"via": args.via, **summary}
     text = (
         f"uploaded {summary['items']} items via {args.via} in {summary['seconds']:.3f} s, "
-        f"{summary['retries']} retries, "
+        f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, "
         + ("verified by download" if summary["verified"] else "not verified")
     )
     emit(args, summary, text)

@@ -153,8 +153,9 @@ class TransferResult:
     """Outcome of one protocol operation.
 
     ``retries`` counts timeouts that led to a resend; ``reserved`` repeated requests that
-    were re-served (upload) or duplicate items ignored (download); ``states`` the states
-    visited, in order, with the seconds since the start at which each was entered.
+    were re-served (upload) or duplicate items ignored (download); ``restarts`` transfers
+    started again after a transient failure; ``states`` the states of the last attempt, in
+    order, with the seconds since its start at which each was entered.
     """
 
     operation: str
@@ -163,6 +164,7 @@ class TransferResult:
     seconds: float = 0.0
     retries: int = 0
     reserved: int = 0
+    restarts: int = 0
     states: list[tuple[str, float]] = field(default_factory=list)
 
 
@@ -177,12 +179,17 @@ class UploadResult:
     upload: TransferResult
     verify: TransferResult | None = None
 
+    @property
+    def restarts(self) -> int:
+        return self.upload.restarts + (self.verify.restarts if self.verify else 0)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "items": self.items,
             "seconds": self.seconds,
             "retries": self.retries,
             "verified": self.verified,
+            "restarts": self.restarts,
             "upload_seconds": self.upload.seconds,
             "verify_seconds": self.verify.seconds if self.verify else None,
             "reserved": self.upload.reserved,
@@ -288,6 +295,7 @@ class _Upload(_Machine):
         self.requested: set[int] = set()
         self.last_sent = -1
         self.last_legacy = False
+        self.stalled = 0  # repeated requests since the last new one
         self.result.items = items
         serve = {"MISSION_REQUEST_INT": self.on_request, "MISSION_REQUEST": self.on_request}
         acks = {"MISSION_ACK": self.on_ack}
@@ -357,8 +365,19 @@ class _Upload(_Machine):
                 self.attempts,
             )
         new = seq not in self.requested
-        if not new:
+        if new:
+            self.stalled = 0
+        else:
             self.result.reserved += 1
+            self.stalled += 1
+            if self.stalled > 2 * (self.client.retries + 1):
+                raise MaxRetryExceeded(
+                    f"upload: vehicle requested served items {self.stalled} times without "
+                    f"progress (last: item {seq}, {len(self.requested)} of {len(self.items)} "
+                    "requested)",
+                    self.state.value,
+                    self.attempts,
+                )
         self.requested.add(seq)
         self.serve(seq, legacy=msg.get_type() == "MISSION_REQUEST")
         done = len(self.requested) == len(self.items)
@@ -371,6 +390,8 @@ class _Upload(_Machine):
         self.check_type(msg)
         if msg.type != mavlink.MAV_MISSION_ACCEPTED:
             self.error_ack(msg)
+        if self.state is MissionState.WAIT_REQUEST and self.items:
+            return  # a stale ACK of an earlier transfer: no vehicle accepts unseen items
         missing = sorted(set(range(len(self.items))) - self.requested)
         if missing:
             raise MissingRequests(
@@ -499,6 +520,11 @@ class MissionClient:
 
     ``timeout`` and ``item_timeout`` are the protocol's waits in seconds, ``retries`` the
     resends of one wait before giving up (defaults from the spec: 1.5 s, 0.25 s, 5).
+    ``attempts``: an upload or download that fails transiently (:class:`AckTimeout`,
+    :class:`MaxRetryExceeded`, or the vehicle cancelling it) is started again from the
+    beginning up to ``attempts`` times in all (default 1: the bare protocol). On a lossy link
+    both sides' 5 retries still lose a long transfer now and then (at 20 % loss about 1 in 3
+    for 100 items and their download); restarting makes that rare.
     """
 
     def __init__(
@@ -508,11 +534,15 @@ class MissionClient:
         timeout: float = DEFAULT_TIMEOUT,
         item_timeout: float = ITEM_TIMEOUT,
         retries: int = MAX_RETRIES,
+        attempts: int = 1,
     ):
+        if attempts < 1:
+            raise ValueError("attempts must be >= 1")
         self.conn = conn
         self.timeout = float(timeout)
         self.item_timeout = float(item_timeout)
         self.retries = int(retries)
+        self.attempts = int(attempts)
 
     def upload(
         self,
@@ -533,7 +563,7 @@ class MissionClient:
             if it.seq != k:
                 raise ValueError(f"item {k} has seq {it.seq}; items must be numbered 0..n-1")
         t0 = time.perf_counter()
-        up = self._run(_Upload(self, items, mission_type, progress))
+        up = self._transfer(lambda: _Upload(self, items, mission_type, progress))
         if not verify:
             return UploadResult(len(items), time.perf_counter() - t0, up.retries, False, up)
         down = self.download(mission_type=mission_type, progress=progress)
@@ -549,7 +579,7 @@ class MissionClient:
         progress: ProgressFn | None = None,
     ) -> TransferResult:
         """Download the vehicle's plan of ``mission_type``; the items are in ``.items``."""
-        return self._run(_Download(self, mission_type, progress))
+        return self._transfer(lambda: _Download(self, mission_type, progress))
 
     def clear(self, *, mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION) -> TransferResult:
         """Clear the vehicle's plan of ``mission_type``."""
@@ -558,6 +588,27 @@ class MissionClient:
     def set_current(self, seq: int) -> TransferResult:
         """Make item ``seq`` the current one (MISSION_SET_CURRENT, confirmed by MISSION_CURRENT)."""
         return self._run(_SetCurrent(self, seq, None))
+
+    def _transfer(self, make: Callable[[], _Machine]) -> TransferResult:
+        """Run a transfer, starting it again after transient failures (see ``attempts``)."""
+        t0 = time.perf_counter()
+        retries = reserved = 0
+        for attempt in range(self.attempts):
+            machine = make()
+            try:
+                result = self._run(machine)
+            except MissionError as exc:
+                retries += machine.result.retries
+                reserved += machine.result.reserved
+                if attempt + 1 >= self.attempts or not _transient(exc):
+                    raise
+                continue
+            result.retries += retries
+            result.reserved += reserved
+            result.restarts = attempt
+            result.seconds = time.perf_counter() - t0
+            return result
+        raise AssertionError("unreachable")
 
     def _run(self, machine: _Machine) -> TransferResult:
         own = (self.conn.source_system, self.conn.source_component)
@@ -612,6 +663,13 @@ def compare_missions(
                 getattr(a, name),
                 getattr(b, name),
             )
+
+
+def _transient(exc: MissionError) -> bool:
+    """Failures a fresh transfer may not meet again: timeouts and the vehicle giving up."""
+    if isinstance(exc, AckTimeout | MaxRetryExceeded):
+        return True
+    return isinstance(exc, MissionRejected) and exc.result == "MAV_MISSION_OPERATION_CANCELLED"
 
 
 def _addressed_to(msg: Any, own: tuple[int, int]) -> bool:

@@ -179,6 +179,7 @@ def test_legacy_repeated_and_out_of_order_requests_are_served(scripted_peer):
 
     def start(peer, msg):
         peer.todo = list(order)
+        peer.mav.mission_ack_send(255, 190, 0, 0)  # a stale ACK of an earlier upload
         peer.mav.mission_request_send(255, 190, peer.todo.pop(0), 0)  # legacy request
 
     def next_(peer, item):
@@ -217,9 +218,20 @@ def test_legacy_repeated_and_out_of_order_requests_are_served(scripted_peer):
             lambda e: "item 7" in str(e),
         ),
         (
-            lambda p, m: p.mav.mission_ack_send(255, 190, 0, 0),
+            lambda p, m: (
+                setattr(p, "next", lambda p, item: p.mav.mission_ack_send(255, 190, 0, 0)),
+                p.mav.mission_request_int_send(255, 190, 0, 0),
+            ),
             MissingRequests,
-            lambda e: e.missing == [0, 1, 2],
+            lambda e: e.missing == [1, 2],
+        ),
+        (
+            lambda p, m: (
+                setattr(p, "next", lambda p, item: p.mav.mission_request_int_send(255, 190, 0, 0)),
+                p.mav.mission_request_int_send(255, 190, 0, 0),
+            ),
+            MaxRetryExceeded,
+            lambda e: "without progress" in str(e),
         ),
     ],
 )
@@ -259,3 +271,28 @@ def test_closed_link_is_a_link_error(plan_factory):
     conn = MavConnection("udpout:127.0.0.1:9")
     with pytest.raises(LinkError):
         MissionClient(conn).download()
+
+
+def test_transient_failure_restarts_the_transfer(scripted_peer):
+    def start(peer, msg):
+        peer.counts = getattr(peer, "counts", 0) + 1
+        peer.mav.mission_request_int_send(255, 190, 0, 0)
+
+    def next_(peer, item):
+        if peer.counts == 1:  # the vehicle gives up on the first transfer
+            peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0)
+        elif item.seq + 1 < 3:
+            peer.mav.mission_request_int_send(255, 190, item.seq + 1, 0)
+        else:
+            peer.mav.mission_ack_send(255, 190, 0, 0)
+
+    peer = scripted_peer(_serve(start))
+    peer.next = next_
+    with connect(peer.url) as conn:
+        with pytest.raises(MissionRejected) as err:
+            MissionClient(conn).upload(_items(3), verify=False)
+        assert err.value.result == "MAV_MISSION_OPERATION_CANCELLED"
+        peer.counts = 0
+        result = MissionClient(conn, attempts=2).upload(_items(3), verify=False)
+    assert result.upload.restarts == 1 and result.restarts == 1
+    assert len(peer.of_type("MISSION_COUNT")) == 3

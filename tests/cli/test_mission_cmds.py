@@ -1,0 +1,121 @@
+"""``dcs-gcs export`` and ``dcs-gcs upload``: files, a real upload, one-line errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from dcs_gcs.cli import main
+from dcs_gcs.mission import first_difference, plan_to_mission, read_plan, read_wpl
+
+TESTS = Path(__file__).parents[1]
+
+
+def _load(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+link_fixtures = _load(TESTS / "link" / "conftest.py", "link_fixtures")
+
+
+@pytest.fixture
+def plan_dir(tmp_path):
+    plan = link_fixtures.make_plan(autopilot="ardupilot", hold_time=1.0)
+    plan.save(tmp_path / "plan.json")
+    return tmp_path, plan
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_export_both_formats(capsys, plan_dir):
+    folder, plan = plan_dir
+    code, out, err = run(capsys, "export", folder / "plan.json", "--json")
+    assert code == 0 and err == ""
+    report = json.loads(out)
+    mission = plan_to_mission(plan)
+    assert report["items"] == len(mission) and report["sensing"] == mission.sensing_seq
+    assert report["files"] == [str(folder / "mission.plan"), str(folder / "mission.waypoints")]
+    for back in (
+        read_plan(folder / "mission.plan"),
+        read_wpl(folder / "mission.waypoints", "ardupilot"),
+    ):
+        assert len(back.items) == len(mission)
+        assert all(
+            first_difference(a, b) is None for a, b in zip(mission.items, back.items, strict=True)
+        )
+
+
+def test_export_one_format_to_a_named_file(capsys, plan_dir, tmp_path):
+    folder, _ = plan_dir
+    out_file = tmp_path / "out" / "survey.waypoints"
+    code, out, _ = run(capsys, "export", folder, "--format", "wpl", "-o", out_file)
+    assert code == 0 and out_file.exists() and not out_file.with_suffix(".plan").exists()
+    assert f"wrote {out_file}" in out
+
+
+def test_export_bad_plans_are_one_line_exit_2(capsys, tmp_path):
+    code, out, err = run(capsys, "export", tmp_path / "nope.json")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith("dcs-gcs export: error: ") and "no such file" in err
+    broken = tmp_path / "plan.json"
+    broken.write_text('{"schema_version": 1,')
+    code, _, err = run(capsys, "export", broken)
+    assert code == 2 and err.count("\n") == 1 and "not valid JSON" in err
+
+
+def test_upload_to_mavsdk_vehicle(capsys, plan_dir):
+    folder, plan = plan_dir
+    vehicle = link_fixtures.MavsdkVehicle()
+    try:
+        code, out, err = run(
+            capsys,
+            "upload",
+            folder / "plan.json",
+            "--connect",
+            vehicle.url,
+            "--json",
+            "--timeout",
+            "10",
+        )
+    finally:
+        vehicle.stop()
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["items"] == len(plan_to_mission(plan)) and report["verified"] is True
+    assert report["retries"] == 0 and 0 < report["seconds"] < 5 and report["via"] == "pymavlink"
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        ([], "no heartbeat from system 1 component 1"),
+        (["--target", "1:x"], "expected SYS[:COMP]"),
+        (["--signing-key", "123"], "64 hex digits"),
+    ],
+)
+def test_upload_link_problems_are_one_line_exit_3(capsys, plan_dir, extra, message):
+    folder, _ = plan_dir
+    port = link_fixtures.free_udp_port()
+    argv = ["upload", folder, "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.3", *extra]
+    code, out, err = run(capsys, *argv)
+    assert code == 3 and out == "" and err.count("\n") == 1
+    assert err.startswith("dcs-gcs upload: error: ") and message in err
+
+
+def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
+    folder, _ = plan_dir
+    code, _, err = run(capsys, "upload", folder, "--connect", "udp-somewhere")
+    assert code == 3 and "is not a connection URL" in err
+    with pytest.raises(SystemExit) as exit_:
+        main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--via", "mavsdk"])
+    assert exit_.value.code == 2
