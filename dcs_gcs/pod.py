@@ -62,7 +62,7 @@ class POD:
 
     def fit(self, X: Snapshots | np.ndarray) -> POD:
         """Fit to snapshots ``(2n, T)`` (an array or a :class:`Snapshots`)."""
-        X = X.matrix() if isinstance(X, Snapshots) else np.asarray(X, dtype=float)
+        X = X.matrix(copy=False) if isinstance(X, Snapshots) else np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] < 2:
             raise ValueError(f"snapshot matrix must be (2n, T) with T >= 2, got {X.shape}")
         if not np.isfinite(X).all():

@@ -15,7 +15,11 @@ import sys
 from dcs_gcs import __version__
 from dcs_gcs.errors import DcsError
 
-COMMAND_MODULES: tuple[str, ...] = ("dcs_gcs.cli.tui_cmd", "dcs_gcs.cli.mission_cmds")
+COMMAND_MODULES: tuple[str, ...] = (
+    "dcs_gcs.cli.science",
+    "dcs_gcs.cli.tui_cmd",
+    "dcs_gcs.cli.mission_cmds",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

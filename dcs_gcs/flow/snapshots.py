@@ -51,12 +51,21 @@ class Snapshots:
     def n_snapshots(self) -> int:
         return int(self.t.size)
 
-    def matrix(self) -> np.ndarray:
-        """The ``(2n, T)`` snapshot matrix, u rows then v rows."""
-        T = self.t.size
-        u = self.u.reshape(T, -1)[:, self.cells]
-        v = self.v.reshape(T, -1)[:, self.cells]
-        return np.concatenate([u, v], axis=1).T.copy()
+    def matrix(self, copy: bool = True) -> np.ndarray:
+        """The ``(2n, T)`` snapshot matrix, u rows then v rows.
+
+        Built once and cached; ``copy=False`` returns the cached array read-only (for
+        callers that only read it, such as POD and sensing), ``copy=True`` a fresh copy.
+        """
+        cached = self.__dict__.get("_matrix")
+        if cached is None:
+            T, n = self.t.size, self.n_locations
+            cached = np.empty((2 * n, T))
+            cached[:n] = self.u.reshape(T, -1)[:, self.cells].T
+            cached[n:] = self.v.reshape(T, -1)[:, self.cells].T
+            cached.flags.writeable = False
+            object.__setattr__(self, "_matrix", cached)
+        return cached.copy() if copy else cached
 
     def rows(self, locations: np.ndarray) -> np.ndarray:
         """Matrix rows ``(2m,)`` of candidate ``locations`` ``(m,)``: their u rows, then v rows."""

@@ -44,7 +44,7 @@ def measure(
 ) -> np.ndarray:
     """Measurements ``(2m, T)`` of ``data`` (snapshots or a ``(2n, T)`` matrix) at ``locations``,
     with Gaussian noise ``noise`` drawn by :func:`noise_draw` from ``seed``."""
-    X = data.matrix() if isinstance(data, Snapshots) else np.asarray(data, dtype=float)
+    X = data.matrix(copy=False) if isinstance(data, Snapshots) else np.asarray(data, dtype=float)
     n = X.shape[0] // 2
     locations = np.asarray(locations, dtype=int)
     y = X[np.concatenate([locations, n + locations])]
@@ -161,5 +161,5 @@ def error_maps(
 
     ``X`` defaults to the snapshots' own matrix; pass it to avoid rebuilding it.
     """
-    X = snapshots.matrix() if X is None else X
+    X = snapshots.matrix(copy=False) if X is None else X
     return snapshots.to_grid(np.asarray(X_hat) - X)

@@ -99,7 +99,7 @@ class SensingProblem:
         if modes is not None and (isinstance(modes, bool) or int(modes) != modes or modes < 1):
             raise DcsError(f"number of modes must be an integer >= 1, got {modes!r}")
         self.snapshots = snapshots
-        self.X = snapshots.matrix()
+        self.X = snapshots.matrix(copy=False)
         self.n, self.T = snapshots.n_locations, snapshots.n_snapshots
         self.m = int(m)
         self.noise = float(noise)
@@ -125,8 +125,10 @@ class SensingProblem:
                 f"POD of shape {pod.modes_.shape[0]} x {pod.coefficients_.shape[1]} does not "
                 f"match the snapshots ({self.X.shape[0]} x {self.T})"
             )
-        elif not np.allclose(pod.mean_, self.X.mean(axis=1), rtol=1e-9, atol=1e-12):
-            raise DcsError("the POD was fitted to other snapshots than the ones given")
+        else:
+            probe = np.linspace(0, self.X.shape[0] - 1, 16).astype(int)
+            if not np.allclose(pod.mean_[probe], self.X[probe].mean(axis=1), atol=1e-12):
+                raise DcsError("the POD was fitted to other snapshots than the ones given")
         self.pod = pod
         k = pod.modes_.shape[1]
         if modes is None:

@@ -1,0 +1,192 @@
+"""``dcs-gcs modes`` and ``dcs-gcs waypoints``: the POD of a flow and where to sense it."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from dcs_gcs.cli.common import add_flow_argument, add_json_flag, emit, open_flow
+from dcs_gcs.errors import DcsError
+from dcs_gcs.progress import ProgressBar, ProgressFn, report
+
+#: Modes fitted first by ``modes`` (doubled until they hold 99 % of the energy).
+FIRST_MODES = 50
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "modes",
+        help="POD energy spectrum of a flow",
+        description="Sample FLOW on its grid, take the POD of the mean-subtracted snapshots "
+        "and print the cumulative energy of the modes.",
+    )
+    add_flow_argument(p)
+    p.add_argument("--exact", action="store_true", help="exact SVD (slow) instead of randomised")
+    add_json_flag(p)
+    p.set_defaults(func=cmd_modes)
+
+    w = subparsers.add_parser(
+        "waypoints",
+        help="choose m sensing waypoints and score their reconstruction error",
+        description="Choose M waypoint locations on FLOW's grid and report the full-field "
+        "relative reconstruction error (relative to ||X - mean||_F, over all snapshots) next "
+        "to the POD floor of the modes used.",
+    )
+    add_flow_argument(w)
+    w.add_argument("-m", type=int, default=5, metavar="M", help="number of waypoints (5)")
+    w.add_argument(
+        "--method",
+        default="optimal",
+        metavar="METHOD",
+        help="optimal (default: greedy log-det + exchanges), qr (QR pivoting), "
+        "cs (the paper's L1 step), random (best of trials)",
+    )
+    w.add_argument("--trials", type=int, default=20, metavar="N", help="trials of cs/random (20)")
+    w.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    w.add_argument(
+        "--modes", type=int, metavar="R", help="POD modes (default 2M, capped by rank and noise)"
+    )
+    w.add_argument(
+        "--noise", type=float, default=0.0, metavar="SIGMA", help="measurement noise sigma (0)"
+    )
+    w.add_argument(
+        "--keep-out",
+        action="append",
+        default=[],
+        metavar="XMIN,XMAX,YMIN,YMAX",
+        help="rectangle no waypoint may take (repeatable)",
+    )
+    w.add_argument("--figure", metavar="OUT.png", help="draw the waypoints over the flow at t=0")
+    add_json_flag(w)
+    w.set_defaults(func=cmd_waypoints)
+
+
+def _snapshots(source: str, progress: ProgressFn | None):
+    from dcs_gcs.flow import sample
+
+    report(progress, 0, 3, "loading flow")
+    flow = open_flow(source)
+    report(progress, 1, 3, "sampling")
+    return flow, sample(flow)
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    from dcs_gcs.pod import POD
+
+    start = time.perf_counter()
+    with ProgressBar() as bar:
+        flow, snaps = _snapshots(args.flow, bar)
+        X = snaps.matrix(copy=False)
+        bound = min(X.shape[0], X.shape[1] - 1)
+        if bound < 1:
+            raise DcsError(f"{args.flow}: too few snapshots for a POD")
+        report(bar, 2, 3, "POD")
+        if args.exact:
+            pod = POD(method="exact").fit(X)
+        else:
+            k = min(FIRST_MODES, bound)
+            while True:
+                pod = POD(k).fit(X)
+                if pod.energy_[-1] >= 0.99 or k == bound:
+                    break
+                k = min(2 * k, bound)
+        report(bar, 3, 3, "done")
+    seconds = time.perf_counter() - start
+    n99 = pod.modes_for(0.99)
+    data: dict[str, Any] = {
+        "flow": flow.source,
+        "n_locations": snaps.n_locations,
+        "n_snapshots": snaps.n_snapshots,
+        "method": pod.method,
+        "rank": pod.rank,
+        "energy": pod.energy_.tolist(),
+        "singular_values": pod.singular_values_.tolist(),
+        "modes_for_99": n99,
+        "seconds": seconds,
+    }
+    lines = [
+        f"{flow.source}: {snaps.n_locations} locations, {snaps.n_snapshots} snapshots",
+        f"POD ({pod.method}, {seconds:.2f} s): numerical rank {pod.rank}, "
+        f"{n99} mode(s) hold 99 % of the fluctuation energy",
+        "mode  singular value  energy      cumulative",
+    ]
+    previous = 0.0
+    for i, (s, e) in enumerate(zip(pod.singular_values_, pod.energy_, strict=True), start=1):
+        lines.append(f"{i:4d}  {s:14.6g}  {100 * (e - previous):9.5f} %  {100 * e:9.5f} %")
+        previous = e
+        if i >= max(10, n99 + 2):
+            break
+    emit(args, data, "\n".join(lines))
+    return 0
+
+
+def _keep_out(values: list[str]) -> list[list[float]]:
+    boxes = []
+    for text in values:
+        try:
+            box = [float(v) for v in text.split(",")]
+        except ValueError:
+            box = []
+        if len(box) != 4:
+            raise DcsError(f"--keep-out {text!r}: expected four numbers XMIN,XMAX,YMIN,YMAX")
+        boxes.append(box)
+    return boxes
+
+
+def cmd_waypoints(args: argparse.Namespace) -> int:
+    from dcs_gcs.pod import POD
+    from dcs_gcs.sensing import WaypointSelector
+
+    start = time.perf_counter()
+    keep_out = _keep_out(args.keep_out)
+    selector = WaypointSelector(
+        args.m,
+        args.method,
+        modes=args.modes,
+        trials=args.trials,
+        noise=args.noise,
+        seed=args.seed,
+        keep_out=keep_out or None,
+    )
+    with ProgressBar() as bar:
+        flow, snaps = _snapshots(args.flow, bar)
+        report(bar, 2, 3, "POD")
+        X = snaps.matrix(copy=False)
+        bound = min(X.shape[0], X.shape[1] - 1)
+        if bound < 1:
+            raise DcsError(f"{args.flow}: too few snapshots for a POD")
+        want = args.modes if args.modes else 2 * args.m
+        pod = POD(min(bound, max(40, 2 * max(want, 1))), seed=args.seed).fit(X)
+        sel = selector.fit(snaps, pod=pod, progress=bar).selection_
+    if args.figure:
+        from dcs_gcs.viz.flow import plot_selection
+
+        try:
+            plot_selection(snaps, sel, args.figure, keep_out=keep_out)
+        except OSError as exc:
+            raise DcsError(
+                f"--figure {args.figure}: cannot write ({exc.strerror or exc})"
+            ) from None
+    data = sel.to_dict()
+    data.update(
+        flow=flow.source,
+        figure=args.figure,
+        total_seconds=time.perf_counter() - start,
+    )
+    lines = [
+        f"{flow.source}: {snaps.n_locations} candidate locations "
+        f"({sel.n_candidates} allowed), {snaps.n_snapshots} snapshots",
+        f"method {sel.method}, m = {sel.m}, r = {sel.modes} modes, noise sigma {sel.noise:g}"
+        + (f", best of {sel.trials} trials" if sel.trials > 1 else ""),
+        f"error {sel.error:.4g}  (POD floor {sel.pod_floor:.4g}, ratio {sel.ratio:.3g})"
+        + (f", expected {sel.expected_error:.4g}" if sel.noise > 0 else "")
+        + f"; {sel.seconds:.2f} s",
+        "   #  index           x           y",
+    ]
+    for i, (idx, (x, y)) in enumerate(zip(sel.indices, sel.points, strict=True), start=1):
+        lines.append(f"{i:4d}  {idx:5d}  {x:10.6g}  {y:10.6g}")
+    if args.figure:
+        lines.append(f"figure: {args.figure}")
+    emit(args, data, "\n".join(lines))
+    return 0
