@@ -57,7 +57,7 @@ def load_flow_data(source: str) -> FlowData:
 
     flow = open_flow(source)
     snapshots = sample(flow)
-    pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots)
+    pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots.matrix(copy=False))
     return FlowData(source, flow, snapshots, pod)
 
 

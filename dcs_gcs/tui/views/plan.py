@@ -2,32 +2,72 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import ClassVar
 
+from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
+from textual.message import Message
 from textual.widgets import DataTable, Input, Label, ProgressBar
 
-from dcs_gcs.errors import SpecError
+from dcs_gcs.errors import Cancelled, DcsError, SpecError
+from dcs_gcs.plan import Plan
 from dcs_gcs.spec import MissionSpec
 from dcs_gcs.tui.views.flow import draw_flow
-from dcs_gcs.tui.widgets.field_map import FieldMap, Marker
+from dcs_gcs.tui.widgets.field_map import FieldMap, Marker, Polyline
 from dcs_gcs.tui.widgets.spec_form import SpecForm
 
 START_STYLE = "bold black on #ffffff"
 GOAL_STYLE = "bold black on #ffd000"
 WAYPOINT_STYLE = "bold white on #d01010"
+TRAJECTORY_STYLE = "bold #ff8040"
+
+
+def plan_overlays(spec: MissionSpec, plan: Plan | None) -> tuple[list[Marker], list[Polyline]]:
+    """Start, goal, waypoints numbered in visiting order and the trajectory, for a FieldMap."""
+    (sx, sy), (gx, gy) = spec.trajectory.start, spec.trajectory.goal
+    markers = [Marker(sx, sy, "S", START_STYLE), Marker(gx, gy, "G", GOAL_STYLE)]
+    paths: list[Polyline] = []
+    if plan is not None:
+        traj = plan.trajectory
+        _, xy, _ = traj.sample(traj.duration / 400)
+        paths.append(Polyline(xy, "•", TRAJECTORY_STYLE))
+        for k, (x, y) in enumerate(plan.ordered_waypoints):
+            markers.append(Marker(float(x), float(y), str(k + 1), WAYPOINT_STYLE))
+    return markers, paths
 
 
 class PlanView(Vertical):
     """Mission spec form, planning progress, the plan over the flow, orderings tried."""
 
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("l", "load_spec", "Load spec", tooltip="Load a mission spec (TOML)"),
-        Binding("s", "save_spec", "Save spec", tooltip="Save the form to the spec file (TOML)"),
+        Binding("p", "plan", "Plan", tooltip="Compute waypoints and trajectory (Algorithm 1)"),
+        Binding("x", "cancel", "Cancel", tooltip="Cancel the planning in progress"),
+        Binding("e", "export", "Export", tooltip="Export plan.json, .plan and .waypoints"),
+        Binding("l", "load_spec", "Load", tooltip="Load a mission spec (TOML)"),
+        Binding("s", "save_spec", "Save", tooltip="Save the form to the spec file (TOML)"),
     ]
+
+    class Progress(Message):
+        def __init__(self, done: int, total: int, label: str) -> None:
+            super().__init__()
+            self.done, self.total, self.label = done, total, label
+
+    class Finished(Message):
+        """Planning ended: ``plan`` on success, else ``error`` (``cancelled`` if asked)."""
+
+        def __init__(self, plan: Plan | None, error: str = "", cancelled: bool = False):
+            super().__init__()
+            self.plan, self.error, self.cancelled = plan, error, cancelled
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.plan: Plan | None = None
+        self.planning = False
+        self._cancel = threading.Event()
 
     def compose(self) -> ComposeResult:
         with Horizontal():
@@ -35,6 +75,9 @@ class PlanView(Vertical):
                 with Horizontal(classes="field"):
                     yield Label("spec file", classes="field-label")
                     yield Input("mission.toml", id="plan-spec-path", compact=True)
+                with Horizontal(classes="field"):
+                    yield Label("export to", classes="field-label")
+                    yield Input("out", id="plan-out", compact=True)
                 yield SpecForm(id="plan-form")
             with Vertical(id="plan-main"):
                 with Horizontal(id="plan-status-row"):
@@ -118,7 +161,138 @@ class PlanView(Vertical):
         spec = self.form.spec
         t0 = spec.trajectory.t0
         draw_flow(self.fmap, data, t0)
-        (sx, sy), (gx, gy) = spec.trajectory.start, spec.trajectory.goal
-        markers = [Marker(sx, sy, "S", START_STYLE), Marker(gx, gy, "G", GOAL_STYLE)]
-        self.fmap.set_overlays(markers, [])
-        self.fmap.set_caption(f"t0 = {t0:.2f}")
+        shown = self.plan if self.plan is not None and self.plan.spec == spec else None
+        self.fmap.set_overlays(*plan_overlays(spec, shown))
+        self.fmap.set_caption(f"t0 = {t0:.2f}" + ("" if shown or not self.plan else " (edited)"))
+
+    # ------------------------------------------------------------------ planning
+    def action_plan(self) -> None:
+        if self.planning:
+            self.app.say("a plan is already being computed (x cancels it)", severity="warning")
+            return
+        spec = self.form.validate_form()
+        if spec is None:
+            self.app.say(f"cannot plan: {self.form.error}", severity="error")
+            return
+        self.planning = True
+        self._cancel.clear()
+        self.query_one("#plan-progress", ProgressBar).update(total=None, progress=0)
+        self.query_one("#plan-status", Label).update("planning ...")
+        p = spec.planner
+        self.app.say(
+            f"planning m={p.m} method={p.method} c1={p.c1} c2={p.c2} on {spec.flow.source}"
+        )
+        self._plan_worker(spec)
+
+    def action_cancel(self) -> None:
+        if not self.planning:
+            self.app.say("no planning in progress")
+            return
+        self._cancel.set()
+        self.query_one("#plan-status", Label).update("cancelling ...")
+
+    @work(thread=True, exclusive=True, group="plan")
+    def _plan_worker(self, spec: MissionSpec) -> None:
+        from dcs_gcs.planner import plan_mission
+
+        def progress(done: int, total: int, label: str) -> None:
+            if self._cancel.is_set():
+                raise Cancelled("planning cancelled by the operator")
+            self.post_message(self.Progress(done, total, label))
+
+        try:
+            plan = plan_mission(spec, progress=progress)
+        except Cancelled as exc:
+            self.post_message(self.Finished(None, str(exc), cancelled=True))
+        except DcsError as exc:
+            self.post_message(self.Finished(None, str(exc)))
+        except Exception as exc:  # a solver failure must not take the UI down
+            self.post_message(self.Finished(None, f"planning failed: {type(exc).__name__}: {exc}"))
+        else:
+            self.post_message(self.Finished(plan))
+
+    def on_plan_view_progress(self, event: Progress) -> None:
+        bar = self.query_one("#plan-progress", ProgressBar)
+        bar.update(total=max(event.total, 1), progress=event.done)
+        self.query_one("#plan-status", Label).update(event.label)
+
+    def on_plan_view_finished(self, event: Finished) -> None:
+        self.planning = False
+        status = self.query_one("#plan-status", Label)
+        bar = self.query_one("#plan-progress", ProgressBar)
+        if event.plan is None:
+            bar.update(total=1, progress=0)
+            status.update("cancelled" if event.cancelled else "failed")
+            self.app.say(event.error, severity="warning" if event.cancelled else "error")
+            return
+        bar.update(total=1, progress=1)
+        self.show_plan(event.plan)
+
+    def show_plan(self, plan: Plan) -> None:
+        """Show a computed (or loaded) plan: map, orderings table, summary."""
+        self.plan = plan
+        c = plan.costs
+        self.query_one("#plan-status", Label).update(
+            f"J {c['J']:.4g}  D {c['D']:.3g}  E {c['E']:.3g}  F {c['F']:.3g}"
+        )
+        table = self.query_one(DataTable)
+        table.clear()
+        for i, o in enumerate(plan.orderings):
+            chosen = list(o.order) == list(plan.order)
+            table.add_row(
+                ("*" if chosen else "") + str(i + 1),
+                o.source,
+                "-".join(str(k + 1) for k in o.order),
+                f"{o.D:.3f}",
+                f"{o.E:.3g}",
+                f"{o.F:.3f}",
+                f"{o.J:.4g}",
+                "yes" if o.success else "no",
+            )
+        self.draw()
+        order = " ".join(
+            f"{k + 1}:({x:.2f},{y:.2f})" for k, (x, y) in enumerate(plan.ordered_waypoints)
+        )
+        self.app.say(
+            f"plan: {len(plan.waypoints)} waypoints {order}; duration "
+            f"{plan.trajectory.duration:.3f}, J {c['J']:.4g}; {len(plan.orderings)} orderings "
+            f"tried in {plan.seconds:.1f} s"
+        )
+        self.post_message(self.Ready(plan))
+
+    class Ready(Message):
+        """A plan is ready (the other views take it from here)."""
+
+        def __init__(self, plan: Plan) -> None:
+            super().__init__()
+            self.plan = plan
+
+    # ------------------------------------------------------------------ export
+    def out_dir(self) -> Path:
+        text = self.query_one("#plan-out", Input).value.strip() or "out"
+        path = Path(text).expanduser()
+        return path if path.is_absolute() else self.app.workdir / path
+
+    def action_export(self) -> None:
+        from dcs_gcs.mission import plan_to_mission, write_plan, write_wpl
+
+        if self.plan is None:
+            self.app.say("nothing to export: compute a plan first (p)", severity="warning")
+            return
+        out = self.out_dir()
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            self.plan.save(out / "plan.json")
+            mission = plan_to_mission(self.plan)
+            write_plan(out / "mission.plan", mission)
+            write_wpl(out / "mission.waypoints", mission)
+        except OSError as exc:
+            self.app.say(f"{out}: cannot write ({exc.strerror})", severity="error")
+            return
+        except DcsError as exc:
+            self.app.say(str(exc), severity="error")
+            return
+        self.app.say(
+            f"exported {out / 'plan.json'}, mission.plan, mission.waypoints "
+            f"({len(mission)} mission items)"
+        )

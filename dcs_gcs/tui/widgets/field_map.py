@@ -37,7 +37,7 @@ class Marker:
 
 
 @dataclass(frozen=True)
-class Path:
+class Polyline:
     """A polyline ``xy`` (k, 2) in domain units, drawn with ``glyph``."""
 
     xy: np.ndarray
@@ -88,7 +88,7 @@ class FieldMap(Widget, can_focus=True):
         self.caption = ""
         self.scalar_range: tuple[float, float] = (0.0, 1.0)
         self.markers: list[Marker] = []
-        self.paths: list[Path] = []
+        self.paths: list[Polyline] = []
         self._data: tuple[np.ndarray, ...] | None = None
         self._strips: list[Strip] | None = None
         self._chars: list[str] = []
@@ -123,7 +123,7 @@ class FieldMap(Widget, can_focus=True):
         self._invalidate()
 
     def set_overlays(
-        self, markers: list[Marker] | None = None, paths: list[Path] | None = None
+        self, markers: list[Marker] | None = None, paths: list[Polyline] | None = None
     ) -> None:
         """Replace the overlays (markers are drawn above paths, later ones on top)."""
         self.markers = list(markers or [])

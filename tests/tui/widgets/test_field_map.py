@@ -7,7 +7,7 @@ import asyncio
 import numpy as np
 from textual.app import App
 
-from dcs_gcs.tui.widgets.field_map import ARROWS, FieldMap, Marker, Path
+from dcs_gcs.tui.widgets.field_map import ARROWS, FieldMap, Marker, Polyline
 
 
 class _One(App):
@@ -45,7 +45,7 @@ def test_geometry_arrows_overlays_and_nan_cells():
         assert arrows == {"→"}
         fmap.set_overlays(
             [Marker(1.0, 0.5, "12"), Marker(1.95, 0.95, "G")],
-            [Path(np.array([[0.0, 0.75], [2.0, 0.75]]), glyph="*")],
+            [Polyline(np.array([[0.0, 0.75], [2.0, 0.75]]), glyph="*")],
         )
         rows = fmap.text_lines()
         col, row = fmap.cell_of(1.0, 0.5)
