@@ -1,0 +1,114 @@
+"""POD by exact and randomised SVD: spectrum, modes, energy, truncation error."""
+
+import numpy as np
+import pytest
+
+from dcs_gcs.flow import DoubleGyre, MultiGyre, sample
+from dcs_gcs.pod import POD
+
+
+@pytest.fixture(scope="module")
+def gyre():
+    return sample(DoubleGyre(nx=24, ny=12, dt=0.05)).matrix()  # 576 x 401
+
+
+@pytest.fixture(scope="module")
+def multi():
+    return sample(MultiGyre(nx=20, ny=10, dt=0.2)).matrix()  # 400 x 201
+
+
+@pytest.fixture(scope="module")
+def exact(gyre):
+    return POD(method="exact").fit(gyre)
+
+
+def test_exact_is_the_svd_of_the_fluctuations(gyre, exact):
+    Xc = gyre - gyre.mean(axis=1, keepdims=True)
+    np.testing.assert_allclose(exact.mean_, gyre.mean(axis=1))
+    k = exact.modes_.shape[1]
+    assert k == min(gyre.shape[0], gyre.shape[1] - 1)
+    np.testing.assert_allclose(exact.modes_.T @ exact.modes_, np.eye(k), atol=1e-10)
+    np.testing.assert_allclose(exact.modes_ @ exact.coefficients_, Xc, atol=1e-12)
+    assert np.all(np.diff(exact.singular_values_) <= 0)
+    assert exact.total_energy_ == pytest.approx(np.sum(Xc**2))
+
+
+@pytest.mark.parametrize("data", ["gyre", "multi"])
+def test_randomized_matches_exact(request, data):
+    X = request.getfixturevalue(data)
+    ref = POD(method="exact").fit(X)
+    fast = POD(20).fit(X)
+    # the leading ten, or those above 1e-10 of the largest (the rest is at rounding level)
+    r = min(10, int(np.sum(ref.singular_values_ > 1e-10 * ref.singular_values_[0])))
+    assert r >= 8
+    np.testing.assert_allclose(fast.singular_values_[:r], ref.singular_values_[:r], rtol=1e-6)
+    # modes agree up to sign where the spectrum is well separated
+    dots = np.abs(np.sum(fast.modes_[:, :4] * ref.modes_[:, :4], axis=0))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-8)
+    np.testing.assert_allclose(fast.modes_.T @ fast.modes_, np.eye(20), atol=1e-10)
+    np.testing.assert_allclose(fast.coefficients_, fast.transform(X, 20), atol=1e-10)
+
+
+def test_truncation_error_is_the_true_residual_even_when_tiny(gyre, exact):
+    Xc = gyre - exact.mean_[:, None]
+    norm = np.linalg.norm(Xc)
+    fast = POD(20).fit(gyre)
+    for r in (0, 1, 2, 4, 6, 8, 12):
+        U = exact.modes_[:, :r]
+        direct = np.linalg.norm(Xc - U @ (U.T @ Xc)) / norm
+        assert exact.truncation_error(r) == pytest.approx(direct, rel=1e-6, abs=1e-14)
+        # randomised: residual measured, not total minus kept (which cancels near 1e-8)
+        assert fast.truncation_error(r) == pytest.approx(direct, rel=1e-3, abs=1e-14)
+    assert exact.truncation_error(0) == pytest.approx(1.0)
+    assert exact.truncation_error(8) < 1e-9
+
+
+def test_energy_modes_for_and_rank(gyre, exact, multi):
+    assert exact.energy_[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(exact.energy_) >= -1e-15)
+    assert exact.modes_for(0.99) == 2  # the double gyre: two modes hold > 99 %
+    assert exact.modes_for(1.0) <= exact.rank + 1
+    np.testing.assert_allclose(
+        1 - exact.energy_[:5], [exact.truncation_error(r) ** 2 for r in range(1, 6)], atol=1e-12
+    )
+    assert 5 <= exact.rank < 20
+    rich = POD(method="exact").fit(multi)
+    assert rich.modes_for(0.99) > 5 and rich.rank > exact.rank
+    few = POD(3).fit(multi)
+    assert few.modes_for(0.999) == 3  # the kept modes hold less: the number kept
+    with pytest.raises(ValueError, match="energy fraction"):
+        exact.modes_for(0.0)
+
+
+def test_transform_round_trip(gyre, exact):
+    a = exact.transform(gyre[:, :5], 6)
+    assert a.shape == (6, 5)
+    back = exact.inverse_transform(a)
+    err = np.linalg.norm(back - gyre[:, :5]) / np.linalg.norm(gyre[:, :5] - exact.mean_[:, None])
+    assert err < 1e-6
+
+
+def test_accepts_snapshots_and_seeds(gyre):
+    snaps = sample(DoubleGyre(nx=24, ny=12, dt=0.05))
+    a, b = POD(5, seed=3).fit(snaps), POD(5, seed=3).fit(gyre)
+    np.testing.assert_array_equal(a.singular_values_, b.singular_values_)
+
+
+def test_constant_data_has_no_energy():
+    pod = POD(method="exact").fit(np.ones((6, 4)))
+    assert pod.total_energy_ == 0 and pod.rank == 0 and pod.truncation_error(1) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "X", "message"),
+    [
+        ({"method": "eig"}, None, "unknown POD method"),
+        ({"n_modes": 0}, None, "n_modes must be >= 1"),
+        ({}, np.zeros(5), r"must be \(2n, T\) with T >= 2"),
+        ({}, np.zeros((4, 1)), r"must be \(2n, T\) with T >= 2"),
+        ({}, np.array([[1.0, np.nan], [0.0, 1.0]]), "NaN or infinite"),
+    ],
+)
+def test_bad_input(kwargs, X, message):
+    with pytest.raises(ValueError, match=message):
+        POD(**kwargs).fit(X)

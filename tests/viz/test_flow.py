@@ -1,0 +1,71 @@
+"""Flow figures: the reusable background, waypoints, per-trial errors, the PNG."""
+
+import numpy as np
+import pytest
+
+from dcs_gcs.flow import DoubleGyre, GriddedFlow, sample
+from dcs_gcs.sensing import select_waypoints
+from dcs_gcs.viz.flow import draw_flow, field_at, new_figure, plot_selection
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def gyre():
+    flow = DoubleGyre(nx=20, ny=10, dt=0.1)
+    return flow, sample(flow)
+
+
+def test_field_at_from_a_flow_and_from_snapshots(gyre):
+    flow, snaps = gyre
+    _, _, u, _, t = field_at(flow, 0.0)
+    assert u.shape == (10, 20) and t == 0.0
+    np.testing.assert_allclose(u, snaps.u[0])
+    *_, t_snap = field_at(snaps, 0.26)
+    assert t_snap == pytest.approx(0.3)  # the nearest snapshot
+
+
+def test_field_at_masks_invalid_cells():
+    x, y, t = np.linspace(0, 1, 5), np.linspace(0, 1, 4), np.linspace(0, 1, 3)
+    u = np.ones((3, 4, 5))
+    u[:, 0, 0] = np.nan
+    _, _, uu, _, _ = field_at(GriddedFlow(x, y, t, u, u), 0.5)
+    assert np.isnan(uu[0, 0]) and np.isfinite(uu[1:, 1:]).all()
+
+
+@pytest.mark.parametrize("style", ["quiver", "streamlines"])
+def test_draw_flow_on_an_axes(gyre, style):
+    flow, snaps = gyre
+    fig = new_figure(6, 3)
+    ax = fig.subplots()
+    artist = draw_flow(ax, snaps, 0.0, style=style, keep_out=[[0.2, 0.6, 0.1, 0.4]])
+    assert artist is not None
+    assert ax.get_xlim() == (0.0, 2.0) and ax.get_ylim() == (0.0, 1.0)
+    dots = [line for line in ax.lines if line.get_marker() == "."]
+    assert len(dots) == 1 and dots[0].get_xdata().size == snaps.n_locations
+    from matplotlib.patches import Rectangle
+
+    boxes = [p for p in ax.patches if isinstance(p, Rectangle)]
+    assert len(boxes) == 1 and boxes[0].get_xy() == (0.2, 0.1)  # the keep-out rectangle
+    with pytest.raises(ValueError, match="style"):
+        draw_flow(ax, flow, style="arrows")
+
+
+def test_plot_selection_with_trials_writes_a_png(gyre, tmp_path):
+    _, snaps = gyre
+    sel = select_waypoints(snaps, 3, "random", trials=6)
+    path = tmp_path / "sel.png"
+    fig = plot_selection(snaps, sel, path)
+    assert path.read_bytes()[:8] == PNG
+    err_ax = fig.axes[0]
+    assert err_ax.get_yscale() == "log" and err_ax.lines[0].get_ydata().size == 6
+    red = [line for line in fig.axes[1].lines if line.get_marker() == "o"]
+    np.testing.assert_allclose(red[0].get_xydata(), sel.points)
+
+
+def test_plot_selection_without_trials_has_one_map(gyre):
+    flow, snaps = gyre
+    sel = select_waypoints(snaps, 2, "qr")
+    fig = plot_selection(flow, sel)
+    maps = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(maps) == 1 and "qr: m = 2" in maps[0].get_title()
