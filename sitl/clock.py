@@ -1,0 +1,93 @@
+"""The simulation clock: fixed physics steps, paced against the wall clock by a speed-up.
+
+Every duration inside the vehicle (hold times, the offboard stream-loss timeout, mission
+protocol timeouts, telemetry intervals, link latency) is measured on this clock, so that at
+``--speedup K`` all of them scale together, as PX4 SITL does with its speed factor. Clients
+that keep their own timers must scale them too; the vehicle publishes its clock as
+``time_boot_ms`` (SYSTEM_TIME and every timestamped message).
+"""
+
+from __future__ import annotations
+
+import time
+
+#: Most physics steps per wall-clock second in free-running mode; above it steps get longer.
+MAX_WALL_STEP_RATE = 1000.0
+#: How far (wall seconds) the loop may fall behind before free-running time slips.
+MAX_LAG = 0.2
+
+
+class SimClock:
+    """Simulation time ``now = steps * dt`` in seconds since start (exact, no drift)."""
+
+    def __init__(self, dt: float):
+        if not dt > 0:
+            raise ValueError(f"step must be positive, got {dt}")
+        self.dt = float(dt)
+        self.steps = 0
+
+    @property
+    def now(self) -> float:
+        return self.steps * self.dt
+
+    @property
+    def time_boot_ms(self) -> int:
+        return round(self.steps * self.dt * 1000.0)
+
+    @property
+    def time_usec(self) -> int:
+        return round(self.steps * self.dt * 1e6)
+
+    def tick(self) -> None:
+        self.steps += 1
+
+
+def physics_step(rate: float, speedup: float, lockstep: bool) -> float:
+    """Physics step in simulation seconds.
+
+    ``1 / rate``, except in free-running mode at high speed-up, where the step grows so that
+    at most :data:`MAX_WALL_STEP_RATE` steps run per wall second. Lockstep keeps ``1 / rate``.
+    """
+    if not rate > 0:
+        raise ValueError(f"physics rate must be positive, got {rate}")
+    dt = 1.0 / rate
+    if not lockstep:
+        dt = max(dt, speedup / MAX_WALL_STEP_RATE)
+    return dt
+
+
+class Pacer:
+    """Maps simulation time to wall deadlines at ``speedup`` times real time.
+
+    Free-running (``lockstep=False``): when the loop falls more than :data:`MAX_LAG` wall
+    seconds behind, the clock slips (simulation time runs slower than requested) instead of
+    bursting to catch up; ``slips`` counts it. Lockstep: never slips; a late loop runs
+    its steps back to back until it has caught up, so simulation time stays exactly
+    ``speedup`` times wall time on average.
+    """
+
+    def __init__(self, speedup: float, lockstep: bool = False):
+        if not speedup > 0:
+            raise ValueError(f"speedup must be positive, got {speedup}")
+        self.speedup = float(speedup)
+        self.lockstep = lockstep
+        self.slips = 0
+        self._wall0 = time.monotonic()
+        self._sim0 = 0.0
+
+    def anchor(self, sim_now: float) -> None:
+        """Declare that simulation time ``sim_now`` is now."""
+        self._wall0 = time.monotonic()
+        self._sim0 = sim_now
+
+    def deadline(self, sim_t: float) -> float:
+        """Wall (``time.monotonic``) time at which simulation time ``sim_t`` is due."""
+        return self._wall0 + (sim_t - self._sim0) / self.speedup
+
+    def check_lag(self, sim_now: float) -> None:
+        """Slip the clock if the loop is too far behind (free-running mode only)."""
+        if self.lockstep:
+            return
+        if time.monotonic() - self.deadline(sim_now) > MAX_LAG:
+            self.slips += 1
+            self.anchor(sim_now)

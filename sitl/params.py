@@ -1,0 +1,138 @@
+"""The vehicle's parameters and the MAVLink PARAM protocol that reads and sets them.
+
+All parameters are REAL32. PARAM_REQUEST_LIST sends every PARAM_VALUE; PARAM_REQUEST_READ
+(by name, or by index when ``param_index >= 0``) sends one; PARAM_SET stores a value within
+its range and answers with PARAM_VALUE. A value out of range is refused: the answer carries
+the unchanged value (as the protocol specifies) and a STATUSTEXT says why. Unknown names get
+no PARAM_VALUE, only a STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    description: str
+
+
+#: Every parameter, in index order.
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("SIM_CRUISE_SPD", 3.0, 0.01, 50.0, "ground speed for waypoints and holds, m/s"),
+    ParamSpec("SIM_MAX_SPD", 6.0, 0.01, 100.0, "own speed through the water, m/s"),
+    ParamSpec("SIM_MAX_ACC", 2.0, 0.01, 100.0, "own acceleration, m/s^2"),
+    ParamSpec("SIM_POS_P", 0.5, 0.01, 10.0, "position controller gain, 1/s"),
+    ParamSpec("SIM_MAX_VZ", 1.0, 0.01, 20.0, "vertical speed (copter, sub), m/s"),
+    ParamSpec("SIM_ACC_RAD", 2.0, 0.01, 1000.0, "default waypoint acceptance radius, m"),
+    ParamSpec("SIM_FLOW_NOISE", 0.0, 0.0, 100.0, "flow sensor (WIND_COV) noise, 1-STD m/s"),
+    ParamSpec("SIM_OFF_LOSS_T", 0.5, 0.01, 60.0, "offboard stream-loss timeout (PX4), s"),
+    ParamSpec("SIM_GUID_VEL_T", 3.0, 0.01, 60.0, "GUIDED velocity-command timeout (APM), s"),
+)
+
+_SPECS = {p.name: p for p in PARAMS}
+_INDEX = {p.name: i for i, p in enumerate(PARAMS)}
+
+
+class Parameters:
+    """Current parameter values, with ``overrides`` applied over the defaults.
+
+    ``on_change(name, value)`` is called after every accepted change.
+    """
+
+    def __init__(
+        self,
+        overrides: dict[str, float] | None = None,
+        on_change: Callable[[str, float], None] | None = None,
+    ):
+        self.values = {p.name: p.default for p in PARAMS}
+        self.on_change = on_change
+        for name, value in (overrides or {}).items():
+            problem = self.check(name, value)
+            if problem:
+                raise ValueError(problem)
+            self.values[name.upper()] = float(value)
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    @staticmethod
+    def check(name: str, value: float) -> str | None:
+        """Why ``name = value`` is not acceptable, or None if it is."""
+        spec = _SPECS.get(name.upper())
+        if spec is None:
+            return f"unknown parameter {name!r} (known: {', '.join(_SPECS)})"
+        if not (math.isfinite(value) and spec.minimum <= value <= spec.maximum):
+            return f"{spec.name} = {value:g} is outside [{spec.minimum:g}, {spec.maximum:g}]"
+        return None
+
+    def set(self, name: str, value: float) -> str | None:
+        """Store a value; returns the reason if it was refused."""
+        problem = self.check(name, value)
+        if problem is None:
+            self.values[name.upper()] = float(value)
+            if self.on_change is not None:
+                self.on_change(name.upper(), float(value))
+        return problem
+
+    # protocol ----------------------------------------------------------------------
+    def handle(
+        self,
+        msg,
+        send: Callable[[object], None],
+        statustext: Callable[[int, str], None],
+    ) -> bool:
+        """Serve one PARAM_* message; True if it was one."""
+        kind = msg.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            for name in _SPECS:
+                send(self._value_msg(name))
+            return True
+        if kind == "PARAM_REQUEST_READ":
+            if msg.param_index >= 0:
+                if msg.param_index < len(PARAMS):
+                    send(self._value_msg(PARAMS[msg.param_index].name))
+                else:
+                    statustext(mavlink.MAV_SEVERITY_WARNING, "param index out of range")
+                return True
+            name = _param_name(msg.param_id)
+            if name in _SPECS:
+                send(self._value_msg(name))
+            else:
+                statustext(mavlink.MAV_SEVERITY_WARNING, f"unknown param {name}"[:50])
+            return True
+        if kind == "PARAM_SET":
+            name = _param_name(msg.param_id)
+            if name not in _SPECS:
+                statustext(mavlink.MAV_SEVERITY_WARNING, f"unknown param {name}"[:50])
+                return True
+            problem = self.set(name, float(msg.param_value))
+            if problem:
+                statustext(mavlink.MAV_SEVERITY_WARNING, problem[:50])
+            send(self._value_msg(name))
+            return True
+        return False
+
+    def _value_msg(self, name: str):
+        return mavlink.MAVLink_param_value_message(
+            name.encode(),
+            self.values[name],
+            mavlink.MAV_PARAM_TYPE_REAL32,
+            len(PARAMS),
+            _INDEX[name],
+        )
+
+
+def _param_name(raw) -> str:
+    """A PARAM_ID field as text (pymavlink gives str or bytes, NUL-padded to 16)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return raw.split("\x00", 1)[0].strip().upper()
