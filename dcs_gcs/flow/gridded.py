@@ -130,7 +130,7 @@ class GriddedFlow:
             ],
             axis=-1,
         )
-        return self._interp_u(pts), self._interp_v(pts)
+        return self._interp_u(pts).reshape(x.shape), self._interp_v(pts).reshape(x.shape)
 
     def __repr__(self) -> str:
         return (
