@@ -38,6 +38,8 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+if mavutil.mavlink is not mavlink:  # mavutil was imported before, with MAVLink 1 or a dialect
+    mavutil.set_dialect("common")  # keep pymavlink's tools (mavwp, ...) consistent with us
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 DEFAULT_BAUD = 57600

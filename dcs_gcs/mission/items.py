@@ -3,7 +3,8 @@
 A plan's trajectory (a C1 cubic Hermite spline in domain units and flow time) becomes a list
 of ``MISSION_ITEM_INT``-shaped items::
 
-    [home]           ArduPilot only: item 0, NAV_WAYPOINT at the start, MAV_FRAME_GLOBAL_INT,
+    [home]           ArduPilot only: item 0, NAV_WAYPOINT at the start, MAV_FRAME_GLOBAL
+                     (ArduPilot's own frame for item 0, lat/lon * 1e7 in MISSION_ITEM_INT),
                      z = the geo origin's altitude (ArduPilot treats item 0 as home)
     start            NAV_WAYPOINT at the trajectory's first node
     DO_CHANGE_SPEED  ground speed (m/s) of the next leg
@@ -71,13 +72,17 @@ POSITION_COMMANDS = frozenset(
     }
 )
 
-# Files (QGC .plan, WPL) use the float frames; the wire uses the _INT ones.
+# Files (QGC .plan, WPL) use the float frames. Read back, the relative and terrain frames
+# become the _INT frames the missions use; MAV_FRAME_GLOBAL stays (ArduPilot's home frame).
 _TO_FILE_FRAME = {
     mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
 }
-_TO_WIRE_FRAME = {v: k for k, v in _TO_FILE_FRAME.items()}
+_TO_WIRE_FRAME = {
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+}
 
 _FLOAT_FIELDS = ("param1", "param2", "param3", "param4", "z")
 #: Fields compared when checking a downloaded mission against the uploaded one.
@@ -268,7 +273,7 @@ def plan_to_mission(plan: Plan, *, speed_tolerance: float = 0.05, resolution: in
         items.append(
             MissionItem(
                 0,
-                mavlink.MAV_FRAME_GLOBAL_INT,
+                mavlink.MAV_FRAME_GLOBAL,
                 mavlink.MAV_CMD_NAV_WAYPOINT,
                 x=home_x,
                 y=home_y,

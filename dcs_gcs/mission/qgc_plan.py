@@ -130,7 +130,7 @@ def read_plan(path: str | Path) -> Mission:
         items.append(
             MissionItem(
                 0,
-                mavlink.MAV_FRAME_GLOBAL_INT,
+                mavlink.MAV_FRAME_GLOBAL,
                 mavlink.MAV_CMD_NAV_WAYPOINT,
                 x=round(lat * 1e7),
                 y=round(lon * 1e7),

@@ -50,7 +50,7 @@ def write_wpl(path: str | Path, mission: Mission) -> Path:
         lat, lon, alt = mission.home
         home = MissionItem(
             0,
-            mavlink.MAV_FRAME_GLOBAL_INT,
+            mavlink.MAV_FRAME_GLOBAL,
             mavlink.MAV_CMD_NAV_WAYPOINT,
             current=1,
             x=round(lat * 1e7),

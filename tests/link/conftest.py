@@ -4,7 +4,6 @@ scripted pymavlink peer for protocol corner cases no real vehicle produces on de
 from __future__ import annotations
 
 import importlib.util
-import os
 import queue
 import socket
 import subprocess
@@ -16,9 +15,7 @@ from pathlib import Path
 
 import pytest
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as mavlink
+from dcs_gcs.link.connection import mavlink, mavutil  # MAVLink 2, pymavlink kept consistent
 
 HERE = Path(__file__).parent
 

@@ -108,7 +108,7 @@ def test_ardupilot_has_a_home_item_zero(ardupilot_plan):
     home = mission.items[0]
     geo = ardupilot_plan.spec.geo
     assert mission.has_home_item and home.current == 1
-    assert home.frame == mavlink.MAV_FRAME_GLOBAL_INT and home.command == WAYPOINT
+    assert home.frame == mavlink.MAV_FRAME_GLOBAL and home.command == WAYPOINT
     assert home.z == geo.alt
     start = nav(mission)[1]
     assert (home.x, home.y) == (start.x, start.y)
