@@ -126,7 +126,7 @@ class SampleExtractor:
             rows[:, 1], rows[:, 2] = north, east
         order = np.argsort(rows[:, 0], kind="stable")
         rows = rows[order]
-        keep = np.append(np.diff(rows[:, 0]) > 0, True)  # the last fix of equal stamps
+        keep = np.append(np.diff(rows[:, 0]) > 0, True)[: len(rows)]  # last of equal stamps
         rows = rows[keep]
         return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
 
