@@ -19,11 +19,13 @@ from textual.widgets import Footer, RichLog, TabbedContent, TabPane, Tabs
 
 from dcs_gcs.tui.views.flow import FlowView
 from dcs_gcs.tui.views.plan import PlanView
+from dcs_gcs.tui.views.vehicle import VehicleView
 
 #: (tab id, title, view class), in tab order; the digit keys 1.. select them.
 VIEWS = (
     ("flow", "Flow", FlowView),
     ("plan", "Plan", PlanView),
+    ("vehicle", "Vehicle", VehicleView),
 )
 
 _SEVERITY_STYLE = {"information": "", "warning": "yellow", "error": "bold red"}
@@ -104,6 +106,15 @@ class DcsApp(App[None]):
     def on_flow_view_loaded(self, event: FlowView.Loaded) -> None:
         self.flow_data = event.data
         self.query_one(PlanView).flow_changed(event.data)
+
+    def current_plan(self):
+        """The plan computed (or loaded) in the Plan view, or None."""
+        return self.query_one(PlanView).plan
+
+    def current_spec(self):
+        """The spec of the current plan, else the Plan form's last valid spec."""
+        plan = self.current_plan()
+        return plan.spec if plan is not None else self.query_one(PlanView).form.spec
 
     # ------------------------------------------------------------------ actions
     def active_view(self):

@@ -1,0 +1,399 @@
+"""The Vehicle view: the built-in SITL, the link, live status, upload and flight control.
+
+All link work runs in thread workers that report back by messages; live status is read
+from the library's thread-safe :class:`~dcs_gcs.link.monitor.LinkMonitor` and
+:class:`~dcs_gcs.link.samples.SampleRecorder` by a UI timer, never pushed into widgets
+from another thread.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.message import Message
+from textual.widgets import Input, Label, ProgressBar, Static
+
+from dcs_gcs.errors import DcsError
+from dcs_gcs.tui.views.flow import draw_flow
+from dcs_gcs.tui.views.plan import plan_overlays
+from dcs_gcs.tui.widgets.field_map import FieldMap, Marker, Polyline
+
+DEFAULT_URL = "udpin:127.0.0.1:14540"
+TRACK_STYLE = "bold #40e0ff"
+VEHICLE_STYLE = "bold black on #40e0ff"
+#: Seconds to wait for the first heartbeat after opening the link.
+HEARTBEAT_TIMEOUT = 5.0
+
+
+def sitl_url(gcs_url: str) -> str:
+    """The ``--connect`` URL the SITL needs to reach a ground station listening on ``gcs_url``."""
+    from dcs_gcs.link.connection import ConnectionUrl
+
+    url = ConnectionUrl.parse(gcs_url)
+    if url.kind == "udpin":
+        return f"udpout:{url.host or '127.0.0.1'}:{url.port}"
+    if url.kind == "udpout":
+        return f"udpin:{url.host}:{url.port}"
+    raise DcsError(f"{gcs_url}: the built-in SITL speaks UDP; use udpin:HOST:PORT")
+
+
+def sitl_args(spec, gcs_url: str, speedup: float) -> list[str]:
+    """``dcs-sitl`` options for a vehicle in the spec's flow, geography and start."""
+    g, t = spec.geo, spec.trajectory
+    return [
+        "--connect", sitl_url(gcs_url),
+        "--flow", spec.flow.source,
+        "--lat", repr(g.lat), "--lon", repr(g.lon), "--alt", repr(g.alt),
+        "--length-scale", repr(g.length_scale), "--time-scale", repr(g.time_scale),
+        "--start", repr(t.start[0]), repr(t.start[1]),
+        "--t0", repr(t.t0),
+        "--autopilot", spec.mission.autopilot,
+        "--speedup", repr(speedup),
+    ]  # fmt: skip
+
+
+class VehicleView(Vertical):
+    """Connect, watch, upload and fly; the live track drawn over the plan."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("t", "sitl", "SITL", tooltip="Start or stop the built-in SITL vehicle"),
+        Binding("c", "connect", "Connect", tooltip="Connect to the URL, or disconnect"),
+        Binding("u", "upload", "Upload", tooltip="Upload the plan to the vehicle"),
+        Binding("L", "toggle_log", "Log", show=False, tooltip="Record the link (.tlog) on/off"),
+    ]
+
+    class SitlStarted(Message):
+        def __init__(self, sitl: Any) -> None:
+            super().__init__()
+            self.sitl = sitl
+
+    class SitlStopped(Message):
+        def __init__(self, code: int | None) -> None:
+            super().__init__()
+            self.code = code
+
+    class Connected(Message):
+        def __init__(self, conn: Any, tlog: Path | None) -> None:
+            super().__init__()
+            self.conn, self.tlog = conn, tlog
+
+    class UploadProgress(Message):
+        def __init__(self, done: int, total: int, label: str) -> None:
+            super().__init__()
+            self.done, self.total, self.label = done, total, label
+
+    class UploadDone(Message):
+        def __init__(self, result: Any, mission: Any) -> None:
+            super().__init__()
+            self.result, self.mission = result, mission
+
+    class Failed(Message):
+        """A link operation failed; ``what`` names it, ``error`` is the operator's line."""
+
+        def __init__(self, what: str, error: str) -> None:
+            super().__init__()
+            self.what, self.error = what, error
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.sitl = None
+        self.conn = None
+        self.monitor = None
+        self.monitor_thread = None
+        self.recorder = None
+        self.tlog: Path | None = None
+        self.record_log = True
+        self.mission = None
+        self.uploaded = None  # the UploadResult of the last upload
+        self.busy: set[str] = set()
+        self._drawn: tuple[Any, Any] = (None, None)
+
+    def compose(self) -> ComposeResult:
+        with Horizontal():
+            yield FieldMap(id="vehicle-map")
+            with VerticalScroll(id="vehicle-side", classes="side"):
+                with Horizontal(classes="field"):
+                    yield Label("url", classes="field-label")
+                    yield Input(DEFAULT_URL, id="vehicle-url", compact=True)
+                with Horizontal(classes="field"):
+                    yield Label("speed-up", classes="field-label")
+                    yield Input("10", id="vehicle-speedup", compact=True)
+                yield Static("SITL: stopped", id="vehicle-sitl")
+                yield Static("link: closed", id="vehicle-link")
+                yield Static("", id="vehicle-status")
+                yield Label("Mission", classes="heading")
+                yield ProgressBar(total=1, id="vehicle-progress", show_eta=False)
+                yield Static("nothing uploaded", id="vehicle-mission")
+
+    @property
+    def fmap(self) -> FieldMap:
+        return self.query_one("#vehicle-map", FieldMap)
+
+    def focus_default(self) -> None:
+        self.fmap.focus()
+
+    def on_mount(self) -> None:
+        self.set_interval(0.25, self.refresh_status)
+        self._show_log_state()
+
+    def on_unmount(self) -> None:
+        self.shutdown()
+
+    def shutdown(self) -> None:
+        """Close the link and stop the SITL (on quit)."""
+        self._close_link()
+        if self.sitl is not None:
+            self.sitl.stop()
+            self.sitl = None
+
+    def say(self, text: str, severity: str = "information") -> None:
+        self.app.say(text, severity=severity)
+
+    # ------------------------------------------------------------------ SITL
+    def action_sitl(self) -> None:
+        if "sitl" in self.busy:
+            self.say("the SITL is starting or stopping", severity="warning")
+            return
+        if self.sitl is not None:
+            self.busy.add("sitl")
+            self.query_one("#vehicle-sitl", Static).update("SITL: stopping ...")
+            self._stop_sitl(self.sitl)
+            return
+        try:
+            speedup = float(self.query_one("#vehicle-speedup", Input).value)
+            if not speedup > 0:
+                raise ValueError
+        except ValueError:
+            self.say("speed-up must be a positive number", severity="error")
+            return
+        spec = self.app.current_spec()
+        try:
+            args = sitl_args(spec, self.url(), speedup)
+        except DcsError as exc:
+            self.say(str(exc), severity="error")
+            return
+        self.busy.add("sitl")
+        self.query_one("#vehicle-sitl", Static).update("SITL: starting ...")
+        self.say(f"starting SITL x{speedup:g} -> {args[1]}")
+        self._start_sitl(args)
+
+    @work(thread=True, group="sitl")
+    def _start_sitl(self, args: list[str]) -> None:
+        from sitl.launcher import SitlProcess
+
+        try:
+            sitl = SitlProcess(args).start()
+        except Exception as exc:  # SitlError, OSError: shown, never raised into the UI
+            self.post_message(self.Failed("SITL", f"SITL failed to start: {exc}"))
+            return
+        self.post_message(self.SitlStarted(sitl))
+
+    @work(thread=True, group="sitl")
+    def _stop_sitl(self, sitl: Any) -> None:
+        self.post_message(self.SitlStopped(sitl.stop()))
+
+    def on_vehicle_view_sitl_started(self, event: SitlStarted) -> None:
+        self.busy.discard("sitl")
+        self.sitl = event.sitl
+        self.query_one("#vehicle-sitl", Static).update(f"SITL: running (pid {self.sitl.pid})")
+        self.say(f"SITL running, pid {self.sitl.pid}, vehicle at {self.sitl.info.get('local')}")
+
+    def on_vehicle_view_sitl_stopped(self, event: SitlStopped) -> None:
+        self.busy.discard("sitl")
+        self.sitl = None
+        self.query_one("#vehicle-sitl", Static).update("SITL: stopped")
+        self.say(f"SITL stopped (exit code {event.code})")
+
+    # ------------------------------------------------------------------ link
+    def url(self) -> str:
+        return self.query_one("#vehicle-url", Input).value.strip() or DEFAULT_URL
+
+    def action_toggle_log(self) -> None:
+        self.record_log = not self.record_log
+        self._show_log_state()
+        self.say(f"link recording {'on' if self.record_log else 'off'} (from the next connect)")
+
+    def _show_log_state(self) -> None:
+        if self.conn is None:
+            state = "on" if self.record_log else "off"
+            self.query_one("#vehicle-link", Static).update(f"link: closed\nlog: {state}")
+
+    def action_connect(self) -> None:
+        if "connect" in self.busy:
+            self.say("already connecting", severity="warning")
+            return
+        if self.conn is not None:
+            self._close_link()
+            self._show_log_state()
+            self.say("disconnected")
+            return
+        tlog = None
+        if self.record_log:
+            tlog = self.app.workdir / "logs" / time.strftime("dcs-%Y%m%d-%H%M%S.tlog")
+        url = self.url()
+        self.busy.add("connect")
+        self.query_one("#vehicle-link", Static).update(f"link: connecting to {url} ...")
+        self.say(f"connecting to {url}")
+        self._connect(url, tlog)
+
+    @work(thread=True, group="link")
+    def _connect(self, url: str, tlog: Path | None) -> None:
+        from dcs_gcs.link.connection import MavConnection
+
+        try:
+            if tlog is not None:
+                tlog.parent.mkdir(parents=True, exist_ok=True)
+            conn = MavConnection(url, tlog=tlog).open()
+        except (DcsError, OSError) as exc:
+            self.post_message(self.Failed("connect", str(exc)))
+            return
+        try:
+            conn.wait_heartbeat(HEARTBEAT_TIMEOUT)
+        except DcsError as exc:
+            conn.close()
+            self.post_message(self.Failed("connect", str(exc)))
+            return
+        self.post_message(self.Connected(conn, tlog))
+
+    def on_vehicle_view_connected(self, event: Connected) -> None:
+        from dcs_gcs.link.monitor import LinkMonitor, MonitorThread
+        from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
+
+        self.busy.discard("connect")
+        spec = self.app.current_spec()
+        self.conn, self.tlog = event.conn, event.tlog
+        self.monitor = LinkMonitor(spec.geo, system=self.conn.target[0])
+        self.monitor_thread = MonitorThread(self.conn, self.monitor).start()
+        extractor = SampleExtractor(spec.geo, t0=spec.trajectory.t0, source=self.conn.target)
+        self.recorder = SampleRecorder(self.conn, extractor).start()
+        log = f"log: {self.tlog.name}" if self.tlog else "log: off"
+        self.query_one("#vehicle-link", Static).update(f"link: {self.conn.url}\n{log}")
+        self.say(
+            f"connected to {self.conn.url}; "
+            + (f"recording {self.tlog}" if self.tlog else "not recording")
+        )
+        self.refresh_status()
+
+    def _close_link(self) -> None:
+        for part in (self.recorder, self.monitor_thread):
+            if part is not None:
+                part.stop()
+        if self.conn is not None:
+            self.conn.close()
+        self.conn = self.monitor_thread = None
+
+    # ------------------------------------------------------------------ upload
+    def action_upload(self) -> None:
+        plan = self.app.current_plan()
+        if plan is None:
+            self.say("nothing to upload: compute a plan first (Plan view, p)", severity="warning")
+            return
+        if self.conn is None:
+            self.say("not connected: press c to connect", severity="warning")
+            return
+        if "upload" in self.busy:
+            self.say("an upload is in progress", severity="warning")
+            return
+        self.busy.add("upload")
+        self.query_one("#vehicle-progress", ProgressBar).update(total=None, progress=0)
+        self.query_one("#vehicle-mission", Static).update("uploading ...")
+        self._upload(self.conn, plan)
+
+    @work(thread=True, group="upload")
+    def _upload(self, conn: Any, plan: Any) -> None:
+        from dcs_gcs.link.mission_client import MissionClient
+        from dcs_gcs.mission import plan_to_mission
+
+        def progress(done: int, total: int, label: str) -> None:
+            self.post_message(self.UploadProgress(done, total, label))
+
+        try:
+            mission = plan_to_mission(plan)
+            result = MissionClient(conn).upload(
+                mission.items, home_item=mission.has_home_item, progress=progress
+            )
+        except DcsError as exc:
+            self.post_message(self.Failed("upload", f"upload failed: {type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.UploadDone(result, mission))
+
+    def on_vehicle_view_upload_progress(self, event: UploadProgress) -> None:
+        self.query_one("#vehicle-progress", ProgressBar).update(
+            total=max(event.total, 1), progress=event.done
+        )
+        self.query_one("#vehicle-mission", Static).update(
+            f"{event.label} {event.done}/{event.total}"
+        )
+
+    def on_vehicle_view_upload_done(self, event: UploadDone) -> None:
+        self.busy.discard("upload")
+        r = event.result
+        self.mission, self.uploaded = event.mission, r
+        bar = self.query_one("#vehicle-progress", ProgressBar)
+        bar.update(total=max(r.items, 1), progress=r.items)
+        check = "verified" if r.verified else "not verified"
+        self.query_one("#vehicle-mission", Static).update(
+            f"uploaded {r.items} items, {check}\n{r.retries} retries, {r.seconds:.2f} s"
+        )
+        self.say(
+            f"uploaded {r.items} mission items in {r.seconds:.3f} s ({r.retries} retries, {check})"
+        )
+
+    def on_vehicle_view_failed(self, event: Failed) -> None:
+        self.busy.discard({"SITL": "sitl"}.get(event.what, event.what))
+        if event.what == "SITL":
+            self.query_one("#vehicle-sitl", Static).update("SITL: failed")
+        elif event.what == "connect":
+            self.query_one("#vehicle-link", Static).update("link: failed")
+            self._show_log_state()
+        elif event.what == "upload":
+            self.query_one("#vehicle-progress", ProgressBar).update(total=1, progress=0)
+            self.query_one("#vehicle-mission", Static).update(event.error)
+        self.say(event.error, severity="error")
+
+    # ------------------------------------------------------------------ live display
+    def refresh_status(self) -> None:
+        """Status panel and map from the monitor and recorder (a UI-thread timer)."""
+        status_widget = self.query_one("#vehicle-status", Static)
+        if self.monitor is None or self.conn is None:
+            status_widget.update("")
+        else:
+            s = self.monitor.status()
+            beat = f"{s.heartbeat_age:.1f} s ago" if s.heartbeat_age < 1e9 else "none"
+            pos = "-" if s.x is None else f"x {s.x:.3f} y {s.y:.3f}"
+            item = "-" if s.mission_seq is None else f"{s.mission_seq}"
+            if s.mission_total:
+                item += f"/{s.mission_total}"
+            status_widget.update(
+                f"heartbeat {beat} {'[green]alive[/]' if s.alive else '[b red]LOST[/]'}\n"
+                f"mode {s.mode}  {'[b]ARMED[/]' if s.armed else 'disarmed'}\n"
+                f"pos {pos}\nitem {item}\n"
+                f"{s.rate:.0f} msg/s  loss {100 * s.loss:.1f} %"
+            )
+        self.draw()
+
+    def draw(self) -> None:
+        """The flow at the plan's start time, the plan, the live track; redrawn on change."""
+        data = self.app.flow_data
+        if data is None:
+            return
+        spec, plan = self.app.current_spec(), self.app.current_plan()
+        track = self.recorder.track() if self.recorder is not None else None
+        field_key = (id(data), spec.trajectory.t0)
+        overlay_key = (field_key, id(plan), id(spec), None if track is None else len(track))
+        if field_key != self._drawn[0]:
+            draw_flow(self.fmap, data, spec.trajectory.t0)
+        if overlay_key != self._drawn[1]:
+            markers, paths = plan_overlays(spec, plan)
+            if track is not None and len(track):
+                paths.append(Polyline(np.column_stack([track.x, track.y]), "·", TRACK_STYLE))
+                markers.append(Marker(float(track.x[-1]), float(track.y[-1]), "◆", VEHICLE_STYLE))
+            self.fmap.set_overlays(markers, paths)
+        self._drawn = (field_key, overlay_key)
