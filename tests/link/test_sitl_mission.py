@@ -1,0 +1,261 @@
+"""The mission client against the built-in SITL: as a child process (``python -m sitl``)
+for upload + download-compare, ArduPilot's home item, signing and 20 % packet loss; as a
+vehicle thread (``sitl.launcher.start_vehicle``, same UDP link, milliseconds to start) for
+every MockLink-style mission fault, each ending in its named error within the protocol's
+time bounds with the vehicle keeping its previous mission."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from dcs_gcs.link.connection import NoHeartbeat, connect, mavlink
+from dcs_gcs.link.mission_client import (
+    AckTimeout,
+    ItemMismatch,
+    MaxRetryExceeded,
+    MissingRequests,
+    MissionClient,
+    MissionRejected,
+)
+from dcs_gcs.mission import plan_to_mission
+from dcs_gcs.mission.items import MissionItem
+from sitl.launcher import SitlProcess, free_udp_port, start_vehicle
+from sitl.vehicle import SitlConfig
+
+SPEEDUP = 10.0  # the SITL's protocol timeouts run on its clock: 10x faster than spec
+TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
+KEY = "a5" * 32
+
+
+class Sitl:
+    """A SITL child process and a ground-station link to it."""
+
+    def __init__(self, *args: str, signing_key: str | None = None, gcs_key: str | None = None):
+        port = free_udp_port()
+        argv = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", str(SPEEDUP), *args]
+        if signing_key:
+            argv += ["--signing-key", signing_key]
+        self.process = SitlProcess(argv).start()
+        self.url = f"udpin:127.0.0.1:{port}"
+        self.gcs_key = gcs_key
+
+    def connect(self, timeout: float = 10.0):
+        return connect(self.url, timeout=timeout, signing_key=self.gcs_key)
+
+    def stop(self) -> None:
+        self.process.stop()
+
+
+@pytest.fixture
+def sitl():
+    started: list[Sitl] = []
+
+    def start(*args: str, **kwargs) -> Sitl:
+        started.append(Sitl(*args, **kwargs))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for s in started:
+            s.stop()
+
+
+@pytest.fixture
+def vehicle_thread():
+    """Start an in-process SITL vehicle with ``SitlConfig`` fields; yields its GCS URL."""
+    started = []
+
+    def start(**config) -> str:
+        port = free_udp_port()
+        cfg = SitlConfig(connect=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP, **config)
+        started.append(start_vehicle(cfg))
+        return f"udpin:127.0.0.1:{port}"
+
+    try:
+        yield start
+    finally:
+        for v in started:
+            v.stop()
+
+
+def client(conn, **kwargs) -> MissionClient:
+    return MissionClient(
+        conn, timeout=TIMEOUT, item_timeout=ITEM_TIMEOUT, retries=RETRIES, **kwargs
+    )
+
+
+def items(plan_factory, n: int, autopilot: str = "px4") -> list[MissionItem]:
+    mission = plan_to_mission(plan_factory(autopilot=autopilot, spacing=3.0))
+    return mission.items[:n]
+
+
+def test_upload_and_download_compare(sitl, plan_factory):
+    mission = plan_to_mission(plan_factory(spacing=3.0))
+    vehicle = sitl()
+    with vehicle.connect() as conn:
+        result = client(conn).upload(mission.items)
+        assert result.verified and result.retries == 0
+        again = client(conn).download()
+    assert len(again.items) == len(mission.items)
+    for a, b in zip(mission.items, again.items, strict=True):
+        assert (a.frame, a.command, a.x, a.y) == (b.frame, b.command, b.x, b.y)
+
+
+def test_ardupilot_home_item_is_replaced_by_the_vehicle(sitl, plan_factory):
+    mission = plan_to_mission(plan_factory(autopilot="ardupilot", spacing=10.0))
+    vehicle = sitl("--autopilot", "ardupilot", "--start", "0.5", "0.4")
+    with vehicle.connect() as conn:
+        with pytest.raises(ItemMismatch) as err:
+            client(conn).upload(mission.items)  # item 0 comes back as the vehicle's home
+        assert (err.value.seq, err.value.field) == (0, "x")
+        result = client(conn).upload(mission.items, home_item=True)
+    assert result.verified
+    home = result.verify.items[0]
+    assert home.frame == mavlink.MAV_FRAME_GLOBAL and home.x != mission.items[0].x
+
+
+def test_signing(sitl, plan_factory):
+    few = items(plan_factory, 10)
+    vehicle = sitl(signing_key=KEY, gcs_key=KEY)
+    with vehicle.connect() as conn:
+        assert conn.last_heartbeat.get_signed()
+        assert client(conn).upload(few).verified
+    vehicle.gcs_key = "5a" * 32  # a wrong key: the vehicle's signed messages are rejected
+    with pytest.raises(NoHeartbeat):
+        vehicle.connect(timeout=0.5)
+    vehicle.gcs_key = None  # no key: we hear the vehicle, it ignores our unsigned messages
+    with vehicle.connect() as conn, pytest.raises(AckTimeout):
+        client(conn).download()
+
+
+def _lossy_runs(sitl, plan_factory, runs: int) -> list:
+    hundred = items(plan_factory, 100)
+    vehicle = sitl("--loss", "0.2", "--seed", "7")
+    results = []
+    with vehicle.connect() as conn:
+        mc = client(conn, attempts=5)
+        for _ in range(runs):
+            results.append(mc.upload(hundred))
+    for r in results:
+        assert r.verified and r.items == 100
+    assert sum(r.retries for r in results) > 0  # loss is real, the client reports it
+    return results
+
+
+def test_upload_under_20_percent_loss(sitl, plan_factory):
+    _lossy_runs(sitl, plan_factory, 2)
+
+
+@pytest.mark.slow
+def test_upload_under_20_percent_loss_10_of_10(sitl, plan_factory):
+    results = _lossy_runs(sitl, plan_factory, 10)
+    print(
+        "retries per run:", [r.retries for r in results], "restarts:", [r.restarts for r in results]
+    )
+
+
+# ---------------------------------------------------------------- MockLink-style faults
+A = 3  # items of the previous mission (a size the fault lets through, where one exists)
+B = 6  # items of the new mission the fault breaks
+
+# fault -> (error, state it fails in, time bound in seconds, previous mission size or None)
+WRITE_FAULTS = {
+    "write-mission-count-no-response": (AckTimeout, "WaitRequest", (RETRIES + 1) * TIMEOUT, 0),
+    "write-request1-no-response": (MissionRejected, "SendingItems", (RETRIES + 1) * TIMEOUT, 1),
+    "write-request0-incorrect-sequence": (MaxRetryExceeded, "SendingItems", TIMEOUT, 0),
+    "write-request1-incorrect-sequence": (MaxRetryExceeded, "SendingItems", TIMEOUT, 1),
+    "write-request0-error-ack": (MissionRejected, "WaitRequest", TIMEOUT, 0),
+    "write-request1-error-ack": (MissionRejected, "SendingItems", TIMEOUT, 1),
+    "write-final-ack-error-ack": (MissionRejected, "WaitFinalAck", TIMEOUT, 0),
+    "write-final-ack-missing-requests": (MissingRequests, "SendingItems", TIMEOUT, A),
+    "write-final-ack-no-response": (AckTimeout, "WaitFinalAck", (RETRIES + 1) * TIMEOUT, 0),
+}
+READ_FAULTS = {
+    "read-request-list-no-response": (AckTimeout, "WaitCount", (RETRIES + 1) * TIMEOUT),
+    "read-request0-no-response": (MaxRetryExceeded, "Downloading", (RETRIES + 1) * ITEM_TIMEOUT),
+    "read-request1-no-response": (MaxRetryExceeded, "Downloading", (RETRIES + 1) * ITEM_TIMEOUT),
+    "read-request0-incorrect-sequence": (
+        MaxRetryExceeded,
+        "Downloading",
+        (RETRIES + 1) * ITEM_TIMEOUT,
+    ),
+    "read-request1-incorrect-sequence": (
+        MaxRetryExceeded,
+        "Downloading",
+        (RETRIES + 1) * ITEM_TIMEOUT,
+    ),
+    "read-request0-error-ack": (MissionRejected, "Downloading", TIMEOUT),
+    "read-request1-error-ack": (MissionRejected, "Downloading", TIMEOUT),
+}
+SLACK = 0.5  # seconds of scheduling slack on a loaded machine
+
+
+@pytest.mark.parametrize("fault", sorted(WRITE_FAULTS))
+def test_write_fault_named_error_and_previous_mission_kept(vehicle_thread, plan_factory, fault):
+    error, state, bound, previous = WRITE_FAULTS[fault]
+    mission = items(plan_factory, B)
+    with connect(vehicle_thread(mission_fault=fault)) as conn:
+        mc = client(conn)
+        before = mission[:previous]
+        if previous:
+            mc.upload(before)  # a mission the fault does not touch
+        t0 = time.monotonic()
+        with pytest.raises(error) as err:
+            mc.upload(mission, verify=False)
+        elapsed = time.monotonic() - t0
+        kept = client(conn).download().items
+    assert err.value.state == state
+    assert elapsed < bound + SLACK
+    if error is MissionRejected:
+        expected = (
+            "MAV_MISSION_OPERATION_CANCELLED" if "no-response" in fault else "MAV_MISSION_ERROR"
+        )
+        assert err.value.result == expected
+    if fault == "write-final-ack-no-response":
+        # the SITL (like QGC's MockLink) stores the plan and only withholds the ACK
+        assert [i.x for i in kept] == [i.x for i in mission]
+    else:
+        assert [(i.seq, i.x, i.y) for i in kept] == [(i.seq, i.x, i.y) for i in before]
+
+
+@pytest.mark.parametrize("fault", sorted(READ_FAULTS))
+def test_read_fault_named_error_within_bounds(vehicle_thread, plan_factory, fault):
+    error, state, bound = READ_FAULTS[fault]
+    mission = items(plan_factory, B)
+    with connect(vehicle_thread(mission_fault=fault)) as conn:
+        mc = client(conn)
+        mc.upload(mission, verify=False)
+        t0 = time.monotonic()
+        with pytest.raises(error) as err:
+            mc.download()
+        elapsed = time.monotonic() - t0
+    assert err.value.state == state and elapsed < bound + SLACK
+    assert elapsed >= (bound if error is not MissionRejected else 0.0)
+
+
+@pytest.mark.parametrize(
+    "fault, operation",
+    [
+        ("write-mission-count-first-response", "upload"),
+        ("read-request-list-first-response", "download"),
+        ("read-request1-first-response", "download"),
+    ],
+)
+def test_first_response_faults_are_retried(vehicle_thread, plan_factory, fault, operation):
+    mission = items(plan_factory, B)
+    with connect(vehicle_thread(mission_fault=fault)) as conn:
+        mc = client(conn)
+        result = mc.upload(mission)
+    transfer = result.upload if operation == "upload" else result.verify
+    assert result.verified and transfer.retries == 1
+
+
+def test_error_ack_result_is_named(vehicle_thread, plan_factory):
+    url = vehicle_thread(mission_fault="write-request0-error-ack", mission_fault_result=4)
+    with connect(url) as conn, pytest.raises(MissionRejected) as err:
+        client(conn).upload(items(plan_factory, B))
+    assert err.value.result == "MAV_MISSION_NO_SPACE"
+    assert "MAV_MISSION_NO_SPACE" in str(err.value)
