@@ -266,8 +266,9 @@ class _Machine:
 
     def error_ack(self, msg: Any) -> None:
         name = result_name(msg.type)
+        verb = "cancelled" if msg.type == mavlink.MAV_MISSION_OPERATION_CANCELLED else "rejected"
         raise MissionRejected(
-            f"{self.operation}: vehicle rejected it with {name} ({self.state.value})",
+            f"{self.operation}: vehicle {verb} it with {name} ({self.state.value})",
             name,
             self.state.value,
             self.attempts,

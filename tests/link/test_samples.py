@@ -153,3 +153,25 @@ def test_live_link_recording(free_port):
         receiver.close()
     assert len(samples) == 20
     assert np.allclose(samples.v, expected(20)[4], atol=1e-6)
+
+
+def test_sitl_flow_sensor_round_trip(tmp_path):
+    """The SITL's WIND_COV, logged and extracted, is the double gyre at the logged position
+    and flow time: frames, units and the time origin agree end to end."""
+    from sitl.launcher import SitlProcess, free_udp_port
+
+    port = free_udp_port()
+    log_path = tmp_path / "sitl.tlog"
+    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "10", "--t0", "3.0"]
+    with (
+        SitlProcess([*args, "--start", "0.6", "0.4"]),
+        MavConnection(f"udpin:127.0.0.1:{port}", tlog=log_path) as conn,
+    ):
+        conn.wait_heartbeat(10.0)
+        time.sleep(1.0)  # about 10 simulated seconds of telemetry
+    samples, track = samples_from_tlog(log_path, GEO, t0=3.0)
+    assert len(samples) > 30 and len(track) >= len(samples) - 2
+    assert samples.t.min() >= 3.0 and np.all(np.diff(samples.t) > 0)
+    u, v = FLOW.velocity(samples.x, samples.y, samples.t)
+    assert np.abs(samples.u - u).max() < 1e-3 and np.abs(samples.v - v).max() < 1e-3
+    assert np.hypot(samples.u, samples.v).max() > 0.01  # a real flow, not zeros
