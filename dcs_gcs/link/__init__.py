@@ -1,30 +1,41 @@
 """The vehicle link: connections, the mission protocol, telemetry logs and flow samples.
 
-Public API (import from the submodules; this package imports nothing heavy itself):
+Public API (import from the submodules; this package imports nothing itself):
 
-- :mod:`dcs_gcs.link.connection`:
-  ``ConnectionUrl.parse(url, baud=None)`` (``.pymavlink()``, ``.mavsdk()``),
-  ``parse_target("1:1")``, ``parse_signing_key(hex)``,
-  ``MavConnection(url, *, target=(1, 1), source_system=255, source_component=190,
-  signing_key=None, tlog=None, heartbeat_interval=1.0, baud=None)`` with ``open()``,
-  ``close()``, ``wait_heartbeat(timeout)``, ``send(msg)``, ``mav`` (pymavlink encoder),
-  ``subscribe(types, from_target=True) -> Subscription`` (``get(timeout)``),
-  ``recv_match(types, timeout, condition=None)``, ``heartbeat_age()``;
-  ``connect(url, timeout=5.0, **kwargs)`` opens and waits for the heartbeat.
-  Errors: ``ConnectionUrlError``, ``ConnectionFailed``, ``NoHeartbeat``, ``SigningKeyError``.
-- :mod:`dcs_gcs.link.mission_client`: ``MissionClient(conn, *, timeout=1.5,
-  item_timeout=0.25, retries=5)`` with ``upload(items, *, mission_type=0, verify=True,
-  home_item=False, progress=None) -> UploadResult``, ``download(*, mission_type=0,
-  progress=None) -> TransferResult``, ``clear(*, mission_type=0)``, ``set_current(seq)``;
-  ``MissionState``; errors ``MissionError`` > ``AckTimeout``, ``MaxRetryExceeded``,
-  ``MissionRejected`` (``.result``), ``MissionTypeMismatch``, ``RequestRangeError``,
-  ``MissingRequests`` (``.missing``), ``ItemMismatch`` (``.seq``, ``.field``).
-- :mod:`dcs_gcs.link.tlog`: ``TlogWriter(path, *, flush_interval=0.5)`` (``write(packet)``,
-  ``close()``), ``read_tlog(path) -> iterator of (unix_time, message)``.
-- :mod:`dcs_gcs.link.samples`: ``FlowSamples`` / ``Track`` (numpy arrays in flow time and
-  domain units), ``SampleExtractor(geo, *, t0, time_scale, time_origin)`` fed message by
-  message, ``samples_from_tlog(path, geo, t0=0.0, time_origin=0.0)``, ``SampleRecorder``
-  (live, from a ``MavConnection``).
+:mod:`dcs_gcs.link.connection`
+    ``ConnectionUrl.parse(url, baud=None)`` with ``.pymavlink()`` / ``.mavsdk()`` (one URL
+    for both backends); ``parse_target("1:1") -> (1, 1)``; ``parse_signing_key(hex) -> bytes``;
+    ``MavConnection(url, *, target=(1, 1), source_system=255, source_component=190,
+    signing_key=None, tlog=None, heartbeat_interval=1.0, baud=None)`` with ``open()``,
+    ``close()`` (or ``with``), ``wait_heartbeat(timeout=5.0)``, ``send(msg)``, ``mav`` (the
+    pymavlink encoder: ``conn.mav.<msg>_encode(...)``, ``conn.mav.<msg>_send(...)``, both
+    thread-safe and recorded), ``subscribe(types, *, from_target=True) -> Subscription``
+    (``get(timeout)``, ``close()``), ``recv_match(types, timeout, condition=None)``,
+    ``heartbeat_age()``, ``last_heartbeat``, counters ``received`` / ``sent`` / ``rejected``;
+    ``connect(url, *, timeout=5.0, **kwargs)`` opens and waits for the heartbeat.
+    Errors: ``ConnectionUrlError``, ``ConnectionFailed``, ``NoHeartbeat``, ``SigningKeyError``.
+:mod:`dcs_gcs.link.mission_client`
+    ``MissionClient(conn, *, timeout=1.5, item_timeout=0.25, retries=5, attempts=1)`` with
+    ``upload(items, *, mission_type=0, verify=True, home_item=False, progress=None) ->
+    UploadResult`` (``items``, ``seconds``, ``retries``, ``restarts``, ``verified``,
+    ``upload`` / ``verify`` :class:`TransferResult`, ``to_dict()``), ``download(*,
+    mission_type=0, progress=None) -> TransferResult`` (``.items``), ``clear(*,
+    mission_type=0)``, ``set_current(seq)``; ``compare_missions(sent, got, home_item=False)``;
+    ``MissionState`` (the states of the machine). Errors: ``MissionError`` and its subclasses
+    ``AckTimeout``, ``MaxRetryExceeded``, ``MissionRejected`` (``.result``, a
+    MAV_MISSION_RESULT name), ``MissionTypeMismatch``, ``RequestRangeError``,
+    ``MissingRequests`` (``.missing``), ``ItemMismatch`` (``.seq``, ``.field``).
+:mod:`dcs_gcs.link.tlog`
+    ``TlogWriter(path, *, flush_interval=0.5, append=False)`` (``write(packet,
+    timestamp=None)``, ``close()``); ``read_tlog(path)`` yields ``(unix_time, message)``
+    and stops cleanly at a cut-off record; ``packet_length(buf, offset)``.
+:mod:`dcs_gcs.link.samples`
+    ``FlowSamples`` (``t, x, y, u, v`` (N,) in flow time and domain units) and ``Track``
+    (``t, x, y``); ``SampleExtractor(geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
+    position="auto", max_age=1.0)`` fed with ``add(msg)``, read with ``samples()`` /
+    ``track()``; ``samples_from_tlog(path, geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
+    position="auto") -> (FlowSamples, Track)``; ``SampleRecorder(conn, extractor)`` feeds an
+    extractor from a live link (``with`` block).
 
 Every error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
 """

@@ -259,3 +259,28 @@ def test_error_ack_result_is_named(vehicle_thread, plan_factory):
         client(conn).upload(items(plan_factory, B))
     assert err.value.result == "MAV_MISSION_NO_SPACE"
     assert "MAV_MISSION_NO_SPACE" in str(err.value)
+
+
+def test_mission_fence_and_rally_are_kept_apart(vehicle_thread, plan_factory):
+    mission = items(plan_factory, B)
+    vertex = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+    corners = [(212840000, -157850000), (212840000, -157830000), (212860000, -157830000)]
+    fence = [
+        MissionItem(k, mavlink.MAV_FRAME_GLOBAL_INT, vertex, param1=3, x=x, y=y, mission_type=1)
+        for k, (x, y) in enumerate(corners)
+    ]
+    rally = [
+        MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_RALLY_POINT,
+                    x=212851000, y=-157839000, z=10.0, mission_type=2)
+    ]  # fmt: skip
+    with connect(vehicle_thread()) as conn:
+        mc = client(conn)
+        mc.upload(mission)
+        assert mc.upload(fence, mission_type=mavlink.MAV_MISSION_TYPE_FENCE).verified
+        assert mc.upload(rally, mission_type=mavlink.MAV_MISSION_TYPE_RALLY).verified
+        mc.clear(mission_type=mavlink.MAV_MISSION_TYPE_FENCE)
+        kept = mc.download().items
+        assert mc.download(mission_type=mavlink.MAV_MISSION_TYPE_FENCE).items == []
+        got_rally = mc.download(mission_type=mavlink.MAV_MISSION_TYPE_RALLY).items
+    assert [(i.x, i.y) for i in kept] == [(i.x, i.y) for i in mission]
+    assert [(i.x, i.y, i.mission_type) for i in got_rally] == [(212851000, -157839000, 2)]
