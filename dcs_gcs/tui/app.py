@@ -19,6 +19,7 @@ from textual.widgets import Footer, RichLog, TabbedContent, TabPane, Tabs
 
 from dcs_gcs.tui.views.flow import FlowView
 from dcs_gcs.tui.views.plan import PlanView
+from dcs_gcs.tui.views.reconstruct import ReconstructView
 from dcs_gcs.tui.views.vehicle import VehicleView
 
 #: (tab id, title, view class), in tab order; the digit keys 1.. select them.
@@ -26,6 +27,7 @@ VIEWS = (
     ("flow", "Flow", FlowView),
     ("plan", "Plan", PlanView),
     ("vehicle", "Vehicle", VehicleView),
+    ("reconstruct", "Reconstruct", ReconstructView),
 )
 
 _SEVERITY_STYLE = {"information": "", "warning": "yellow", "error": "bold red"}

@@ -24,6 +24,8 @@ from dcs_gcs.flow import Bounds
 #: Arrow glyphs by direction, counter-clockwise from east in 45-degree steps.
 ARROWS = "→↗↑↖←↙↓↘"
 _NAN_RGB = (58, 58, 58)
+#: Polylines with more vertices are thinned before drawing.
+_MAX_VERTICES = 500
 
 
 @dataclass(frozen=True)
@@ -256,6 +258,8 @@ class FieldMap(Widget, can_focus=True):
     def _overlay_glyphs(self, glyphs, width, height) -> None:
         for path in self.paths:
             xy = np.asarray(path.xy, dtype=float).reshape(-1, 2)
+            if len(xy) > _MAX_VERTICES:  # long tracks: every k-th vertex and the last
+                xy = np.vstack([xy[:: len(xy) // _MAX_VERTICES + 1], xy[-1:]])
             style = Style.parse(path.style)
             for k in range(len(xy)):
                 seg = xy[k : k + 2]
@@ -277,14 +281,18 @@ class FieldMap(Widget, can_focus=True):
                     glyphs[(col + k, row)] = (ch, style)
 
     def _legend(self, total_w: int) -> Strip:
+        """`` label lo ▮▮▮ hi  caption``: the ramp shrinks, then the caption goes, to fit."""
         lo, hi = self.scalar_range
+        head, tail, caption = f" {self.label} {lo:.3g} ", f" {hi:.3g}", f"  {self.caption}"
+        room = total_w - len(head) - len(tail)
+        if room - len(caption) < 4:
+            caption = ""
+        n = max(2, min(12, room - len(caption)))
         ramp = [
             Segment("█", Style(color=_color(c.astype(int))))
-            for c in _lut()[np.linspace(0, 255, 12).astype(int)]
+            for c in _lut()[np.linspace(0, 255, n).astype(int)]
         ]
-        head = Segment(f" {self.label} {lo:.3g} ")
-        tail = Segment(f" {hi:.3g}  {self.caption}")
-        return Strip([head, *ramp, tail]).crop(0, total_w)
+        return Strip([Segment(head), *ramp, Segment(tail + caption)]).crop(0, total_w)
 
 
 def _color(rgb) -> str:

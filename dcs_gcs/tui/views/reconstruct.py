@@ -1,0 +1,237 @@
+"""The Reconstruct view: the whole field from the vehicle's flow samples, and its error.
+
+Samples come from the live link (the Vehicle view's recorder, fused by a causal Kalman
+filter as they arrive) or from a recorded ``.tlog``. The reconstruction is compared with
+the reference flow loaded in the Flow view: the reconstructed field at a chosen time, the
+error map, and the relative full-field error over time beside the harmonic model's floor.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.message import Message
+from textual.widgets import Label, Sparkline, Static
+
+from dcs_gcs.errors import DcsError
+from dcs_gcs.tui.views.plan import plan_overlays
+from dcs_gcs.tui.widgets.field_map import FieldMap, Polyline
+
+SAMPLE_STYLE = "bold #40e0ff"
+#: Seconds between live updates.
+LIVE_INTERVAL = 2.0
+
+
+class Reconstructor:
+    """The harmonic model of a reference flow and a Kalman filter fed with samples.
+
+    Built once per reference flow (fitting the model is the slow part); :meth:`update`
+    fuses the samples not seen yet and returns the estimate and its report.
+    """
+
+    def __init__(self, data: Any, sigma: float | None = None):
+        from dcs_gcs.reconstruct import HarmonicModel, KalmanReconstructor
+
+        self.data = data
+        self.model = HarmonicModel().fit(data.pod, data.snapshots, period=data.flow.period)
+        self.sigma = sigma or 0.01 * self.model.velocity_rms_
+        self.filter = KalmanReconstructor(self.model, self.sigma)
+        self.fused = 0
+
+    def update(self, samples: Any) -> tuple[Any, Any]:
+        """Fuse ``samples[self.fused:]``; the estimate and its report against the reference."""
+        n = len(samples)
+        if n > self.fused:
+            sl = slice(self.fused, n)
+            self.filter.update(
+                samples.t[sl], samples.x[sl], samples.y[sl], samples.u[sl], samples.v[sl]
+            )
+            self.fused = n
+        estimate = self.filter.estimate
+        return estimate, estimate.report(self.data.snapshots)
+
+
+class ReconstructView(Vertical):
+    """Reconstructed field, error map and error over time."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("k", "live", "Live", tooltip="Reconstruct from the live samples (Kalman), on/off"),
+        Binding("o", "open", "Open log", tooltip="Reconstruct from a recorded .tlog"),
+        Binding("left_square_bracket", "step(-1)", "t-", tooltip="Earlier time"),
+        Binding("right_square_bracket", "step(1)", "t+", tooltip="Later time"),
+    ]
+
+    class Done(Message):
+        def __init__(self, source: str, estimate: Any, report: Any, samples: Any) -> None:
+            super().__init__()
+            self.source, self.estimate, self.report, self.samples = (
+                source,
+                estimate,
+                report,
+                samples,
+            )
+
+    class Failed(Message):
+        def __init__(self, error: str) -> None:
+            super().__init__()
+            self.error = error
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.live = False
+        self.running = False
+        self.time = 0.0
+        self.estimate = None
+        self.report = None
+        self.samples = None
+        self.source = ""
+        self._reconstructor: Reconstructor | None = None
+
+    def compose(self) -> ComposeResult:
+        with Horizontal():
+            yield FieldMap(id="recon-map")
+            yield FieldMap(id="recon-error")
+            with Vertical(id="recon-side", classes="side"):
+                yield Static("no reconstruction", id="recon-summary")
+                yield Label("error over time", classes="heading")
+                yield Sparkline([], id="recon-over-time")
+                yield Static("", id="recon-times")
+
+    def focus_default(self) -> None:
+        self.query_one("#recon-map").focus()
+
+    def on_mount(self) -> None:
+        self.set_interval(LIVE_INTERVAL, self._live_tick)
+
+    # ------------------------------------------------------------------ actions
+    def action_live(self) -> None:
+        self.live = not self.live
+        self.app.say(f"live reconstruction {'on' if self.live else 'off'}")
+        if self.live:
+            self._live_tick()
+
+    def _live_tick(self) -> None:
+        if not self.live or self.running:
+            return
+        recorder = self.app.query_one("#vehicle-view").recorder
+        if recorder is None:
+            self.live = False
+            self.app.say("no live samples: connect to a vehicle first", severity="warning")
+            return
+        samples = recorder.samples()
+        if len(samples) == 0 or (self._reconstructor and len(samples) == self._reconstructor.fused):
+            return
+        self._start("live samples", samples)
+
+    def action_open(self) -> None:
+        from dcs_gcs.tui.screens.pick import FilePicker
+
+        self.app.push_screen(
+            FilePicker(self.app.workdir, (".tlog",), title="Open a telemetry log"),
+            lambda path: self.open_log(path) if path else None,
+        )
+
+    def open_log(self, path: str | Path) -> None:
+        """Reconstruct from the flow samples recorded in ``path``."""
+        if self.running:
+            self.app.say("a reconstruction is running", severity="warning")
+            return
+        self.live = False
+        self._reconstructor = None  # a log starts from the prior
+        self._start(str(path), None)
+
+    def _start(self, source: str, samples: Any) -> None:
+        data = self.app.flow_data
+        if data is None:
+            self.app.say("load the reference flow first (Flow view)", severity="warning")
+            return
+        self.running = True
+        if self.report is None:
+            self.query_one("#recon-summary", Static).update(f"reconstructing from {source} ...")
+        self._worker(source, samples, data, self.app.current_spec())
+
+    @work(thread=True, exclusive=True, group="reconstruct")
+    def _worker(self, source: str, samples: Any, data: Any, spec: Any) -> None:
+        try:
+            if samples is None:
+                from dcs_gcs.link.samples import samples_from_tlog
+
+                samples, _ = samples_from_tlog(source, spec.geo, t0=spec.trajectory.t0)
+            rec = self._reconstructor
+            if rec is None or rec.data is not data:
+                rec = Reconstructor(data)
+                self._reconstructor = rec
+            estimate, report = rec.update(samples)
+        except (DcsError, OSError, ValueError) as exc:
+            self.post_message(self.Failed(f"reconstruction from {source} failed: {exc}"))
+            return
+        self.post_message(self.Done(source, estimate, report, samples))
+
+    def on_reconstruct_view_failed(self, event: Failed) -> None:
+        self.running = False
+        self.live = False
+        self.query_one("#recon-summary", Static).update("reconstruction failed")
+        self.app.say(event.error, severity="error")
+
+    def on_reconstruct_view_done(self, event: Done) -> None:
+        self.running = False
+        self.estimate, self.report, self.samples = event.estimate, event.report, event.samples
+        self.source = event.source
+        r = event.report
+        self.query_one("#recon-summary", Static).update(
+            f"{Path(event.source).name}\n{r.samples} samples"
+            + (f" ({sum(r.dropped.values())} dropped)" if sum(r.dropped.values()) else "")
+            + f"\nerror {r.error:.4g}\nfloor {r.floor:.4g}\nratio {r.ratio:.2f}"
+        )
+        series = np.asarray(r.error_over_time)
+        step = max(1, series.size // 60)
+        self.query_one("#recon-over-time", Sparkline).data = list(series[::step])
+        self.query_one("#recon-times", Static).update(
+            f"t {r.times[0]:g}..{r.times[-1]:g}  max {series.max():.3g}"
+        )
+        self.app.say(
+            f"reconstruction from {event.source}: {r.samples} samples, error {r.error:.4g} "
+            f"(floor {r.floor:.4g}, ratio {r.ratio:.2f})"
+        )
+        if self.time == 0.0:
+            self.time = float(r.times[0])
+        self.draw()
+
+    def action_step(self, direction: int) -> None:
+        if self.report is None:
+            self.app.say("no reconstruction yet: k for live samples, o for a log")
+            return
+        data = self.app.flow_data
+        t = self.time + direction * data.time_step
+        self.time = float(np.clip(t, self.report.times[0], self.report.times[-1]))
+        self.draw()
+
+    # ------------------------------------------------------------------ drawing
+    def draw(self) -> None:
+        data = self.app.flow_data
+        if self.estimate is None or data is None:
+            return
+        s = data.snapshots
+        u, v = self.estimate.grids(self.time)
+        u, v = u[0], v[0]
+        fmap = self.query_one("#recon-map", FieldMap)
+        fmap.set_field(
+            s.x, s.y, np.hypot(u, v), u, v, label="|u|", vmin=0.0, vmax=data.speed_max,
+            bounds=data.flow.bounds,
+        )  # fmt: skip
+        fmap.set_caption(f"t = {self.time:.2f}")
+        emap = self.query_one("#recon-error", FieldMap)
+        emap.set_field(
+            s.x, s.y, self.report.error_map, label="err", vmin=0.0, bounds=data.flow.bounds
+        )
+        emap.set_caption("RMS")
+        markers, _ = plan_overlays(self.app.current_spec(), self.app.current_plan())
+        pts = np.column_stack([self.samples.x, self.samples.y]) if len(self.samples) else None
+        paths = [Polyline(pts, "·", SAMPLE_STYLE)] if pts is not None else []
+        fmap.set_overlays(markers, paths)
