@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import Bounds, Grid
@@ -100,6 +99,8 @@ class GriddedFlow:
         self.bounds = Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1]))
         filled_u = np.nan_to_num(self.u, nan=0.0)
         filled_v = np.nan_to_num(self.v, nan=0.0)
+        from scipy.interpolate import RegularGridInterpolator  # slow import (~1 s): only when used
+
         self._interp_u = RegularGridInterpolator((t, y, x), filled_u)
         self._interp_v = RegularGridInterpolator((t, y, x), filled_v)
         self._interp_valid = RegularGridInterpolator((y, x), valid.astype(float))
