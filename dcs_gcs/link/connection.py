@@ -402,6 +402,7 @@ class MavConnection:
                 continue
             if not ready:
                 continue
+            got = 0
             while not self._stop.is_set():
                 try:
                     with self._lock:
@@ -410,7 +411,10 @@ class MavConnection:
                     msg = None
                 if msg is None:
                     break
+                got += 1
                 self._dispatch(msg)
+            if not got:
+                time.sleep(0.01)  # readable yet nothing parsed (e.g. a closed TCP peer)
 
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":

@@ -49,13 +49,15 @@ def free_port() -> int:
 
 
 class MavsdkVehicle:
-    """A MAVSDK MissionRawServer in a child process; ``missions`` gets what it received."""
+    """A MAVSDK MissionRawServer in a child process, listening on UDP (or TCP with
+    ``tcp=True``); ``url`` is the ground station's URL, ``next_line()`` its reports."""
 
-    def __init__(self) -> None:
+    def __init__(self, tcp: bool = False) -> None:
         self.port = free_udp_port()
-        self.url = f"udpout:127.0.0.1:{self.port}"
+        self.url = f"{'tcp' if tcp else 'udpout'}:127.0.0.1:{self.port}"
+        listen = f"{'tcpin' if tcp else 'udpin'}://127.0.0.1:{self.port}"
         self.proc = subprocess.Popen(
-            [sys.executable, str(HERE / "mavsdk_vehicle.py"), f"udpin://127.0.0.1:{self.port}"],
+            [sys.executable, str(HERE / "mavsdk_vehicle.py"), listen],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             text=True,
@@ -87,6 +89,22 @@ def mavsdk_vehicle():
         yield vehicle
     finally:
         vehicle.stop()
+
+
+@pytest.fixture
+def start_mavsdk_vehicle():
+    """Start MAVSDK vehicles with MavsdkVehicle's options; all stopped at the end."""
+    started: list[MavsdkVehicle] = []
+
+    def start(**kwargs) -> MavsdkVehicle:
+        started.append(MavsdkVehicle(**kwargs))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for vehicle in started:
+            vehicle.stop()
 
 
 class ScriptedPeer:

@@ -70,6 +70,14 @@ def test_upload_to_mavsdk_items_identical(link, mavsdk_vehicle, plan_factory, au
     assert [i.seq for i in result.verify.items] == list(range(100))
 
 
+def test_upload_over_tcp(start_mavsdk_vehicle, plan_factory):
+    vehicle = start_mavsdk_vehicle(tcp=True)
+    with connect(vehicle.url, timeout=10.0) as conn:
+        items = hundred_items(plan_factory)
+        assert MissionClient(conn).upload(items).verified
+    assert_identical(items, vehicle_items(vehicle))
+
+
 def test_progress_states_download_and_clear(link, mavsdk_vehicle, plan_factory):
     items = hundred_items(plan_factory)[:20]
     calls = []
