@@ -322,9 +322,8 @@ class HarmonicModel:
         b = self.bounds_
         tol = 1e-9 * max(b.width, b.height)
         inside = b.contains(x, y, tol) & np.isfinite(x) & np.isfinite(y)
-        gx, gy = self._grid.x, self._grid.y
-        ix = np.abs(np.where(inside, x, gx[0])[..., None] - gx).argmin(axis=-1)
-        iy = np.abs(np.where(inside, y, gy[0])[..., None] - gy).argmin(axis=-1)
+        ix = _nearest(self._grid.x, np.where(inside, x, self._grid.x[0]))
+        iy = _nearest(self._grid.y, np.where(inside, y, self._grid.y[0]))
         return inside & self._grid.valid[iy, ix]
 
     def _clamp(self, x, y) -> tuple[np.ndarray, np.ndarray]:
@@ -395,7 +394,9 @@ class HarmonicModel:
         * ``M`` is :meth:`information` (noise ``sigma`` per component, samples every
           ``sample_dt`` flow time along the path, trapezoid weights on the nodes ``t``);
         * ``P = diag(prior_precision_)`` is the prior (see the class docstring), so E is
-          finite with few or no samples (no samples: E about ``sqrt(H + 1)``);
+          finite with few or no samples (with none, ``E = sqrt(sum(gram_ /
+          prior_precision_) / e_fluct)``, of order one: about the square root of the number
+          of harmonics per mode);
         * ``Q = I_r kron diag(1, 1/2, ..., 1/2)`` is the full-field squared-error metric
           averaged over one period (the modes are orthonormal over the grid);
         * ``e_fluct`` is :attr:`fluctuation_energy_`.
@@ -500,6 +501,12 @@ def _basis(t: np.ndarray, omega: float, H: int) -> np.ndarray:
     for h in range(1, H + 1):
         cols += [np.cos(h * omega * t), np.sin(h * omega * t)]
     return np.column_stack(cols)
+
+
+def _nearest(axis: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Index of the nearest entry of the increasing ``axis`` to each of ``values``."""
+    i = np.clip(np.searchsorted(axis, values), 1, axis.size - 1)
+    return np.where(values - axis[i - 1] <= axis[i] - values, i - 1, i)
 
 
 def _lstsq(B: np.ndarray, y: np.ndarray) -> np.ndarray:
