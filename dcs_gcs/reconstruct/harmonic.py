@@ -10,10 +10,13 @@ of the flow's angular frequency ``w = 2 pi / period``::
     a_k(t) = c_k0 + sum_{h=1..H} (c_kh cos(h w t) + s_kh sin(h w t)) = b(t)^T theta_k
 
 with ``b(t) = [1, cos(w t), sin(w t), ..., cos(H w t), sin(H w t)]`` (``2H + 1`` entries) and
-the unknowns ``theta = [theta_1; ...; theta_r]`` (``p = r (2H + 1)``, mode-major). A
-measurement of ``(u, v)`` at ``(t, x, y)`` gives two linear rows in ``theta``::
+the unknowns ``theta = [theta_1; ...; theta_r]`` (mode-major). A measurement of ``(u, v)`` at
+``(t, x, y)`` gives two linear rows in ``theta``::
 
     [u; v] - mean(x) = Phi(x) a(t) = (Phi(x) kron b(t)^T) theta.
+
+The full model has ``p = r (2H + 1)`` unknowns; by default each mode keeps only the
+harmonics that carry its energy (:attr:`HarmonicModel.terms_` lists the columns kept).
 
 The mean and modes are interpolated in space by C2 tensor-product cubic B-splines through
 the grid values (not-a-knot end conditions; masked cells count as zero velocity). The same
@@ -425,6 +428,13 @@ class HarmonicModel:
         symbolically so free segment durations are differentiated). The spline evaluation is
         one mapped ``Function`` call over the N nodes and ``M`` is two matrix products, so
         the graph size does not grow with N; exact Hessians work.
+
+        E couples all nodes, so its Hessian is dense (3N x 3N). ``nlpsol``'s default Hessian
+        of the Lagrangian uses symmetric colouring, whose build time grows steeply with N on
+        this term (measured: 0.35 s at N = 60, 1.2 s at 100, 13.5 s at 200); passing
+        ``hess_lag`` built as ``triu(jacobian(gradient(L, x), x))`` avoids it (0.02-0.05 s)
+        and solves in the same iterations. E is an integral, so a modest number of nodes
+        (e.g. 50-100 with their own weights) represents it well.
         """
         import casadi as ca
 
