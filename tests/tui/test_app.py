@@ -21,9 +21,11 @@ def test_every_view_fits_the_terminal(tui, size):
             region = view.region
             assert region.width == size[0] and region.bottom <= size[1] - 1  # footer below
             for fmap in view.query(FieldMap):
-                width, height, _ = fmap.map_size()
-                assert width >= 20 and height >= 5, (tab, fmap.id, width, height)
+                assert fmap.region.width >= 24 and fmap.region.height >= 7, (tab, fmap.id)
                 assert fmap.region.right <= size[0]
+                if fmap.has_field:
+                    width, height, _ = fmap.map_size()
+                    assert width >= 20 and height >= 5, (tab, fmap.id, width, height)
         footer = app.query_one("Footer")
         assert footer.region.y == size[1] - 1 and footer.region.height == 1
 

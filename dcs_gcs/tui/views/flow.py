@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -30,6 +32,8 @@ class FlowData:
         self.t_min, self.t_max = float(t[0]), float(t[-1])
         speed = np.hypot(snapshots.u, snapshots.v)
         self.speed_max = float(np.nanmax(speed)) if np.isfinite(speed).any() else 1.0
+        self._harmonic = None
+        self._lock = threading.Lock()
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Grid axes and velocity ``u``, ``v`` (ny, nx) at time ``t`` (NaN off the valid cells)."""
@@ -42,6 +46,17 @@ class FlowData:
         v[~s.valid] = np.nan
         return s.x, s.y, u, v
 
+    def harmonic_model(self):
+        """The harmonic model of the POD coefficients (for moving-sample reconstruction),
+        fitted on first use and kept."""
+        from dcs_gcs.reconstruct import HarmonicModel
+
+        with self._lock:
+            if self._harmonic is None:
+                period = self.flow.period
+                self._harmonic = HarmonicModel().fit(self.pod, self.snapshots, period=period)
+            return self._harmonic
+
     @property
     def time_step(self) -> float:
         """Step of the time keys: a twentieth of the period, or a fortieth of the span."""
@@ -50,15 +65,35 @@ class FlowData:
 
 
 def load_flow_data(source: str) -> FlowData:
-    """Load, sample and decompose a flow (runs in a worker thread)."""
+    """Load, sample and decompose a flow (runs in a worker thread).
+
+    The last few results are kept, keyed by the source and, for files, their size and
+    modification time, so loading the same flow again is instant.
+    """
     from dcs_gcs.cli.common import open_flow
     from dcs_gcs.flow import sample
     from dcs_gcs.pod import POD
 
+    path = Path(source)
+    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
+    key = (source, stamp)
+    with _CACHE_LOCK:
+        if key in _CACHE:
+            return _CACHE[key]
     flow = open_flow(source)
     snapshots = sample(flow)
     pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots.matrix(copy=False))
-    return FlowData(source, flow, snapshots, pod)
+    data = FlowData(source, flow, snapshots, pod)
+    with _CACHE_LOCK:
+        _CACHE[key] = data
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+    return data
+
+
+_CACHE: dict[tuple, FlowData] = {}
+_CACHE_SIZE = 3
+_CACHE_LOCK = threading.Lock()
 
 
 def draw_flow(view_map: FieldMap, data: FlowData, t: float) -> None:

@@ -47,7 +47,7 @@ class PlanView(Vertical):
         Binding("p", "plan", "Plan", tooltip="Compute waypoints and trajectory (Algorithm 1)"),
         Binding("x", "cancel", "Cancel", tooltip="Cancel the planning in progress"),
         Binding("e", "export", "Export", tooltip="Export plan.json, .plan and .waypoints"),
-        Binding("l", "load_spec", "Load", tooltip="Load a mission spec (TOML)"),
+        Binding("l", "load", "Load", tooltip="Load a mission spec (.toml) or a plan (plan.json)"),
         Binding("s", "save_spec", "Save", tooltip="Save the form to the spec file (TOML)"),
     ]
 
@@ -120,12 +120,28 @@ class PlanView(Vertical):
         self.draw()
         return True
 
-    def action_load_spec(self) -> None:
+    def load_plan(self, path: str | Path) -> bool:
+        """Load a saved plan: its spec goes into the form, the plan is shown."""
+        try:
+            plan = Plan.load(path)
+        except SpecError as exc:
+            self.app.say(str(exc), severity="error")
+            return False
+        self.form.fill(plan.spec)
+        self.show_plan(plan)
+        self.app.say(f"plan loaded from {path}")
+        return True
+
+    def action_load(self) -> None:
         from dcs_gcs.tui.screens.pick import FilePicker
 
+        def load(path: Path | None) -> None:
+            if path is not None:
+                (self.load_plan if path.suffix == ".json" else self.load_spec)(path)
+
         self.app.push_screen(
-            FilePicker(self.app.workdir, (".toml",), title="Load a mission spec"),
-            lambda path: self.load_spec(path) if path else None,
+            FilePicker(self.app.workdir, (".toml", ".json"), title="Load a spec or a plan"),
+            load,
         )
 
     def action_save_spec(self) -> None:

@@ -36,10 +36,10 @@ class Reconstructor:
     """
 
     def __init__(self, data: Any, sigma: float | None = None):
-        from dcs_gcs.reconstruct import HarmonicModel, KalmanReconstructor
+        from dcs_gcs.reconstruct import KalmanReconstructor
 
         self.data = data
-        self.model = HarmonicModel().fit(data.pod, data.snapshots, period=data.flow.period)
+        self.model = data.harmonic_model()
         self.sigma = sigma or 0.01 * self.model.velocity_rms_
         self.filter = KalmanReconstructor(self.model, self.sigma)
         self.fused = 0

@@ -28,7 +28,7 @@ from dcs_gcs.tui.widgets.field_map import FieldMap, Marker, Polyline
 DEFAULT_URL = "udpin:127.0.0.1:14540"
 TRACK_STYLE = "bold #40e0ff"
 VEHICLE_STYLE = "bold black on #40e0ff"
-#: Seconds to wait for the first heartbeat after opening the link.
+#: Seconds to wait for the first heartbeat after opening the link (the CLI's --timeout).
 HEARTBEAT_TIMEOUT = 5.0
 
 
@@ -123,7 +123,10 @@ class VehicleView(Vertical):
                     yield Label("url", classes="field-label")
                     yield Input(DEFAULT_URL, id="vehicle-url", compact=True)
                 with Horizontal(classes="field"):
-                    yield Label("speed-up", classes="field-label")
+                    yield Label("timeout s", classes="field-label")
+                    yield Input(repr(HEARTBEAT_TIMEOUT), id="vehicle-timeout", compact=True)
+                with Horizontal(classes="field"):
+                    yield Label("SITL x", classes="field-label")
                     yield Input("10", id="vehicle-speedup", compact=True)
                 yield Static("SITL: stopped", id="vehicle-sitl")
                 yield Static("link: closed", id="vehicle-link")
@@ -220,10 +223,10 @@ class VehicleView(Vertical):
         self._show_log_state()
         self.say(f"link recording {'on' if self.record_log else 'off'} (from the next connect)")
 
-    def _show_log_state(self) -> None:
+    def _show_log_state(self, link: str = "closed") -> None:
         if self.conn is None:
             state = "on" if self.record_log else "off"
-            self.query_one("#vehicle-link", Static).update(f"link: closed\nlog: {state}")
+            self.query_one("#vehicle-link", Static).update(f"link: {link}\nlog: {state}")
 
     def action_connect(self) -> None:
         if "connect" in self.busy:
@@ -234,6 +237,13 @@ class VehicleView(Vertical):
             self._show_log_state()
             self.say("disconnected")
             return
+        try:
+            timeout = float(self.query_one("#vehicle-timeout", Input).value)
+            if not timeout > 0:
+                raise ValueError
+        except ValueError:
+            self.say("timeout must be a positive number of seconds", severity="error")
+            return
         tlog = None
         if self.record_log:
             tlog = self.app.workdir / "logs" / time.strftime("dcs-%Y%m%d-%H%M%S.tlog")
@@ -241,10 +251,10 @@ class VehicleView(Vertical):
         self.busy.add("connect")
         self.query_one("#vehicle-link", Static).update(f"link: connecting to {url} ...")
         self.say(f"connecting to {url}")
-        self._connect(url, tlog)
+        self._connect(url, tlog, timeout)
 
     @work(thread=True, group="link")
-    def _connect(self, url: str, tlog: Path | None) -> None:
+    def _connect(self, url: str, tlog: Path | None, timeout: float) -> None:
         from dcs_gcs.link.connection import MavConnection
 
         try:
@@ -255,7 +265,7 @@ class VehicleView(Vertical):
             self.post_message(self.Failed("connect", str(exc)))
             return
         try:
-            conn.wait_heartbeat(HEARTBEAT_TIMEOUT)
+            conn.wait_heartbeat(timeout)
         except DcsError as exc:
             conn.close()
             self.post_message(self.Failed("connect", str(exc)))
@@ -351,8 +361,7 @@ class VehicleView(Vertical):
         if event.what == "SITL":
             self.query_one("#vehicle-sitl", Static).update("SITL: failed")
         elif event.what == "connect":
-            self.query_one("#vehicle-link", Static).update("link: failed")
-            self._show_log_state()
+            self._show_log_state("failed")
         elif event.what == "upload":
             self.query_one("#vehicle-progress", ProgressBar).update(total=1, progress=0)
             self.query_one("#vehicle-mission", Static).update(event.error)

@@ -1,0 +1,117 @@
+"""The Vehicle view against real UDP links: a silent URL, the built-in SITL, named errors."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.spec import MissionSpec
+from sitl.launcher import SitlProcess, free_udp_port
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _line_plan(path) -> None:
+    """A small hand-made plan (start, two waypoints, goal) saved as plan.json."""
+    spec = MissionSpec()
+    xy = np.array([[0.1, 0.1], [0.5, 0.3], [0.9, 0.5], [1.3, 0.7]])
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    vel = np.gradient(xy, t, axis=0)
+    traj = Trajectory(t, xy, vel, [0, 1, 2, 3])
+    costs = {"D": 3.0, "E": 0.0, "F": 0.0, "J": 3.0}
+    Plan(spec, xy[1:3], [0, 1], [0, 1], traj, costs).save(path)
+
+
+def test_a_vehicle_that_never_answers(tui):
+    async def scenario(app, pilot):
+        await tui.flow_loaded(app, pilot)
+        await pilot.press("3")
+        app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{free_udp_port()}"
+        app.query_one("#vehicle-timeout").value = "0.5"
+        await pilot.press("c")
+        await tui.until(pilot, lambda: "no heartbeat" in tui.log_text(app), what="no heartbeat")
+        assert any("no heartbeat from system 1 component 1" in n for n in tui.notifications(app))
+        view = app.query_one("#vehicle-view")
+        assert view.conn is None and "failed" in str(app.query_one("#vehicle-link").render())
+        await pilot.press("u")  # upload without a link or plan: a message, nothing else
+        assert "nothing to upload" in tui.log_text(app)
+        await pilot.press("1", "right_square_bracket")  # the app keeps working
+        assert app.query_one("#flow-map").caption == "t = 0.50"
+
+    tui.run(tui.app(), scenario)
+
+
+def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
+    port = free_udp_port()
+    seen = {}
+
+    async def scenario(app, pilot):
+        await tui.flow_loaded(app, pilot)
+        await pilot.press("3")
+        view = app.query_one("#vehicle-view")
+        app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+        app.query_one("#vehicle-speedup").value = "20"
+        await pilot.press("t")
+        await tui.until(pilot, lambda: view.sitl is not None, what="the SITL")
+        seen["pid"] = view.sitl.pid
+        assert _pid_alive(seen["pid"])
+        assert f"pid {seen['pid']}" in str(app.query_one("#vehicle-sitl").render())
+        await pilot.press("c")
+        await tui.until(pilot, lambda: view.conn is not None, what="the link")
+
+        def alive() -> bool:
+            text = str(app.query_one("#vehicle-status").render())
+            return "alive" in text and "msg/s" in text and "pos x" in text
+
+        await tui.until(pilot, alive, what="live status")
+        status = view.monitor.status()
+        assert status.alive and status.rate > 10 and status.x is not None
+        assert status.mode == "LOITER" and not status.armed
+        logs = list((tmp_path / "logs").glob("dcs-*.tlog"))
+        assert len(logs) == 1 and logs[0] == view.tlog
+        assert logs[0].name in str(app.query_one("#vehicle-link").render())
+        # the vehicle drifts with the flow while disarmed: the track is drawn
+        await tui.until(pilot, lambda: len(view.recorder.track()) > 5, what="a track")
+        await pilot.pause(0.3)
+        assert any(m.text == "◆" for m in view.fmap.markers)
+        await pilot.press("c")
+        assert view.conn is None and "closed" in str(app.query_one("#vehicle-link").render())
+        assert logs[0].stat().st_size > 1000
+        await pilot.press("t")
+        await tui.until(pilot, lambda: view.sitl is None, what="the SITL to stop")
+        assert "SITL: stopped" in str(app.query_one("#vehicle-sitl").render())
+        assert not _pid_alive(seen["pid"])
+
+    tui.run(tui.app(), scenario)
+
+
+def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
+    _line_plan(tmp_path / "plan.json")
+    port = free_udp_port()
+    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5"]
+    with SitlProcess([*args, "--mission-fault", "write-request1-error-ack"]):
+
+        async def scenario(app, pilot):
+            await tui.flow_loaded(app, pilot)
+            await pilot.press("2")
+            assert app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+            await pilot.press("3")
+            view = app.query_one("#vehicle-view")
+            app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+            await pilot.press("c")
+            await tui.until(pilot, lambda: view.conn is not None, what="the link")
+            await pilot.press("u")
+            await tui.until(pilot, lambda: "upload failed" in tui.log_text(app), what="error")
+            assert "MissionRejected" in str(app.query_one("#vehicle-mission").render())
+            assert any("MissionRejected" in n for n in tui.notifications(app))
+            assert "upload" not in view.busy and view.conn is not None
+
+        tui.run(tui.app(), scenario)
