@@ -8,6 +8,7 @@ from another thread.
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 from typing import Any, ClassVar
@@ -114,6 +115,8 @@ class VehicleView(Vertical):
         self.uploaded = None  # the UploadResult of the last upload
         self.busy: set[str] = set()
         self._drawn: tuple[Any, Any] = (None, None)
+        self._handoff = threading.Lock()
+        self._closing = False
 
     def compose(self) -> ComposeResult:
         with Horizontal():
@@ -150,11 +153,24 @@ class VehicleView(Vertical):
         self.shutdown()
 
     def shutdown(self) -> None:
-        """Close the link and stop the SITL (on quit)."""
+        """Close the link and stop the SITL (on quit); a SITL or link still being started
+        is stopped by its worker when it comes up."""
+        with self._handoff:
+            self._closing = True
         self._close_link()
         if self.sitl is not None:
             self.sitl.stop()
             self.sitl = None
+
+    def _hand_over(self, attr: str, thing: Any, message: Message) -> None:
+        """From a worker: keep ``thing`` as ``self.<attr>`` (so that :meth:`shutdown` sees it)
+        and post ``message``; or, if the app is quitting, stop or close it."""
+        with self._handoff:
+            if not self._closing:
+                setattr(self, attr, thing)
+                self.post_message(message)
+                return
+        (thing.stop if hasattr(thing, "stop") else thing.close)()
 
     def say(self, text: str, severity: str = "information") -> None:
         self.app.say(text, severity=severity)
@@ -196,7 +212,7 @@ class VehicleView(Vertical):
         except Exception as exc:  # SitlError, OSError: shown, never raised into the UI
             self.post_message(self.Failed("SITL", f"SITL failed to start: {exc}"))
             return
-        self.post_message(self.SitlStarted(sitl))
+        self._hand_over("sitl", sitl, self.SitlStarted(sitl))
 
     @work(thread=True, group="sitl")
     def _stop_sitl(self, sitl: Any) -> None:
@@ -270,7 +286,7 @@ class VehicleView(Vertical):
             conn.close()
             self.post_message(self.Failed("connect", str(exc)))
             return
-        self.post_message(self.Connected(conn, tlog))
+        self._hand_over("conn", conn, self.Connected(conn, tlog))
 
     def on_vehicle_view_connected(self, event: Connected) -> None:
         from dcs_gcs.link.monitor import LinkMonitor, MonitorThread
