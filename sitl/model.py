@@ -142,9 +142,14 @@ class VehicleModel:
     def _desired_own_velocity(
         self, setpoint: Setpoint | None, flow: tuple[float, float]
     ) -> np.ndarray:
-        """Own velocity that makes the ground velocity follow ``setpoint``, within limits."""
+        """Own velocity that makes the ground velocity follow ``setpoint``, within limits.
+
+        Without a setpoint there is no thrust: no own horizontal velocity, and an aerial
+        vehicle sinks to the ground at the vertical speed limit.
+        """
         if setpoint is None:
-            return np.zeros(3)
+            sink = self.limits.max_climb if self.vertical == "air" else 0.0
+            return np.array([0.0, 0.0, sink])
         lim = self.limits
         ground = np.zeros(2)
         vz = 0.0

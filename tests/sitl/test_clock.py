@@ -1,0 +1,42 @@
+"""Simulation clock: exact fixed steps, step length bounds, pacing and slips."""
+
+import time
+
+import pytest
+
+from sitl.clock import MAX_WALL_STEP_RATE, Pacer, SimClock, physics_step
+
+
+def test_sim_clock_is_exact_after_many_steps():
+    clock = SimClock(0.02)
+    for _ in range(250_000):
+        clock.tick()
+    assert clock.now == pytest.approx(5000.0, abs=1e-9)
+    assert clock.time_boot_ms == 5_000_000
+    assert clock.time_usec == 5_000_000_000
+
+
+def test_physics_step_grows_only_when_free_running():
+    assert physics_step(50, 1, lockstep=False) == pytest.approx(0.02)
+    assert physics_step(50, 100, lockstep=False) == pytest.approx(100 / MAX_WALL_STEP_RATE)
+    assert physics_step(50, 100, lockstep=True) == pytest.approx(0.02)
+    with pytest.raises(ValueError):
+        physics_step(0, 1, False)
+
+
+def test_pacer_maps_sim_time_to_wall_time_and_slips_when_late():
+    pacer = Pacer(speedup=10)
+    pacer.anchor(5.0)
+    start = time.monotonic()
+    assert pacer.deadline(6.0) == pytest.approx(start + 0.1, abs=0.01)
+    time.sleep(0.35)  # 3.5 s of simulation late at 10x
+    pacer.check_lag(5.0)
+    assert pacer.slips == 1
+    assert pacer.deadline(5.0) == pytest.approx(time.monotonic(), abs=0.01)
+    lock = Pacer(speedup=10, lockstep=True)
+    lock.anchor(0.0)
+    time.sleep(0.3)
+    lock.check_lag(0.0)
+    assert lock.slips == 0
+    with pytest.raises(ValueError):
+        Pacer(0)
