@@ -4,7 +4,8 @@ URLs (:class:`ConnectionUrl`) are accepted in pymavlink's form (``udpin:HOST:POR
 ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``tcpin:HOST:PORT``, a serial device
 ``/dev/ttyUSB0[:BAUD]``) and in MAVSDK's (``udpin://HOST:PORT``, ``udpout://HOST:PORT``,
 ``tcpout://HOST:PORT`` or the older ``tcp://``, ``tcpin://HOST:PORT``,
-``serial:///dev/ttyUSB0:BAUD``), and converted both ways (:meth:`ConnectionUrl.pymavlink`,
+``serial:///dev/ttyUSB0:BAUD``), and converted both ways (a listening URL may give port 0:
+the system picks a free one, see :attr:`MavConnection.local_port`) (:meth:`ConnectionUrl.pymavlink`,
 :meth:`ConnectionUrl.mavsdk`) so that both backends reuse one URL.
 
 :class:`MavConnection` opens the link with pymavlink (MAVLink 2, dialect ``common``), as
@@ -90,7 +91,8 @@ class ConnectionUrl:
         if m:
             scheme, host, port = m.group(1), m.group(2), int(m.group(3))
             kind = {"udp": "udpin", "tcpout": "tcp"}.get(scheme, scheme)
-            if not 0 < port < 65536:
+            listening = kind in ("udpin", "tcpin")
+            if not (0 if listening else 1) <= port < 65536:
                 raise ConnectionUrlError(f"{url!r}: port {port} is out of range 1-65535")
             if not host:
                 if kind in ("udpout", "tcp"):
@@ -219,6 +221,7 @@ class MavConnection:
         self._lock = threading.RLock()
         self._subs: list[Subscription] = []
         self._subs_lock = threading.Lock()
+        self._listeners: tuple[Callable[[Any], None], ...] = ()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._heartbeat = threading.Condition()
@@ -287,6 +290,16 @@ class MavConnection:
     def is_open(self) -> bool:
         return self._m is not None
 
+    @property
+    def local_port(self) -> int:
+        """The port this side's socket is bound to (for ``udpin:HOST:0``, the one picked)."""
+        if self._m is None:
+            raise LinkError(f"{self.url}: the link is not open")
+        sock = getattr(self._m, "listen", None) or getattr(self._m, "port", None)
+        if not hasattr(sock, "getsockname"):
+            raise LinkError(f"{self.url}: not a socket link")
+        return int(sock.getsockname()[1])
+
     # ------------------------------------------------------------------ sending
     @property
     def mav(self) -> Any:
@@ -308,6 +321,19 @@ class MavConnection:
             self.sent += 1
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
+
+    def send_raw(self, packet: bytes | bytearray) -> None:
+        """Write one already packed MAVLink packet as it is (another MAVLink stack sharing
+        this link, e.g. MAVSDK on a ``raw://`` connection); thread-safe and recorded in the
+        tlog like every outgoing message."""
+        with self._lock:
+            m = self._m
+            if m is None:
+                raise LinkError(f"{self.url}: the link is closed")
+            m.write(bytes(packet))
+            self.sent += 1
+            if self.tlog is not None:
+                self.tlog.write(packet)
 
     def send_heartbeat(self) -> None:
         self.mav.heartbeat_send(
@@ -339,6 +365,16 @@ class MavConnection:
         with self._subs_lock:
             self._subs.append(sub)
         return sub
+
+    def add_listener(self, callback: Callable[[Any], None]) -> None:
+        """Call ``callback(msg)`` on the reader thread for every valid incoming message, from
+        any sender, before the subscriptions get it (keep it short: it delays the link)."""
+        with self._subs_lock:
+            self._listeners = (*self._listeners, callback)
+
+    def remove_listener(self, callback: Callable[[Any], None]) -> None:
+        with self._subs_lock:
+            self._listeners = tuple(c for c in self._listeners if c is not callback)
 
     def _unsubscribe(self, sub: Subscription) -> None:
         with self._subs_lock:
@@ -432,6 +468,8 @@ class MavConnection:
                 self.last_heartbeat = msg
                 self.last_heartbeat_time = time.monotonic()
                 self._heartbeat.notify_all()
+        for listener in self._listeners:
+            listener(msg)
         with self._subs_lock:
             subs = list(self._subs)
         for sub in subs:

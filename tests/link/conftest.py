@@ -43,11 +43,6 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture
-def free_port() -> int:
-    return free_udp_port()
-
-
 class MavsdkVehicle:
     """A MAVSDK MissionRawServer in a child process, listening on UDP (or TCP with
     ``tcp=True``); ``url`` is the ground station's URL, ``next_line()`` its reports."""
@@ -118,14 +113,14 @@ class ScriptedPeer:
         component: int = 1,
         signing_key: bytes | None = None,
     ):
-        self.port = free_udp_port()
-        self.url = f"udpout:127.0.0.1:{self.port}"
         self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{self.port}",
+            "udpin:127.0.0.1:0",  # the system picks a free port: no race with other tests
             source_system=system,
             source_component=component,
             dialect="common",
         )
+        self.port = self.conn.port.getsockname()[1]
+        self.url = f"udpout:127.0.0.1:{self.port}"
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.script = script

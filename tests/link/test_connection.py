@@ -132,7 +132,7 @@ def test_serial_urls(url, baud, device, rate):
         "",
         "udp",
         "udpout::14550",
-        "udpin:1.2.3.4:0",
+        "udpout:1.2.3.4:0",
         "udpin:1.2.3.4:70000",
         "http://x:1",
         "tcp://:5760",
@@ -142,6 +142,11 @@ def test_bad_urls_are_one_line_link_errors(url):
     with pytest.raises(ConnectionUrlError) as err:
         ConnectionUrl.parse(url)
     assert err.value.exit_code == 3 and "\n" not in str(err.value)
+
+
+def test_listening_on_port_0_picks_a_free_port():
+    with MavConnection("udpin:127.0.0.1:0") as a, MavConnection("udpin:127.0.0.1:0") as b:
+        assert a.local_port > 0 and b.local_port > 0 and a.local_port != b.local_port
 
 
 def test_targets_and_keys():

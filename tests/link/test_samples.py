@@ -132,10 +132,10 @@ def test_samples_without_a_fix_are_dropped():
     assert samples.t[0] == pytest.approx(T0 + 0.45 / GEO.time_scale)
 
 
-def test_live_link_recording(free_port):
-    port = free_port
-    receiver = MavConnection(f"udpin:127.0.0.1:{port}", heartbeat_interval=0).open()
+def test_live_link_recording():
+    receiver = MavConnection("udpin:127.0.0.1:0", heartbeat_interval=0).open()
     try:
+        port = receiver.local_port
         sender = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{port}", source_system=1, source_component=1, dialect="common"
         )
@@ -158,17 +158,14 @@ def test_live_link_recording(free_port):
 def test_sitl_flow_sensor_round_trip(tmp_path):
     """The SITL's WIND_COV, logged and extracted, is the double gyre at the logged position
     and flow time: frames, units and the time origin agree end to end."""
-    from sitl.launcher import SitlProcess, free_udp_port
+    from sitl.launcher import SitlProcess
 
-    port = free_udp_port()
     log_path = tmp_path / "sitl.tlog"
-    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "10", "--t0", "3.0"]
-    with (
-        SitlProcess([*args, "--start", "0.6", "0.4"]),
-        MavConnection(f"udpin:127.0.0.1:{port}", tlog=log_path) as conn,
-    ):
-        conn.wait_heartbeat(10.0)
-        time.sleep(1.0)  # about 10 simulated seconds of telemetry
+    with MavConnection("udpin:127.0.0.1:0", tlog=log_path) as conn:
+        args = ["--connect", f"udpout:127.0.0.1:{conn.local_port}", "--speedup", "10"]
+        with SitlProcess([*args, "--t0", "3.0", "--start", "0.6", "0.4"]):
+            conn.wait_heartbeat(10.0)
+            time.sleep(1.0)  # about 10 simulated seconds of telemetry
     samples, track = samples_from_tlog(log_path, GEO, t0=3.0)
     assert len(samples) > 30 and len(track) >= len(samples) - 2
     assert samples.t.min() >= 3.0 and np.all(np.diff(samples.t) > 0)

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from dcs_gcs.link.connection import NoHeartbeat, connect, mavlink
+from dcs_gcs.link.connection import MavConnection, NoHeartbeat, mavlink
 from dcs_gcs.link.mission_client import (
     AckTimeout,
     ItemMismatch,
@@ -21,7 +21,7 @@ from dcs_gcs.link.mission_client import (
 )
 from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.mission.items import MissionItem
-from sitl.launcher import SitlProcess, free_udp_port, start_vehicle
+from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
 
 SPEEDUP = 10.0  # the SITL's protocol timeouts run on its clock: 10x faster than spec
@@ -29,22 +29,38 @@ TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
 KEY = "a5" * 32
 
 
+def listen(signing_key: str | None = None, port: int = 0) -> MavConnection:
+    """A ground-station link listening on ``port`` (0: a free one the system picks)."""
+    return MavConnection(f"udpin:127.0.0.1:{port}", signing_key=signing_key).open()
+
+
 class Sitl:
-    """A SITL child process and a ground-station link to it."""
+    """A SITL child process sending to a ground-station link; ``connect()`` opens another
+    link on the same port after the first was closed."""
 
     def __init__(self, *args: str, signing_key: str | None = None, gcs_key: str | None = None):
-        port = free_udp_port()
-        argv = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", str(SPEEDUP), *args]
+        self.first = listen(gcs_key)
+        self.port = self.first.local_port
+        argv = ["--connect", f"udpout:127.0.0.1:{self.port}", "--speedup", str(SPEEDUP), *args]
         if signing_key:
             argv += ["--signing-key", signing_key]
         self.process = SitlProcess(argv).start()
-        self.url = f"udpin:127.0.0.1:{port}"
         self.gcs_key = gcs_key
 
-    def connect(self, timeout: float = 10.0):
-        return connect(self.url, timeout=timeout, signing_key=self.gcs_key)
+    def connect(self, timeout: float = 10.0) -> MavConnection:
+        conn, self.first = self.first, None
+        if conn is None:
+            conn = listen(self.gcs_key, self.port)
+        try:
+            conn.wait_heartbeat(timeout)
+        except BaseException:
+            conn.close()
+            raise
+        return conn
 
     def stop(self) -> None:
+        if self.first is not None:
+            self.first.close()
         self.process.stop()
 
 
@@ -65,20 +81,26 @@ def sitl():
 
 @pytest.fixture
 def vehicle_thread():
-    """Start an in-process SITL vehicle with ``SitlConfig`` fields; yields its GCS URL."""
+    """Start an in-process SITL vehicle with ``SitlConfig`` fields; returns a ground-station
+    link to it that has heard its heartbeat (closed at the end)."""
     started = []
 
-    def start(**config) -> str:
-        port = free_udp_port()
-        cfg = SitlConfig(connect=f"udpout:127.0.0.1:{port}", speedup=SPEEDUP, **config)
+    def start(**config) -> MavConnection:
+        conn = listen()
+        started.append(conn)
+        cfg = SitlConfig(connect=f"udpout:127.0.0.1:{conn.local_port}", speedup=SPEEDUP, **config)
         started.append(start_vehicle(cfg))
-        return f"udpin:127.0.0.1:{port}"
+        conn.wait_heartbeat(10.0)
+        return conn
 
     try:
         yield start
     finally:
-        for v in started:
-            v.stop()
+        for thing in reversed(started):  # vehicles first, then links
+            if isinstance(thing, MavConnection):
+                thing.close()
+            else:
+                thing.stop()
 
 
 def client(conn, **kwargs) -> MissionClient:
@@ -197,7 +219,7 @@ SLACK = 0.5  # seconds of scheduling slack on a loaded machine
 def test_write_fault_named_error_and_previous_mission_kept(vehicle_thread, plan_factory, fault):
     error, state, bound, previous = WRITE_FAULTS[fault]
     mission = items(plan_factory, B)
-    with connect(vehicle_thread(mission_fault=fault)) as conn:
+    with vehicle_thread(mission_fault=fault) as conn:
         mc = client(conn)
         before = mission[:previous]
         if previous:
@@ -225,7 +247,7 @@ def test_write_fault_named_error_and_previous_mission_kept(vehicle_thread, plan_
 def test_read_fault_named_error_within_bounds(vehicle_thread, plan_factory, fault):
     error, state, bound = READ_FAULTS[fault]
     mission = items(plan_factory, B)
-    with connect(vehicle_thread(mission_fault=fault)) as conn:
+    with vehicle_thread(mission_fault=fault) as conn:
         mc = client(conn)
         mc.upload(mission, verify=False)
         t0 = time.monotonic()
@@ -246,7 +268,7 @@ def test_read_fault_named_error_within_bounds(vehicle_thread, plan_factory, faul
 )
 def test_first_response_faults_are_retried(vehicle_thread, plan_factory, fault, operation):
     mission = items(plan_factory, B)
-    with connect(vehicle_thread(mission_fault=fault)) as conn:
+    with vehicle_thread(mission_fault=fault) as conn:
         mc = client(conn)
         result = mc.upload(mission)
     transfer = result.upload if operation == "upload" else result.verify
@@ -254,8 +276,8 @@ def test_first_response_faults_are_retried(vehicle_thread, plan_factory, fault, 
 
 
 def test_error_ack_result_is_named(vehicle_thread, plan_factory):
-    url = vehicle_thread(mission_fault="write-request0-error-ack", mission_fault_result=4)
-    with connect(url) as conn, pytest.raises(MissionRejected) as err:
+    conn = vehicle_thread(mission_fault="write-request0-error-ack", mission_fault_result=4)
+    with conn, pytest.raises(MissionRejected) as err:
         client(conn).upload(items(plan_factory, B))
     assert err.value.result == "MAV_MISSION_NO_SPACE"
     assert "MAV_MISSION_NO_SPACE" in str(err.value)
@@ -273,7 +295,7 @@ def test_mission_fence_and_rally_are_kept_apart(vehicle_thread, plan_factory):
         MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_RALLY_POINT,
                     x=212851000, y=-157839000, z=10.0, mission_type=2)
     ]  # fmt: skip
-    with connect(vehicle_thread()) as conn:
+    with vehicle_thread() as conn:
         mc = client(conn)
         mc.upload(mission)
         assert mc.upload(fence, mission_type=mavlink.MAV_MISSION_TYPE_FENCE).verified
