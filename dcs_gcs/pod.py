@@ -28,7 +28,9 @@ class POD:
     method
         ``"exact"``: full thin SVD, every singular value. ``"randomized"``: Gaussian sketch of
         ``n_modes + oversample`` columns with ``power_iterations`` subspace iterations
-        (Halko et al. 2011); the leading singular values match the exact ones closely.
+        (Halko et al. 2011), the mean removed implicitly (no centred copy of ``X``); on the
+        double gyre the singular values above 1e-10 of the largest match the exact ones to
+        1e-8 relative with one iteration (``bench/bench_pod.py``).
     seed
         Seed of the randomised sketch.
 
@@ -39,6 +41,9 @@ class POD:
     singular_values_ : (k,) in decreasing order.
     coefficients_ : (k, T) time coefficients ``S V^T`` of the fitted snapshots.
     total_energy_ : squared Frobenius norm of the mean-subtracted snapshots.
+    rank : numerical rank (property); ``truncation_error(r)``: relative residual of r modes,
+        accurate to rounding level for both methods (the randomised one measures the
+        residual beyond its kept modes directly).
     energy_ : (k,) cumulative fraction of ``total_energy_`` held by the first 1..k modes.
     """
 
@@ -47,7 +52,7 @@ class POD:
         n_modes: int | None = None,
         method: Method = "randomized",
         oversample: int = 10,
-        power_iterations: int = 2,
+        power_iterations: int = 1,
         seed: int = 0,
     ):
         if method not in ("exact", "randomized"):
@@ -68,24 +73,22 @@ class POD:
         if not np.isfinite(X).all():
             raise ValueError("snapshot matrix has NaN or infinite values")
         self.mean_ = X.mean(axis=1)
-        Xc = X - self.mean_[:, None]
-        self.total_energy_ = float(np.einsum("ij,ij->", Xc, Xc))
-        rank_bound = min(Xc.shape[0], Xc.shape[1] - 1)  # mean removal costs one rank
+        self.total_energy_ = _centered_energy(X, self.mean_)
+        rank_bound = min(X.shape[0], X.shape[1] - 1)  # mean removal costs one rank
         if self.method == "exact":
-            U, s, Vt = np.linalg.svd(Xc, full_matrices=False)
+            U, s, Vt = np.linalg.svd(X - self.mean_[:, None], full_matrices=False)
             self._tail = np.concatenate([np.cumsum((s**2)[::-1])[::-1], [0.0]])
             k = rank_bound if self.n_modes is None else min(self.n_modes, rank_bound)
         else:
             k = min(self.n_modes or 50, rank_bound)
-            U, s, Vt = self._randomized_svd(Xc, k)
+            U, s, Vt = self._randomized_svd(X, k)
         self.modes_ = U[:, :k]
         self.singular_values_ = s[:k]
         self.coefficients_ = s[:k, None] * Vt[:k]
         if self.method == "randomized":
             # Energy beyond the kept modes, from the residual itself: ``total - kept`` would
             # cancel catastrophically (relative accuracy 1e-8 instead of rounding level).
-            resid = Xc - self.modes_ @ self.coefficients_
-            beyond = float(np.einsum("ij,ij->", resid, resid))
+            beyond = _centered_energy(X, self.mean_, self.modes_, self.coefficients_)
             self._tail = np.concatenate([np.cumsum((s[:k] ** 2)[::-1])[::-1], [0.0]]) + beyond
         if self.total_energy_ > 0:
             self.energy_ = np.cumsum(self.singular_values_**2) / self.total_energy_
@@ -93,14 +96,18 @@ class POD:
             self.energy_ = np.ones(k)
         return self
 
-    def _randomized_svd(self, Xc: np.ndarray, k: int):
+    def _randomized_svd(self, X: np.ndarray, k: int):
+        """Randomised SVD of ``X - mean`` without forming it (the mean enters as rank one)."""
         rng = np.random.default_rng(self.seed)
-        ell = min(k + self.oversample, min(Xc.shape))
-        Q, _ = np.linalg.qr(Xc @ rng.standard_normal((Xc.shape[1], ell)))
+        mean = self.mean_
+        ell = min(k + self.oversample, min(X.shape))
+        omega = rng.standard_normal((X.shape[1], ell))
+        Q, _ = np.linalg.qr(X @ omega - np.outer(mean, omega.sum(axis=0)))
         for _ in range(self.power_iterations):
-            Z, _ = np.linalg.qr(Xc.T @ Q)
-            Q, _ = np.linalg.qr(Xc @ Z)
-        Ub, s, Vt = np.linalg.svd(Q.T @ Xc, full_matrices=False)
+            Z, _ = np.linalg.qr(X.T @ Q - (mean @ Q)[None, :])
+            Q, _ = np.linalg.qr(X @ Z - np.outer(mean, Z.sum(axis=0)))
+        B = Q.T @ X - (Q.T @ mean)[:, None]
+        Ub, s, Vt = np.linalg.svd(B, full_matrices=False)
         return Q @ Ub, s, Vt
 
     @property
@@ -144,3 +151,20 @@ class POD:
         coefficients = np.asarray(coefficients)
         r = coefficients.shape[0]
         return self.mean_[:, None] + self.modes_[:, :r] @ coefficients
+
+
+def _centered_energy(
+    X: np.ndarray,
+    mean: np.ndarray,
+    modes: np.ndarray | None = None,
+    coefficients: np.ndarray | None = None,
+    block: int = 256,
+) -> float:
+    """``||X - mean - modes @ coefficients||_F^2``, by row blocks (no full-size temporary)."""
+    total = 0.0
+    for i in range(0, X.shape[0], block):
+        R = X[i : i + block] - mean[i : i + block, None]
+        if modes is not None:
+            R -= modes[i : i + block] @ coefficients
+        total += float(np.einsum("ij,ij->", R, R))
+    return total

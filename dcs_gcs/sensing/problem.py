@@ -45,6 +45,7 @@ from dcs_gcs.flow import Snapshots
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct.static import RCOND, noise_draw
 from dcs_gcs.sensing.mask import KeepOut, allowed_candidates
+from dcs_gcs.sensing.swap import swap_parts
 
 #: Modes kept for the search criterion beyond the ``r`` used (at least this many in all).
 MIN_BASIS_MODES = 40
@@ -149,6 +150,7 @@ class SensingProblem:
         self.C = pod.coefficients_[:r]
         self._s_r = s[:r]
         Ytail = pod.modes_[:, r:] * s[r:]
+        self._Ytail = Ytail
         n = self.n
         # Per-location blocks: Phi_i^T Phi_i (n, r, r) and Phi_i^T Ytail_i (n, r, k - r).
         Pu, Pv = self.Phi[:n], self.Phi[n:]
@@ -189,8 +191,30 @@ class SensingProblem:
         return self._criterion(self._G[sets].sum(axis=1), self._H[sets].sum(axis=1))
 
     def swap_errors(self, locations: np.ndarray, j: int, candidates: np.ndarray) -> np.ndarray:
-        """Search criterion of ``locations`` with entry ``j`` replaced by each candidate."""
+        """Search criterion of ``locations`` with entry ``j`` replaced by each candidate.
+
+        By low-rank updates of the kept part (:mod:`dcs_gcs.sensing.swap`) where they are
+        valid, else by the batched criterion; both give the same values.
+        """
         keep = np.delete(np.asarray(locations, dtype=int), j)
+        candidates = np.asarray(candidates, dtype=int)
+        parts = None
+        if self.total > 0:
+            parts = swap_parts(
+                self.Phi, self._Ytail, self._s_r, self.n, self.rows(keep), candidates
+            )
+        if parts is None:
+            return self._swap_generic(keep, candidates)
+        excess, unseen, noise_trace, ok = parts
+        err2 = self._tail_energy + excess + unseen
+        if self.noise > 0:
+            err2 = err2 + self.T * self.noise**2 * noise_trace
+        out = np.sqrt(np.maximum(err2, 0.0) / self.total)
+        if not ok.all():
+            out[~ok] = self._swap_generic(keep, candidates[~ok])
+        return out
+
+    def _swap_generic(self, keep: np.ndarray, candidates: np.ndarray) -> np.ndarray:
         M = self._G[keep].sum(axis=0) + self._G[candidates]
         H = self._H[keep].sum(axis=0) + self._H[candidates]
         return self._criterion(M, H)

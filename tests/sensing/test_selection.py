@@ -36,13 +36,19 @@ def test_default_beats_best_of_20_random_on_multi_gyre(multi):
 
 
 def test_default_most_accurate_with_noise(gyre):
+    """With sigma = 0.01 the default has the lowest expected error (what a method controls);
+    one noise draw moves each realised error by about 1 % (sqrt(1/T) of the noise part), more
+    than the 0.3-0.5 % that separate optimal from qr here, so the draw is checked to that band."""
     snaps, pod = gyre
-    for m in (4, 6):
-        errors = {
-            method: select_waypoints(snaps, m, method, pod=pod, noise=0.01).error
-            for method in METHODS
+    for m in (4, 6, 8):
+        sels = {
+            method: select_waypoints(snaps, m, method, pod=pod, noise=0.01) for method in METHODS
         }
-        assert min(errors, key=errors.get) == "optimal", errors
+        expected = {method: sel.expected_error for method, sel in sels.items()}
+        assert min(expected, key=expected.get) == "optimal", expected
+        others = min(sel.error for method, sel in sels.items() if method != "optimal")
+        assert sels["optimal"].error <= 1.02 * others
+        assert sels["optimal"].error < 0.9 * min(sels["cs"].error, sels["random"].error)
 
 
 def test_every_method_reports_honestly(small_gyre):
