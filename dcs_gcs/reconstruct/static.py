@@ -5,8 +5,9 @@ Sensors at ``m`` locations ``L`` measure u and v at every snapshot: measurements
 :meth:`dcs_gcs.flow.Snapshots.rows`. The POD coefficients of the first ``r`` modes are
 estimated from them and the field is ``mean + Phi a``. Two estimators:
 
-* ``lstsq``: least squares, ``a = pinv(Phi_L) (y - mean_L)`` (singular values below ``rcond``
-  of the largest count as zero), the estimator :mod:`dcs_gcs.sensing` scores;
+* ``lstsq``: least squares, ``a = pinv(Phi_L) (y - mean_L)`` (:func:`truncated_pinv`:
+  singular values below ``rcond`` of the largest, or of the largest row norm of the modes,
+  count as zero), the estimator :mod:`dcs_gcs.sensing` scores;
 * ``prior``: Tikhonov regularisation by the POD prior, the MAP estimate for Gaussian noise
   ``sigma`` and coefficients ``a ~ N(0, diag(s_k^2 / T))`` (their variance over the fitted
   snapshots)::
@@ -32,6 +33,25 @@ from dcs_gcs.pod import POD
 Estimator = Literal["lstsq", "prior"]
 #: Default pseudo-inverse cut-off of ``lstsq`` (the one :mod:`dcs_gcs.sensing` scores with).
 RCOND = 1e-6
+
+
+def truncated_pinv(PhiL: np.ndarray, scale: float, rcond: float = RCOND) -> np.ndarray:
+    """Pseudo-inverse of the measured rows ``PhiL`` ``(2m, r)``, singular values below
+    ``rcond * max(sigma_max, scale)`` dropped.
+
+    ``scale`` is the largest row norm of the full mode matrix, so rows where every mode is
+    (numerically) zero, such as velocity components across a wall, read as no measurement
+    instead of being inverted at rounding level.
+    """
+    U, s, Vt = np.linalg.svd(PhiL, full_matrices=False)
+    cut = rcond * max(float(s[0]) if s.size else 0.0, scale)
+    inv = np.where(s > cut, 1.0 / np.where(s > cut, s, 1.0), 0.0)
+    return (Vt.T * inv) @ U.T
+
+
+def mode_scale(modes: np.ndarray) -> float:
+    """The largest row norm of ``modes`` (the reference for :func:`truncated_pinv`)."""
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", modes, modes))))
 
 
 def noise_draw(seed: int, shape: tuple[int, ...]) -> np.ndarray:
@@ -112,7 +132,7 @@ class StaticReconstructor:
         rows = np.concatenate([locations, n + locations])
         PhiL = pod.modes_[rows, :r]
         if self.method == "lstsq":
-            gain = np.linalg.pinv(PhiL, rcond=self.rcond)
+            gain = truncated_pinv(PhiL, mode_scale(pod.modes_[:, :r]), self.rcond)
         else:
             T = pod.coefficients_.shape[1]
             s = np.maximum(pod.singular_values_[:r], np.finfo(float).tiny)

@@ -6,8 +6,9 @@ Sensors at a set ``L`` of locations measure u and v (rows ``L`` and ``n + L`` of
 matrix ``X`` ``(2n, T)``) at every snapshot, with additive Gaussian noise of standard deviation
 ``sigma`` (velocity units of the flow). The POD coefficients of the first ``r`` modes ``Phi``
 are fitted by least squares, ``A = pinv(Phi_L) (y_L - mean_L)`` (pseudo-inverse truncated at
-``RCOND = 1e-6`` of the largest singular value: a nearly blind set reads as missing those
-modes instead of amplifying the residual a millionfold), and the field is
+``RCOND = 1e-6`` of the largest singular value, or of the largest row norm of ``Phi``: a
+nearly blind set reads as missing those modes instead of amplifying the residual a
+millionfold), and the field is
 ``X_hat = mean + Phi A``. The error is the full-field relative L2 error over all snapshots,
 relative to the *fluctuation* norm (the stricter choice)::
 
@@ -43,7 +44,7 @@ import numpy as np
 from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import Snapshots
 from dcs_gcs.pod import POD
-from dcs_gcs.reconstruct.static import RCOND, noise_draw
+from dcs_gcs.reconstruct.static import RCOND, mode_scale, noise_draw, truncated_pinv
 from dcs_gcs.sensing.mask import KeepOut, allowed_candidates
 from dcs_gcs.sensing.swap import swap_parts
 
@@ -151,6 +152,7 @@ class SensingProblem:
         self._s_r = s[:r]
         Ytail = pod.modes_[:, r:] * s[r:]
         self._Ytail = Ytail
+        self._scale = mode_scale(self.Phi)
         n = self.n
         # Per-location blocks: Phi_i^T Phi_i (n, r, r) and Phi_i^T Ytail_i (n, r, k - r).
         Pu, Pv = self.Phi[:n], self.Phi[n:]
@@ -175,7 +177,7 @@ class SensingProblem:
         if self.total <= 0:
             return np.zeros(N)
         lam, V = np.linalg.eigh(M)
-        keep = lam > (RCOND**2) * np.maximum(lam[:, -1:], np.finfo(float).tiny)
+        keep = lam > (RCOND**2) * np.maximum(lam[:, -1:], self._scale**2)
         inv = np.where(keep, 1.0 / np.where(keep, lam, 1.0), 0.0)
         VH = np.einsum("nji,njk->nik", V, H)
         err2 = self._tail_energy + np.einsum("ni,nik->n", inv**2, VH**2)
@@ -238,7 +240,7 @@ class SensingProblem:
         XL = self.X[rows] - self.pod.mean_[rows, None]
         PhiL = self.Phi[rows]
         R = XL - PhiL @ self.C
-        pinv = np.linalg.pinv(PhiL, rcond=RCOND)
+        pinv = truncated_pinv(PhiL, self._scale)
         D = pinv @ R - (np.eye(self.r) - pinv @ PhiL) @ self.C  # A - C_r, noise free
         clean = float(np.einsum("ij,ij->", D, D))
         if self.total <= 0:
