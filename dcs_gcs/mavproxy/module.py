@@ -1,0 +1,597 @@
+"""The MAVProxy module behind the ``dcs`` command (user steps: :mod:`dcs_gcs.mavproxy`).
+
+Everything runs in MAVProxy's main-loop thread except the planner and the reconstruction,
+which run as :class:`~dcs_gcs.mavproxy.jobs.Job` threads whose news :meth:`idle_task` prints.
+Uploads go through MAVProxy's wp module (:mod:`~dcs_gcs.mavproxy.upload`); the start of a
+flight is a non-blocking command sequence on the master link (:mod:`~dcs_gcs.mavproxy.flight`);
+flow samples come from ``mavlink_packet`` into a :class:`~dcs_gcs.link.samples.SampleExtractor`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from MAVProxy.modules.lib import mp_module
+from pymavlink import mavutil
+
+from dcs_gcs.errors import DcsError, LinkError
+from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
+from dcs_gcs.mavproxy import work
+from dcs_gcs.mavproxy.flight import FlightError, StartSequence, start_steps
+from dcs_gcs.mavproxy.jobs import Event, Job, one_line
+from dcs_gcs.mavproxy.upload import UploadError, UploadWatch, hand_to_wp
+
+#: The module's name: what ``module load`` / ``module unload`` take.
+NAME = "dcs_gcs.mavproxy"
+#: Seconds without a vehicle heartbeat after which the link counts as lost.
+LINK_TIMEOUT = 3.0
+#: Seconds between repeated progress lines of one job (a new label prints at once).
+PROGRESS_INTERVAL = 2.0
+
+
+class UsageError(DcsError):
+    """A sub-command called with the wrong arguments."""
+
+
+@dataclass
+class SubCommand:
+    fn: Callable[[list[str]], None]
+    args: str
+    help: str
+
+
+@dataclass
+class Vehicle:
+    """What the module knows of the vehicle from its autopilot's HEARTBEAT."""
+
+    sysid: int = 0
+    compid: int = 0
+    autopilot: str = ""
+    last_heartbeat: float | None = None
+    lost_reported: bool = False
+
+
+class DcsModule(mp_module.MPModule):
+    """``dcs`` sub-commands; see :meth:`usage`."""
+
+    def __init__(self, mpstate: Any):
+        super().__init__(mpstate, NAME, "dcs-gcs mission planner (dcs help)")
+        self.subcommands: dict[str, SubCommand] = {
+            "plan": SubCommand(self.cmd_plan, "SPEC.toml", "plan a mission (background)"),
+            "cancel": SubCommand(self.cmd_cancel, "", "stop planning or reconstruction"),
+            "show": SubCommand(self.cmd_show, "", "waypoints, order, D/E/F, mission items"),
+            "save": SubCommand(self.cmd_save, "PLAN.json", "save the plan"),
+            "load": SubCommand(self.cmd_load, "PLAN.json", "load a saved plan"),
+            "upload": SubCommand(self.cmd_upload, "", "upload the mission (wp module)"),
+            "fly": SubCommand(self.cmd_fly, "", "arm, mission mode, start the mission"),
+            "record": SubCommand(
+                self.cmd_record, "on [TIME_ORIGIN_S] | off", "record WIND_COV flow samples"
+            ),
+            "reconstruct": SubCommand(
+                self.cmd_reconstruct, "[OUTDIR]", "field and error from the samples"
+            ),
+            "status": SubCommand(self.cmd_status, "", "planner, link, mission, recording"),
+            "help": SubCommand(self.cmd_help, "", "this list"),
+        }
+        self.add_command("dcs", self.cmd_dcs, "dcs-gcs mission planner", self._completions())
+        self.vehicle = Vehicle()
+        self.spec = None
+        self.spec_source = ""
+        self.plan = None
+        self.mission = None
+        self.uploaded = None  # the Mission the vehicle accepted from us
+        self.plan_job: Job | None = None
+        self.recon_job: Job | None = None
+        self.recon_result = None
+        self.reference_cache: dict = {}
+        self.upload_watch: UploadWatch | None = None
+        self.starter: StartSequence | None = None
+        self.flight: dict | None = None  # the mission being flown: items, sensing, reached
+        self.extractor: SampleExtractor | None = None
+        self.recording = False
+        self.record_started = 0.0
+        self.warned_no_wind = False
+        self._progress_shown: dict[str, tuple[str, float]] = {}
+        self._last_internal_error = ""
+
+    # ------------------------------------------------------------------ console
+    def say_line(self, text: str) -> None:
+        self.console.writeln(text)
+
+    def error_line(self, sub: str, text: str) -> None:
+        self.console.error(f"dcs {sub}: error: {one_line(text)}")
+
+    def _completions(self) -> list[str]:
+        return [
+            "<cancel|fly|help|reconstruct|show|status|upload>",
+            "<plan|load|save> (FILENAME)",
+            "<record> <on|off>",
+        ]
+
+    def usage(self) -> str:
+        width = max(len(f"{n} {c.args}") for n, c in self.subcommands.items())
+        rows = [f"  dcs {f'{n} {c.args}':<{width}}  {c.help}" for n, c in self.subcommands.items()]
+        return "usage: dcs <sub-command>\n" + "\n".join(rows)
+
+    # ------------------------------------------------------------------ dispatch
+    def cmd_dcs(self, args: list[str]) -> None:
+        """MAVProxy's callback for ``dcs ...``: every failure is one console line."""
+        if not args:
+            self.say_line(self.usage())
+            return
+        name = args[0]
+        sub = self.subcommands.get(name)
+        if sub is None:
+            names = "|".join(self.subcommands)
+            self.error_line(name, f"unknown sub-command (one of {names}; dcs help)")
+            return
+        try:
+            sub.fn(args[1:])
+        except DcsError as exc:
+            self.error_line(name, str(exc))
+        except Exception as exc:  # never let a bug unload the module or reach MAVProxy
+            self.error_line(name, f"{type(exc).__name__}: {exc}")
+
+    @staticmethod
+    def _nargs(args: list[str], usage: str, low: int, high: int) -> None:
+        if not low <= len(args) <= high:
+            raise UsageError(f"usage: dcs {usage}")
+
+    # ------------------------------------------------------------------ state checks
+    def heartbeat_age(self) -> float | None:
+        hb = self.vehicle.last_heartbeat
+        return None if hb is None else time.monotonic() - hb
+
+    def need_vehicle(self) -> None:
+        if self.master is None:
+            raise LinkError("no MAVLink link (start MAVProxy with --master)")
+        age = self.heartbeat_age()
+        if age is None:
+            raise LinkError("no heartbeat from a vehicle yet (is it running? is --master right?)")
+        if age > LINK_TIMEOUT:
+            raise LinkError(f"no heartbeat from the vehicle for {age:.0f} s (link lost?)")
+
+    def need_plan(self) -> None:
+        if self.plan_job is not None and self.plan_job.running:
+            raise DcsError("the plan is still being computed (dcs status shows progress)")
+        if self.plan is None:
+            raise DcsError("no plan yet (dcs plan SPEC.toml or dcs load PLAN.json)")
+
+    def current_spec(self):
+        if self.plan is not None:
+            return self.plan.spec
+        if self.spec is None:
+            raise DcsError("no mission spec yet (dcs plan SPEC.toml or dcs load PLAN.json)")
+        return self.spec
+
+    # ------------------------------------------------------------------ plan
+    def cmd_plan(self, args: list[str]) -> None:
+        from dcs_gcs.spec import MissionSpec
+
+        self._nargs(args, "plan SPEC.toml", 1, 1)
+        if self.plan_job is not None and self.plan_job.running:
+            raise DcsError("a plan is already being computed (dcs cancel stops it)")
+        spec = MissionSpec.load(args[0])
+        self.spec, self.spec_source = spec, args[0]
+        self.plan_job = Job("plan", work.plan, spec).start()
+        p = spec.planner
+        self.say_line(
+            f"dcs plan: planning {spec.name!r}: m={p.m} method={p.method} c1={p.c1} c2={p.c2} "
+            f"ordering={p.ordering} on {spec.flow.source} (in the background; dcs status, "
+            "dcs cancel)"
+        )
+
+    def cmd_cancel(self, args: list[str]) -> None:
+        self._nargs(args, "cancel", 0, 0)
+        jobs = [j for j in (self.plan_job, self.recon_job) if j is not None and j.running]
+        if not jobs:
+            raise DcsError("nothing to cancel (no planning or reconstruction running)")
+        for job in jobs:
+            job.cancel()
+            self.say_line(f"dcs cancel: stopping {job.name} at its next progress step")
+
+    def _plan_done(self, result: Any) -> None:
+        plan, mission = result
+        self.plan, self.mission, self.uploaded = plan, mission, None
+        self.spec = plan.spec
+        c = plan.costs
+        self.say_line(
+            f"dcs plan: done in {self.plan_job.elapsed:.1f} s: {len(plan.order)} waypoints, "
+            f"J {c.get('J', float('nan')):.4g} D {c.get('D', float('nan')):.4g} "
+            f"E {c.get('E', float('nan')):.4g} F {c.get('F', float('nan')):.4g}; "
+            f"{len(mission)} mission items (dcs show, dcs upload)"
+        )
+
+    def cmd_show(self, args: list[str]) -> None:
+        import numpy as np
+
+        self._nargs(args, "show", 0, 0)
+        self.need_plan()
+        plan, mission = self.plan, self.mission
+        spec, geo = plan.spec, plan.spec.geo
+        sel = plan.selection
+        lines = [
+            f"dcs show: plan {spec.name!r} ({self.spec_source or 'loaded'}): "
+            f"{len(plan.order)} waypoints by {sel.get('method', spec.planner.method)}"
+            + (
+                f", selection error {sel['error']:.4g} (POD floor {sel['pod_floor']:.4g})"
+                if "error" in sel and "pod_floor" in sel
+                else ""
+            ),
+            f"  order (indices into the selected waypoints): {' '.join(map(str, plan.order))}",
+            "   k  wp      x       y          lat           lon   arrival t",
+        ]
+        ordered = plan.ordered_waypoints
+        lat, lon = geo.domain_to_geodetic(ordered[:, 0], ordered[:, 1], spec.mission.altitude)
+        lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+        known = mission.arrival is not None
+        arrival = [mission.arrival[s] for s in mission.sensing_seq] if known else []
+        for k, wp in enumerate(plan.order):
+            t = arrival[k] if k < len(arrival) else float("nan")
+            lines.append(
+                f"  {k + 1:2d}  {wp:2d}  {ordered[k, 0]:6.3f}  {ordered[k, 1]:6.3f}  "
+                f"{lat[k]:12.7f}  {lon[k]:12.7f}  {t:8.3f}"
+            )
+        c = plan.costs
+        lines.append(
+            "  costs: " + "  ".join(f"{k} {c[k]:.4g}" for k in ("J", "D", "E", "F") if k in c)
+        )
+        traj = plan.trajectory
+        lines.append(
+            f"  trajectory: flow time {traj.t[0]:g} to {traj.t[-1]:g} "
+            f"({geo.to_seconds(traj.duration):.1f} s), {len(plan.orderings)} orderings tried"
+        )
+        lines.append(
+            f"  mission: {len(mission)} items for {mission.autopilot}, sensing waypoints at seq "
+            f"{' '.join(map(str, mission.sensing_seq))}"
+            + ("; uploaded" if self.uploaded is mission else "; not uploaded")
+        )
+        self.say_line("\n".join(lines))
+
+    def cmd_save(self, args: list[str]) -> None:
+        self._nargs(args, "save PLAN.json", 1, 1)
+        self.need_plan()
+        try:
+            self.plan.save(args[0])
+        except OSError as exc:
+            raise DcsError(f"{args[0]}: cannot write ({exc.strerror})") from None
+        self.say_line(f"dcs save: wrote {args[0]}")
+
+    def cmd_load(self, args: list[str]) -> None:
+        from dcs_gcs.mission import plan_to_mission
+        from dcs_gcs.plan import Plan
+
+        self._nargs(args, "load PLAN.json", 1, 1)
+        if self.plan_job is not None and self.plan_job.running:
+            raise DcsError("a plan is being computed (dcs cancel first)")
+        plan = Plan.load(args[0])
+        mission = plan_to_mission(plan)
+        self.plan, self.mission, self.uploaded = plan, mission, None
+        self.spec, self.spec_source = plan.spec, args[0]
+        self.say_line(
+            f"dcs load: {args[0]}: {len(plan.order)} waypoints, {len(mission)} mission items"
+        )
+
+    # ------------------------------------------------------------------ upload and fly
+    def cmd_upload(self, args: list[str]) -> None:
+        self._nargs(args, "upload", 0, 0)
+        self.need_plan()
+        self.need_vehicle()
+        if self.upload_watch is not None:
+            raise DcsError("an upload is already in progress")
+        wp = self.module("wp")
+        if wp is None:
+            raise DcsError("MAVProxy's wp module is not loaded (module load wp)")
+        if not self.master.mavlink20():
+            raise LinkError("the link is MAVLink 1; missions need MAVLink 2 (--mav20)")
+        if self.vehicle.autopilot and self.vehicle.autopilot != self.mission.autopilot:
+            self.say_line(
+                f"dcs upload: warning: the vehicle is {self.vehicle.autopilot} but the spec's "
+                f"mission.autopilot is {self.mission.autopilot} (item 0 conventions differ)"
+            )
+        count = hand_to_wp(wp, self.mission, mavutil.mavlink)
+        source = (self.settings.source_system, self.settings.source_component)
+        self.upload_watch = UploadWatch(count, time.monotonic(), mavutil.mavlink, source)
+        self.say_line(f"dcs upload: sending {count} mission items through the wp module")
+
+    def _upload_news(self, msg: Any, now: float) -> None:
+        try:
+            outcome = self.upload_watch.on_packet(msg, now)
+        except UploadError as exc:
+            self.upload_watch = None
+            self.error_line("upload", str(exc))
+            return
+        if outcome == "ok":
+            watch, self.upload_watch = self.upload_watch, None
+            self.uploaded = self.mission
+            self.say_line(
+                f"dcs upload: vehicle accepted {watch.count} mission items in "
+                f"{now - watch.started:.1f} s (sensing waypoints at seq "
+                f"{' '.join(map(str, self.mission.sensing_seq))}; wp list shows them)"
+            )
+
+    def cmd_fly(self, args: list[str]) -> None:
+        self._nargs(args, "fly", 0, 0)
+        self.need_plan()
+        if self.uploaded is None or self.uploaded is not self.mission:
+            raise DcsError("upload the plan first (dcs upload)")
+        self.need_vehicle()
+        if self.starter is not None:
+            raise DcsError("the start sequence is already running")
+        autopilot = self.vehicle.autopilot or self.mission.autopilot
+        steps = start_steps(self.master, mavutil.mavlink, autopilot)
+        self.starter = StartSequence(steps, time.monotonic(), mavutil.mavlink)
+        self.say_line(f"dcs fly: {', '.join(s.name for s in steps)} ...")
+
+    def _flight_news(self, msg: Any, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK" and self.starter is not None:
+            try:
+                name = self.starter.on_ack(msg, now)
+            except FlightError as exc:
+                self.starter = None
+                self.error_line("fly", str(exc))
+                return
+            if name is not None:
+                self.say_line(f"dcs fly: {name} accepted")
+            if self.starter.done:
+                self.starter = None
+                mission = self.uploaded
+                self.flight = {
+                    "mission": mission,
+                    "last": len(mission) - 1,
+                    "sensing": list(mission.sensing_seq),
+                    "reached": set(),
+                    "started": now,
+                }
+                hint = "" if self.recording else "; dcs record on to sample the flow"
+                self.say_line(f"dcs fly: mission started ({len(mission)} items){hint}")
+        elif kind == "MISSION_ITEM_REACHED" and self.flight is not None:
+            f, seq = self.flight, int(msg.seq)
+            if seq in f["reached"]:
+                return
+            f["reached"].add(seq)
+            if seq in f["sensing"]:
+                k = f["sensing"].index(seq) + 1
+                self.say_line(f"dcs: sensing waypoint {k}/{len(f['sensing'])} reached (item {seq})")
+            if seq == f["last"]:
+                self.say_line(
+                    f"dcs: mission complete ({f['last'] + 1} items, {now - f['started']:.1f} s)"
+                )
+                self.flight = None
+
+    # ------------------------------------------------------------------ recording
+    def cmd_record(self, args: list[str]) -> None:
+        usage = "record on [TIME_ORIGIN_S] | record off"
+        self._nargs(args, usage, 1, 2)
+        if args[0] == "on":
+            if self.recording:
+                raise DcsError(f"already recording ({len(self.extractor)} samples so far)")
+            origin = 0.0
+            if len(args) == 2:
+                try:
+                    origin = float(args[1])
+                except ValueError:
+                    raise UsageError(f"TIME_ORIGIN_S must be a number, got {args[1]!r}") from None
+            spec = self.current_spec()
+            self.extractor = SampleExtractor(
+                spec.geo, t0=spec.trajectory.t0, time_origin=origin, source=None
+            )
+            self.recording, self.record_started, self.warned_no_wind = True, time.monotonic(), False
+            self.say_line(
+                f"dcs record: recording WIND_COV flow samples (vehicle clock {origin:g} s = "
+                f"flow time {spec.trajectory.t0:g}); dcs record off stops"
+            )
+        elif args[0] == "off":
+            self._nargs(args, usage, 1, 1)
+            if not self.recording:
+                raise DcsError("not recording (dcs record on)")
+            self.recording = False
+            samples = self.extractor.samples()
+            self.say_line(
+                f"dcs record: stopped: {len(samples)} samples ({self.extractor.dropped} without "
+                f"a position fix dropped); dcs reconstruct"
+            )
+        else:
+            raise UsageError(f"usage: dcs {usage}")
+
+    # ------------------------------------------------------------------ reconstruction
+    def cmd_reconstruct(self, args: list[str]) -> None:
+        self._nargs(args, "reconstruct [OUTDIR]", 0, 1)
+        if self.recon_job is not None and self.recon_job.running:
+            raise DcsError("a reconstruction is already running (dcs cancel stops it)")
+        if self.extractor is None:
+            raise DcsError("nothing recorded yet (dcs record on, fly, dcs record off)")
+        samples, track = self.extractor.samples(), self.extractor.track()
+        if len(samples) == 0:
+            raise DcsError(
+                f"no usable samples ({len(self.extractor)} WIND_COV messages, "
+                f"{self.extractor.dropped} without a position fix)"
+            )
+        outdir = args[0] if args else (self.logdir or ".")
+        spec = self.current_spec()
+        self.recon_job = Job(
+            "reconstruct", work.reconstruct, spec, samples, track, outdir, self.reference_cache
+        ).start()
+        note = " (still recording: uses the samples so far)" if self.recording else ""
+        self.say_line(f"dcs reconstruct: {len(samples)} samples, writing to {outdir}{note}")
+
+    def _recon_done(self, result: Any) -> None:
+        self.recon_result = result
+        r = result.report
+        dropped = sum(r.dropped.values())
+        self.say_line(
+            f"dcs reconstruct: done in {self.recon_job.elapsed:.1f} s: {r.samples} samples"
+            + (f" ({dropped} dropped)" if dropped else "")
+            + f", error {r.error:.4g} (floor {r.floor:.4g}, ratio {r.ratio:.2f}); wrote "
+            + ", ".join(Path(p).name for p in result.files.values())
+            + f" in {Path(result.files['figure']).parent}"
+        )
+
+    # ------------------------------------------------------------------ status and help
+    def cmd_status(self, args: list[str]) -> None:
+        self._nargs(args, "status", 0, 0)
+        v, age = self.vehicle, self.heartbeat_age()
+        if age is None:
+            link = "no vehicle heartbeat yet"
+        else:
+            state = "lost" if age > LINK_TIMEOUT else "up"
+            link = (
+                f"vehicle {v.sysid}:{v.compid} {v.autopilot}, "
+                f"last heartbeat {age:.1f} s ago ({state})"
+            )
+        lines = [f"dcs status: link: {link}"]
+        job = self.plan_job
+        if job is not None and job.running:
+            p = job.last_progress
+            where = f"{p.done}/{p.total} {p.label}" if p else "starting"
+            lines.append(f"  plan: computing ({where}, {job.elapsed:.0f} s)")
+        elif self.plan is not None:
+            lines.append(f"  plan: {self.plan.spec.name!r}, {len(self.plan.order)} waypoints")
+        else:
+            lines.append("  plan: none")
+        if self.upload_watch is not None:
+            w = self.upload_watch
+            lines.append(f"  mission: uploading ({len(w.requested)}/{w.count} items requested)")
+        elif self.mission is not None:
+            lines.append(
+                f"  mission: {len(self.mission)} items, "
+                + ("uploaded" if self.uploaded is self.mission else "not uploaded")
+            )
+        if self.starter is not None:
+            lines.append(f"  flight: starting ({', '.join(self.starter.accepted) or 'sent'})")
+        elif self.flight is not None:
+            f = self.flight
+            lines.append(
+                f"  flight: flying, {len(f['reached'] & set(f['sensing']))}/{len(f['sensing'])} "
+                "sensing waypoints reached"
+            )
+        if self.extractor is not None:
+            lines.append(
+                f"  record: {'on' if self.recording else 'off'}, {len(self.extractor)} WIND_COV"
+            )
+        job = self.recon_job
+        if job is not None and job.running:
+            lines.append(f"  reconstruct: running ({job.elapsed:.0f} s)")
+        elif self.recon_result is not None:
+            r = self.recon_result.report
+            lines.append(f"  reconstruct: error {r.error:.4g} (floor {r.floor:.4g})")
+        self.say_line("\n".join(lines))
+
+    def cmd_help(self, args: list[str]) -> None:
+        self.say_line(self.usage())
+
+    # ------------------------------------------------------------------ MAVProxy hooks
+    def mavlink_packet(self, msg: Any) -> None:
+        try:
+            self._packet(msg)
+        except Exception as exc:
+            self._internal_error("packet", exc)
+
+    def _packet(self, msg: Any) -> None:
+        kind = msg.get_type()
+        now = time.monotonic()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if kind == "HEARTBEAT":
+            if msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+                return  # a GCS or a peripheral, not the vehicle
+            if not self.message_is_from_primary_vehicle(msg):
+                return
+            v = self.vehicle
+            v.sysid, v.compid = src
+            v.autopilot = (
+                "px4" if msg.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4 else ("ardupilot")
+            )
+            if v.lost_reported:
+                self.say_line("dcs: vehicle heartbeat back")
+                v.lost_reported = False
+            v.last_heartbeat = now
+            return
+        if self.vehicle.last_heartbeat is None or src != (self.vehicle.sysid, self.vehicle.compid):
+            return
+        if self.recording and kind in SAMPLE_MESSAGES:
+            self.extractor.add(msg)
+        if self.upload_watch is not None and kind.startswith("MISSION_"):
+            self._upload_news(msg, now)
+        if kind in ("COMMAND_ACK", "MISSION_ITEM_REACHED"):
+            self._flight_news(msg, now)
+
+    def idle_task(self) -> None:
+        try:
+            self._idle(time.monotonic())
+        except Exception as exc:
+            self._internal_error("idle", exc)
+
+    def _idle(self, now: float) -> None:
+        if self.plan_job is not None:
+            self._drain(self.plan_job, "plan", self._plan_done)
+        if self.recon_job is not None:
+            self._drain(self.recon_job, "reconstruct", self._recon_done)
+        if self.upload_watch is not None:
+            try:
+                self.upload_watch.check(now)
+            except UploadError as exc:
+                self.upload_watch = None
+                self.error_line("upload", str(exc))
+        if self.starter is not None:
+            try:
+                self.starter.poll(now)
+            except FlightError as exc:
+                self.starter = None
+                self.error_line("fly", str(exc))
+        busy = self.recording or self.flight is not None or self.upload_watch is not None
+        age = self.heartbeat_age()
+        if busy and age is not None and age > LINK_TIMEOUT and not self.vehicle.lost_reported:
+            self.vehicle.lost_reported = True
+            kept = "recording continues when it is back" if self.recording else "state kept"
+            self.say_line(f"dcs: no vehicle heartbeat for {age:.0f} s (link lost?); {kept}")
+        if (
+            self.recording
+            and not self.warned_no_wind
+            and len(self.extractor) == 0
+            and now - self.record_started > LINK_TIMEOUT
+        ):
+            self.warned_no_wind = True
+            self.say_line(
+                "dcs record: no WIND_COV from the vehicle yet (does it have a flow sensor?)"
+            )
+
+    def _drain(self, job: Job, sub: str, on_done: Callable[[Any], None]) -> None:
+        for event in job.poll():
+            self._job_event(job, sub, event, on_done)
+
+    def _job_event(self, job: Job, sub: str, event: Event, on_done) -> None:
+        if event.kind == "progress":
+            last_label, last_time = self._progress_shown.get(sub, ("", 0.0))
+            now = time.monotonic()
+            if event.label != last_label or now - last_time >= PROGRESS_INTERVAL:
+                self._progress_shown[sub] = (event.label, now)
+                self.say_line(
+                    f"dcs {sub}: [{event.done}/{event.total}] {event.label} ({job.elapsed:.1f} s)"
+                )
+        elif event.kind == "done":
+            self._progress_shown.pop(sub, None)
+            on_done(event.result)
+        elif event.kind == "cancelled":
+            self._progress_shown.pop(sub, None)
+            self.say_line(f"dcs {sub}: cancelled after {job.elapsed:.1f} s")
+        else:
+            self._progress_shown.pop(sub, None)
+            self.error_line(sub, event.message)
+
+    def _internal_error(self, where: str, exc: Exception) -> None:
+        text = f"{type(exc).__name__}: {exc}"
+        if text != self._last_internal_error:  # idle_task runs at hundreds of Hz
+            self._last_internal_error = text
+            self.console.error(f"dcs: internal error in {where}: {one_line(text)}")
+
+    def unload(self) -> None:
+        for job in (self.plan_job, self.recon_job):
+            if job is not None and job.running:
+                job.cancel()
+        self.remove_command("dcs")
+        super().unload()

@@ -1,0 +1,149 @@
+"""A plan's mission handed to MAVProxy's wp module, and the vehicle's answer watched.
+
+MAVProxy keeps a mission as ``MISSION_ITEM`` messages (x, y in degrees) in the wp module's
+``wploader`` and sends each as ``MISSION_ITEM_INT`` with ``int(x * 1e7)`` when the vehicle
+requests it. :func:`wp_items` builds those messages from :class:`dcs_gcs.mission.Mission`
+items, choosing for every coordinate the double whose truncation is exactly the planned
+``lat * 1e7`` integer, so the vehicle receives the items :func:`dcs_gcs.mission.plan_to_mission`
+made, bit for bit. :func:`hand_to_wp` fills the loader and starts MAVProxy's own upload;
+:class:`UploadWatch` follows the vehicle's requests and final MISSION_ACK.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from dcs_gcs.errors import LinkError
+from dcs_gcs.mission import Mission, MissionItem
+
+#: Seconds without a request or ACK from the vehicle before an upload is called failed.
+UPLOAD_TIMEOUT = 5.0
+
+
+class UploadError(LinkError):
+    """The vehicle did not take the mission (rejected it or stopped answering)."""
+
+
+def degrees_for(e7: int) -> float:
+    """A float ``d`` with ``int(d * 1e7) == e7`` (MAVProxy truncates toward zero)."""
+    d = e7 / 1e7
+    toward = math.copysign(math.inf, e7)
+    for _ in range(8):
+        if int(d * 1.0e7) == e7:
+            return d
+        d = math.nextafter(d, toward)
+    raise ValueError(f"no double truncates to {e7} * 1e-7")
+
+
+def wp_items(
+    mission: Mission, mavlink: Any, target: tuple[int, int], has_location: Any
+) -> list[Any]:
+    """``MISSION_ITEM`` messages (``mavlink``: MAVProxy's dialect module) for every item.
+
+    ``has_location(command) -> bool`` is the wp module's own test of which commands carry
+    degrees in x/y (so its conversion back to ``MISSION_ITEM_INT`` inverts ours).
+    """
+    out = []
+    for item in mission.items:
+        out.append(_message(item, mavlink, target, bool(has_location(item.command))))
+    return out
+
+
+def _message(item: MissionItem, mavlink: Any, target: tuple[int, int], located: bool) -> Any:
+    if located:
+        x, y = degrees_for(int(item.x)), degrees_for(int(item.y))
+    else:
+        x, y = item.x, item.y
+    return mavlink.MAVLink_mission_item_message(
+        target[0],
+        target[1],
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        x,
+        y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def hand_to_wp(wp: Any, mission: Mission, mavlink: Any) -> int:
+    """Replace the wp module's mission with ``mission`` and start its upload (MISSION_COUNT).
+
+    Returns the number of items. ``wp`` is MAVProxy's wp module instance.
+    """
+    loader = wp.wploader
+    target = (wp.target_system, wp.target_component)
+    items = wp_items(mission, mavlink, target, wp.has_location)
+    loader.clear()
+    loader.target_system, loader.target_component = target
+    for msg in items:
+        loader.add(msg)
+    loader.expected_count = loader.count()
+    wp.send_all_waypoints()
+    return loader.count()
+
+
+class UploadWatch:
+    """Follow one mission upload from the vehicle's side.
+
+    Feed every message from the vehicle to :meth:`on_packet`; it returns ``"ok"`` once the
+    vehicle acknowledges the whole mission, raises :class:`UploadError` when it rejects it,
+    and returns None otherwise. :meth:`check` raises :class:`UploadError` after ``timeout``
+    seconds without news.
+    """
+
+    def __init__(
+        self, count: int, now: float, mavlink: Any, source: tuple[int, int], timeout: float = 0
+    ):
+        self.count = count
+        self.mavlink = mavlink
+        self.source = source
+        self.timeout = timeout or UPLOAD_TIMEOUT
+        self.started = now
+        self.last_news = now
+        self.requested: set[int] = set()
+
+    def on_packet(self, msg: Any, now: float) -> str | None:
+        kind = msg.get_type()
+        if getattr(msg, "mission_type", 0) != self.mavlink.MAV_MISSION_TYPE_MISSION:
+            return None
+        if (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)) not in (
+            self.source,
+            (self.source[0], 0),
+            (0, 0),
+        ):
+            return None
+        if kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            self.requested.add(int(msg.seq))
+            self.last_news = now
+        elif kind == "MISSION_ACK":
+            self.last_news = now
+            if msg.type == self.mavlink.MAV_MISSION_ACCEPTED:
+                if len(self.requested) < self.count:
+                    raise UploadError(
+                        f"vehicle acknowledged after {len(self.requested)} of {self.count} "
+                        "items (a concurrent upload?)"
+                    )
+                return "ok"
+            raise UploadError(f"vehicle rejected the mission: {self.result_name(msg.type)}")
+        return None
+
+    def result_name(self, value: int) -> str:
+        enum = self.mavlink.enums.get("MAV_MISSION_RESULT", {})
+        entry = enum.get(value)
+        return entry.name if entry is not None else f"MAV_MISSION_RESULT {value}"
+
+    def check(self, now: float) -> None:
+        if now - self.last_news > self.timeout:
+            raise UploadError(
+                f"no answer from the vehicle for {self.timeout:g} s after "
+                f"{len(self.requested)} of {self.count} items (link lost?); upload abandoned"
+            )

@@ -1,0 +1,143 @@
+"""MAVProxy as a child process, driven through its stdin, for the ``dcs`` module tests.
+
+MAVProxy reads commands from stdin unless ``--non-interactive`` (which ignores stdin), so
+the tests run it interactively with pipes: :meth:`MavProxy.send` writes a command line,
+:meth:`MavProxy.wait_for` waits for a regular expression in its output. Every process is
+stopped by its pid in the fixtures' teardown (stdin closed, then SIGTERM, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sitl.launcher import SitlProcess, free_udp_port
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+
+
+class MavProxy:
+    """``mavproxy.py ARGS`` with its output collected line by line."""
+
+    def __init__(self, args: list[str], cwd: Path):
+        if not MAVPROXY.exists():
+            pytest.skip(f"MAVProxy is not installed ({MAVPROXY} missing)")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
+        self.proc = subprocess.Popen(
+            [sys.executable, str(MAVPROXY), "--no-state", *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=cwd,
+            env=env,
+        )
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            with self._cond:
+                self.lines.append(line.rstrip("\n"))
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def send(self, command: str) -> int:
+        """Write one command line; returns the output position to search from."""
+        with self._cond:
+            mark = len(self.lines)
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+        return mark
+
+    def wait_for(self, pattern: str, timeout: float = 10.0, start: int = 0) -> re.Match:
+        """The first match of ``pattern`` in an output line from index ``start`` on."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        i = start
+        with self._cond:
+            while True:
+                while i < len(self.lines):
+                    m = rx.search(self.lines[i])
+                    if m:
+                        return m
+                    i += 1
+                left = deadline - time.monotonic()
+                if left <= 0 or self.proc.poll() is not None:
+                    tail = "\n".join(self.lines[-40:])
+                    raise AssertionError(f"no {pattern!r} within {timeout} s; output:\n{tail}")
+                self._cond.wait(min(left, 0.2))
+
+    def run(self, command: str, pattern: str, timeout: float = 10.0) -> re.Match:
+        """Send ``command`` and wait for ``pattern`` in what it prints."""
+        return self.wait_for(pattern, timeout, self.send(command))
+
+    def output(self, start: int = 0) -> list[str]:
+        with self._cond:
+            return list(self.lines[start:])
+
+    def stop(self) -> None:
+        proc = self.proc
+        if proc.poll() is None:
+            with contextlib.suppress(OSError):
+                proc.stdin.close()  # EOF at the prompt ends MAVProxy cleanly
+            try:
+                proc.wait(5)
+            except subprocess.TimeoutExpired:
+                proc.terminate()
+                try:
+                    proc.wait(5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(5)
+        self._reader.join(2)
+        if proc.stdout is not None:
+            proc.stdout.close()
+
+
+@pytest.fixture
+def mavproxy_factory(tmp_path):
+    """``start(args) -> MavProxy`` in ``tmp_path``; all are stopped afterwards."""
+    started: list[MavProxy] = []
+
+    def start(args: list[str]) -> MavProxy:
+        mp = MavProxy(args, tmp_path)
+        started.append(mp)
+        return mp
+
+    yield start
+    for mp in started:
+        mp.stop()
+
+
+@pytest.fixture
+def sitl_factory():
+    """``start(args) -> SitlProcess`` (started); all are stopped by pid afterwards."""
+    started: list[SitlProcess] = []
+
+    def start(args: list[str]) -> SitlProcess:
+        sitl = SitlProcess(args)
+        started.append(sitl)
+        return sitl.start()
+
+    yield start
+    for sitl in started:
+        sitl.stop()
+
+
+@pytest.fixture
+def free_port() -> int:
+    return free_udp_port()
