@@ -8,6 +8,7 @@ that caused them.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import tomllib
 from dataclasses import dataclass
@@ -40,7 +41,7 @@ class Field:
         return "spec-" + self.name.replace(".", "-")
 
 
-FIELDS: tuple[Field, ...] = (
+_ALL_FIELDS: tuple[Field, ...] = (
     Field("", "name", "name", text=True),
     Field("flow", "source", "flow", text=True),
     Field("planner", "m", "m"),
@@ -48,6 +49,7 @@ FIELDS: tuple[Field, ...] = (
     Field("planner", "c1", "c1 sets"),
     Field("planner", "c2", "c2 orders"),
     Field("planner", "ordering", "ordering", ORDERINGS),
+    Field("planner", "candidates", "search n"),
     Field("planner", "modes", "modes"),
     Field("planner", "noise", "noise"),
     Field("planner", "seed", "seed"),
@@ -74,6 +76,17 @@ FIELDS: tuple[Field, ...] = (
     Field("flow", "omega", "gyre omega"),
 )
 
+
+def _spec_keys() -> set[str]:
+    spec = MissionSpec()
+    keys = {"name"}
+    for section in ("flow", "planner", "trajectory", "geo", "mission"):
+        keys |= {f"{section}.{f.name}" for f in dataclasses.fields(getattr(spec, section))}
+    return keys
+
+
+#: The fields of the keys the spec has (in form order).
+FIELDS: tuple[Field, ...] = tuple(f for f in _ALL_FIELDS if f.name in _spec_keys())
 _BY_ID = {f.widget_id: f for f in FIELDS}
 
 
