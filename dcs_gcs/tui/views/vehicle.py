@@ -66,9 +66,24 @@ class VehicleView(Vertical):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("t", "sitl", "SITL", tooltip="Start or stop the built-in SITL vehicle"),
         Binding("c", "connect", "Connect", tooltip="Connect to the URL, or disconnect"),
-        Binding("u", "upload", "Upload", tooltip="Upload the plan to the vehicle"),
+        Binding("u", "upload", "Upload", tooltip="Upload the plan as a mission"),
+        Binding("m", "toggle_way", "Mode", tooltip="Fly as a mission or an offboard stream"),
+        Binding("g", "go", "Go", tooltip="Arm and start the mission (or the offboard stream)"),
+        Binding("h", "hold", "Hold", tooltip="Pause: switch to HOLD (stops a stream)"),
+        Binding("r", "resume", "Resume", tooltip="Resume the mission from the current item"),
+        Binding("R", "return", "RTL", tooltip="Return to launch (RTL)"),
         Binding("L", "toggle_log", "Log", show=False, tooltip="Record the link (.tlog) on/off"),
     ]
+
+    class CommandDone(Message):
+        def __init__(self, label: str) -> None:
+            super().__init__()
+            self.label = label
+
+    class StreamDone(Message):
+        def __init__(self, result: Any) -> None:
+            super().__init__()
+            self.result = result
 
     class SitlStarted(Message):
         def __init__(self, sitl: Any) -> None:
@@ -114,6 +129,9 @@ class VehicleView(Vertical):
         self.mission = None
         self.uploaded = None  # the UploadResult of the last upload
         self.busy: set[str] = set()
+        self.way = "mission"  # or "offboard"
+        self.stream_stop: threading.Event | None = None
+        self.stream_result = None
         self._drawn: tuple[Any, Any] = (None, None)
         self._handoff = threading.Lock()
         self._closing = False
@@ -134,7 +152,7 @@ class VehicleView(Vertical):
                 yield Static("SITL: stopped", id="vehicle-sitl")
                 yield Static("link: closed", id="vehicle-link")
                 yield Static("", id="vehicle-status")
-                yield Label("Mission", classes="heading")
+                yield Static("fly as: mission", id="vehicle-way", classes="heading")
                 yield ProgressBar(total=1, id="vehicle-progress", show_eta=False)
                 yield Static("nothing uploaded", id="vehicle-mission")
 
@@ -378,10 +396,110 @@ class VehicleView(Vertical):
             self.query_one("#vehicle-sitl", Static).update("SITL: failed")
         elif event.what == "connect":
             self._show_log_state("failed")
-        elif event.what == "upload":
+        elif event.what in ("upload", "stream"):
             self.query_one("#vehicle-progress", ProgressBar).update(total=1, progress=0)
             self.query_one("#vehicle-mission", Static).update(event.error)
         self.say(event.error, severity="error")
+
+    # ------------------------------------------------------------------ flight
+    def action_toggle_way(self) -> None:
+        if "stream" in self.busy:
+            self.say("stop the offboard stream first (h)", severity="warning")
+            return
+        self.way = "offboard" if self.way == "mission" else "mission"
+        self.query_one("#vehicle-way", Static).update(f"fly as: {self.way}")
+        self.say(f"flying as {'an offboard stream' if self.way == 'offboard' else 'a mission'}")
+
+    def _control(self):
+        from dcs_gcs.link.commands import PymavlinkControl
+
+        if self.conn is None:
+            self.say("not connected: press c to connect", severity="warning")
+            return None
+        return PymavlinkControl(self.conn)
+
+    def action_go(self) -> None:
+        plan = self.app.current_plan()
+        control = self._control()
+        if control is None:
+            return
+        if self.way == "offboard":
+            if plan is None:
+                self.say("nothing to stream: compute a plan first", severity="warning")
+                return
+            if "stream" in self.busy:
+                self.say("the stream is running (h stops it)", severity="warning")
+                return
+            self.busy.add("stream")
+            self.stream_stop = threading.Event()
+            self.query_one("#vehicle-progress", ProgressBar).update(total=None, progress=0)
+            self.say("streaming the plan offboard")
+            self._stream(self.conn, plan, control, self.stream_stop)
+            return
+        if self.uploaded is None:
+            self.say("upload the mission first (u)", severity="warning")
+            return
+        self._command("start", lambda c: (c.arm(), c.start_mission()), control)
+
+    def action_hold(self) -> None:
+        if self.stream_stop is not None and "stream" in self.busy:
+            self.stream_stop.set()  # the streamer switches to HOLD itself
+            self.say("stopping the stream (HOLD)")
+            return
+        control = self._control()
+        if control is not None:
+            self._command("hold", lambda c: c.hold(), control)
+
+    def action_resume(self) -> None:
+        if self.way == "offboard":
+            self.say("resume continues a mission; for a stream press g", severity="warning")
+            return
+        control = self._control()
+        if control is not None:
+            self._command("resume", lambda c: c.set_mode("mission"), control)
+
+    def action_return(self) -> None:
+        from dcs_gcs.link.connection import mavlink
+
+        if self.stream_stop is not None and "stream" in self.busy:
+            self.stream_stop.set()
+        control = self._control()
+        if control is not None:
+            rtl = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
+            self._command("return", lambda c: c.command(rtl), control)
+
+    @work(thread=True, group="command")
+    def _command(self, label: str, action: Any, control: Any) -> None:
+        try:
+            action(control)
+        except DcsError as exc:
+            self.post_message(self.Failed("command", f"{label}: {type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.CommandDone(label))
+
+    def on_vehicle_view_command_done(self, event: CommandDone) -> None:
+        self.say(f"{event.label}: accepted")
+
+    @work(thread=True, group="stream")
+    def _stream(self, conn: Any, plan: Any, control: Any, stop: threading.Event) -> None:
+        from dcs_gcs.link.offboard import OffboardStreamer
+
+        def progress(done: int, total: int, label: str) -> None:
+            self.post_message(self.UploadProgress(done, total, label))
+
+        try:
+            result = OffboardStreamer(conn, plan, control, stop_event=stop, progress=progress).run()
+        except DcsError as exc:
+            self.post_message(self.Failed("stream", f"stream failed: {type(exc).__name__}: {exc}"))
+            return
+        self.post_message(self.StreamDone(result))
+
+    def on_vehicle_view_stream_done(self, event: StreamDone) -> None:
+        self.busy.discard("stream")
+        self.stream_result = r = event.result
+        state = f"stopped: {r.aborted}" if r.aborted else "done"
+        self.query_one("#vehicle-mission", Static).update(f"stream {state}")
+        self.say(f"offboard stream {state}")
 
     # ------------------------------------------------------------------ live display
     def refresh_status(self) -> None:
