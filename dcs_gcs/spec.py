@@ -50,9 +50,11 @@ class PlannerSpec:
     """Algorithm 1's parameters.
 
     ``m`` waypoints chosen by ``method`` (best of ``c1`` trials for the randomised methods);
-    ``c2`` random orderings tried, plus the ordering search when ``ordering = "search"``;
-    ``modes`` POD modes used (0: automatic, 2m); ``noise`` measurement sigma used in scoring;
-    ``keep_out`` rectangles ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter.
+    ``c2`` random orderings tried, plus, when ``ordering = "search"``, the ``candidates``
+    best orderings of the flow-aware search (see :mod:`dcs_gcs.ordering`); ``modes`` POD
+    modes used (0: automatic, 2m); ``noise`` measurement sigma used in scoring and in the
+    E term (0: E assumes 1 % of the flow's RMS velocity); ``keep_out`` rectangles
+    ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter.
     """
 
     m: int = 5
@@ -60,6 +62,7 @@ class PlannerSpec:
     c1: int = 20
     c2: int = 7
     ordering: str = "search"
+    candidates: int = 3
     modes: int = 0
     noise: float = 0.0
     seed: int = 0
@@ -71,14 +74,18 @@ class TrajectorySpec:
     """Trajectory problem: start g1, goal g2, speed limit, cost weights J = a1 D + a2 E + a3 F.
 
     ``t0`` is the start time in flow time; ``speed_limit`` bounds the speed relative to the
-    water (``relative``, the paper's) or over ground (``ground``); ``nodes`` time nodes per
-    segment.
+    water (``relative``, the paper's) or over ground (``ground``); ``nodes`` node intervals
+    per segment (between consecutive waypoints).
+
+    The default weights make the three terms comparable on the default mission (D about 8,
+    F about 4, E about 1.5e-3 with 1 % noise): time first, energy shapes the path, and
+    ``a2 = 1000`` lets information trade against a few percent of time.
     """
 
     start: list[float] = field(default_factory=lambda: [0.1, 0.1])
     goal: list[float] = field(default_factory=lambda: [1.9, 0.9])
     v_max: float = 0.7
-    weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.1])
+    weights: list[float] = field(default_factory=lambda: [1.0, 1000.0, 1.0])
     t0: float = 0.0
     speed_limit: str = "relative"
     nodes: int = 10
@@ -162,6 +169,12 @@ class MissionSpec:
         need(_is_int(p.c1) and p.c1 >= 1, "planner.c1", "an integer >= 1", p.c1)
         need(_is_int(p.c2) and p.c2 >= 1, "planner.c2", "an integer >= 1", p.c2)
         need(p.ordering in ORDERINGS, "planner.ordering", f"one of {ORDERINGS}", p.ordering)
+        need(
+            _is_int(p.candidates) and p.candidates >= 1,
+            "planner.candidates",
+            "an integer >= 1",
+            p.candidates,
+        )
         need(_is_int(p.modes) and p.modes >= 0, "planner.modes", "an integer >= 0", p.modes)
         need(p.noise >= 0, "planner.noise", "a number >= 0", p.noise)
         need(_is_int(p.seed), "planner.seed", "an integer", p.seed)

@@ -1,0 +1,282 @@
+"""Algorithm 1 end to end: POD, waypoint selection, orderings, the best trajectory -> Plan.
+
+:func:`plan_mission` is the entry point of the CLI, the TUI and the ground station::
+
+    plan = plan_mission(MissionSpec.load("missions/double_gyre.toml"), progress=bar)
+
+Steps (the paper's Algorithm 1, with its gaps filled):
+
+1. The flow is sampled on its grid and decomposed by POD (SVD of the mean-subtracted
+   snapshots; randomised, ``POD_MODES`` modes).
+2. ``m`` waypoints are selected by ``planner.method`` (``c1`` trials for the randomised
+   methods ``cs`` and ``random``) among the valid cells outside the keep-out areas.
+3. The harmonic model of the POD coefficients is fitted (:mod:`dcs_gcs.reconstruct`); it
+   gives the information term ``E`` of the trajectory cost, with noise ``planner.noise``
+   (or 1 % of the flow's RMS velocity when that is 0).
+4. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
+   ``planner.ordering = "search"``, the ``planner.candidates`` best orders of the flow-aware
+   search (:mod:`dcs_gcs.ordering`).
+5. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering):
+   first without ``E`` from straight legs timed by the leg estimate, then, when ``a2 > 0``,
+   with ``E`` warm-started from that solution. The trajectory of least ``J`` wins.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dcs_gcs.errors import InfeasibleError
+from dcs_gcs.flow import FlowField, Snapshots, load_flow, sample
+from dcs_gcs.ordering import LegEstimator, random_orders, search_orders
+from dcs_gcs.plan import OrderingResult, Plan
+from dcs_gcs.pod import POD
+from dcs_gcs.progress import ProgressFn, report
+from dcs_gcs.reconstruct import HarmonicModel
+from dcs_gcs.sensing import select_waypoints
+from dcs_gcs.spec import MissionSpec
+from dcs_gcs.trajectory import TrajectoryOptimizer, TrajectoryResult, masked_boxes
+
+#: POD modes computed for selection and the harmonic model.
+POD_MODES = 40
+#: Noise of the E term, as a fraction of the flow's RMS velocity, when planner.noise is 0.
+DEFAULT_NOISE = 0.01
+
+
+@dataclass
+class Context:
+    """What every plan on one flow shares: snapshots, POD, harmonic model, noise sigma."""
+
+    flow: FlowField
+    snapshots: Snapshots
+    pod: POD
+    model: HarmonicModel
+    sigma: float
+
+    @classmethod
+    def build(cls, spec: MissionSpec) -> Context:
+        flow = load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+        snapshots = sample(flow)
+        X = snapshots.matrix()
+        k = min(POD_MODES, X.shape[0], X.shape[1] - 1)
+        pod = POD(k, seed=spec.planner.seed).fit(X)
+        model = HarmonicModel().fit(pod, snapshots, period=flow.period)
+        sigma = spec.planner.noise or DEFAULT_NOISE * model.velocity_rms_
+        return cls(flow, snapshots, pod, model, float(sigma))
+
+
+def keep_out_boxes(spec: MissionSpec) -> list[list[float]]:
+    """The spec's keep-out rectangles."""
+    return [list(map(float, b)) for b in spec.planner.keep_out]
+
+
+def make_optimizer(spec: MissionSpec, ctx: Context, m: int) -> TrajectoryOptimizer:
+    """The trajectory NLP for ``m`` waypoints of this spec (not built until first solved)."""
+    t = spec.trajectory
+    return TrajectoryOptimizer(
+        ctx.flow,
+        m,
+        v_max=t.v_max,
+        nodes=t.nodes,
+        speed_limit=t.speed_limit,
+        keep_out=keep_out_boxes(spec),
+        error_model=ctx.model,
+        sigma=ctx.sigma,
+    )
+
+
+def select(spec: MissionSpec, ctx: Context, seed: int | None = None, progress=None):
+    """Waypoint selection of the spec (``seed`` overrides ``planner.seed``)."""
+    p = spec.planner
+    return select_waypoints(
+        ctx.snapshots,
+        p.m,
+        p.method,
+        pod=ctx.pod,
+        modes=p.modes or None,
+        trials=p.c1,
+        noise=p.noise,
+        seed=p.seed if seed is None else seed,
+        mask=keep_out_boxes(spec) or None,
+        progress=progress,
+    )
+
+
+def solve_order(
+    optimizer: TrajectoryOptimizer,
+    spec: MissionSpec,
+    waypoints: np.ndarray,
+    order: list[int],
+    leg_times: np.ndarray | None = None,
+) -> TrajectoryResult:
+    """Optimise the trajectory through ``waypoints[order]`` (without, then with ``E``)."""
+    t = spec.trajectory
+    points = np.vstack([t.start, waypoints[order], t.goal])
+    labels = ["start", *(f"waypoint {i + 1}" for i in order), "goal"]
+    no_e = (t.weights[0], 0.0, t.weights[2])
+    first = optimizer.solve(points, t0=t.t0, weights=no_e, leg_times=leg_times, labels=labels)
+    if t.weights[1] == 0:
+        return first
+    second = optimizer.solve(points, t0=t.t0, weights=t.weights, warm=first, labels=labels)
+    second.iterations += first.iterations
+    second.rounds += first.rounds
+    second.seconds += first.seconds
+    return second
+
+
+def candidate_orders(
+    spec: MissionSpec, flow: FlowField, waypoints: np.ndarray, seed: int
+) -> list[tuple[list[int], str, np.ndarray | None]]:
+    """``(order, source, leg_times)`` to solve: the search's best, then the shuffles."""
+    t, p = spec.trajectory, spec.planner
+    m = waypoints.shape[0]
+    estimator = LegEstimator(flow, t.v_max, t.speed_limit, t.weights)
+    out: list[tuple[list[int], str, np.ndarray | None]] = []
+    seen: set[tuple[int, ...]] = set()
+    if p.ordering == "search":
+        orders, _, times = search_orders(
+            estimator, t.start, waypoints, t.goal, t0=t.t0, k=p.candidates, seed=seed
+        )
+        for order, lt in zip(orders, times, strict=True):
+            out.append((order, "search", lt))
+            seen.add(tuple(order))
+    points = np.vstack([t.start, waypoints, t.goal])
+    for order in random_orders(m, p.c2, seed):
+        if tuple(order) in seen:
+            continue
+        seen.add(tuple(order))
+        _, lt = estimator.orders(points, np.array([order]), t.t0)
+        out.append((order, "shuffle", lt[0]))
+    return out
+
+
+def plan_mission(spec: MissionSpec, progress: ProgressFn | None = None) -> Plan:
+    """Run Algorithm 1 for ``spec`` and return the :class:`~dcs_gcs.plan.Plan`.
+
+    ``progress(done, total, label)`` is called at every step (a callback may raise
+    :class:`~dcs_gcs.errors.Cancelled`). Raises :class:`~dcs_gcs.errors.InfeasibleError`
+    when no ordering has a feasible trajectory (naming the point that cannot be reached),
+    and :class:`~dcs_gcs.errors.DcsError` subclasses for bad flows or parameters.
+    """
+    started = time.perf_counter()
+    spec.validate()
+    p = spec.planner
+    n_orders = p.c2 + (p.candidates if p.ordering == "search" else 0)
+    total = 3 + n_orders
+    report(progress, 0, total, "POD")
+    ctx = Context.build(spec)
+    _check_endpoints(spec, ctx.flow)
+    report(progress, 1, total, "waypoints")
+
+    def inner(done: int, count: int, label: str) -> None:
+        report(progress, 1, total, f"waypoints {done}/{count}")
+
+    selection = select(spec, ctx, progress=inner)
+    waypoints = selection.points
+    report(progress, 2, total, "ordering search")
+    candidates = candidate_orders(spec, ctx.flow, waypoints, p.seed)
+    total = 3 + len(candidates)
+    optimizer = make_optimizer(spec, ctx, p.m)
+    results: list[tuple[OrderingResult, TrajectoryResult | None]] = []
+    failure: InfeasibleError | None = None
+    for i, (order, source, leg_times) in enumerate(candidates):
+        report(progress, 3 + i, total, f"{source} {i + 1}/{len(candidates)}")
+        try:
+            res = solve_order(optimizer, spec, waypoints, order, leg_times)
+        except InfeasibleError as exc:
+            failure = failure or exc
+            results.append((OrderingResult(order, source, *[float("nan")] * 4, False), None))
+            continue
+        results.append(
+            (
+                OrderingResult(
+                    order,
+                    source,
+                    res.D,
+                    res.E,
+                    res.F,
+                    res.J,
+                    res.success,
+                    res.iterations,
+                    res.seconds,
+                ),
+                res,
+            )
+        )
+    report(progress, total, total, "done")
+    feasible = [(o, r) for o, r in results if r is not None and o.success]
+    if not feasible:
+        raise failure or InfeasibleError(
+            "no ordering gave a trajectory that keeps the speed limit and the keep-out areas"
+        )
+    best_o, best = min(feasible, key=lambda item: item[0].J)
+    return Plan(
+        spec=spec,
+        waypoints=waypoints,
+        indices=selection.indices,
+        order=best_o.order,
+        trajectory=best.trajectory,
+        costs={"D": best.D, "E": best.E, "F": best.F, "J": best.J},
+        orderings=[_jsonable_result(o) for o, _ in results],
+        selection={
+            **selection.to_dict(),
+            "harmonic_model": ctx.model.describe(),
+            "harmonic_floor": ctx.model.floor_,
+            "sigma": ctx.sigma,
+        },
+        solver={
+            "build_seconds": optimizer.build_seconds,
+            "solves": sum(o.success for o, _ in results),
+            "iterations": sum(o.iterations for o, _ in results),
+            "max_speed_excess": best.excess,
+            "min_clearance": best.clearance if np.isfinite(best.clearance) else None,
+            "status": best.status,
+            "ordering": ordering_summary([o for o, _ in results], best_o),
+        },
+        seconds=time.perf_counter() - started,
+    )
+
+
+def ordering_summary(results: list[OrderingResult], best: OrderingResult) -> dict[str, Any]:
+    """Which ordering won, and the best J of the search and of the shuffles."""
+    out: dict[str, Any] = {"winner": best.source, "order": best.order, "J": best.J}
+    for source in ("search", "shuffle"):
+        js = [o.J for o in results if o.source == source and o.success]
+        out[f"best_{source}_J"] = min(js) if js else None
+    s, r = out["best_search_J"], out["best_shuffle_J"]
+    if s is not None and r is not None:
+        out["search_gain"] = r - s
+        out["search_gain_percent"] = 100 * (r - s) / r if r else 0.0
+    return out
+
+
+def _jsonable_result(o: OrderingResult) -> OrderingResult:
+    """NaN costs (failed solves) as 0 so the plan stays valid JSON; success tells."""
+    for key in ("D", "E", "F", "J"):
+        if not np.isfinite(getattr(o, key)):
+            setattr(o, key, 0.0)
+    return o
+
+
+def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:
+    """Start and goal inside the domain and outside keep-out areas (named errors)."""
+    from dcs_gcs.trajectory import clearance
+
+    b = flow.bounds
+    boxes = np.vstack(
+        [np.asarray(keep_out_boxes(spec), dtype=float).reshape(-1, 4), masked_boxes(flow)]
+    )
+    for name in ("start", "goal"):
+        x, y = getattr(spec.trajectory, name)
+        if not b.contains(x, y):
+            raise InfeasibleError(
+                f"trajectory.{name} ({x:g}, {y:g}) is outside the domain "
+                f"[{b.xmin:g}, {b.xmax:g}] x [{b.ymin:g}, {b.ymax:g}]"
+            )
+        if clearance(np.array([x, y]), boxes) <= 0:
+            raise InfeasibleError(
+                f"trajectory.{name} ({x:g}, {y:g}) is inside a keep-out area or a masked cell"
+            )

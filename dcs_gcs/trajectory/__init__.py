@@ -1,0 +1,20 @@
+"""Trajectory optimisation through ordered waypoints in a time-varying flow."""
+
+from dcs_gcs.trajectory.evaluate import energy, quadrature_samples, speed_excess
+from dcs_gcs.trajectory.optimizer import (
+    ErrorModel,
+    TrajectoryOptimizer,
+    TrajectoryResult,
+)
+from dcs_gcs.trajectory.regions import clearance, masked_boxes
+
+__all__ = [
+    "ErrorModel",
+    "TrajectoryOptimizer",
+    "TrajectoryResult",
+    "clearance",
+    "energy",
+    "masked_boxes",
+    "quadrature_samples",
+    "speed_excess",
+]

@@ -1,0 +1,72 @@
+"""Where the vehicle may go: the domain box minus keep-out rectangles and masked cells.
+
+A keep-out box is ``[xmin, xmax, ymin, ymax]``. Masked cells of a gridded flow (NaN data:
+land, missing values) are the pixels ``[x - dx/2, x + dx/2] x [y - dy/2, y + dy/2]`` around
+each invalid grid node, merged into as few rectangles as a row-run sweep finds.
+
+*Clearance* of a point from a box is ``max(xmin - x, x - xmax, ymin - y, y - ymax)``: positive
+outside the box (the distance to it along the best axis), negative inside. The NLP uses the
+smooth lower bound ``(logsumexp(k d) - log 4) / k`` of it, which never exceeds the true
+clearance, so a point the NLP deems clear is clear.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from dcs_gcs.flow import FlowField
+
+#: Sharpness of the smooth clearance, per unit of the domain's larger side.
+SHARPNESS = 400.0
+
+
+def masked_boxes(flow: FlowField) -> np.ndarray:
+    """Rectangles ``(K, 4)`` covering the invalid cells of a gridded flow (none otherwise)."""
+    valid = getattr(flow, "valid", None)
+    if valid is None or valid.all():
+        return np.zeros((0, 4))
+    x, y = np.asarray(flow.x, dtype=float), np.asarray(flow.y, dtype=float)
+    ex = np.concatenate([[x[0]], (x[1:] + x[:-1]) / 2, [x[-1]]])
+    ey = np.concatenate([[y[0]], (y[1:] + y[:-1]) / 2, [y[-1]]])
+    boxes: list[list[float]] = []
+    open_runs: dict[tuple[int, int], int] = {}  # (ix0, ix1) -> index into boxes
+    for iy in range(valid.shape[0]):
+        runs, ix = [], 0
+        row = ~valid[iy]
+        while ix < row.size:
+            if row[ix]:
+                start = ix
+                while ix < row.size and row[ix]:
+                    ix += 1
+                runs.append((start, ix))
+            else:
+                ix += 1
+        still_open = {}
+        for run in runs:
+            if run in open_runs:
+                k = open_runs[run]
+                boxes[k][3] = ey[iy + 1]
+            else:
+                k = len(boxes)
+                boxes.append([ex[run[0]], ex[run[1]], ey[iy], ey[iy + 1]])
+            still_open[run] = k
+        open_runs = still_open
+    return np.asarray(boxes, dtype=float).reshape(-1, 4)
+
+
+def clearance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Clearance ``(...,)`` of points ``(..., 2)`` from the nearest box (+inf with no boxes)."""
+    points = np.asarray(points, dtype=float)
+    if len(boxes) == 0:
+        return np.full(points.shape[:-1], np.inf)
+    x, y = points[..., 0, None], points[..., 1, None]
+    b = np.asarray(boxes, dtype=float)
+    d = np.maximum.reduce([b[:, 0] - x, x - b[:, 1], b[:, 2] - y, y - b[:, 3]])
+    return d.min(axis=-1)
+
+
+def smooth_clearance(x, y, box, sharpness: float):
+    """CasADi lower bound of the clearance of ``(x, y)`` from one box (see module doc)."""
+    d = ca.vertcat(box[0] - x, x - box[1], box[2] - y, y - box[3])
+    return (ca.logsumexp(sharpness * d) - np.log(4.0)) / sharpness
