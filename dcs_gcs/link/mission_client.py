@@ -3,25 +3,29 @@
 Each operation runs as an explicit state machine in the style of QGroundControl's
 MissionManager, following https://mavlink.io/en/services/mission.html:
 
-=================  ==========================================  ============================
-state              waiting for                                 on timeout (resend, retry)
-=================  ==========================================  ============================
-Idle               (nothing)
-WaitRequest        first MISSION_REQUEST_INT after MISSION_COUNT  MISSION_COUNT, default
-SendingItems       the next MISSION_REQUEST_INT                the last item sent, default
-WaitFinalAck       MISSION_ACK after the last item             the last item sent, default
-WaitCount          MISSION_COUNT after MISSION_REQUEST_LIST    MISSION_REQUEST_LIST, default
-Downloading        MISSION_ITEM_INT of the requested seq       MISSION_REQUEST_INT, items
-WaitClearAck       MISSION_ACK after MISSION_CLEAR_ALL         MISSION_CLEAR_ALL, default
-WaitCurrent        MISSION_CURRENT after MISSION_SET_CURRENT   MISSION_SET_CURRENT, default
-Done / Failed      (final)
-=================  ==========================================  ============================
+=============  ==============================================  ==============================
+state          waiting for                                     on timeout: resend (timeout)
+=============  ==============================================  ==============================
+Idle           (nothing)
+WaitRequest    first MISSION_REQUEST_INT after MISSION_COUNT   MISSION_COUNT (default)
+SendingItems   the next MISSION_REQUEST_INT                    the last item sent (default)
+WaitFinalAck   MISSION_ACK after every item was requested      the last item sent (default)
+WaitCount      MISSION_COUNT after MISSION_REQUEST_LIST        MISSION_REQUEST_LIST (default)
+Downloading    MISSION_ITEM_INT of the requested seq           MISSION_REQUEST_INT (items)
+WaitClearAck   MISSION_ACK after MISSION_CLEAR_ALL             MISSION_CLEAR_ALL (default)
+WaitCurrent    MISSION_CURRENT after MISSION_SET_CURRENT       MISSION_SET_CURRENT (default)
+Done / Failed  (final)
+=============  ==============================================  ==============================
 
 Timeouts are ``timeout`` (default 1.5 s) and ``item_timeout`` (0.25 s, while waiting for an
 item); a wait is retried ``retries`` (5) times, then the transfer is cancelled (MISSION_ACK
 MAV_MISSION_OPERATION_CANCELLED) and an error raised. The retry count resets whenever the
 transfer makes progress. Repeated and out-of-order MISSION_REQUEST_INT are re-served (the
-legacy MISSION_REQUEST is answered with a MISSION_ITEM), stale items are ignored.
+legacy MISSION_REQUEST is answered with a MISSION_ITEM), but a vehicle that keeps
+re-requesting served items without ever asking for a new one (more than 2 x (retries + 1)
+times) is a stalled exchange. Stale items (a seq not requested) and a stale ACCEPTED ack
+before any request (from an earlier transfer) are ignored. With ``attempts > 1`` a transfer
+that failed transiently is started again (see :class:`MissionClient`).
 
 Errors (all :class:`MissionError`, a :class:`~dcs_gcs.errors.LinkError`, exit code 3):
 
