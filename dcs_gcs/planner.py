@@ -153,13 +153,17 @@ def candidate_orders(
     return out
 
 
-def plan_mission(spec: MissionSpec, progress: ProgressFn | None = None) -> Plan:
+def plan_mission(
+    spec: MissionSpec, progress: ProgressFn | None = None, context: Context | None = None
+) -> Plan:
     """Run Algorithm 1 for ``spec`` and return the :class:`~dcs_gcs.plan.Plan`.
 
     ``progress(done, total, label)`` is called at every step (a callback may raise
-    :class:`~dcs_gcs.errors.Cancelled`). Raises :class:`~dcs_gcs.errors.InfeasibleError`
-    when no ordering has a feasible trajectory (naming the point that cannot be reached),
-    and :class:`~dcs_gcs.errors.DcsError` subclasses for bad flows or parameters.
+    :class:`~dcs_gcs.errors.Cancelled`). ``context`` reuses the flow, POD and harmonic
+    model of an earlier :meth:`Context.build` of the same spec's flow. Raises
+    :class:`~dcs_gcs.errors.InfeasibleError` when no ordering has a feasible trajectory
+    (naming the point that cannot be reached), and :class:`~dcs_gcs.errors.DcsError`
+    subclasses for bad flows or parameters.
     """
     started = time.perf_counter()
     spec.validate()
@@ -167,7 +171,7 @@ def plan_mission(spec: MissionSpec, progress: ProgressFn | None = None) -> Plan:
     n_orders = p.c2 + (p.candidates if p.ordering == "search" else 0)
     total = 3 + n_orders
     report(progress, 0, total, "POD")
-    ctx = Context.build(spec)
+    ctx = context or Context.build(spec)
     _check_endpoints(spec, ctx.flow)
     report(progress, 1, total, "waypoints")
 

@@ -19,6 +19,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "dcs_gcs.cli.science",
     "dcs_gcs.cli.tui_cmd",
     "dcs_gcs.cli.mission_cmds",
+    "dcs_gcs.cli.planning",
 )
 
 

@@ -1,0 +1,253 @@
+"""``dcs-gcs plan`` and ``dcs-gcs sweep``: Algorithm 1 and the paper's performance sweep.
+
+Both start from a mission spec (a TOML file, or the defaults) and apply the command-line
+overrides on top, so ``dcs-gcs plan --flow double-gyre -m 5 -o out`` and
+``dcs-gcs plan missions/double_gyre.toml -o out`` are the same mission.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.errors import DcsError
+from dcs_gcs.progress import ProgressBar
+
+#: Fraction of the flow's RMS velocity used as noise for the reconstruction figure.
+FIGURE_NOISE = 0.01
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        help="select waypoints and optimise the trajectory through them (Algorithm 1)",
+        description="Plan a sensing mission: POD, waypoints, orderings, optimal trajectory. "
+        "Writes DIR/plan.json and the figures waypoints.png, trajectory.png and "
+        "reconstruction.png.",
+    )
+    _add_spec_arguments(p)
+    p.add_argument("-m", type=int, help="number of waypoints")
+    p.add_argument("--c2", type=int, help="random orderings tried (the paper's c2)")
+    p.add_argument("--ordering", choices=("search", "shuffle"), help="ordering strategy")
+    p.add_argument("--candidates", type=int, help="orderings of the search solved by the NLP")
+    p.add_argument("--no-figures", action="store_true", help="write plan.json only")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    add_json_flag(p)
+    p.set_defaults(func=cmd_plan)
+
+    s = subparsers.add_parser(
+        "sweep",
+        help="the paper's performance evaluation: E, F, D against the waypoint count",
+        description="For m in M_MIN..M_MAX: SETS waypoint sets x SHUFFLES random orderings, "
+        "mean and 1-sigma of E, F, D. Writes DIR/sweep.csv, sweep.json and sweep.png.",
+    )
+    _add_spec_arguments(s)
+    s.add_argument("--m-min", type=int, default=1, help="smallest waypoint count (1)")
+    s.add_argument("--m-max", type=int, default=10, help="largest waypoint count (10)")
+    s.add_argument("--sets", type=int, default=10, help="waypoint sets per count (10)")
+    s.add_argument("--shuffles", type=int, default=7, help="random orderings per set (7)")
+    s.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (all cores)"
+    )
+    s.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    add_json_flag(s)
+    s.set_defaults(func=cmd_sweep)
+
+
+def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="mission spec (default: defaults)")
+    p.add_argument("--flow", metavar="FLOW", help="'double-gyre' or a .npz / .nc flow file")
+    p.add_argument("--method", choices=("optimal", "qr", "cs", "random"), help="waypoint method")
+    p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
+    p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")
+    p.add_argument("--noise", type=float, help="measurement noise sigma (0: 1 %% for E)")
+    p.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), help="start g1")
+    p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal g2")
+    p.add_argument("--vmax", type=float, help="speed limit v_max")
+    p.add_argument("--speed-limit", choices=("relative", "ground"), help="what v_max bounds")
+    p.add_argument("--weights", type=float, nargs=3, metavar=("A1", "A2", "A3"), help="J weights")
+    p.add_argument("--t0", type=float, help="start time in the flow")
+    p.add_argument("--nodes", type=int, help="node intervals per segment")
+    p.add_argument(
+        "--keep-out",
+        type=float,
+        nargs=4,
+        action="append",
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="a keep-out rectangle (repeatable; adds to the spec's)",
+    )
+
+
+def build_spec(args: argparse.Namespace):
+    """The spec file (or the defaults) with the command-line overrides applied."""
+    from dcs_gcs.flow import BUILTIN_FLOWS
+    from dcs_gcs.spec import MissionSpec
+
+    spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
+    where = args.spec or "command line"
+    if args.spec and spec.flow.source not in BUILTIN_FLOWS:
+        source = Path(spec.flow.source)
+        beside = Path(args.spec).parent / source
+        if not source.is_absolute() and not source.exists() and beside.exists():
+            spec.flow.source = str(beside)
+    p, t = spec.planner, spec.trajectory
+    overrides = [
+        (spec.flow, "source", args.flow),
+        (p, "m", getattr(args, "m", None)),
+        (p, "method", args.method),
+        (p, "c1", args.c1),
+        (p, "c2", getattr(args, "c2", None)),
+        (p, "ordering", getattr(args, "ordering", None)),
+        (p, "candidates", getattr(args, "candidates", None)),
+        (p, "seed", args.seed),
+        (p, "noise", args.noise),
+        (t, "v_max", args.vmax),
+        (t, "speed_limit", args.speed_limit),
+        (t, "t0", args.t0),
+        (t, "nodes", args.nodes),
+        (t, "start", args.start),
+        (t, "goal", args.goal),
+        (t, "weights", args.weights),
+    ]
+    for section, key, value in overrides:
+        if value is not None:
+            setattr(section, key, list(value) if isinstance(value, list) else value)
+    if args.keep_out:
+        p.keep_out = [*p.keep_out, *(list(b) for b in args.keep_out)]
+    spec.validate(where)
+    return spec
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import time
+
+    from dcs_gcs.planner import Context, plan_mission
+
+    started = time.perf_counter()
+    spec = build_spec(args)
+    out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DcsError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    with ProgressBar() as bar:
+        ctx = Context.build(spec)
+        plan = plan_mission(spec, progress=bar, context=ctx)
+    plan.seconds = time.perf_counter() - started  # the whole plan, flow and POD included
+    plan_path = out / "plan.json"
+    plan.save(plan_path)
+    figures: list[str] = []
+    recon: dict[str, Any] | None = None
+    if not args.no_figures:
+        figures, recon = _figures(plan, ctx, out)
+    c = plan.costs
+    data = {
+        "plan": str(plan_path),
+        "waypoints": plan.waypoints.tolist(),
+        "order": plan.order,
+        "duration": c["D"],
+        "energy": c["F"],
+        "error": c["E"],
+        "J": c["J"],
+        "orderings_tried": [
+            {k: getattr(o, k) for k in ("order", "source", "D", "E", "F", "J", "success")}
+            for o in plan.orderings
+        ],
+        "ordering": plan.solver.get("ordering"),
+        "selection": {k: plan.selection.get(k) for k in ("method", "error", "pod_floor")},
+        "reconstruction": recon,
+        "figures": figures,
+        "seconds": time.perf_counter() - started,
+    }
+    summary = plan.solver.get("ordering", {})
+    lines = [
+        f"{spec.planner.m} waypoints ({plan.selection.get('method')}), visiting order "
+        f"{plan.order} ({summary.get('winner')})",
+        f"D = {c['D']:.4f}  F = {c['F']:.4f}  E = {c['E']:.4g}  J = {c['J']:.4f}",
+    ]
+    if summary.get("search_gain") is not None:
+        lines.append(
+            f"search J {summary['best_search_J']:.4f} vs best shuffle "
+            f"{summary['best_shuffle_J']:.4f} ({summary['search_gain_percent']:.1f} % better)"
+        )
+    if recon is not None:
+        lines.append(
+            f"reconstruction from the path (1 % noise): error {recon['error']:.3g}, "
+            f"model floor {recon['floor']:.3g}"
+        )
+    lines.append(f"wrote {plan_path}" + (f" and {len(figures)} figures" if figures else ""))
+    lines.append(f"{data['seconds']:.1f} s")
+    emit(args, data, "\n".join(lines))
+    return 0
+
+
+def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
+    """waypoints.png, trajectory.png and reconstruction.png (from the path's samples)."""
+    import numpy as np
+
+    from dcs_gcs.reconstruct import reconstruct_batch
+    from dcs_gcs.reconstruct.harmonic import SAMPLE_DT
+    from dcs_gcs.viz.reconstruction import reconstruction_figure
+    from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
+
+    paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
+    plot_waypoints(ctx.snapshots, plan, paths[0])
+    plot_trajectory(ctx.flow, plan, paths[1])
+    t, pos, _ = plan.trajectory.sample(SAMPLE_DT)
+    u, v = ctx.flow.velocity(pos[:, 0], pos[:, 1], t)
+    sigma = FIGURE_NOISE * ctx.model.velocity_rms_
+    rng = np.random.default_rng(plan.spec.planner.seed)
+    u = u + sigma * rng.standard_normal(u.shape)
+    v = v + sigma * rng.standard_normal(v.shape)
+    estimate = reconstruct_batch(ctx.model, t, pos[:, 0], pos[:, 1], u, v, sigma=sigma, ridge=True)
+    rep = estimate.report(ctx.snapshots)
+    when = float(min(t[-1], ctx.snapshots.t[-1]))
+    reconstruction_figure(ctx.snapshots, estimate, when, (t, pos[:, 0], pos[:, 1]), path=paths[2])
+    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": sigma}
+    return [str(p) for p in paths], recon
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from dcs_gcs.sweep import run_sweep
+
+    spec = build_spec(args)
+    if not 1 <= args.m_min <= args.m_max:
+        raise DcsError(f"need 1 <= --m-min <= --m-max, got {args.m_min} and {args.m_max}")
+    for name in ("sets", "shuffles", "jobs"):
+        if getattr(args, name) < 1:
+            raise DcsError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DcsError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    with ProgressBar() as bar:
+        result = run_sweep(
+            spec,
+            range(args.m_min, args.m_max + 1),
+            sets=args.sets,
+            shuffles=args.shuffles,
+            jobs=args.jobs,
+            progress=bar,
+        )
+    paths = result.save(out)
+    data = {
+        "summary": result.summary,
+        "seconds": result.seconds,
+        "files": {k: str(v) for k, v in paths.items()},
+        "config": result.config,
+    }
+    lines = [f"{'m':>3} {'n':>4} {'E':>22} {'F':>18} {'D':>18}"]
+    for row in result.summary:
+        cells = []
+        for key in ("E", "F", "D"):
+            mean, std = row[f"{key}_mean"], row[f"{key}_std"]
+            cells.append("-" if mean is None else f"{mean:.4g} +- {std:.2g}")
+        lines.append(f"{row['m']:>3} {row['n']:>4} {cells[0]:>22} {cells[1]:>18} {cells[2]:>18}")
+    lines.append(f"wrote {', '.join(str(p) for p in paths.values())}")
+    lines.append(f"{result.seconds:.1f} s wall time with {args.jobs} job(s)")
+    emit(args, data, "\n".join(lines))
+    return 0
