@@ -12,7 +12,6 @@ from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import GriddedFlow, check_axis
 from dcs_gcs.flow.multi_gyre import MultiGyre
 from dcs_gcs.flow.snapshots import sample
-from dcs_gcs.geo import GeoFrame
 
 #: The built-in analytic flows by name.
 BUILTIN_FLOWS: dict[str, type] = {"double-gyre": DoubleGyre, "multi-gyre": MultiGyre}
@@ -174,6 +173,8 @@ def load_netcdf(path: str | Path, depth_index: int = 0) -> GriddedFlow:
     origin = None
     units = "domain"
     if geographic:
+        from dcs_gcs.geo import GeoFrame
+
         ax = check_axis(hx, ax, str(path))
         ay = check_axis(hy, ay, str(path))
         lat0, lon0 = float(np.min(ay)), float(np.min(ax))
