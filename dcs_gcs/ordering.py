@@ -17,7 +17,7 @@ Search
 For ``m <= EXACT_MAX`` every permutation is scored (vectorised) and the best ``k`` orders
 by the estimate are returned; for larger ``m`` nearest-neighbour and random starts are
 improved by 2-opt and or-opt moves on the estimate, and the ``k`` best distinct local optima
-returned. The planner then solves the trajectory NLP for these candidates (the estimate
+returned (with the best one's best neighbours when fewer optima were found). The planner then solves the trajectory NLP for these candidates (the estimate
 ranks, the NLP decides).
 """
 
@@ -155,7 +155,8 @@ def search_orders(
 def _local_search(
     estimator: LegEstimator, points: np.ndarray, t0: float, k: int, seed: int
 ) -> np.ndarray:
-    """Distinct local optima of 2-opt and or-opt moves, best ``k`` first."""
+    """Distinct local optima of 2-opt and or-opt moves, best ``k`` first (topped up with the
+    best neighbours of the best optimum when fewer were found)."""
     m = points.shape[0] - 2
     rng = np.random.default_rng([int(seed), 0x0BD])
     starts = [_nearest_neighbour(points)] + [rng.permutation(m) for _ in range(STARTS - 1)]
@@ -172,6 +173,14 @@ def _local_search(
             order, cost = moves[j], float(costs[j])
         found[tuple(order.tolist())] = cost
     ranked = sorted(found, key=found.__getitem__)[:k]
+    if len(ranked) < k:
+        moves = _neighbours(np.array(ranked[0]))
+        costs, _ = estimator.orders(points, moves, t0)
+        for j in np.argsort(costs, kind="stable"):
+            if len(ranked) == k:
+                break
+            if tuple(moves[j].tolist()) not in found:
+                ranked.append(tuple(moves[j].tolist()))
     return np.array(ranked, dtype=int)
 
 

@@ -57,8 +57,10 @@ class Context:
     sigma: float
 
     @classmethod
-    def build(cls, spec: MissionSpec) -> Context:
-        flow = load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+    def build(cls, spec: MissionSpec, flow: FlowField | None = None) -> Context:
+        """Sample the spec's flow (or ``flow``), fit the POD and the harmonic model."""
+        flow = flow or load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+        _check_endpoints(spec, flow)
         snapshots = sample(flow)
         X = snapshots.matrix()
         k = min(POD_MODES, X.shape[0], X.shape[1] - 1)
@@ -171,8 +173,9 @@ def plan_mission(
     n_orders = p.c2 + (p.candidates if p.ordering == "search" else 0)
     total = 3 + n_orders
     report(progress, 0, total, "POD")
+    if context is not None:
+        _check_endpoints(spec, context.flow)
     ctx = context or Context.build(spec)
-    _check_endpoints(spec, ctx.flow)
     report(progress, 1, total, "waypoints")
 
     def inner(done: int, count: int, label: str) -> None:

@@ -1,0 +1,215 @@
+"""Trajectory NLP: constraints hold on the saved spline everywhere, costs are what they claim,
+infeasible requests are named, and the NLP is built once and re-solved."""
+
+import numpy as np
+import pytest
+
+from dcs_gcs.errors import InfeasibleError
+from dcs_gcs.flow import DoubleGyre, GriddedFlow, sample
+from dcs_gcs.pod import POD
+from dcs_gcs.reconstruct import HarmonicModel
+from dcs_gcs.trajectory import TrajectoryOptimizer, energy, masked_boxes
+
+START, GOAL = np.array([0.1, 0.1]), np.array([1.9, 0.9])
+WAYPOINTS = np.array([[0.6, 0.8], [1.3, 0.2]])
+
+
+def dense(traj, per_interval=200):
+    """Times, positions, velocities sampled finely on every node interval (ends included)."""
+    s = np.linspace(0.0, 1.0, per_interval)
+    t = (traj.t[:-1, None] + np.diff(traj.t)[:, None] * s).ravel()
+    pos, vel = traj.at(t)
+    return t, pos, vel
+
+
+def fine_energy(traj, flow, order=20):
+    """F by Gauss-Legendre with ``order`` points per node interval (not the NLP's rule)."""
+    x, w = np.polynomial.legendre.leggauss(order)
+    s, w = (x + 1) / 2, w / 2
+    h = np.diff(traj.t)
+    t = (traj.t[:-1, None] + h[:, None] * s).ravel()
+    pos, vel = traj.at(t)
+    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
+    integrand = ((vel[:, 0] - u) ** 2 + (vel[:, 1] - v) ** 2).reshape(h.size, -1)
+    return float(np.sum(h * (integrand @ w)))
+
+
+@pytest.fixture(scope="module")
+def gyre():
+    return DoubleGyre()
+
+
+@pytest.fixture(scope="module")
+def solved(gyre):
+    opt = TrajectoryOptimizer(gyre, 2, v_max=0.7, nodes=6)
+    points = np.vstack([START, WAYPOINTS, GOAL])
+    return opt, points, opt.solve(points, weights=(1.0, 0.0, 1.0))
+
+
+def test_passes_through_start_waypoints_goal(solved):
+    _, points, res = solved
+    traj = res.trajectory
+    assert res.success
+    np.testing.assert_allclose(traj.xy[traj.waypoint_nodes], points, atol=1e-12)
+    pos, _ = traj.at(traj.t[traj.waypoint_nodes])
+    np.testing.assert_allclose(pos, points, atol=1e-6)
+    assert traj.waypoint_nodes.tolist() == [0, 6, 12, 18]
+
+
+def test_relative_speed_never_exceeds_vmax_between_nodes(solved, gyre):
+    _, _, res = solved
+    t, pos, vel = dense(res.trajectory)
+    u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
+    speed = np.hypot(vel[:, 0] - u, vel[:, 1] - v)
+    assert speed.max() <= 0.7 + 1e-6
+    # the optimum is time-heavy, so it rides the limit somewhere
+    assert speed.max() > 0.69
+
+
+def test_stays_in_domain(solved, gyre):
+    _, pos, _ = dense(solved[2].trajectory)
+    assert gyre.bounds.contains(pos[:, 0], pos[:, 1], tol=1e-12).all()
+
+
+def test_costs_recomputed_independently(solved, gyre):
+    _, _, res = solved
+    traj = res.trajectory
+    assert pytest.approx(traj.t[-1] - traj.t[0], rel=1e-12) == res.D
+    assert pytest.approx(fine_energy(traj, gyre), rel=1e-6) == res.F
+    assert pytest.approx(energy(traj, gyre), rel=1e-9) == res.F
+    assert pytest.approx(res.D + res.F, rel=1e-12) == res.J
+
+
+def test_energy_is_an_integral_independent_of_node_count(gyre):
+    """Same path at two node counts: F agrees to a fraction of a percent, D too."""
+    points = np.vstack([START, WAYPOINTS, GOAL])
+    coarse = TrajectoryOptimizer(gyre, 2, nodes=5).solve(points)
+    fine = TrajectoryOptimizer(gyre, 2, nodes=12).solve(points)
+    assert pytest.approx(fine.F, rel=0.02) == coarse.F
+    assert pytest.approx(fine.D, rel=0.02) == coarse.D
+
+
+def test_built_once_and_resolved_for_another_order(solved):
+    opt, points, first = solved
+    build = opt.build_seconds
+    swapped = points[[0, 2, 1, 3]]
+    res = opt.solve(swapped, weights=(1.0, 0.0, 1.0))
+    assert opt.build_seconds == build  # no rebuild
+    np.testing.assert_allclose(res.trajectory.xy[res.trajectory.waypoint_nodes], swapped)
+    assert pytest.approx(first.J) != res.J
+
+
+def test_ground_speed_limit(gyre):
+    opt = TrajectoryOptimizer(gyre, 1, v_max=0.5, nodes=6, speed_limit="ground")
+    res = opt.solve(np.vstack([START, [1.0, 0.6], GOAL]))
+    _, _, vel = dense(res.trajectory)
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    assert speed.max() <= 0.5 + 1e-6
+    assert speed.max() > 0.49
+
+
+def test_start_time_shifts_the_clock(gyre):
+    opt = TrajectoryOptimizer(gyre, 1, nodes=5)
+    points = np.vstack([START, [1.0, 0.6], GOAL])
+    late = opt.solve(points, t0=2.5)
+    assert late.trajectory.t[0] == 2.5
+    t, pos, vel = dense(late.trajectory)
+    u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+
+
+def test_keep_out_box_is_never_entered(gyre):
+    box = [0.8, 1.2, 0.3, 0.7]
+    opt = TrajectoryOptimizer(gyre, 0, nodes=12, keep_out=[box])
+    res = opt.solve(np.vstack([[0.5, 0.5], [1.5, 0.5]]), weights=(1.0, 0.0, 1.0))
+    _, pos, _ = dense(res.trajectory, 400)
+    inside = (
+        (pos[:, 0] > box[0]) & (pos[:, 0] < box[1]) & (pos[:, 1] > box[2]) & (pos[:, 1] < box[3])
+    )
+    assert not inside.any()
+    assert res.clearance > 0
+
+
+@pytest.mark.parametrize(
+    ("point", "match"),
+    [
+        ([2.5, 0.5], "waypoint 1 \\(2.5, 0.5\\) is outside the domain"),
+        ([1.0, 0.5], "waypoint 1 \\(1, 0.5\\) is inside a keep-out area"),
+    ],
+)
+def test_bad_waypoints_are_named(gyre, point, match):
+    opt = TrajectoryOptimizer(gyre, 1, nodes=4, keep_out=[[0.9, 1.1, 0.4, 0.6]])
+    with pytest.raises(InfeasibleError, match=match):
+        opt.solve(np.vstack([START, point, GOAL]))
+
+
+def _river(u0=1.0, mask=None):
+    """A steady uniform current ``u0`` to the east on [0, 2] x [0, 1] (gridded)."""
+    x, y, t = np.linspace(0, 2, 21), np.linspace(0, 1, 11), np.array([0.0, 1.0, 2.0])
+    u = np.full((3, 11, 21), u0)
+    v = np.zeros_like(u)
+    if mask is not None:
+        u[:, mask] = np.nan
+        v[:, mask] = np.nan
+    return GriddedFlow(x, y, t, u, v, source="river")
+
+
+def test_unreachable_waypoint_against_the_current_is_named():
+    opt = TrajectoryOptimizer(_river(1.0), 1, v_max=0.3, nodes=4)
+    with pytest.raises(InfeasibleError) as info:
+        opt.solve(np.array([[1.5, 0.5], [0.5, 0.5], [1.8, 0.5]]))
+    msg = str(info.value)
+    assert msg.startswith("waypoint 1 (0.5, 0.5) cannot be reached from start (1.5, 0.5)")
+    assert "v_max = 0.3" in msg
+    assert "\n" not in msg
+
+
+def test_gridded_flow_with_masked_cells_is_avoided():
+    mask = np.zeros((11, 21), dtype=bool)
+    mask[4:7, 9:12] = True  # an island around (1.0, 0.5)
+    flow = _river(0.1, mask)
+    boxes = masked_boxes(flow)
+    assert boxes.shape == (1, 4)
+    np.testing.assert_allclose(boxes[0], [0.85, 1.15, 0.35, 0.65])
+    opt = TrajectoryOptimizer(flow, 0, v_max=0.5, nodes=12)
+    res = opt.solve(np.array([[0.4, 0.5], [1.6, 0.5]]))
+    _, pos, vel = dense(res.trajectory, 400)
+    b = boxes[0]
+    inside = (pos[:, 0] > b[0]) & (pos[:, 0] < b[1]) & (pos[:, 1] > b[2]) & (pos[:, 1] < b[3])
+    assert not inside.any()
+    t, _, _ = dense(res.trajectory, 400)
+    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.5 + 1e-6
+
+
+@pytest.fixture(scope="module")
+def model():
+    flow = DoubleGyre(dt=0.1)
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    return HarmonicModel().fit(pod, snaps, period=flow.period)
+
+
+def test_information_term_is_the_models_and_lowers_j(gyre, model):
+    sigma = 0.01 * model.velocity_rms_
+    opt = TrajectoryOptimizer(gyre, 1, nodes=6, error_model=model, sigma=sigma)
+    points = np.vstack([START, [1.0, 0.7], GOAL])
+    weights = (1.0, 1000.0, 1.0)
+    plain = opt.solve(points, weights=(1.0, 0.0, 1.0))
+    withE = opt.solve(points, weights=weights, warm=plain)
+    traj = withE.trajectory
+    # E through the model's numpy path on the saved nodes (trapezoid in time)
+    e_numpy = model.expected_error(traj.t, traj.xy[:, 0], traj.xy[:, 1], sigma)
+    assert pytest.approx(e_numpy, rel=1e-9) == withE.E
+    assert (
+        pytest.approx(
+            model.expected_error(plain.trajectory.t, *plain.trajectory.xy.T, sigma), rel=1e-9
+        )
+        == plain.E
+    )
+    j_plain = weights[0] * plain.D + weights[1] * plain.E + weights[2] * plain.F
+    assert j_plain - 1e-4 > withE.J
+    assert withE.E < plain.E
+    t, pos, vel = dense(traj)
+    u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
