@@ -1,0 +1,157 @@
+"""``dcs-gcs plan`` and ``dcs-gcs sweep``: the done-when checks on the saved plan, JSON keys,
+figures, one-line errors.
+
+One full ``plan`` run (the issue's command) is shared by several tests.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dcs_gcs.cli import main
+from dcs_gcs.flow import DoubleGyre
+from dcs_gcs.plan import Plan
+from dcs_gcs.planner import Context
+
+RUN = "import sys; from dcs_gcs.cli import main; sys.exit(main())"
+
+
+def dcs_gcs(*argv, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-c", RUN, *map(str, argv)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan")
+    proc = dcs_gcs("plan", "--flow", "double-gyre", "-m", 5, "-o", out, "--json")
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads(proc.stdout), Plan.load(out / "plan.json")
+
+
+def test_json_keys_and_files(planned):
+    out, data, plan = planned
+    keys = {"waypoints", "order", "duration", "energy", "error", "orderings_tried", "seconds"}
+    assert keys <= set(data)
+    assert len(data["waypoints"]) == 5 and sorted(data["order"]) == list(range(5))
+    assert data["duration"] == plan.costs["D"] and data["energy"] == plan.costs["F"]
+    assert data["error"] == plan.costs["E"]
+    assert len(data["orderings_tried"]) == len(plan.orderings) >= 8
+    for name in ("plan.json", "waypoints.png", "trajectory.png", "reconstruction.png"):
+        path = out / name
+        assert path.stat().st_size > 1000
+    assert (out / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_issue_setting(planned):
+    _, _, plan = planned
+    t = plan.spec.trajectory
+    assert (t.start, t.goal, t.v_max, plan.spec.planner.m) == ([0.1, 0.1], [1.9, 0.9], 0.7, 5)
+
+
+def test_passes_within_1e6_of_every_waypoint(planned):
+    _, _, plan = planned
+    traj = plan.trajectory
+    pos, _ = traj.at(traj.t[traj.waypoint_nodes])
+    expected = np.vstack([[0.1, 0.1], plan.ordered_waypoints, [1.9, 0.9]])
+    assert np.abs(pos - expected).max() <= 1e-6
+
+
+def test_speed_never_exceeds_vmax_checked_densely(planned):
+    _, _, plan = planned
+    traj = plan.trajectory
+    flow = DoubleGyre()
+    s = np.linspace(0.0, 1.0, 400)
+    t = (traj.t[:-1, None] + np.diff(traj.t)[:, None] * s).ravel()
+    pos, vel = traj.at(t)
+    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+    assert flow.bounds.contains(pos[:, 0], pos[:, 1]).all()
+
+
+def test_costs_recomputed_from_the_saved_trajectory(planned):
+    _, _, plan = planned
+    traj = plan.trajectory
+    flow = DoubleGyre()
+    assert traj.t[-1] - traj.t[0] == pytest.approx(plan.costs["D"], rel=1e-12)
+    # F: a fine independent quadrature (Gauss-Legendre, 24 points per node interval)
+    x, w = np.polynomial.legendre.leggauss(24)
+    h = np.diff(traj.t)
+    t = (traj.t[:-1, None] + h[:, None] * (x + 1) / 2).ravel()
+    pos, vel = traj.at(t)
+    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
+    f = ((vel[:, 0] - u) ** 2 + (vel[:, 1] - v) ** 2).reshape(h.size, -1) @ (w / 2)
+    assert float(np.sum(h * f)) == pytest.approx(plan.costs["F"], rel=1e-6)
+    # E: the harmonic model's numpy path, on the nodes with trapezoid weights
+    ctx = Context.build(plan.spec)
+    assert ctx.sigma == pytest.approx(plan.selection["sigma"])
+    e = ctx.model.expected_error(traj.t, traj.xy[:, 0], traj.xy[:, 1], ctx.sigma)
+    assert e == pytest.approx(plan.costs["E"], rel=1e-8)
+    a1, a2, a3 = plan.spec.trajectory.weights
+    assert a1 * traj.duration + a2 * e + a3 * float(np.sum(h * f)) == pytest.approx(
+        plan.costs["J"], rel=1e-6
+    )
+
+
+def test_search_beats_or_ties_the_shuffles(planned):
+    _, data, _ = planned
+    summary = data["ordering"]
+    assert summary["best_search_J"] <= summary["best_shuffle_J"] + 1e-9
+    assert data["J"] == pytest.approx(min(summary["best_search_J"], summary["best_shuffle_J"]))
+
+
+def test_reconstruction_from_the_path_is_near_the_model_floor(planned):
+    _, data, _ = planned
+    rec = data["reconstruction"]
+    assert rec["error"] <= 2 * rec["floor"]
+
+
+def test_spec_file_and_overrides(tmp_path, capsys):
+    spec = tmp_path / "m.toml"
+    spec.write_text("[planner]\nm = 0\n[trajectory]\nv_max = 0.5\n", encoding="utf-8")
+    code = main(["plan", str(spec), "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip() == f"dcs-gcs plan: error: {spec}: planner.m must be an integer >= 1, got 0"
+    code = main(["plan", "--weights", "1", "-2", "1", "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "trajectory.weights" in err and err.count("\n") == 1
+
+
+def test_goal_outside_the_domain_exits_4(tmp_path, capsys):
+    code = main(["plan", "--goal", "2.5", "0.5", "-o", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 4
+    assert err == (
+        "dcs-gcs plan: error: trajectory.goal (2.5, 0.5) is outside the domain [0, 2] x [0, 1]\n"
+    )
+
+
+def test_sweep_in_parallel(tmp_path):
+    out = tmp_path / "sweep"
+    proc = dcs_gcs(
+        "sweep", "--m-min", 1, "--m-max", 2, "--sets", 1, "--shuffles", 2, "--nodes", 4,
+        "--jobs", 2, "-o", out, "--json",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert [row["m"] for row in data["summary"]] == [1, 2]
+    assert all(row["n"] == 2 and row["failed"] == 0 for row in data["summary"])
+    with (out / "sweep.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    d_m2 = [float(r["D"]) for r in rows if r["m"] == "2"]
+    assert data["summary"][1]["D_mean"] == pytest.approx(np.mean(d_m2))
+    assert (out / "sweep.png").stat().st_size > 1000
+    saved = json.loads((out / "sweep.json").read_text())
+    assert saved["config"]["jobs"] == 2 and len(saved["rows"]) == 4

@@ -1,0 +1,119 @@
+"""Algorithm 1 end to end on a coarse double gyre (a shared context keeps it quick)."""
+
+import numpy as np
+import pytest
+
+from dcs_gcs.errors import Cancelled, InfeasibleError
+from dcs_gcs.flow import DoubleGyre, sample
+from dcs_gcs.plan import Plan
+from dcs_gcs.planner import Context, plan_mission
+from dcs_gcs.pod import POD
+from dcs_gcs.reconstruct import HarmonicModel
+from dcs_gcs.spec import MissionSpec
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    flow = DoubleGyre(dt=0.1)
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    model = HarmonicModel().fit(pod, snaps, period=flow.period)
+    return Context(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+
+
+def small_spec(**planner) -> MissionSpec:
+    spec = MissionSpec()
+    spec.planner.m = 3
+    spec.planner.c2 = 3
+    spec.planner.candidates = 2
+    spec.trajectory.nodes = 6
+    for key, value in planner.items():
+        setattr(spec.planner, key, value)
+    return spec
+
+
+@pytest.fixture(scope="module")
+def planned(ctx):
+    calls = []
+    plan = plan_mission(small_spec(), progress=lambda *a: calls.append(a), context=ctx)
+    return plan, calls
+
+
+def test_plan_is_the_best_ordering(planned):
+    plan, _ = planned
+    ok = [o for o in plan.orderings if o.success]
+    best = min(ok, key=lambda o: o.J)
+    assert plan.order == best.order
+    assert plan.costs["J"] == pytest.approx(best.J)
+    assert sorted(plan.order) == [0, 1, 2]
+    assert {o.source for o in plan.orderings} == {"search", "shuffle"}
+    traj = plan.trajectory
+    np.testing.assert_allclose(traj.xy[traj.waypoint_nodes[1:-1]], plan.ordered_waypoints)
+    np.testing.assert_allclose(traj.xy[0], [0.1, 0.1])
+    np.testing.assert_allclose(traj.xy[-1], [1.9, 0.9])
+    c = plan.costs
+    assert c["J"] == pytest.approx(c["D"] + 1000 * c["E"] + c["F"])
+
+
+def test_ordering_summary_reports_the_winner_and_the_gain(planned):
+    plan, _ = planned
+    s = plan.solver["ordering"]
+    search = min(o.J for o in plan.orderings if o.source == "search" and o.success)
+    shuffle = min(o.J for o in plan.orderings if o.source == "shuffle" and o.success)
+    assert s["best_search_J"] == pytest.approx(search)
+    assert s["best_shuffle_J"] == pytest.approx(shuffle)
+    assert s["search_gain"] == pytest.approx(shuffle - search)
+    assert s["winner"] == ("search" if search <= shuffle else "shuffle")
+
+
+def test_selection_report_and_solver_stats(planned):
+    plan, _ = planned
+    assert plan.selection["method"] == "optimal"
+    assert len(plan.selection["waypoints"]) == 3
+    assert plan.selection["sigma"] > 0
+    assert plan.solver["solves"] == sum(o.success for o in plan.orderings)
+    assert plan.solver["max_speed_excess"] <= 1e-6
+    assert plan.solver["build_seconds"] > 0
+
+
+def test_progress_reaches_the_total(planned):
+    _, calls = planned
+    assert calls[0][0] == 0
+    done, total, label = calls[-1]
+    assert done == total and label == "done"
+    assert all(d <= t for d, t, _ in calls)
+    assert any(label.startswith("search") for _, _, label in calls)
+
+
+def test_plan_survives_json(planned, tmp_path):
+    plan, _ = planned
+    plan.save(tmp_path / "plan.json")
+    back = Plan.load(tmp_path / "plan.json")
+    np.testing.assert_array_equal(back.trajectory.xy, plan.trajectory.xy)
+    np.testing.assert_array_equal(back.trajectory.velocity, plan.trajectory.velocity)
+    assert back.order == plan.order and back.costs == plan.costs
+    assert [o.order for o in back.orderings] == [o.order for o in plan.orderings]
+    assert back.spec.to_dict() == plan.spec.to_dict()
+
+
+def test_shuffles_only_like_the_paper(ctx):
+    plan = plan_mission(small_spec(ordering="shuffle", method="cs", c1=3), context=ctx)
+    assert {o.source for o in plan.orderings} == {"shuffle"}
+    assert 1 <= len(plan.orderings) <= 3
+    assert plan.selection["method"] == "cs" and plan.selection["trials"] == 3
+
+
+def test_cancel_from_the_progress_callback(ctx):
+    def cancel(done, total, label):
+        if label.startswith("search"):
+            raise Cancelled("cancelled by the operator")
+
+    with pytest.raises(Cancelled):
+        plan_mission(small_spec(), progress=cancel, context=ctx)
+
+
+def test_start_outside_the_domain_is_named(ctx):
+    spec = small_spec()
+    spec.trajectory.start = [-0.5, 0.2]
+    with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
+        plan_mission(spec, context=ctx)
