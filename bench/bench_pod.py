@@ -34,7 +34,11 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="runs of the randomised POD")
     args = parser.parse_args()
     X = sample(DoubleGyre()).matrix()
-    print(f"double gyre snapshot matrix {X.shape[0]} x {X.shape[1]}, {os.cpu_count()} CPU(s)")
+    load = os.getloadavg()[0]
+    print(
+        f"double gyre snapshot matrix {X.shape[0]} x {X.shape[1]}, {os.cpu_count()} CPU(s), "
+        f"load average {load:.2f}"
+    )
     t_exact, exact = best_of(lambda: POD(method="exact").fit(X), 1)
     s = exact.singular_values_
     lead = int(np.sum(s > 1e-10 * s[0]))
@@ -43,10 +47,12 @@ def main() -> None:
         f"{'exact (LAPACK gesdd)':<28}{t_exact:9.3f}{1.0:9.2f}{0.0:14.1e}"
         f"{exact.truncation_error(9):12.2e}"
     )
-    for n_modes, power in ((20, 2), (50, 2), (20, 1)):
+    for n_modes, power in ((20, 1), (50, 1), (20, 2), (50, 2)):
         t, pod = best_of(lambda n=n_modes, q=power: POD(n, power_iterations=q).fit(X), args.repeat)
         diff = np.max(np.abs(pod.singular_values_[:lead] - s[:lead]) / s[:lead])
-        name = f"randomized k={n_modes} q={power}"
+        name = f"randomized k={n_modes} q={power}" + (
+            " (default)" if n_modes == 50 and power == 1 else ""
+        )
         print(f"{name:<28}{t:9.3f}{t_exact / t:9.1f}{diff:14.1e}{pod.truncation_error(9):12.2e}")
     print(f"leading singular values compared: {lead} (s_j > 1e-10 s_1)")
 

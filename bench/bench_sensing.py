@@ -6,7 +6,9 @@ the quasi-periodic multi-gyre (1250 candidates, 401 snapshots): for each method 
 relative to the POD floor of the same r = 2m modes (capped by rank and noise) and the best
 wall time of ``select_waypoints`` with the POD fitted once beforehand (the time includes
 building the scoring problem and the exact scoring of the chosen set). ``cs`` and ``random``
-are best of 20 trials. Targets (issue 2): qr < 0.01 s, optimal < 0.5 s at m = 5, cs best of
+are best of 20 trials. "best" is the method of lowest expected error (ties go to the first
+listed); with noise the table shows the error of one seeded noise draw, which moves each
+entry by about 1 %. Targets (issue 2): qr < 0.01 s, optimal < 0.5 s at m = 5, cs best of
 20 < 1 s at m = 5; optimal within 1.3x of the floor for m <= 4 on the double gyre.
 """
 
@@ -42,7 +44,8 @@ def table(title, snaps, pod, noise, ms, repeat):
         for method in METHODS:
             sel = cells[method]
             line += f" | {sel.ratio:17.3f} {sel.seconds:6.3f}"
-        best = min(cells, key=lambda k: cells[k].error)
+        low = min(sel.expected_error for sel in cells.values())
+        best = next(k for k in METHODS if cells[k].expected_error <= low * (1 + 1e-9))
         print(line + f"   best: {best}")
 
 
