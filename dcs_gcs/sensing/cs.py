@@ -3,7 +3,8 @@
 What it does, per trial:
 
 1. ``Psi`` is the full orthonormal basis ``U`` of the SVD ``X' = U S V^T`` (``2n x 2n``, as
-   MATLAB's ``svd`` returns it): the kept POD modes first, completed by an orthonormal basis of
+   MATLAB's ``svd`` returns it): the POD modes of the search basis first (modes past it are at
+   rounding level, as arbitrary as the completion), completed by an orthonormal basis of
    their complement (LAPACK's Householder completion, kept implicit so ``C Psi`` costs
    O(m n k); the paper's ``Psi`` is square).
 2. ``C`` is a random Gaussian measurement matrix ``m x 2n`` (entries ``N(0, 1/m)``) and
@@ -89,7 +90,7 @@ def select_cs(
     to be filled at random over all trials.
     """
     n, m = problem.n, problem.m
-    Psi = FullBasis(problem.pod.modes_)
+    Psi = FullBasis(problem.basis)
     Xc = problem.X - problem.pod.mean_[:, None]
     sets = np.empty((trials, m), dtype=int)
     fills = 0

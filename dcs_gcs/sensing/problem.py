@@ -79,6 +79,7 @@ class SensingProblem:
     ----------
     n, T : locations and snapshots.
     r : modes used.
+    basis : (2n, kb) the POD modes the search criterion uses (``kb = max(40, 4r)`` at most).
     allowed : (n,) candidates a waypoint may take.
     pod_floor : truncation error of the ``r`` modes.
     """
@@ -150,7 +151,9 @@ class SensingProblem:
         self.Phi = pod.modes_[:, :r]
         self.C = pod.coefficients_[:r]
         self._s_r = s[:r]
-        Ytail = pod.modes_[:, r:] * s[r:]
+        kb = min(k, max(MIN_BASIS_MODES, 4 * r))  # search basis (an exact POD keeps them all)
+        self.basis = pod.modes_[:, :kb]
+        Ytail = pod.modes_[:, r:kb] * s[r:kb]
         self._Ytail = Ytail
         self._scale = mode_scale(self.Phi)
         n = self.n

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from dcs_gcs.errors import DcsError
+from dcs_gcs.pod import POD
 from dcs_gcs.sensing import METHODS, Selection, WaypointSelector, select_waypoints
 
 
@@ -113,11 +114,16 @@ def test_explicit_modes_and_noise_cap(gyre):
     assert select_waypoints(snaps, 4, "qr", pod=pod, noise=0.01).modes == 2
 
 
-def test_fits_its_own_pod_when_none_given(small_gyre):
+def test_fits_its_own_pod_when_none_given_and_takes_an_exact_one(small_gyre):
     snaps, pod = small_gyre
     own = select_waypoints(snaps, 2, "qr")
     given = select_waypoints(snaps, 2, "qr", pod=pod)
     assert own.error == pytest.approx(given.error, rel=1e-6)
+    exact = POD(method="exact").fit(snaps)  # every mode kept: the search uses a basis of them
+    for method in METHODS:
+        sel = select_waypoints(snaps, 3, method, pod=exact, trials=3)
+        assert sel.pod_floor == pytest.approx(exact.truncation_error(6))
+        assert sel.error >= sel.pod_floor
 
 
 @pytest.mark.parametrize(
