@@ -9,6 +9,7 @@ stopped by its pid in the fixtures' teardown (stdin closed, then SIGTERM, then S
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import re
 import subprocess
@@ -19,7 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from sitl.launcher import SitlProcess, free_udp_port
+from sitl.launcher import SitlProcess
+
+HERE = Path(__file__).parent
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 
@@ -41,6 +44,9 @@ class MavProxy:
             env=env,
         )
         self.lines: list[str] = []
+        self.times: list[float] = []  # seconds since start, per line
+        self._t0 = time.monotonic()
+        self.last_index = -1  # output line of the last wait_for match
         self._cond = threading.Condition()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -50,6 +56,7 @@ class MavProxy:
         for line in self.proc.stdout:
             with self._cond:
                 self.lines.append(line.rstrip("\n"))
+                self.times.append(time.monotonic() - self._t0)
                 self._cond.notify_all()
         with self._cond:
             self._cond.notify_all()
@@ -64,7 +71,8 @@ class MavProxy:
         return mark
 
     def wait_for(self, pattern: str, timeout: float = 10.0, start: int = 0) -> re.Match:
-        """The first match of ``pattern`` in an output line from index ``start`` on."""
+        """The first match of ``pattern`` in an output line from index ``start`` on (its
+        index is kept in :attr:`last_index`)."""
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout
         i = start
@@ -73,17 +81,23 @@ class MavProxy:
                 while i < len(self.lines):
                     m = rx.search(self.lines[i])
                     if m:
+                        self.last_index = i
                         return m
                     i += 1
                 left = deadline - time.monotonic()
                 if left <= 0 or self.proc.poll() is not None:
-                    tail = "\n".join(self.lines[-40:])
+                    tail = "\n".join(self.transcript()[-40:])
                     raise AssertionError(f"no {pattern!r} within {timeout} s; output:\n{tail}")
                 self._cond.wait(min(left, 0.2))
 
     def run(self, command: str, pattern: str, timeout: float = 10.0) -> re.Match:
         """Send ``command`` and wait for ``pattern`` in what it prints."""
         return self.wait_for(pattern, timeout, self.send(command))
+
+    def transcript(self) -> list[str]:
+        """Output lines with their times, for failure messages."""
+        with self._cond:
+            return [f"{t:7.2f} {line}" for t, line in zip(self.times, self.lines, strict=True)]
 
     def output(self, start: int = 0) -> list[str]:
         with self._cond:
@@ -138,6 +152,27 @@ def sitl_factory():
         sitl.stop()
 
 
+def _make_plan():
+    spec = importlib.util.spec_from_file_location(
+        "mission_fixtures", HERE.parent / "mission" / "conftest.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.make_plan
+
+
+#: ``make_plan(autopilot=..., hold_time=...)``: synthetic plans (tests/mission/conftest.py).
+make_plan = _make_plan()
+
+
 @pytest.fixture
-def free_port() -> int:
-    return free_udp_port()
+def plan_factory():
+    return make_plan
+
+
+@pytest.fixture
+def plan_json(tmp_path) -> Path:
+    """A saved synthetic plan (three sensing waypoints; no planner run)."""
+    path = tmp_path / "synthetic-plan.json"
+    make_plan().save(path)
+    return path
