@@ -165,8 +165,7 @@ class SensingProblem:
     # ------------------------------------------------------------------ helpers
     def rows(self, locations: np.ndarray) -> np.ndarray:
         """Snapshot-matrix rows ``(2m,)`` of ``locations``: u rows then v rows."""
-        locations = np.asarray(locations, dtype=int)
-        return np.concatenate([locations, self.n + locations])
+        return self.snapshots.rows(locations)
 
     # ------------------------------------------------------------------ search criterion
     def _criterion(self, M: np.ndarray, H: np.ndarray) -> np.ndarray:
@@ -223,10 +222,6 @@ class SensingProblem:
         M = self._G[keep].sum(axis=0) + self._G[candidates]
         H = self._H[keep].sum(axis=0) + self._H[candidates]
         return self._criterion(M, H)
-
-    def information(self, locations: np.ndarray) -> np.ndarray:
-        """``Phi_L^T Phi_L`` ``(r, r)`` of a set (the Fisher information up to sigma^-2)."""
-        return self._G[np.asarray(locations, dtype=int)].sum(axis=0)
 
     def block_gram(self) -> np.ndarray:
         """``Phi_i^T Phi_i`` ``(n, r, r)`` of every location."""
