@@ -31,7 +31,9 @@ class VehicleStatus:
     ``alive`` is True while heartbeats keep arriving (age below the monitor's timeout);
     ``mode`` is pymavlink's name of the flight mode (``MISSION``, ``LOITER``, ``RTL``,
     ``OFFBOARD``, ...); ``lat``/``lon`` degrees, ``alt`` metres above home, ``x``/``y`` the
-    domain position (None before the first fix); ``mission_seq`` the current mission item;
+    domain position (None before the first fix); ``mission_seq`` the current mission item,
+    ``mission_total`` the item count and ``mission_state`` the MISSION_STATE name without
+    its prefix (``NOT_STARTED``, ``ACTIVE``, ``PAUSED``, ``COMPLETE``, ...), when reported;
     ``rate`` messages per second from the vehicle; ``lost`` packets missing from its
     sequence numbers out of ``received + lost``.
     """
@@ -48,6 +50,7 @@ class VehicleStatus:
     y: float | None
     mission_seq: int | None
     mission_total: int | None
+    mission_state: str | None
     rate: float
     received: int
     lost: int
@@ -143,10 +146,13 @@ class LinkMonitor:
             lat, lon, alt = pos.lat * 1e-7, pos.lon * 1e-7, pos.relative_alt * 1e-3
             dx, dy = self.geo.geodetic_to_domain(lat, lon, alt)
             x, y = float(dx), float(dy)
-        seq = total = None
+        seq = total = state_name = None
         if mission is not None:
             seq = int(mission.seq)
             total = int(getattr(mission, "total", 0) or 0) or None
+            entry = mavutil.mavlink.enums["MISSION_STATE"].get(getattr(mission, "mission_state", 0))
+            if entry is not None and getattr(mission, "mission_state", 0):
+                state_name = entry.name.removeprefix("MISSION_STATE_")
         return VehicleStatus(
             alive=hb is not None and age <= self.heartbeat_timeout,
             heartbeat_age=age if hb is not None else float("inf"),
@@ -160,6 +166,7 @@ class LinkMonitor:
             y=y,
             mission_seq=seq,
             mission_total=total,
+            mission_state=state_name,
             rate=rate,
             received=received,
             lost=lost,

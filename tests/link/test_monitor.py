@@ -54,12 +54,12 @@ def test_status_from_real_packets():
     for k in range(9):
         mon.add(v.packet(pos), now=0.1 * (k + 1))
     v.drop(3)
-    mon.add(v.packet(M.MAVLink_mission_current_message(4, 12)), now=1.0)
+    mon.add(v.packet(M.MAVLink_mission_current_message(4, 12, 3)), now=1.0)
     s = mon.status(1.0)
     assert s.alive and s.mode == "MISSION" and s.armed
     assert s.x == pytest.approx(0.5, abs=1e-4) and s.y == pytest.approx(0.25, abs=1e-4)  # 1e-7 deg
     assert s.alt == pytest.approx(10.0)
-    assert s.mission_seq == 4 and s.mission_total == 12
+    assert s.mission_seq == 4 and s.mission_total == 12 and s.mission_state == "ACTIVE"
     assert (s.received, s.lost) == (11, 3) and s.loss == pytest.approx(3 / 14)
     assert s.rate == pytest.approx(11 / 1.0)  # all 11 within the first second
     # the heartbeat ages out; the rate window forgets old messages

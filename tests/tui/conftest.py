@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from textual import events
 
 from dcs_gcs.tui.app import DcsApp
 
@@ -39,8 +40,19 @@ class Driver:
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                log = Driver.log_text(pilot.app)[-1500:]
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}; log: {log}")
             await pilot.pause(0.05)
+
+    @staticmethod
+    def send_keys(app: DcsApp, *keys: tuple[str, str]) -> None:
+        """Queue ``(key, character)`` presses as the terminal would, without the pilot's wait
+        for the process to go idle (which, while a worker thread computes, waits until it
+        is done and so cannot show that the UI answers meanwhile)."""
+        for key, char in keys:
+            event = events.Key(key, char)
+            event.set_sender(app)
+            app._driver.send_message(event)
 
     async def flow_loaded(self, app: DcsApp, pilot) -> None:
         await self.until(pilot, lambda: app.flow_data is not None, what="the flow to load")

@@ -130,6 +130,8 @@ class VehicleView(Vertical):
         self.uploaded = None  # the UploadResult of the last upload
         self.busy: set[str] = set()
         self.way = "mission"  # or "offboard"
+        self.mission_state: str | None = None
+        self._status_text = ""
         self.stream_stop: threading.Event | None = None
         self.stream_result = None
         self._drawn: tuple[Any, Any] = (None, None)
@@ -164,7 +166,7 @@ class VehicleView(Vertical):
         self.fmap.focus()
 
     def on_mount(self) -> None:
-        self.set_interval(0.25, self.refresh_status)
+        self.set_interval(0.5, self.refresh_status)
         self._show_log_state()
 
     def on_unmount(self) -> None:
@@ -504,23 +506,43 @@ class VehicleView(Vertical):
     # ------------------------------------------------------------------ live display
     def refresh_status(self) -> None:
         """Status panel and map from the monitor and recorder (a UI-thread timer)."""
-        status_widget = self.query_one("#vehicle-status", Static)
-        if self.monitor is None or self.conn is None:
-            status_widget.update("")
-        else:
+        text = ""
+        if self.monitor is not None and self.conn is not None:
             s = self.monitor.status()
             beat = f"{s.heartbeat_age:.1f} s ago" if s.heartbeat_age < 1e9 else "none"
             pos = "-" if s.x is None else f"x {s.x:.3f} y {s.y:.3f}"
             item = "-" if s.mission_seq is None else f"{s.mission_seq}"
             if s.mission_total:
                 item += f"/{s.mission_total}"
-            status_widget.update(
+            if s.mission_state:
+                item += f" {s.mission_state.lower()}"
+            self._watch_mission(s.mission_state)
+            text = (
                 f"heartbeat {beat} {'[green]alive[/]' if s.alive else '[b red]LOST[/]'}\n"
                 f"mode {s.mode}  {'[b]ARMED[/]' if s.armed else 'disarmed'}\n"
                 f"pos {pos}\nitem {item}\n"
                 f"{s.rate:.0f} msg/s  loss {100 * s.loss:.1f} %"
             )
-        self.draw()
+        if text != self._status_text:  # an update re-lays out the panel: only on change
+            self._status_text = text
+            self.query_one("#vehicle-status", Static).update(text)
+        if self.app.query_one("#tabs").active == "vehicle":
+            self.draw()
+
+    def _watch_mission(self, state: str | None) -> None:
+        """Log the mission's state changes once each (started, paused, complete)."""
+        if state == self.mission_state:
+            return
+        previous, self.mission_state = self.mission_state, state
+        if previous is None or state is None:
+            return
+        if state == "COMPLETE":
+            track = self.recorder.track() if self.recorder is not None else None
+            n = len(self.recorder.samples()) if self.recorder is not None else 0
+            where = f" at ({track.x[-1]:.3f}, {track.y[-1]:.3f})" if track and len(track) else ""
+            self.say(f"mission complete{where}; {n} flow samples recorded")
+        else:
+            self.say(f"mission {state.lower().replace('_', ' ')}")
 
     def draw(self) -> None:
         """The flow at the plan's start time, the plan, the live track; redrawn on change."""
