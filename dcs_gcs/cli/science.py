@@ -82,6 +82,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
         if bound < 1:
             raise DcsError(f"{args.flow}: too few snapshots for a POD")
         report(bar, 2, 3, "POD")
+        pod_start = time.perf_counter()
         if args.exact:
             pod = POD(method="exact").fit(X)
         else:
@@ -92,6 +93,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
                     break
                 k = min(2 * k, bound)
         report(bar, 3, 3, "done")
+    pod_seconds = time.perf_counter() - pod_start
     seconds = time.perf_counter() - start
     n99 = pod.modes_for(0.99)
     data: dict[str, Any] = {
@@ -104,11 +106,12 @@ def cmd_modes(args: argparse.Namespace) -> int:
         "singular_values": pod.singular_values_.tolist(),
         "modes_for_99": n99,
         "seconds": seconds,
+        "pod_seconds": pod_seconds,
     }
     lines = [
         f"{flow.source}: {snaps.n_locations} locations, {snaps.n_snapshots} snapshots",
-        f"POD ({pod.method}, {seconds:.2f} s): numerical rank {pod.rank}, "
-        f"{n99} mode(s) hold 99 % of the fluctuation energy",
+        f"POD ({pod.method}, {pod_seconds:.2f} s of {seconds:.2f} s in all): numerical rank "
+        f"{pod.rank}, {n99} mode(s) hold 99 % of the fluctuation energy",
         "mode  singular value  energy      cumulative",
     ]
     previous = 0.0
