@@ -15,6 +15,9 @@ import time
 MAX_WALL_STEP_RATE = 1000.0
 #: How far (wall seconds) the loop may fall behind before free-running time slips.
 MAX_LAG = 0.2
+#: A late loop catches up at most this many times faster than ``speedup`` (no bursts, so that
+#: protocol timeouts never pass much faster than a client on the wall clock can answer).
+CATCH_UP = 4.0
 
 
 class SimClock:
@@ -59,10 +62,10 @@ def physics_step(rate: float, speedup: float, lockstep: bool) -> float:
 class Pacer:
     """Maps simulation time to wall deadlines at ``speedup`` times real time.
 
+    A late loop catches up at :data:`CATCH_UP` times the speed-up, never in a burst.
     Free-running (``lockstep=False``): when the loop falls more than :data:`MAX_LAG` wall
-    seconds behind, the clock slips (simulation time runs slower than requested) instead of
-    bursting to catch up; ``slips`` counts it. Lockstep: never slips; a late loop runs
-    its steps back to back until it has caught up, so simulation time stays exactly
+    seconds behind (a loaded host), the clock slips (simulation time runs slower than
+    requested); ``slips`` counts it. Lockstep never slips: simulation time stays exactly
     ``speedup`` times wall time on average.
     """
 
@@ -74,6 +77,7 @@ class Pacer:
         self.slips = 0
         self._wall0 = time.monotonic()
         self._sim0 = 0.0
+        self._last_step = -float("inf")
 
     def anchor(self, sim_now: float) -> None:
         """Declare that simulation time ``sim_now`` is now."""
@@ -83,6 +87,14 @@ class Pacer:
     def deadline(self, sim_t: float) -> float:
         """Wall (``time.monotonic``) time at which simulation time ``sim_t`` is due."""
         return self._wall0 + (sim_t - self._sim0) / self.speedup
+
+    def next_step(self, sim_t: float, dt: float) -> float:
+        """Wall deadline of the step that ends at ``sim_t`` (``dt`` long), catch-up limited."""
+        return max(self.deadline(sim_t), self._last_step + dt / (CATCH_UP * self.speedup))
+
+    def step_started(self) -> None:
+        """Record that a step is starting now."""
+        self._last_step = time.monotonic()
 
     def check_lag(self, sim_now: float) -> None:
         """Slip the clock if the loop is too far behind (free-running mode only)."""

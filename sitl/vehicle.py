@@ -267,7 +267,7 @@ class Vehicle:
             while not self._stop.is_set():
                 if duration is not None and self.clock.now >= duration:
                     break
-                deadline = pacer.deadline(self.clock.now + self.clock.dt)
+                deadline = pacer.next_step(self.clock.now + self.clock.dt, self.clock.dt)
                 while not self._stop.is_set():
                     remaining = deadline - time.monotonic()
                     if remaining <= 0:
@@ -275,6 +275,7 @@ class Vehicle:
                     ready, _, _ = select.select([self.link], [], [], min(remaining, 0.05))
                     if ready:
                         self._service(self.clock.now)
+                pacer.step_started()
                 self.step()
                 pacer.check_lag(self.clock.now)
                 self.slips = pacer.slips

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from sitl.clock import MAX_WALL_STEP_RATE, Pacer, SimClock, physics_step
+from sitl.clock import CATCH_UP, MAX_WALL_STEP_RATE, Pacer, SimClock, physics_step
 
 
 def test_sim_clock_is_exact_after_many_steps():
@@ -40,3 +40,13 @@ def test_pacer_maps_sim_time_to_wall_time_and_slips_when_late():
     assert lock.slips == 0
     with pytest.raises(ValueError):
         Pacer(0)
+
+
+def test_a_late_loop_catches_up_at_a_bounded_rate():
+    pacer = Pacer(speedup=10)
+    pacer.anchor(0.0)
+    time.sleep(0.1)  # 1 s of simulation behind
+    pacer.step_started()
+    now = time.monotonic()
+    # the next 0.1 s step is overdue, but may run only 0.1 / (CATCH_UP * 10) s after the last
+    assert pacer.next_step(0.1, 0.1) == pytest.approx(now + 0.01 / CATCH_UP, abs=0.001)

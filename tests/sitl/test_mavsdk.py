@@ -216,3 +216,33 @@ def test_loss_ten_percent_mavsdk_uploads_50_items_ten_times_out_of_ten():
     summary = next(line for line in sitl.stderr_tail if "stopped at sim" in line)
     dropped_in, dropped_out = (int(v) for v in re.search(r"in (\d+) out (\d+)", summary).groups())
     assert dropped_in > 10 and dropped_out > 10  # the link really lost packets
+
+
+def test_ardupilot_variant_with_mavsdk():
+    async def scenario():
+        async with connected(speedup=4.0, autopilot="ardupilot", vehicle="rover") as (
+            system,
+            vehicle,
+            _,
+        ):
+            assert int(await system.autopilot_type()) == 2  # MAVSDK's Autopilot.ARDUPILOT
+            raw, action = MissionRawAsync(system), ActionAsync(system)
+            items = raw_items(4)  # item 0 is ArduPilot's home
+            await raw.upload_mission(items)
+            await action.arm()
+            await raw.start_mission()
+            assert vehicle.mode.name == "AUTO"
+            async for progress in raw.subscribe_mission_progress():
+                if progress.current == progress.total == 4:
+                    break
+            await action.hold()
+            assert vehicle.mode.name == "HOLD" and vehicle.mode.custom_mode == 4
+            offboard = OffboardAsync(system)
+            await offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))
+            await offboard.start()
+            assert vehicle.mode.name == "GUIDED"
+            await asyncio.sleep(1.0)
+            assert vehicle.model.ground_velocity[:2] == pytest.approx((1.0, 0.0), abs=0.05)
+            await offboard.stop()
+
+    run(scenario())

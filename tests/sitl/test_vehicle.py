@@ -113,6 +113,18 @@ def test_request_message_autopilot_version_and_home(bench):
     assert bench.expect("AUTOPILOT_VERSION")
 
 
+def test_timesync_and_gps_global_origin(bench):
+    bench.run(1.0)
+    bench.gcs.send(M.MAVLink_timesync_message(0, 123456))
+    reply = bench.expect("TIMESYNC")
+    v = bench.vehicle
+    assert reply.ts1 == 123456
+    assert (v.sim_time - v.clock.dt) * 1e9 <= reply.tc1 <= v.sim_time * 1e9  # simulation ns
+    assert bench.command(M.MAV_CMD_REQUEST_MESSAGE, 49) == M.MAV_RESULT_ACCEPTED
+    origin = bench.expect("GPS_GLOBAL_ORIGIN")
+    assert (origin.latitude, origin.longitude) == (212850000, -1578400000)
+
+
 def test_system_time_is_the_simulation_clock(bench):
     bench.run(3.0)
     bench.gcs.clear()
