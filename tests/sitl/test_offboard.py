@@ -141,3 +141,21 @@ def test_unusable_setpoints_are_reported_once(bench):
     texts = [t.text for t in bench.gcs.take("STATUSTEXT")]
     assert len([t for t in texts if "acceleration" in t]) == 1
     assert bench.vehicle.offboard.setpoint is None
+
+
+def test_global_int_setpoints_drive_the_vehicle_in_offboard(bench):
+    v, frame = bench.vehicle, GeoFrame()
+    lat, lon = frame.domain_to_geodetic(0.3, 0.2)
+    msg = M.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, M.MAV_FRAME_GLOBAL_INT, POSITION_ONLY,
+        round(float(lat) * 1e7), round(float(lon) * 1e7), 0.0, 0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+    bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    bench.gcs.send(msg)
+    bench.steps(1)
+    assert bench.command(M.MAV_CMD_DO_SET_MODE, CUSTOM, 6) == M.MAV_RESULT_ACCEPTED
+    for _ in range(30 * 10):  # 30 s, setpoints at 10 Hz
+        bench.gcs.send(msg)
+        bench.steps(5)
+    assert v.mode.name == "OFFBOARD"
+    assert v.position_domain == pytest.approx((0.3, 0.2), abs=1e-3)

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from dcs_gcs.flow import DoubleGyre
+from dcs_gcs.flow import DoubleGyre, GriddedFlow
 from dcs_gcs.geo import GeoFrame
+from sitl.vehicle import resolve_frame
 from tests.sitl.helpers import item
 
 M = mavlink
@@ -268,3 +269,14 @@ def test_mission_start_is_idempotent_and_missions_progress(bench):
     cur = bench.expect("MISSION_CURRENT", where=lambda m: m.mission_state == 5)
     assert (cur.seq, cur.total) == (2, 3)
     assert v.position_domain == pytest.approx((0.19, 0.1), abs=0.011)
+
+
+def test_a_gridded_flow_with_an_origin_sets_the_geo_frame():
+    x, y, t = np.linspace(0, 500, 6), np.linspace(0, 400, 5), np.linspace(0, 3600, 3)
+    u = np.full((3, 5, 6), 0.2)
+    flow = GriddedFlow(x, y, t, u, 0 * u, origin=(43.1, 5.9), units="m")
+    frame = resolve_frame(flow, None)
+    assert (frame.lat, frame.lon, frame.length_scale, frame.time_scale) == (43.1, 5.9, 1, 1)
+    assert resolve_frame(DoubleGyre(), None) == GeoFrame()
+    given = GeoFrame(lat=1.0)
+    assert resolve_frame(flow, given) is given
