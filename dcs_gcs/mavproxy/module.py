@@ -84,6 +84,7 @@ class DcsModule(mp_module.MPModule):
         self.plan = None
         self.mission = None
         self.uploaded = None  # the Mission the vehicle accepted from us
+        self.uploading = None  # the Mission of the upload in progress
         self.plan_job: Job | None = None
         self.recon_job: Job | None = None
         self.recon_result = None
@@ -162,8 +163,7 @@ class DcsModule(mp_module.MPModule):
             raise DcsError("no plan yet (dcs plan SPEC.toml or dcs load PLAN.json)")
 
     def current_spec(self):
-        if self.plan is not None:
-            return self.plan.spec
+        """The latest spec: of ``dcs plan`` (even while planning) or of the loaded plan."""
         if self.spec is None:
             raise DcsError("no mission spec yet (dcs plan SPEC.toml or dcs load PLAN.json)")
         return self.spec
@@ -296,6 +296,7 @@ class DcsModule(mp_module.MPModule):
         count = hand_to_wp(wp, self.mission, mavutil.mavlink)
         source = (self.settings.source_system, self.settings.source_component)
         self.upload_watch = UploadWatch(count, time.monotonic(), mavutil.mavlink, source)
+        self.uploading = self.mission
         self.say_line(f"dcs upload: sending {count} mission items through the wp module")
 
     def _upload_news(self, msg: Any, now: float) -> None:
@@ -307,11 +308,11 @@ class DcsModule(mp_module.MPModule):
             return
         if outcome == "ok":
             watch, self.upload_watch = self.upload_watch, None
-            self.uploaded = self.mission
+            self.uploaded = self.uploading  # the plan may have changed meanwhile
             self.say_line(
                 f"dcs upload: vehicle accepted {watch.count} mission items in "
                 f"{now - watch.started:.1f} s (sensing waypoints at seq "
-                f"{' '.join(map(str, self.mission.sensing_seq))}; wp list shows them)"
+                f"{' '.join(map(str, self.uploaded.sensing_seq))}; wp list shows them)"
             )
 
     def cmd_fly(self, args: list[str]) -> None:

@@ -77,8 +77,14 @@ def test_plan_upload_fly_record_reconstruct(mavproxy_factory, sitl_factory, tmp_
     mp.wait_for(r"Waiting for heartbeat", 15)
     mp.run(LOAD, LOADED, 15)
 
+    # Cancel stops the planner at its first progress report (both commands in one loop turn).
+    start = mp.send(f"dcs plan {spec_path}; dcs cancel")
+    mp.wait_for(r"dcs cancel: stopping plan", 5, start)
+    mp.wait_for(r"dcs plan: cancelled after", 30, start)
+    mp.run("dcs show", r"dcs show: error: no plan yet")
+
     # Planning runs in the background: MAVProxy keeps answering meanwhile.
-    start = mp.send(f"dcs plan {spec_path}")
+    start = loop_start = mp.send(f"dcs plan {spec_path}")
     mp.wait_for(r"dcs plan: planning 'mavproxy-test': m=3 method=qr", 5, start)
     mp.run("dcs status", r"plan: computing", 5)
     mp.wait_for(r"dcs plan: \[\d+/\d+\] ", 30, start)
@@ -138,7 +144,7 @@ def test_plan_upload_fly_record_reconstruct(mavproxy_factory, sitl_factory, tmp_
     radius = plan.spec.mission.acceptance_radius / plan.spec.geo.length_scale
     for wp in plan.ordered_waypoints:
         assert np.min(np.hypot(*(track - wp).T)) < 1.5 * radius
-    assert error_lines(mp.output()) == []
+    assert error_lines(mp.output(loop_start)) == []
 
     # The vehicle goes away: the module says so and refuses what needs the link.
     sitl.stop()
