@@ -132,19 +132,21 @@ def solve_order(
 def candidate_orders(
     spec: MissionSpec, flow: FlowField, waypoints: np.ndarray, seed: int
 ) -> list[tuple[list[int], str, np.ndarray | None]]:
-    """``(order, source, leg_times)`` to solve: the search's best, then the shuffles."""
+    """``(order, source, leg_times)`` to solve: the search's best, then the shuffles.
+
+    Repeats within a source are dropped; an order both sources name is listed under each
+    (the planner solves it once), so each source's best is its own.
+    """
     t, p = spec.trajectory, spec.planner
     m = waypoints.shape[0]
     estimator = LegEstimator(flow, t.v_max, t.speed_limit, t.weights)
     out: list[tuple[list[int], str, np.ndarray | None]] = []
-    seen: set[tuple[int, ...]] = set()
     if p.ordering == "search":
         orders, _, times = search_orders(
             estimator, t.start, waypoints, t.goal, t0=t.t0, k=p.candidates, seed=seed
         )
-        for order, lt in zip(orders, times, strict=True):
-            out.append((order, "search", lt))
-            seen.add(tuple(order))
+        out += [(order, "search", lt) for order, lt in zip(orders, times, strict=True)]
+    seen: set[tuple[int, ...]] = set()
     points = np.vstack([t.start, waypoints, t.goal])
     for order in random_orders(m, p.c2, seed):
         if tuple(order) in seen:
@@ -188,13 +190,19 @@ def plan_mission(
     total = 3 + len(candidates)
     optimizer = make_optimizer(spec, ctx, p.m)
     results: list[tuple[OrderingResult, TrajectoryResult | None]] = []
+    solved: dict[tuple[int, ...], TrajectoryResult | None] = {}
     failure: InfeasibleError | None = None
     for i, (order, source, leg_times) in enumerate(candidates):
         report(progress, 3 + i, total, f"{source} {i + 1}/{len(candidates)}")
-        try:
-            res = solve_order(optimizer, spec, waypoints, order, leg_times)
-        except InfeasibleError as exc:
-            failure = failure or exc
+        key = tuple(order)
+        if key not in solved:
+            try:
+                solved[key] = solve_order(optimizer, spec, waypoints, order, leg_times)
+            except InfeasibleError as exc:
+                failure = failure or exc
+                solved[key] = None
+        res = solved[key]
+        if res is None:
             results.append((OrderingResult(order, source, *[float("nan")] * 4, False), None))
             continue
         results.append(
@@ -236,7 +244,7 @@ def plan_mission(
         },
         solver={
             "build_seconds": optimizer.build_seconds,
-            "solves": sum(o.success for o, _ in results),
+            "solves": sum(r is not None and r.success for r in solved.values()),
             "iterations": sum(o.iterations for o, _ in results),
             "max_speed_excess": best.excess,
             "min_clearance": best.clearance if np.isfinite(best.clearance) else None,

@@ -71,7 +71,7 @@ def test_selection_report_and_solver_stats(planned):
     assert plan.selection["method"] == "optimal"
     assert len(plan.selection["waypoints"]) == 3
     assert plan.selection["sigma"] > 0
-    assert plan.solver["solves"] == sum(o.success for o in plan.orderings)
+    assert plan.solver["solves"] == len({tuple(o.order) for o in plan.orderings if o.success})
     assert plan.solver["max_speed_excess"] <= 1e-6
     assert plan.solver["build_seconds"] > 0
 
