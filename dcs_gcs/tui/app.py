@@ -8,6 +8,7 @@ the UI only by posting messages (``post_message`` is thread-safe) or through
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import ClassVar
@@ -95,7 +96,11 @@ class DcsApp(App[None]):
 
     # ------------------------------------------------------------------ messages
     def say(self, text: str, severity: str = "information") -> None:
-        """Log ``text`` in the log panel; warnings and errors also pop up a notification."""
+        """Log ``text`` in the log panel; warnings and errors also pop up a notification.
+
+        Paths under the working directory are shown relative to it.
+        """
+        text = text.replace(f"{self.workdir}{os.sep}", "")
         log = self.query_one("#log", RichLog)
         line = Text()
         if self.timestamps:

@@ -7,10 +7,29 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 from textual import events
 
+from dcs_gcs.plan import OrderingResult, Plan, Trajectory
+from dcs_gcs.spec import MissionSpec
 from dcs_gcs.tui.app import DcsApp
+
+
+def hand_made_plan(path: Path) -> Plan:
+    """A small deterministic plan (start, three waypoints, goal; two orderings), saved."""
+    spec = MissionSpec()
+    xy = np.array([[0.1, 0.1], [0.5, 0.3], [0.9, 0.6], [1.4, 0.4], [1.9, 0.9]])
+    t = np.linspace(0.0, 4.0, len(xy))
+    traj = Trajectory(t, xy, np.gradient(xy, t, axis=0), np.arange(len(xy)))
+    orderings = [
+        OrderingResult([0, 1, 2], "search", 4.0, 0.002, 1.5, 4.152, True, 12, 0.2),
+        OrderingResult([1, 0, 2], "shuffle", 4.6, 0.003, 1.9, 4.793, True, 15, 0.3),
+    ]
+    costs = {"D": 4.0, "E": 0.002, "F": 1.5, "J": 4.152}
+    plan = Plan(spec, xy[1:4], [0, 1, 2], [0, 1, 2], traj, costs, orderings, seconds=1.0)
+    plan.save(path)
+    return plan
 
 
 class Driver:
@@ -18,6 +37,8 @@ class Driver:
 
     def __init__(self, workdir: Path) -> None:
         self.workdir = workdir
+
+    hand_made_plan = staticmethod(hand_made_plan)
 
     def app(self, **kwargs) -> DcsApp:
         kwargs.setdefault("workdir", self.workdir)

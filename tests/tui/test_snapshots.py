@@ -1,7 +1,7 @@
 """Snapshot tests of the main screens (pytest-textual-snapshot; update with --snapshot-update).
 
-The app is built deterministically: fixed spec and seed, no timestamps in the log, and
-paths shown relative to a fixed working directory name.
+Deterministic: no timestamps in the log, paths shown relative to the working directory,
+a hand-made plan (not the solver's), no link or SITL (their live numbers change).
 """
 
 from __future__ import annotations
@@ -24,9 +24,24 @@ def test_flow_screen(snap_compare, tmp_path, size):
     assert snap_compare(app, terminal_size=size, run_before=_flow_loaded)
 
 
-def test_plan_form_screen(snap_compare, tmp_path):
+@pytest.mark.parametrize("size", [(80, 24), (120, 36)])
+def test_plan_screen(snap_compare, tui, tmp_path, size):
+    tui.hand_made_plan(tmp_path / "plan.json")
+
+    async def run_before(pilot) -> None:
+        await _flow_loaded(pilot)
+        await pilot.press("2")
+        assert pilot.app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+        await pilot.pause()
+
     app = DcsApp(workdir=tmp_path, timestamps=False)
-    assert snap_compare(app, press=["2"], terminal_size=(80, 24), run_before=_flow_loaded)
+    assert snap_compare(app, terminal_size=size, run_before=run_before)
+
+
+@pytest.mark.parametrize("tab", ["3", "4"])
+def test_vehicle_and_reconstruct_screens(snap_compare, tmp_path, tab):
+    app = DcsApp(workdir=tmp_path, timestamps=False)
+    assert snap_compare(app, press=[tab], terminal_size=(80, 24), run_before=_flow_loaded)
 
 
 def test_help_screen(snap_compare, tmp_path):

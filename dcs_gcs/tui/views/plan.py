@@ -98,7 +98,7 @@ class PlanView(Vertical):
         self.fmap.focus()
 
     def on_mount(self) -> None:
-        self.query_one(DataTable).add_columns("#", "source", "order", "D", "E", "F", "J", "ok")
+        self.query_one(DataTable).add_columns("#", "source", "order", "D", "E", "F", "J")
 
     # ------------------------------------------------------------------ spec
     def spec_path(self) -> Path:
@@ -255,15 +255,15 @@ class PlanView(Vertical):
         table.clear()
         for i, o in enumerate(plan.orderings):
             chosen = list(o.order) == list(plan.order)
+            mark = "*" if chosen else ("" if o.success else "!")
             table.add_row(
-                ("*" if chosen else "") + str(i + 1),
+                mark + str(i + 1),
                 o.source,
                 "-".join(str(k + 1) for k in o.order),
-                f"{o.D:.3f}",
+                f"{o.D:.3g}",
                 f"{o.E:.3g}",
-                f"{o.F:.3f}",
+                f"{o.F:.3g}",
                 f"{o.J:.4g}",
-                "yes" if o.success else "no",
             )
         self.draw()
         order = " ".join(

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
-from dcs_gcs.plan import Plan, Trajectory
-from dcs_gcs.spec import MissionSpec
 from sitl.launcher import SitlProcess, free_udp_port
 
 
@@ -17,17 +13,6 @@ def _pid_alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     return True
-
-
-def _line_plan(path) -> None:
-    """A small hand-made plan (start, two waypoints, goal) saved as plan.json."""
-    spec = MissionSpec()
-    xy = np.array([[0.1, 0.1], [0.5, 0.3], [0.9, 0.5], [1.3, 0.7]])
-    t = np.array([0.0, 1.0, 2.0, 3.0])
-    vel = np.gradient(xy, t, axis=0)
-    traj = Trajectory(t, xy, vel, [0, 1, 2, 3])
-    costs = {"D": 3.0, "E": 0.0, "F": 0.0, "J": 3.0}
-    Plan(spec, xy[1:3], [0, 1], [0, 1], traj, costs).save(path)
 
 
 def test_a_vehicle_that_never_answers(tui):
@@ -94,7 +79,7 @@ def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
 
 
 def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
-    _line_plan(tmp_path / "plan.json")
+    tui.hand_made_plan(tmp_path / "plan.json")
     port = free_udp_port()
     args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5"]
     with SitlProcess([*args, "--mission-fault", "write-request1-error-ack"]):
