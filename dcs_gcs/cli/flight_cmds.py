@@ -1,0 +1,432 @@
+"""``dcs-gcs fly``, ``dcs-gcs reconstruct`` and ``dcs-gcs demo``: the closed loop.
+
+``fly`` flies a plan on a vehicle (mission or offboard, pymavlink or MAVSDK) and records
+the link to a ``.tlog``; ``reconstruct`` rebuilds the flow from such a log, next to the
+reconstruction from the planned path (the paper's Fig. 8); ``demo`` does everything on the
+built-in double gyre: plan, start ``dcs-sitl`` as a child process, fly, reconstruct,
+summarise. SIGTERM is handled like Ctrl-C (the vehicle is put in HOLD, child processes are
+stopped), and every error is one line with an exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.errors import DcsError
+from dcs_gcs.progress import ProgressBar
+
+DEMO_SPEEDUP = 20.0
+#: Wall seconds the SITL's offboard stream-loss timeout keeps at any speed-up (demo).
+DEMO_STREAM_LOSS_WALL = 0.25
+#: Position gain (1/s) of the demo's vehicle: the SITL's default 0.5 caps the speed toward a
+#: waypoint 10 m ahead at 5 m/s, too slow for the planned timing of a densified mission.
+DEMO_POSITION_GAIN = 2.0
+#: Flow-sensor noise of the demo's vehicle, as a fraction of the flow's RMS speed.
+DEMO_NOISE = 0.01
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    f = subparsers.add_parser(
+        "fly",
+        help="fly a plan on a vehicle (mission or offboard) and record the link",
+        description="Upload (mission) or stream (offboard) DIR/plan.json, arm, run it to the "
+        "end with the vehicle left in HOLD, and record every message to a .tlog.",
+    )
+    f.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
+    _link_arguments(f)
+    f.add_argument("--mode", choices=("mission", "offboard"), default="mission")
+    f.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    f.add_argument("--log", metavar="FILE", help="the .tlog to write (default: DIR/flight.tlog)")
+    f.add_argument("--no-log", action="store_true", help="record nothing")
+    f.add_argument("--no-arm", action="store_true", help="do not arm the vehicle")
+    f.add_argument(
+        "--rate", type=float, default=20.0, help="offboard setpoints per vehicle second (20)"
+    )
+    f.add_argument(
+        "--attempts", type=int, default=3, help="upload attempts after transient failures (3)"
+    )
+    add_json_flag(f)
+    f.set_defaults(func=cmd_fly)
+
+    r = subparsers.add_parser(
+        "reconstruct",
+        help="reconstruct the flow from a flight log and compare with the planned path",
+        description="Reconstruct the whole flow field from the flow samples in LOG.tlog and "
+        "from the planned path's samples, side by side (the paper's Fig. 8).",
+    )
+    r.add_argument("log", metavar="LOG.tlog")
+    r.add_argument("--plan", required=True, metavar="DIR/plan.json", help="the flown plan")
+    r.add_argument(
+        "-o", "--output", metavar="DIR", help="figure directory (default: the log's directory)"
+    )
+    r.add_argument(
+        "--t0", type=float, help="flow time at the time origin (default: the plan's first time)"
+    )
+    r.add_argument(
+        "--time-origin",
+        default="boot",
+        metavar="boot|start|SECONDS",
+        help="vehicle time of t0: boot (its clock's zero: the built-in SITL, default), "
+        "start (when the flight began) or seconds",
+    )
+    add_json_flag(r)
+    r.set_defaults(func=cmd_reconstruct)
+
+    d = subparsers.add_parser(
+        "demo",
+        help="plan, fly on the built-in SITL, log and reconstruct: the whole loop",
+        description="Plan a mission on the built-in double gyre, start dcs-sitl as a child "
+        "process, fly the plan at a speed-up, log it, reconstruct the flow and write the "
+        "figures.",
+    )
+    d.add_argument("-o", "--output", default="demo-out", metavar="DIR", help="output (demo-out)")
+    d.add_argument("--speedup", type=float, default=DEMO_SPEEDUP, help="SITL speed-up (20)")
+    d.add_argument("--mode", choices=("mission", "offboard"), default="mission")
+    d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    d.add_argument("--spec", metavar="SPEC.toml", help="mission spec (default: the paper's)")
+    d.add_argument("--plan", metavar="DIR/plan.json", help="fly this plan instead of planning one")
+    d.add_argument(
+        "--noise",
+        type=float,
+        default=DEMO_NOISE,
+        help="flow-sensor noise as a fraction of the flow's RMS speed (0.01)",
+    )
+    add_json_flag(d)
+    d.set_defaults(func=cmd_demo)
+
+
+def _link_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--connect",
+        required=True,
+        metavar="URL",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
+        "(MAVSDK's udpin://HOST:PORT forms too)",
+    )
+    parser.add_argument(
+        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
+    )
+    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
+    parser.add_argument("--baud", type=int, help="serial baud rate (default 57600)")
+    parser.add_argument(
+        "--timeout", type=float, default=5.0, help="seconds to wait for the vehicle (5)"
+    )
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises KeyboardInterrupt (cleanup runs as for Ctrl-C)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+# --------------------------------------------------------------------------- fly
+def cmd_fly(args: argparse.Namespace) -> int:
+    from dcs_gcs.cli.mission_cmds import load_plan
+    from dcs_gcs.link.connection import parse_target
+    from dcs_gcs.link.fly import fly
+
+    plan = load_plan(args.plan)
+    base = Path(args.plan)
+    log = None
+    if not args.no_log:
+        log = (
+            Path(args.log) if args.log else (base if base.is_dir() else base.parent) / "flight.tlog"
+        )
+        _check_writable(log)
+    with sigterm_as_interrupt(), ProgressBar() as bar:
+        result = fly(
+            plan,
+            args.connect,
+            mode=args.mode,
+            via=args.via,
+            log=log,
+            arm=not args.no_arm,
+            progress=bar,
+            target=parse_target(args.target),
+            signing_key=args.signing_key,
+            timeout=args.timeout,
+            rate=args.rate,
+            attempts=args.attempts,
+            baud=args.baud,
+        )
+    emit(args, result.to_dict(), _flight_text(result))
+    return 0
+
+
+def _check_writable(path: Path) -> None:
+    if not path.parent.is_dir():
+        raise DcsError(f"{path}: the directory {path.parent} does not exist")
+
+
+def _flight_text(r: Any) -> str:
+    lines = [f"flew {r.mode} via {r.via} in {r.seconds:.1f} s (vehicle clock x{r.speedup:.3g})"]
+    if r.upload:
+        u = r.upload
+        lines.append(
+            f"  upload: {u['items']} items in {u['seconds']:.3f} s, {u['retries']} retries, "
+            + ("verified" if u["verified"] else "not verified")
+        )
+        lines.append(f"  mission: {r.reached} of {r.items} items reached")
+    if r.offboard:
+        o = r.offboard
+        lines.append(
+            f"  offboard: {o['setpoints']} setpoints at {o['rate']:g} Hz, {o['late']} late"
+        )
+    if r.start_time is not None and r.end_time is not None:
+        lines.append(f"  vehicle time {r.start_time:.2f} s to {r.end_time:.2f} s")
+    lines.append(f"  {len(r.samples)} flow samples, {len(r.track)} position fixes")
+    if r.offset_mean is not None:
+        lines.append(
+            f"  track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"
+        )
+    if r.aborted:
+        lines.append(f"  aborted: {r.aborted} (vehicle left in HOLD)")
+    if r.log is not None:
+        lines.append(f"  log: {r.log}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- reconstruct
+def _time_origin(text: str) -> float | str:
+    if text == "boot":
+        return 0.0
+    if text == "start":
+        return "start"
+    try:
+        value = float(text)
+    except ValueError:
+        raise DcsError(f"--time-origin {text!r}: expected boot, start or seconds") from None
+    if not math.isfinite(value):
+        raise DcsError(f"--time-origin {text!r}: expected a finite number of seconds")
+    return value
+
+
+def cmd_reconstruct(args: argparse.Namespace) -> int:
+    from dcs_gcs.cli.mission_cmds import load_plan
+    from dcs_gcs.link.postflight import review_flight
+
+    plan = load_plan(args.plan)
+    origin = _time_origin(args.time_origin)
+    outdir = Path(args.output) if args.output else Path(args.log).parent
+    with ProgressBar() as bar:
+        review = review_flight(
+            args.log, plan, t0=args.t0, time_origin=origin, outdir=outdir, progress=bar
+        )
+    emit(args, review.to_dict(), _review_text(review))
+    return 0
+
+
+def _review_text(r: Any) -> str:
+    lines = [
+        f"{r.samples} flow samples: reconstruction error {r.error:.4g} "
+        f"(floor {r.floor:.4g}, {r.ratio:.2f}x)",
+        f"planned path ({r.planned_samples} samples): error {r.planned_error:.4g} "
+        f"({r.planned_error / r.floor:.2f}x floor)",
+    ]
+    if r.offset_mean is not None:
+        lines.append(
+            f"track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"
+        )
+    lines += [f"wrote {p}" for p in r.figures]
+    lines.append(f"{r.seconds:.1f} s")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- demo
+def _stage(n: int, total: int, text: str) -> None:
+    print(f"[{n}/{total}] {text}", file=sys.stderr, flush=True)
+
+
+def vehicle_arguments(plan: Any, flow: Any, *, mode: str, speedup: float, noise: float):
+    """``dcs-sitl`` options for flying ``plan``: its geography, start and flow time; a
+    vehicle able to fly it (the own speed and acceleration the trajectory needs, with a
+    margin, and a position gain of DEMO_POSITION_GAIN); sensor noise ``noise`` m/s; for
+    offboard, a stream-loss timeout of DEMO_STREAM_LOSS_WALL wall seconds at the speed-up."""
+    import numpy as np
+
+    spec, traj = plan.spec, plan.trajectory
+    geo = spec.geo
+    t, pos, vel = traj.sample(0.01)
+    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
+    own = np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() * geo.speed_scale
+    accel = np.hypot(*np.gradient(vel, t, axis=0).T).max() * geo.length_scale / geo.time_scale**2
+    params = {
+        "SIM_MAX_SPD": max(6.0, 1.25 * float(own)),
+        "SIM_MAX_ACC": max(2.0, 1.25 * float(accel)),
+        "SIM_POS_P": DEMO_POSITION_GAIN,
+        "SIM_FLOW_NOISE": float(noise),
+    }
+    if mode == "offboard":
+        params["SIM_OFF_LOSS_T"] = max(0.5, DEMO_STREAM_LOSS_WALL * speedup)
+    argv = [
+        *("--speedup", f"{speedup:g}", "--autopilot", spec.mission.autopilot),
+        *("--lat", repr(geo.lat), "--lon", repr(geo.lon), "--alt", repr(geo.alt)),
+        *("--length-scale", repr(geo.length_scale), "--time-scale", repr(geo.time_scale)),
+        *("--start", repr(float(traj.xy[0, 0])), repr(float(traj.xy[0, 1]))),
+        *("--t0", repr(float(traj.t[0])), "--seed", "0"),
+    ]
+    if spec.flow.source != "double-gyre" or spec.flow.double_gyre_params():
+        if spec.flow.double_gyre_params():
+            raise DcsError("demo: the SITL flies the default double gyre or a flow file only")
+        argv += ["--flow", spec.flow.source]
+    for name, value in params.items():
+        argv += ["--param", f"{name}={value:.6g}"]
+    return argv, params
+
+
+def flow_rms(flow: Any) -> float:
+    """RMS of u and v over the flow's grid (domain velocity units)."""
+    import numpy as np
+
+    g = flow.grid()
+    times = np.linspace(g.t[0], g.t[-1], 41)
+    X, Y, T = np.meshgrid(g.x, g.y, times, indexing="ij")
+    u, v = flow.velocity(X, Y, T)
+    return float(np.sqrt(np.nanmean(np.concatenate([np.ravel(u) ** 2, np.ravel(v) ** 2]))))
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from dcs_gcs.cli.mission_cmds import load_plan
+    from dcs_gcs.flow import load_flow
+    from dcs_gcs.link.fly import fly
+    from dcs_gcs.link.postflight import review_flight
+    from dcs_gcs.spec import MissionSpec
+    from sitl.launcher import SitlProcess, free_udp_port
+    from sitl.vehicle import SitlError
+
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise DcsError(f"--speedup must be positive, got {args.speedup}")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise DcsError(f"--noise must be >= 0, got {args.noise}")
+    out = Path(args.output)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DcsError(f"{out}: cannot create the directory ({exc.strerror})") from None
+    started = time.perf_counter()
+    total = 4
+    with sigterm_as_interrupt():
+        # 1. plan
+        if args.plan:
+            plan = load_plan(args.plan)
+            _stage(1, total, f"plan: {args.plan}")
+        else:
+            from dcs_gcs.planner import plan_mission
+
+            spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
+            _stage(1, total, f"planning on {spec.flow.source} (m={spec.planner.m})")
+            with ProgressBar() as bar:
+                plan = plan_mission(spec, progress=bar)
+        plan_path = out / "plan.json"
+        plan.save(plan_path)
+        t_plan = time.perf_counter() - started
+
+        # 2-3. vehicle and flight
+        flow = load_flow(plan.spec.flow.source, **plan.spec.flow.double_gyre_params())
+        noise = args.noise * flow_rms(flow) * plan.spec.geo.speed_scale
+        sitl_args, params = vehicle_arguments(
+            plan, flow, mode=args.mode, speedup=args.speedup, noise=noise
+        )
+        port = free_udp_port()
+        sitl = SitlProcess(["--connect", f"udpout:127.0.0.1:{port}", *sitl_args])
+        log = out / "flight.tlog"
+        try:
+            try:
+                sitl.start()
+            except SitlError as exc:
+                raise DcsError(f"dcs-sitl: {exc}") from None
+            _stage(
+                2,
+                total,
+                f"dcs-sitl started (pid {sitl.pid}, udp port {port}, x{args.speedup:g})",
+            )
+            _stage(3, total, f"flying {args.mode} via {args.via}")
+            with ProgressBar() as bar:
+                flight = fly(
+                    plan,
+                    f"udpin:127.0.0.1:{port}",
+                    mode=args.mode,
+                    via=args.via,
+                    log=log,
+                    progress=bar,
+                    timeout=10.0,
+                )
+        finally:
+            sitl.stop()
+        # 4. reconstruct
+        _stage(4, total, "reconstructing")
+        with ProgressBar() as bar:
+            review = review_flight(
+                log, plan, t0=float(plan.trajectory.t[0]), time_origin=0.0, outdir=out,
+                progress=bar,
+            )  # fmt: skip
+    summary = {
+        "plan": str(plan_path),
+        "waypoints": plan.ordered_waypoints.tolist(),
+        "costs": dict(plan.costs),
+        "plan_seconds": t_plan,
+        "sitl": {"pid": sitl.pid, "port": port, "speedup": args.speedup, "params": params},
+        "flight": flight.to_dict(),
+        "reconstruction": review.to_dict(),
+        "seconds": time.perf_counter() - started,
+    }
+    emit(args, summary, _demo_text(plan, flight, review, summary))
+    return 0
+
+
+def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
+    costs = plan.costs
+    wps = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in plan.ordered_waypoints)
+    lines = [
+        f"plan: {len(plan.ordered_waypoints)} waypoints in visiting order {wps}",
+        f"  costs D {costs.get('D', float('nan')):.4g}  E {costs.get('E', float('nan')):.4g}  "
+        f"F {costs.get('F', float('nan')):.4g}  J {costs.get('J', float('nan')):.4g} "
+        f"({s['plan_seconds']:.1f} s)",
+    ]
+    if flight.upload:
+        u = flight.upload
+        lines.append(
+            f"upload via {flight.via}: {u['items']} items in {u['seconds'] * 1000:.0f} ms, "
+            f"{u['retries']} retries, " + ("verified" if u["verified"] else "not verified")
+        )
+    span = ""
+    if flight.start_time is not None and flight.end_time is not None:
+        span = f"{flight.end_time - flight.start_time:.1f} s of vehicle time "
+    lines.append(
+        f"flight ({flight.mode}, SITL x{s['sitl']['speedup']:g}): {span}in "
+        f"{flight.seconds:.1f} s, {review.samples} flow samples"
+    )
+    if review.offset_mean is not None:
+        lines.append(
+            f"  track offset from plan: mean {review.offset_mean:.2f} m, "
+            f"max {review.offset_max:.2f} m"
+        )
+    lines.append(
+        f"reconstruction error {review.error:.4g} vs floor {review.floor:.4g} "
+        f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "
+        f"({review.planned_error / review.floor:.2f}x)"
+    )
+    lines += [f"wrote {p}" for p in [s["plan"], str(flight.log), *review.figures]]
+    lines.append(f"done in {s['seconds']:.1f} s")
+    return "\n".join(lines)

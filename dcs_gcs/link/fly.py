@@ -1,0 +1,397 @@
+"""Fly a plan: upload or stream it, arm, run it to the end, record everything.
+
+:func:`fly` opens the link (recording every packet in and out to a ``.tlog``, flushed as
+it goes), then in ``mode="mission"`` uploads the plan's mission (verified by download),
+arms, starts it and follows MISSION_CURRENT / MISSION_ITEM_REACHED (pymavlink) or MAVSDK's
+mission progress until the last item is reached; in ``mode="offboard"`` it runs the
+:class:`~dcs_gcs.link.offboard.OffboardStreamer`. The vehicle is left in HOLD at the end
+and on an operator stop. Flow samples and the track are collected live, in flow time
+``t0 + s / time_scale`` for vehicle seconds ``s`` since boot, ``t0`` the plan's first time
+(the built-in SITL's clock when started with ``--t0`` that time). The track's offset from
+the plan is measured in plan-aligned time: the vehicle second at which the plan's first
+time was flown (``start_time``) is flow time ``t0``.
+
+Next to the log, ``LOG.json`` records the flight (mode, backend, ``start_time``, result)
+for ``dcs-gcs reconstruct``; :func:`flight_start` finds the start in a log without it.
+
+A vehicle that stops answering raises :class:`~dcs_gcs.link.offboard.VehicleLost` (a
+:class:`~dcs_gcs.errors.LinkError` naming the link and the vehicle) after HOLD was tried;
+the log is closed and kept either way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcs_gcs.errors import Cancelled, LinkError
+from dcs_gcs.link.commands import PymavlinkControl, is_armed, is_mode
+from dcs_gcs.link.connection import MavConnection, mavlink, parse_target
+from dcs_gcs.link.mission_client import MissionClient
+from dcs_gcs.link.offboard import (
+    DEFAULT_RATE,
+    HEARTBEAT_TIMEOUT,
+    OffboardStreamer,
+    VehicleClock,
+    VehicleLost,
+)
+from dcs_gcs.link.samples import FlowSamples, SampleExtractor, SampleRecorder, Track
+from dcs_gcs.link.tlog import read_tlog
+from dcs_gcs.plan import Plan
+from dcs_gcs.progress import ProgressFn, report
+
+MODES = ("mission", "offboard")
+BACKENDS = ("pymavlink", "mavsdk")
+#: A mission must finish within this many times its planned duration (plus MISSION_SLACK s).
+MISSION_TIME_FACTOR = 3.0
+MISSION_SLACK = 60.0
+_MISSION_COMPLETE = 5  # MISSION_CURRENT.mission_state
+
+
+@dataclass
+class FlightResult:
+    """What a flight did.
+
+    ``upload`` (mission mode) the upload summary; ``offboard`` (offboard mode) the
+    streamer's; ``start_time`` / ``end_time`` vehicle seconds at the plan's first time and
+    at the end; ``speedup`` the vehicle clock's rate against the wall clock; ``samples`` and
+    ``track`` (see the module docstring for their time); ``reached`` mission items reached
+    of ``items``; ``aborted`` the reason of an operator stop; ``offset_mean`` /
+    ``offset_max`` the track's distance (metres) from the planned position at the same
+    plan-aligned time.
+    """
+
+    mode: str
+    via: str
+    log: Path | None
+    seconds: float = 0.0
+    start_time: float | None = None
+    end_time: float | None = None
+    speedup: float | None = None
+    upload: dict[str, Any] | None = None
+    offboard: dict[str, Any] | None = None
+    reached: int = 0
+    items: int = 0
+    aborted: str | None = None
+    samples: FlowSamples | None = None
+    track: Track | None = None
+    offset_mean: float | None = None
+    offset_max: float | None = None
+    states: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode,
+            "via": self.via,
+            "log": None if self.log is None else str(self.log),
+            "seconds": self.seconds,
+            "start_time": self.start_time,
+            "end_time": self.end_time,
+            "speedup": self.speedup,
+            "upload": self.upload,
+            "offboard": self.offboard,
+            "reached": self.reached,
+            "items": self.items,
+            "aborted": self.aborted,
+            "samples": 0 if self.samples is None else len(self.samples),
+            "track": 0 if self.track is None else len(self.track),
+            "offset_mean": self.offset_mean,
+            "offset_max": self.offset_max,
+        }
+
+
+def track_offset(plan: Plan, track: Track) -> tuple[np.ndarray, np.ndarray]:
+    """Times of the track within the plan's span, and the distance (metres) from each fix
+    to the planned position at that time."""
+    traj = plan.trajectory
+    inside = (track.t >= traj.t[0]) & (track.t <= traj.t[-1])
+    t = np.asarray(track.t[inside], dtype=float)
+    pos, _ = traj.at(t)
+    dist = np.hypot(track.x[inside] - pos[..., 0], track.y[inside] - pos[..., 1])
+    return t, dist * plan.spec.geo.length_scale
+
+
+def sidecar_path(log: str | Path) -> Path:
+    """``LOG.json`` for ``LOG``."""
+    log = Path(log)
+    return log.with_name(log.name + ".json")
+
+
+# --------------------------------------------------------------------------- mission mode
+class _MissionWatch:
+    """MISSION_CURRENT and MISSION_ITEM_REACHED of the vehicle, from the reader thread."""
+
+    def __init__(self, conn: MavConnection):
+        self.conn = conn
+        self.reached: set[int] = set()
+        self.current = -1
+        self.state = 0
+        self.started = False
+
+    def __call__(self, msg: Any) -> None:
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != self.conn.target:
+            return
+        kind = msg.get_type()
+        if kind == "MISSION_ITEM_REACHED" and self.started:
+            self.reached.add(int(msg.seq))
+        elif kind == "MISSION_CURRENT":
+            self.current = int(msg.seq)
+            self.state = int(getattr(msg, "mission_state", 0) or 0)
+
+
+def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress, stop):
+    from dcs_gcs.mission import plan_to_mission
+
+    mission = plan_to_mission(plan)
+    items = mission.items
+    result.items = len(items)
+    hb = conn.last_heartbeat
+    ardupilot = hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    if ardupilot != mission.has_home_item:
+        raise LinkError(
+            f"the plan's mission is for {mission.autopilot} but the vehicle is "
+            f"{'ArduPilot' if ardupilot else 'PX4'} (set mission.autopilot in the spec)"
+        )
+    stage = _stage(progress, "upload")
+    if control.name == "mavsdk":
+        up = control.upload(
+            items, home_item=mission.has_home_item, attempts=attempts, progress=stage
+        )
+    else:
+        up = MissionClient(conn, attempts=attempts).upload(
+            items, home_item=mission.has_home_item, progress=stage
+        )
+    result.upload = up.to_dict()
+    watch = _MissionWatch(conn)
+    conn.add_listener(watch)
+    try:
+        if arm and not is_armed(conn.last_heartbeat):
+            control.arm()
+        watch.started = True
+        control.start_mission()
+        result.start_time = clock.now()
+        last = len(items) - 1
+        duration = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
+        deadline = result.start_time + MISSION_TIME_FACTOR * duration + MISSION_SLACK
+        stage = _stage(progress, "mission")
+        while True:
+            _check(conn, stop)
+            if control.name == "mavsdk":
+                done = control.mission_progress() or (0, len(items))
+                result.reached = min(done[0], len(items))
+                finished = control.mission_finished()
+            else:
+                result.reached = len(watch.reached)
+                finished = last in watch.reached or (
+                    watch.state == _MISSION_COMPLETE and watch.current == last
+                )
+            report(stage, result.reached, len(items), f"item {watch.current}")
+            if finished:
+                result.reached = len(items)
+                break
+            if clock.now() > deadline:
+                raise LinkError(
+                    f"mission not finished {deadline - result.start_time:.0f} s (vehicle time) "
+                    f"after its start: item {watch.current} of {len(items)}"
+                )
+            time.sleep(0.02)
+        result.end_time = clock.now()
+        control.hold()
+    finally:
+        conn.remove_listener(watch)
+
+
+def _check(conn: MavConnection, stop: threading.Event, timeout: float = HEARTBEAT_TIMEOUT):
+    if stop.is_set():
+        raise Cancelled("stopped by the operator")
+    if conn.heartbeat_age() > timeout:
+        t_sys, t_comp = conn.target
+        raise VehicleLost(
+            f"{conn.url}: no heartbeat from vehicle {t_sys}:{t_comp} for {timeout:g} s"
+        )
+
+
+def _stage(progress: ProgressFn | None, name: str) -> ProgressFn | None:
+    if progress is None:
+        return None
+    return lambda done, total, label: progress(done, total, f"{name}: {label}")
+
+
+# --------------------------------------------------------------------------- fly
+def fly(
+    plan: Plan,
+    url: str,
+    mode: str = "mission",
+    via: str = "pymavlink",
+    log: str | Path | None = None,
+    arm: bool = True,
+    progress: ProgressFn | None = None,
+    stop_event: threading.Event | None = None,
+    *,
+    target: tuple[int, int] | str = (1, 1),
+    signing_key: str | bytes | None = None,
+    timeout: float = 5.0,
+    rate: float = DEFAULT_RATE,
+    heartbeat_timeout: float = HEARTBEAT_TIMEOUT,
+    attempts: int = 3,
+    baud: int | None = None,
+) -> FlightResult:
+    """Fly ``plan`` on the vehicle at ``url`` (see the module docstring).
+
+    ``mode`` "mission" or "offboard"; ``via`` "pymavlink" or "mavsdk"; ``log`` the
+    ``.tlog`` path (None: no log); ``arm`` the vehicle if needed; ``stop_event`` set by an
+    operator to stop (HOLD; the result's ``aborted`` says so); ``timeout`` seconds to wait
+    for the vehicle; ``rate`` offboard setpoints per vehicle second; ``attempts`` of the
+    upload after transient failures.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if via not in BACKENDS:
+        raise ValueError(f"via must be one of {BACKENDS}, got {via!r}")
+    target = parse_target(target) if isinstance(target, str) else tuple(target)
+    if via == "mavsdk" and signing_key is not None:
+        from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
+
+        raise MavsdkUnsupported(
+            "MAVSDK 4 has no MAVLink 2 signing: use --via pymavlink with --signing-key"
+        )
+    stop = stop_event or threading.Event()
+    log_path = None if log is None else Path(log)
+    result = FlightResult(mode, via, log_path)
+    t_wall = time.perf_counter()
+    conn = MavConnection(
+        url,
+        target=target,
+        signing_key=signing_key,
+        tlog=log_path,
+        heartbeat_interval=0.0 if via == "mavsdk" else 1.0,  # MAVSDK sends its own
+        baud=baud,
+    )
+    conn.open()
+    clock = VehicleClock().attach(conn)
+    extractor = SampleExtractor(plan.spec.geo, t0=float(plan.trajectory.t[0]), source=target)
+    recorder = SampleRecorder(conn, extractor).start()
+    control: Any = None
+    try:
+        conn.wait_heartbeat(timeout)
+        if via == "mavsdk":
+            from dcs_gcs.link.mavsdk_backend import MavsdkLink
+
+            control = MavsdkLink(conn=conn, target=target, timeout=timeout)
+        else:
+            control = PymavlinkControl(conn)
+        if not clock.wait_ready(timeout):
+            raise VehicleLost(f"{conn.url}: the vehicle sends no time-stamped telemetry")
+        try:
+            if mode == "mission":
+                _fly_mission(
+                    conn,
+                    control,
+                    clock,
+                    plan,
+                    result,
+                    arm=arm,
+                    attempts=attempts,
+                    progress=progress,
+                    stop=stop,
+                )
+            else:
+                streamer = OffboardStreamer(
+                    conn,
+                    plan,
+                    control,
+                    rate=rate,
+                    arm=arm,
+                    heartbeat_timeout=heartbeat_timeout,
+                    stop_event=stop,
+                    progress=_stage(progress, "offboard"),
+                    clock=clock,
+                )
+                try:
+                    off = streamer.run()
+                finally:
+                    result.states = [s for s, _ in streamer.result.states]
+                    result.offboard = streamer.result.to_dict()
+                result.start_time, result.end_time = off.start_time, off.end_time
+                result.aborted = off.aborted
+        except (Cancelled, KeyboardInterrupt) as exc:
+            result.aborted = str(exc) or "interrupted"
+            if conn.heartbeat_age() <= heartbeat_timeout:
+                control.hold(quick=True)
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+        result.speedup = clock.rate
+    except VehicleLost:
+        if control is not None:
+            with contextlib.suppress(LinkError):
+                control.hold(quick=True)  # it may still hear us
+        raise
+    finally:
+        recorder.stop()
+        clock.detach()
+        if control is not None:
+            control.close()
+        conn.close()
+        result.seconds = time.perf_counter() - t_wall
+        if log_path is not None:
+            _write_sidecar(log_path, plan, result)
+    result.samples, result.track = extractor.samples(), extractor.track()
+    if result.start_time is not None:
+        extractor.time_origin = result.start_time  # plan-aligned, for the offset
+        _, dist = track_offset(plan, extractor.track())
+    else:
+        dist = np.zeros(0)
+    if dist.size:
+        result.offset_mean, result.offset_max = float(dist.mean()), float(dist.max())
+    return result
+
+
+def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
+    data = {
+        "mode": result.mode,
+        "via": result.via,
+        "start_time": result.start_time,
+        "end_time": result.end_time,
+        "t0": float(plan.trajectory.t[0]),
+        "speedup": result.speedup,
+        "aborted": result.aborted,
+    }
+    with contextlib.suppress(OSError):  # the log itself is what matters
+        sidecar_path(log).write_text(json.dumps(data, indent=1), encoding="utf-8")
+
+
+# --------------------------------------------------------------------------- from a log
+def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | None:
+    """Vehicle seconds at which a logged flight began: ``start_time`` from ``LOG.json`` if
+    there is one, else the vehicle clock (latest ``time_boot_ms``) when its HEARTBEAT first
+    reported a mission or offboard mode while armed; None if neither is found."""
+    side = sidecar_path(log)
+    if side.is_file():
+        try:
+            start = json.loads(side.read_text(encoding="utf-8")).get("start_time")
+        except (OSError, ValueError):
+            start = None
+        if isinstance(start, int | float) and math.isfinite(start):
+            return float(start)
+    stamp = None
+    for _, msg in read_tlog(log):
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != tuple(source):
+            continue
+        if hasattr(msg, "time_boot_ms"):
+            stamp = msg.time_boot_ms * 1e-3
+        elif (
+            msg.get_type() == "HEARTBEAT"
+            and stamp is not None
+            and is_armed(msg)
+            and (is_mode(msg, "mission") or is_mode(msg, "offboard"))
+        ):
+            return stamp
+    return None
