@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "dcs_gcs.cli.tui_cmd",
     "dcs_gcs.cli.mission_cmds",
     "dcs_gcs.cli.planning",
+    "dcs_gcs.cli.flight_cmds",
 )
 
 

@@ -141,9 +141,49 @@ def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressF
     return result.to_dict()
 
 
+def upload_mavsdk(mission: Any, args: argparse.Namespace, progress: ProgressFn) -> dict:
+    """Upload with MAVSDK's MissionRaw and verify by download. MAVSDK opens the link itself,
+    or, with ``--tlog``, shares a recorded pymavlink link (its raw transport)."""
+    from dcs_gcs.link.connection import connect, parse_target
+    from dcs_gcs.link.mavsdk_backend import MavsdkLink, MavsdkUnsupported
+
+    if args.signing_key:
+        raise MavsdkUnsupported(
+            "MAVSDK 4 has no MAVLink 2 signing: use --via pymavlink with --signing-key"
+        )
+    target = parse_target(args.target)
+    if args.tlog:
+        conn = connect(
+            args.connect,
+            timeout=args.timeout,
+            target=target,
+            tlog=args.tlog,
+            baud=args.baud,
+            heartbeat_interval=0.0,  # MAVSDK sends its own
+        )
+        with conn, MavsdkLink(conn=conn, target=target, timeout=args.timeout) as link:
+            result = link.upload(
+                mission.items,
+                home_item=mission.has_home_item,
+                attempts=args.attempts,
+                progress=progress,
+            )
+    else:
+        link = MavsdkLink(args.connect, target=target, timeout=args.timeout, baud=args.baud)
+        with link:
+            result = link.upload(
+                mission.items,
+                home_item=mission.has_home_item,
+                attempts=args.attempts,
+                progress=progress,
+            )
+    return result.to_dict()
+
+
 #: ``--via`` backends: name -> function(mission, args, progress) -> summary dict.
 UPLOADERS: dict[str, Callable[[Any, argparse.Namespace, ProgressFn], dict]] = {
     "pymavlink": upload_pymavlink,
+    "mavsdk": upload_mavsdk,
 }
 
 
