@@ -312,7 +312,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from dcs_gcs.link.fly import fly
     from dcs_gcs.link.postflight import review_flight
     from dcs_gcs.spec import MissionSpec
-    from sitl.launcher import SitlProcess, free_udp_port
+    from sitl.launcher import SitlProcess
     from sitl.vehicle import SitlError
 
     if not (math.isfinite(args.speedup) and args.speedup > 0):
@@ -348,14 +348,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sitl_args, params = vehicle_arguments(
             plan, flow, mode=args.mode, speedup=args.speedup, noise=noise
         )
-        port = free_udp_port()
-        sitl = SitlProcess(["--connect", f"udpout:127.0.0.1:{port}", *sitl_args])
+        sitl = SitlProcess(["--connect", "udpin:127.0.0.1:0", *sitl_args])  # it picks a port
         log = out / "flight.tlog"
         try:
             try:
                 sitl.start()
             except SitlError as exc:
                 raise DcsError(f"dcs-sitl: {exc}") from None
+            port = sitl.local_port
             _stage(
                 2,
                 total,
@@ -365,7 +365,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             with ProgressBar() as bar:
                 flight = fly(
                     plan,
-                    f"udpin:127.0.0.1:{port}",
+                    f"udpout:127.0.0.1:{port}",
                     mode=args.mode,
                     via=args.via,
                     log=log,
@@ -386,7 +386,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "waypoints": plan.ordered_waypoints.tolist(),
         "costs": dict(plan.costs),
         "plan_seconds": t_plan,
-        "sitl": {"pid": sitl.pid, "port": port, "speedup": args.speedup, "params": params},
+        "sitl": {
+            "pid": sitl.pid,
+            "port": sitl.info.get("local"),
+            "speedup": args.speedup,
+            "params": params,
+        },
         "flight": flight.to_dict(),
         "reconstruction": review.to_dict(),
         "seconds": time.perf_counter() - started,

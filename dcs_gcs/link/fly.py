@@ -281,13 +281,13 @@ def fly(
     recorder = SampleRecorder(conn, extractor).start()
     control: Any = None
     try:
-        conn.wait_heartbeat(timeout)
-        if via == "mavsdk":
+        if via == "mavsdk":  # MAVSDK speaks first (a listening vehicle learns us from it)
             from dcs_gcs.link.mavsdk_backend import MavsdkLink
 
             control = MavsdkLink(conn=conn, target=target, timeout=timeout)
         else:
             control = PymavlinkControl(conn)
+        conn.wait_heartbeat(timeout)
         if not clock.wait_ready(timeout):
             raise VehicleLost(f"{conn.url}: the vehicle sends no time-stamped telemetry")
         try:
