@@ -99,9 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     faults.add_argument(
         "--ack-copies",
         type=int,
+        default=1,
         metavar="N",
         help="copies of the final mission-upload MISSION_ACK in one datagram, for clients that "
-        "cannot recover a lost one (MAVSDK); default 3 with --loss > 0, else 1",
+        "cannot recover a lost one (MAVSDK 4.1 on a lossy link); default 1, as PX4",
     )
     return p
 

@@ -73,7 +73,7 @@ class SitlConfig:
     mission_fault: str | None = None
     mission_fault_result: int = M.MAV_MISSION_ERROR
     #: copies of the final upload MISSION_ACK (None: 3 when ``loss > 0``, else 1)
-    ack_copies: int | None = None
+    ack_copies: int = 1
     signing_key: bytes | None = None
     seed: int | None = None
     params: dict[str, float] = field(default_factory=dict)
@@ -154,7 +154,7 @@ class Vehicle:
                 home_item=self._home_item if ardupilot else None,
                 fault=cfg.mission_fault,
                 fault_result=cfg.mission_fault_result,
-                ack_copies=cfg.ack_copies or (3 if cfg.loss > 0 else 1),
+                ack_copies=cfg.ack_copies,
             )
         except ValueError as exc:
             self.link.close()
