@@ -144,7 +144,7 @@ def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressF
 def upload_mavsdk(mission: Any, args: argparse.Namespace, progress: ProgressFn) -> dict:
     """Upload with MAVSDK's MissionRaw and verify by download. MAVSDK opens the link itself,
     or, with ``--tlog``, shares a recorded pymavlink link (its raw transport)."""
-    from dcs_gcs.link.connection import connect, parse_target
+    from dcs_gcs.link.connection import MavConnection, parse_target
     from dcs_gcs.link.mavsdk_backend import MavsdkLink, MavsdkUnsupported
 
     if args.signing_key:
@@ -153,15 +153,14 @@ def upload_mavsdk(mission: Any, args: argparse.Namespace, progress: ProgressFn) 
         )
     target = parse_target(args.target)
     if args.tlog:
-        conn = connect(
+        conn = MavConnection(
             args.connect,
-            timeout=args.timeout,
             target=target,
             tlog=args.tlog,
             baud=args.baud,
-            heartbeat_interval=0.0,  # MAVSDK sends its own
+            heartbeat_interval=0.0,  # MAVSDK sends its own (and speaks first)
         )
-        with conn, MavsdkLink(conn=conn, target=target, timeout=args.timeout) as link:
+        with conn, MavsdkLink(conn=conn.open(), target=target, timeout=args.timeout) as link:
             result = link.upload(
                 mission.items,
                 home_item=mission.has_home_item,

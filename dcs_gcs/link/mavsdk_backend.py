@@ -28,6 +28,7 @@ setpoints are also repeated by MAVSDK itself at 20 Hz of wall time when we send 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import logging
 import threading
@@ -40,6 +41,7 @@ from dcs_gcs.link.connection import ConnectionUrl, MavConnection, NoHeartbeat, p
 from dcs_gcs.link.mission_client import (
     _UNSCALED_FRAMES,
     AckTimeout,
+    MissingRequests,
     MissionError,
     MissionRejected,
     MissionTypeMismatch,
@@ -48,12 +50,19 @@ from dcs_gcs.link.mission_client import (
     UploadResult,
     _wire_xy,
     compare_missions,
+    result_name,
 )
 from dcs_gcs.mission.items import MissionItem
 from dcs_gcs.progress import ProgressFn, report
 
 log = logging.getLogger("dcs_gcs.mavsdk")
+log.addHandler(logging.NullHandler())
+log.propagate = False  # MAVSDK's warnings go into error messages, not onto the console
+#: MAVSDK's latest warnings and errors, newest last (their words end our error messages).
+_recent: collections.deque[str] = collections.deque(maxlen=8)
 
+#: Mission messages of the vehicle watched on a shared link.
+_WATCHED = frozenset({"MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST"})
 #: Extra wall seconds allowed for an upload beyond MAVSDK's own protocol timeouts.
 UPLOAD_TIMEOUT = 30.0
 
@@ -63,12 +72,26 @@ class MavsdkUnsupported(LinkError):
 
 
 # --------------------------------------------------------------------------- errors
-def _mission_error(exc: Any, operation: str) -> MissionError:
-    """The named mission error for a MAVSDK ``MissionRawError``."""
+def _said(since: int) -> str:
+    """`` (MAVSDK: "...")`` with MAVSDK's last warning if it was logged after ``since``."""
+    return f' (MAVSDK: "{_recent[-1]}")' if _logged[0] > since and _recent else ""
+
+
+def _mission_error(
+    exc: Any, operation: str, since: int = 0, vehicle_ack: str | None = None
+) -> MissionError:
+    """The named mission error for a MAVSDK ``MissionRawError``; ``since`` the log count at
+    the start of the operation; ``vehicle_ack`` the MAV_MISSION_RESULT name of an error
+    MISSION_ACK the vehicle sent meanwhile (seen on a shared link), which MAVSDK reports as
+    a protocol error."""
     from mavsdk.plugins.mission_raw import MissionRawResult as R
 
     result = exc.result
-    text = f"{operation} via MAVSDK: {result.name}"
+    if result == R.PROTOCOL_ERROR and vehicle_ack is not None:
+        return MissionRejected(
+            f"{operation} via MAVSDK: vehicle rejected it with {vehicle_ack}", vehicle_ack, "MAVSDK"
+        )
+    text = f"{operation} via MAVSDK: {result.name}{_said(since)}"
     rejected = {
         R.ERROR: "MAV_MISSION_ERROR",
         R.TOO_MANY_MISSION_ITEMS: "MAV_MISSION_NO_SPACE",
@@ -96,16 +119,17 @@ def _transient(exc: MissionError) -> bool:
     return type(exc) is MissionError and ("PROTOCOL_ERROR" in str(exc) or "BUSY" in str(exc))
 
 
-def _command_error(exc: Any, what: str) -> LinkError:
-    """A LinkError for a MAVSDK ``ActionError`` / ``OffboardError``."""
+def _command_error(exc: Any, what: str, since: int = 0) -> LinkError:
+    """A LinkError for a MAVSDK ``ActionError`` / ``OffboardError`` / ``MissionRawError``."""
     name = exc.result.name
+    said = _said(since)
     if name == "TIMEOUT":
-        return CommandTimeout(f"{what} via MAVSDK: no acknowledgement (TIMEOUT)", what)
+        return CommandTimeout(f"{what} via MAVSDK: no acknowledgement (TIMEOUT){said}", what)
     if name in ("NO_SYSTEM", "CONNECTION_ERROR"):
-        return LinkError(f"{what} via MAVSDK: {name} (the vehicle is not connected)")
-    if name.startswith("COMMAND_DENIED") or name in ("FAILED", "UNSUPPORTED"):
-        return CommandDenied(f"vehicle refused {what} via MAVSDK ({name})", what, name)
-    return CommandError(f"{what} via MAVSDK failed ({name})", what)
+        return LinkError(f"{what} via MAVSDK: {name} (the vehicle is not connected){said}")
+    if name.startswith(("COMMAND_DENIED", "DENIED")) or name in ("FAILED", "UNSUPPORTED"):
+        return CommandDenied(f"vehicle refused {what} via MAVSDK ({name}){said}", what, name)
+    return CommandError(f"{what} via MAVSDK failed ({name}){said}", what)
 
 
 # --------------------------------------------------------------------------- items
@@ -154,6 +178,7 @@ def from_mavsdk(raw: Any) -> MissionItem:
 
 
 _log_installed = False
+_logged = [0]  # warnings logged so far
 
 
 def _install_log_handler() -> None:
@@ -167,6 +192,8 @@ def _install_log_handler() -> None:
 
     def handler(level, message, file, line) -> bool:
         if level in levels:
+            _recent.append(message.strip())
+            _logged[0] += 1
             log.log(levels[level], "%s", message)
         return True  # no console output of its own
 
@@ -220,6 +247,8 @@ class MavsdkLink:
         self._progress: tuple[int, int] | None = None
         self._progress_lock = threading.Lock()
         self._raw_lock = threading.Lock()  # passing bytes in vs. destroying MAVSDK
+        self._vehicle_ack: str | None = None
+        self._requested: set[int] = set()
         self._open(float(timeout))
 
     # ------------------------------------------------------------------ lifecycle
@@ -258,9 +287,37 @@ class MavsdkLink:
             self.conn.send_raw(data)
 
     def _receive_raw(self, msg: Any) -> None:
+        kind = msg.get_type()  # noted before MAVSDK sees it and reports a result
+        if kind in _WATCHED and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target:
+            if kind == "MISSION_ACK":
+                self._vehicle_ack = result_name(msg.type)
+            else:
+                self._requested.add(int(msg.seq))
         with self._raw_lock:
             if self._mavsdk is not None:
                 self._mavsdk.pass_received_raw_bytes(bytes(msg.get_msgbuf()))
+
+    def _begin(self) -> int:
+        """Start an operation: forget what the vehicle said; the log count now."""
+        self._vehicle_ack = None
+        self._requested = set()
+        return _logged[0]
+
+    def _fail(self, exc: Any, operation: str, since: int, count: int = 0) -> MissionError:
+        """The named error, sharpened by what a shared link saw the vehicle send: an error
+        MISSION_ACK (rejected), or an ACCEPTED one before every item was requested."""
+        ack = self._vehicle_ack
+        if ack == "MAV_MISSION_ACCEPTED":
+            missing = sorted(set(range(count)) - self._requested)
+            if operation == "upload" and missing and exc.result.name == "PROTOCOL_ERROR":
+                return MissingRequests(
+                    f"upload via MAVSDK: vehicle accepted without requesting items "
+                    f"{missing[0]}-{missing[-1]}",
+                    missing,
+                    "MAVSDK",
+                )
+            ack = None
+        return _mission_error(exc, operation, since, ack)
 
     def _find_system(self, timeout: float) -> Any:
         deadline = time.monotonic() + timeout
@@ -322,10 +379,11 @@ class MavsdkLink:
     def clear(self) -> None:
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        since = self._begin()
         try:
             self.mission.clear_mission()
         except MissionRawError as exc:
-            raise _mission_error(exc, "clear") from None
+            raise self._fail(exc, "clear", since) from None
 
     def _attempts(self, once, attempts: int) -> TransferResult:
         t0 = time.perf_counter()
@@ -345,6 +403,7 @@ class MavsdkLink:
         from mavsdk.plugins.mission_raw import MissionPlan, MissionRawError, MissionRawResult
 
         t0 = time.perf_counter()
+        since = self._begin()
         n = len(items)
         done = threading.Event()
         outcome: list[Any] = []
@@ -376,7 +435,7 @@ class MavsdkLink:
         self._show(outcome, shown, n, progress)
         result = next(r for kind, r in outcome if kind == "done")
         if result != MissionRawResult.SUCCESS:
-            raise _mission_error(MissionRawError(result, "upload_mission()"), "upload")
+            raise self._fail(MissionRawError(result, "upload_mission()"), "upload", since, n)
         return TransferResult("upload", 0, list(items), time.perf_counter() - t0)
 
     @staticmethod
@@ -391,10 +450,11 @@ class MavsdkLink:
         from mavsdk.plugins.mission_raw import MissionRawError
 
         t0 = time.perf_counter()
+        since = self._begin()
         try:
             raw = self.mission.download_mission()
         except MissionRawError as exc:
-            raise _mission_error(exc, "download") from None
+            raise self._fail(exc, "download", since) from None
         items = [from_mavsdk(r) for r in raw]
         return TransferResult("download", 0, items, time.perf_counter() - t0)
 
@@ -421,10 +481,11 @@ class MavsdkLink:
     def _action(self, name: str) -> None:
         from mavsdk.plugins.action import ActionError
 
+        since = _logged[0]
         try:
             getattr(self.action, name)()
         except ActionError as exc:
-            raise _command_error(exc, name) from None
+            raise _command_error(exc, name, since) from None
 
     def arm(self) -> None:
         self._action("arm")
@@ -443,18 +504,20 @@ class MavsdkLink:
     def start_mission(self) -> None:
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        since = _logged[0]
         try:
             self.mission.start_mission()
         except MissionRawError as exc:
-            raise _command_error(exc, "start_mission") from None
+            raise _command_error(exc, "start_mission", since) from None
 
     def start_offboard(self) -> None:
         from mavsdk.plugins.offboard import OffboardError
 
+        since = _logged[0]
         try:
             self.offboard.start()
         except OffboardError as exc:
-            raise _command_error(exc, "offboard start") from None
+            raise _command_error(exc, "offboard start", since) from None
 
     def send_setpoint(self, sp: Setpoint) -> None:
         """Position + velocity feed-forward (MAVSDK's ``set_position_velocity_ned``)."""
