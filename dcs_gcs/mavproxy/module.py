@@ -306,7 +306,9 @@ class DcsModule(mp_module.MPModule):
             self.upload_watch = None
             self.error_line("upload", str(exc))
             return
-        if outcome == "ok":
+        if outcome is not None and outcome != "ok":
+            self._upload_again(outcome, now)
+        elif outcome == "ok":
             watch, self.upload_watch = self.upload_watch, None
             self.uploaded = self.uploading  # the plan may have changed meanwhile
             self.say_line(
@@ -314,6 +316,17 @@ class DcsModule(mp_module.MPModule):
                 f"{now - watch.started:.1f} s (sensing waypoints at seq "
                 f"{' '.join(map(str, self.uploaded.sensing_seq))}; wp list shows them)"
             )
+
+    def _upload_again(self, reason: str, now: float) -> None:
+        watch = self.upload_watch
+        wp = self.module("wp")
+        if wp is None:
+            self.upload_watch = None
+            self.error_line("upload", f"{reason}; the wp module is gone, upload abandoned")
+            return
+        watch.restart(now)
+        self.say_line(f"dcs upload: {reason}; starting again ({watch.attempt}/{watch.attempts})")
+        hand_to_wp(wp, self.uploading, mavutil.mavlink)
 
     def cmd_fly(self, args: list[str]) -> None:
         self._nargs(args, "fly", 0, 0)
@@ -534,10 +547,13 @@ class DcsModule(mp_module.MPModule):
             self._drain(self.recon_job, "reconstruct", self._recon_done)
         if self.upload_watch is not None:
             try:
-                self.upload_watch.check(now)
+                reason = self.upload_watch.check(now)
             except UploadError as exc:
                 self.upload_watch = None
                 self.error_line("upload", str(exc))
+            else:
+                if reason is not None:
+                    self._upload_again(reason, now)
         if self.starter is not None:
             try:
                 self.starter.poll(now)

@@ -6,7 +6,8 @@ requests it. :func:`wp_items` builds those messages from :class:`dcs_gcs.mission
 items, choosing for every coordinate the double whose truncation is exactly the planned
 ``lat * 1e7`` integer, so the vehicle receives the items :func:`dcs_gcs.mission.plan_to_mission`
 made, bit for bit. :func:`hand_to_wp` fills the loader and starts MAVProxy's own upload;
-:class:`UploadWatch` follows the vehicle's requests and final MISSION_ACK.
+:class:`UploadWatch` follows the vehicle's requests and final MISSION_ACK and says when
+to start again.
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ from typing import Any
 from dcs_gcs.errors import LinkError
 from dcs_gcs.mission import Mission, MissionItem
 
-#: Seconds without a request or ACK from the vehicle before an upload is called failed.
-UPLOAD_TIMEOUT = 5.0
+#: Seconds without a request or ACK from the vehicle before an upload attempt has failed.
+UPLOAD_TIMEOUT = 2.0
+#: Tries of one upload (a vehicle's cancel or silence starts it again).
+UPLOAD_ATTEMPTS = 3
 
 
 class UploadError(LinkError):
@@ -92,24 +95,42 @@ def hand_to_wp(wp: Any, mission: Mission, mavlink: Any) -> int:
 
 
 class UploadWatch:
-    """Follow one mission upload from the vehicle's side.
+    """Follow one mission upload from the vehicle's side, over up to ``attempts`` tries.
 
-    Feed every message from the vehicle to :meth:`on_packet`; it returns ``"ok"`` once the
-    vehicle acknowledges the whole mission, raises :class:`UploadError` when it rejects it,
-    and returns None otherwise. :meth:`check` raises :class:`UploadError` after ``timeout``
-    seconds without news.
+    Feed every message from the vehicle to :meth:`on_packet` and call :meth:`check` now and
+    then. ``on_packet`` returns ``"ok"`` once the vehicle acknowledges the whole mission and
+    raises :class:`UploadError` when it rejects it. A transient failure (the vehicle cancels
+    the transfer because items came too late, or it says nothing for ``timeout`` seconds,
+    e.g. a lost MISSION_COUNT, which MAVProxy never resends) makes ``on_packet`` / ``check``
+    return its reason: the caller starts the upload again and calls :meth:`restart`, as the
+    CLI's mission client does; after the last attempt it is an :class:`UploadError`.
     """
 
     def __init__(
-        self, count: int, now: float, mavlink: Any, source: tuple[int, int], timeout: float = 0
+        self,
+        count: int,
+        now: float,
+        mavlink: Any,
+        source: tuple[int, int],
+        *,
+        timeout: float = UPLOAD_TIMEOUT,
+        attempts: int = UPLOAD_ATTEMPTS,
     ):
         self.count = count
         self.mavlink = mavlink
         self.source = source
-        self.timeout = timeout or UPLOAD_TIMEOUT
+        self.timeout = timeout
+        self.attempts = attempts
+        self.attempt = 1
         self.started = now
         self.last_news = now
         self.requested: set[int] = set()
+
+    def restart(self, now: float) -> None:
+        """The upload was started again."""
+        self.attempt += 1
+        self.last_news = now
+        self.requested.clear()
 
     def on_packet(self, msg: Any, now: float) -> str | None:
         kind = msg.get_type()
@@ -133,6 +154,11 @@ class UploadWatch:
                         "items (a concurrent upload?)"
                     )
                 return "ok"
+            if msg.type == self.mavlink.MAV_MISSION_OPERATION_CANCELLED:
+                return self._transient(
+                    f"the vehicle cancelled the transfer after {len(self.requested)} of "
+                    f"{self.count} items (answers too slow?)"
+                )
             raise UploadError(f"vehicle rejected the mission: {self.result_name(msg.type)}")
         return None
 
@@ -141,9 +167,15 @@ class UploadWatch:
         entry = enum.get(value)
         return entry.name if entry is not None else f"MAV_MISSION_RESULT {value}"
 
-    def check(self, now: float) -> None:
-        if now - self.last_news > self.timeout:
-            raise UploadError(
-                f"no answer from the vehicle for {self.timeout:g} s after "
-                f"{len(self.requested)} of {self.count} items (link lost?); upload abandoned"
-            )
+    def check(self, now: float) -> str | None:
+        if now - self.last_news <= self.timeout:
+            return None
+        return self._transient(
+            f"no answer from the vehicle for {self.timeout:g} s after {len(self.requested)} "
+            f"of {self.count} items"
+        )
+
+    def _transient(self, reason: str) -> str:
+        if self.attempt >= self.attempts:
+            raise UploadError(f"{reason}; gave up after {self.attempt} attempts")
+        return reason

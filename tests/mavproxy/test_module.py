@@ -22,9 +22,12 @@ from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.plan import Plan
 from sitl.launcher import free_udp_port
 
-#: dcs-sitl at 20x, able to hold the plan's speeds: its position controller otherwise slows
-#: to SIM_POS_P * distance before every densified waypoint (3x the planned duration).
-FAST_VEHICLE = ("--speedup", "20", "--param", "SIM_MAX_SPD=10", "--param", "SIM_POS_P=2")
+#: dcs-sitl at 10x, able to hold the plan's speeds: its position controller otherwise slows
+#: to SIM_POS_P * distance before every densified waypoint (3x the planned duration). Not
+#: faster: the vehicle's mission timeouts run on its clock (250 ms per item is 25 ms of wall
+#: time at 10x), and at 20x MAVProxy's main loop sometimes answers too late (the vehicle
+#: cancels the upload).
+FAST_VEHICLE = ("--speedup", "10", "--param", "SIM_MAX_SPD=10", "--param", "SIM_POS_P=2")
 LOAD = "module load dcs_gcs.mavproxy"
 LOADED = r"Loaded module dcs_gcs\.mavproxy"
 #: A small plan: 3 waypoints, one shuffled ordering, few time nodes (a few seconds of IPOPT).
@@ -205,21 +208,24 @@ def test_errors_without_a_vehicle_are_one_line(mavproxy_factory, tmp_path, plan_
     mp.run("dcs status", r"dcs status: link: no vehicle heartbeat yet")
 
 
+RETRY = r".*; starting again \(2/3\)"
+
+
 @pytest.mark.parametrize(
     ("fault", "expected"),
     [
-        (
-            "write-request1-error-ack",
-            r"dcs upload: error: vehicle rejected the mission: MAV_MISSION_ERROR",
-        ),
-        ("write-final-ack-missing-requests", r"dcs upload: error: vehicle acknowledged after 3 of"),
+        ("write-request1-error-ack", [r"error: vehicle rejected the mission: MAV_MISSION_ERROR"]),
+        ("write-final-ack-missing-requests", [r"error: vehicle acknowledged after 3 of \d+ items"]),
         (
             "write-mission-count-no-response",
-            r"dcs upload: error: no answer from the vehicle for 5 s after 0 of",
+            [RETRY, r"error: no answer from the vehicle for 2 s after 0 of \d+ items; gave up"],
         ),
+        ("write-mission-count-first-response", [RETRY, r"vehicle accepted \d+ mission items"]),
     ],
 )
-def test_upload_faults_are_reported(mavproxy_factory, sitl_factory, plan_json, fault, expected):
+def test_upload_faults(mavproxy_factory, sitl_factory, plan_json, fault, expected):
+    """A vehicle that rejects, miscounts or ignores the upload: named errors; one that drops
+    the first MISSION_COUNT gets it again (MAVProxy itself never resends it)."""
     port = free_udp_port()
     mp = mavproxy_factory([f"--master=udpin:127.0.0.1:{port}"])
     sitl_factory(["--connect", f"udpout:127.0.0.1:{port}", "--mission-fault", fault])
@@ -227,7 +233,36 @@ def test_upload_faults_are_reported(mavproxy_factory, sitl_factory, plan_json, f
     mp.run(LOAD, LOADED, 15)
     mp.run(f"dcs load {plan_json}", r"dcs load: ")
     wait_vehicle(mp)
-    mp.run("dcs upload", expected, 10)
-    mp.run("dcs status", r"mission: \d+ items, not uploaded")
-    mp.run("dcs fly", r"dcs fly: error: upload the plan first")
+    start = mp.send("dcs upload")
+    for pattern in expected:
+        mp.wait_for(
+            rf"dcs upload: {pattern}" if "dcs upload" not in pattern else pattern, 10, start
+        )
+        start = mp.last_index + 1
+    uploaded = "accepted" in expected[-1]
+    mp.run("dcs status", r"mission: \d+ items, " + ("uploaded" if uploaded else "not uploaded"))
+    if not uploaded:
+        mp.run("dcs fly", r"dcs fly: error: upload the plan first")
     assert_still_loaded(mp)
+
+
+def test_ardupilot_upload_and_start(mavproxy_factory, sitl_factory, tmp_path, plan_factory):
+    """ArduPilot conventions: item 0 is home, the mission mode is AUTO."""
+    plan_path = tmp_path / "ardupilot-plan.json"
+    plan_factory(autopilot="ardupilot", hold_time=2.0).save(plan_path)
+    port = free_udp_port()
+    mp = mavproxy_factory([f"--master=udpin:127.0.0.1:{port}", "--load-module=dcs_gcs.mavproxy"])
+    sitl_factory(
+        ["--connect", f"udpout:127.0.0.1:{port}", "--autopilot", "ardupilot", *FAST_VEHICLE]
+    )
+    mp.wait_for(LOADED, 15)
+    mp.run(f"dcs load {plan_path}", r"dcs load: ")
+    wait_vehicle(mp)
+    m = mp.run("dcs upload", r"dcs upload: vehicle accepted (\d+) mission items", 15)
+    assert int(m.group(1)) == len(plan_to_mission(Plan.load(plan_path)))
+    start = mp.send("dcs fly")
+    mp.wait_for(r"dcs fly: mode AUTO accepted", 10, start)
+    mp.wait_for(r"dcs fly: mission started", 10, start)
+    mp.wait_for(r"dcs: sensing waypoint 1/3 reached", 30, start)
+    assert error_lines(mp.output()) == []
+    assert not [line for line in mp.output() if "warning" in line]

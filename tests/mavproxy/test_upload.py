@@ -75,11 +75,29 @@ def test_watch_names_a_rejection_and_an_early_ack():
         watch.on_packet(_ack(mavlink.MAV_MISSION_ACCEPTED), 0.2)
 
 
-def test_watch_ignores_other_transfers_and_times_out():
-    watch = UploadWatch(2, 0.0, mavlink, SOURCE)
+def test_watch_ignores_other_transfers_and_retries_silence():
+    watch = UploadWatch(2, 0.0, mavlink, SOURCE, timeout=2.0, attempts=2)
     assert watch.on_packet(_ack(mavlink.MAV_MISSION_ERROR, mission_type=1), 1.0) is None  # fence
     assert watch.on_packet(_ack(mavlink.MAV_MISSION_ERROR, target=(254, 191)), 1.0) is None
     assert watch.on_packet(_request(0, target=(254, 191)), 1.0) is None
-    watch.check(4.9)
-    with pytest.raises(UploadError, match="no answer from the vehicle for 5 s after 0 of 2"):
-        watch.check(5.1)
+    assert watch.check(1.9) is None
+    assert watch.check(2.1) == "no answer from the vehicle for 2 s after 0 of 2 items"
+    watch.restart(2.1)
+    assert watch.check(4.0) is None
+    with pytest.raises(UploadError, match="for 2 s after 0 of 2 items; gave up after 2 attempts"):
+        watch.check(4.2)
+
+
+def test_watch_starts_again_after_a_vehicle_cancel():
+    watch = UploadWatch(3, 0.0, mavlink, SOURCE, attempts=2)
+    watch.on_packet(_request(0), 0.1)
+    reason = watch.on_packet(_ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 0.2)
+    assert reason.startswith("the vehicle cancelled the transfer after 1 of 3 items")
+    watch.restart(0.3)
+    assert watch.requested == set() and watch.attempt == 2
+    for seq in range(3):
+        watch.on_packet(_request(seq), 0.4)
+    assert watch.on_packet(_ack(mavlink.MAV_MISSION_ACCEPTED), 0.5) == "ok"
+    watch = UploadWatch(3, 0.0, mavlink, SOURCE, attempts=1)
+    with pytest.raises(UploadError, match=r"cancelled the transfer .*gave up after 1 attempts"):
+        watch.on_packet(_ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 0.2)
