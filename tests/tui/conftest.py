@@ -16,11 +16,17 @@ from dcs_gcs.spec import MissionSpec
 from dcs_gcs.tui.app import DcsApp
 
 
-def hand_made_plan(path: Path) -> Plan:
-    """A small deterministic plan (start, three waypoints, goal; two orderings), saved."""
+def hand_made_plan(path: Path, short: bool = False) -> Plan:
+    """A small deterministic plan (start, three waypoints, goal; two orderings), saved.
+
+    ``short``: a plan of one flow-time unit near the start (for quick flights).
+    """
     spec = MissionSpec()
     xy = np.array([[0.1, 0.1], [0.5, 0.3], [0.9, 0.6], [1.4, 0.4], [1.9, 0.9]])
     t = np.linspace(0.0, 4.0, len(xy))
+    if short:
+        xy, t = 0.1 + (xy - 0.1) / 5, t / 4
+        spec.trajectory.goal = xy[-1].tolist()
     traj = Trajectory(t, xy, np.gradient(xy, t, axis=0), np.arange(len(xy)))
     orderings = [
         OrderingResult([0, 1, 2], "search", 4.0, 0.002, 1.5, 4.152, True, 12, 0.2),
@@ -58,12 +64,13 @@ class Driver:
     @staticmethod
     async def until(pilot, condition: Callable[[], bool], timeout: float = 20.0, what: str = ""):
         """Let the app run until ``condition()`` holds; fail after ``timeout`` seconds."""
+        await pilot.pause()
         deadline = time.monotonic() + timeout
         while not condition():
             if time.monotonic() > deadline:
                 log = Driver.log_text(pilot.app)[-1500:]
                 raise AssertionError(f"timed out after {timeout} s waiting for {what}; log: {log}")
-            await pilot.pause(0.05)
+            await asyncio.sleep(0.05)  # not pilot.pause: it forces a screen update each time
 
     @staticmethod
     def send_keys(app: DcsApp, *keys: tuple[str, str]) -> None:

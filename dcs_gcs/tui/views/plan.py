@@ -192,7 +192,9 @@ class PlanView(Vertical):
             return
         self.planning = True
         self._cancel.clear()
-        self.query_one("#plan-progress", ProgressBar).update(total=None, progress=0)
+        self.query_one("#plan-progress", ProgressBar).update(
+            total=100, progress=0
+        )  # not indeterminate: that animates
         self.query_one("#plan-status", Label).update("planning ...")
         p = spec.planner
         self.app.say(

@@ -337,6 +337,9 @@ class VehicleView(Vertical):
 
     # ------------------------------------------------------------------ upload
     def action_upload(self) -> None:
+        if self.way == "offboard":
+            self.say("nothing to upload in offboard mode: g streams the plan", severity="warning")
+            return
         plan = self.app.current_plan()
         if plan is None:
             self.say("nothing to upload: compute a plan first (Plan view, p)", severity="warning")
@@ -348,7 +351,9 @@ class VehicleView(Vertical):
             self.say("an upload is in progress", severity="warning")
             return
         self.busy.add("upload")
-        self.query_one("#vehicle-progress", ProgressBar).update(total=None, progress=0)
+        self.query_one("#vehicle-progress", ProgressBar).update(
+            total=100, progress=0
+        )  # not indeterminate: that animates
         self.query_one("#vehicle-mission", Static).update("uploading ...")
         self._upload(self.conn, plan)
 
@@ -434,7 +439,9 @@ class VehicleView(Vertical):
                 return
             self.busy.add("stream")
             self.stream_stop = threading.Event()
-            self.query_one("#vehicle-progress", ProgressBar).update(total=None, progress=0)
+            self.query_one("#vehicle-progress", ProgressBar).update(
+                total=100, progress=0
+            )  # not indeterminate: that animates
             self.say("streaming the plan offboard")
             self._stream(self.conn, plan, control, self.stream_stop)
             return

@@ -100,3 +100,40 @@ def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
             assert "upload" not in view.busy and view.conn is not None
 
         tui.run(tui.app(), scenario)
+
+
+def test_offboard_stream_then_return_to_launch(tui, tmp_path):
+    goal = tui.hand_made_plan(tmp_path / "plan.json", short=True).spec.trajectory.goal
+    port = free_udp_port()
+    # a stream-loss timeout of 5 simulated seconds: a busy test machine may pause the stream
+    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "4"]
+    with SitlProcess([*args, "--param", "SIM_OFF_LOSS_T=5"]):
+
+        async def scenario(app, pilot):
+            await tui.flow_loaded(app, pilot)
+            await pilot.press("2")
+            assert app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+            await pilot.press("3", "m")
+            view = app.query_one("#vehicle-view")
+            assert view.way == "offboard"
+            assert "offboard" in str(app.query_one("#vehicle-way").render())
+            app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+            await pilot.press("escape", "c")
+            await tui.until(pilot, lambda: view.monitor is not None, what="the link")
+            await pilot.press("u")
+            assert "nothing to upload in offboard mode" in tui.log_text(app)
+            await pilot.press("g")
+            await tui.until(pilot, lambda: "offboard stream done" in tui.log_text(app), 40)
+            result = view.stream_result
+            assert result.setpoints > 20 and result.aborted is None
+            track = view.recorder.track()
+            # it followed the stream from the start to near the goal (within 8 m) and holds
+            assert abs(track.x[-1] - goal[0]) < 0.08 and abs(track.y[-1] - goal[1]) < 0.08
+            await tui.until(pilot, lambda: view.monitor.status().mode == "LOITER", what="HOLD")
+            await pilot.press("r")
+            assert "resume continues a mission" in tui.log_text(app)
+            await pilot.press("R")
+            await tui.until(pilot, lambda: "return: accepted" in tui.log_text(app), what="RTL")
+            await tui.until(pilot, lambda: view.monitor.status().mode == "RTL", what="RTL mode")
+
+        tui.run(tui.app(), scenario)

@@ -1,0 +1,157 @@
+"""The operator's whole mission through the TUI, driven by keys with Textual's pilot.
+
+Load the built-in double gyre, plan m = 5 (keys handled while the planner runs), export,
+start the built-in SITL from the app, connect (recording a .tlog), upload, fly the mission
+at a speed-up to its end, reconstruct the field from the live samples and from the log,
+and read the error in the UI. Quitting stops the SITL.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from dcs_gcs.plan import Plan
+from sitl.launcher import free_udp_port
+
+#: Small planner settings (m = 5 as required; fewer sets, orderings and nodes: fast).
+SMALL = {
+    "planner.m": "5",
+    "planner.c1": "2",
+    "planner.c2": "2",
+    "trajectory.nodes": "4",
+    "trajectory.weights": "1.0, 0.0, 0.1",  # no E term: the NLP solves fast
+}
+OPTIONAL = {"planner.candidates": "1"}
+SPEEDUP = "8"  # higher speed-ups shrink the vehicle's protocol timeouts below a busy CI's latency
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
+    port = free_udp_port()
+    seen: dict = {}
+
+    async def scenario(app, pilot):
+        # ---- Flow: the built-in double gyre
+        await tui.flow_loaded(app, pilot)
+        assert app.flow_data.source == "double-gyre"
+
+        # ---- Plan m = 5; the UI handles keys while the planner works
+        await pilot.press("2")
+        view = app.query_one("#plan-view")
+        form = view.form
+        for name, text in SMALL.items():
+            form.field_widget(name).value = text
+        for name, text in OPTIONAL.items():
+            if form.query(f"#spec-{name.replace('.', '-')}"):
+                form.field_widget(name).value = text
+        await pilot.press("escape")
+        tui.send_keys(app, ("p", "p"))
+        await tui.until(pilot, lambda: view.planning, what="the planner to start")
+        started = time.monotonic()
+        flow_map = app.query_one("#flow-map")
+        tui.send_keys(app, ("1", "1"))
+        await tui.until(pilot, lambda: app.focused is flow_map, what="the Flow view")
+        tui.send_keys(app, ("right_square_bracket", "]"))
+        await tui.until(pilot, lambda: flow_map.caption == "t = 0.50", what="the time step")
+        answered = time.monotonic() - started
+        assert view.planning, f"the plan ended before the keys were handled ({answered:.2f} s)"
+        await tui.until(pilot, lambda: not view.planning, timeout=120, what="the plan")
+        plan = view.plan
+        assert plan is not None, tui.log_text(app)
+        await pilot.press("2")
+        await pilot.pause()
+        fmap = view.fmap
+        assert sorted(m.text for m in fmap.markers) == ["1", "2", "3", "4", "5", "G", "S"]
+        for k, (x, y) in enumerate(plan.ordered_waypoints):  # numbered in visiting order
+            marker = next(m for m in fmap.markers if m.text == str(k + 1))
+            assert (marker.x, marker.y) == (x, y)
+        text = "".join(fmap.text_lines())
+        assert all(ch in text for ch in "12345SG") and text.count("•") >= 10
+        table = app.query_one("#plan-table")
+        assert table.row_count == len(plan.orderings) >= 2
+        starred = [
+            table.get_row_at(i)
+            for i in range(table.row_count)
+            if str(table.get_row_at(i)[0]).startswith("*")
+        ]
+        assert len(starred) == 1 and starred[0][6] == f"{plan.costs['J']:.4g}"
+        assert f"J {plan.costs['J']:.4g}" in str(app.query_one("#plan-status").render())
+        await pilot.press("e")
+        assert Plan.load(tmp_path / "out" / "plan.json").order == plan.order
+        assert (tmp_path / "out" / "mission.plan").exists()
+        assert (tmp_path / "out" / "mission.waypoints").exists()
+
+        # ---- Vehicle: SITL from the app, connect, upload, fly to the end
+        await pilot.press("3")
+        vehicle = app.query_one("#vehicle-view")
+        app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+        app.query_one("#vehicle-speedup").value = SPEEDUP
+        await pilot.press("escape", "t")
+        await tui.until(pilot, lambda: vehicle.sitl is not None, what="the SITL")
+        seen["pid"] = vehicle.sitl.pid
+        await pilot.press("c")
+        await tui.until(pilot, lambda: vehicle.monitor is not None, what="the link")
+        tlog = vehicle.tlog
+        assert tlog.parent == tmp_path / "logs"  # recording is on by default, named in the UI
+        assert tlog.name in str(app.query_one("#vehicle-link").render())
+        await pilot.press("u")
+        await tui.until(pilot, lambda: vehicle.uploaded is not None, timeout=30, what="upload")
+        n_items = len(vehicle.mission)
+        bar = app.query_one("#vehicle-progress")
+        assert bar.total == n_items and bar.progress == n_items
+        assert f"uploaded {n_items} items, verified" in str(
+            app.query_one("#vehicle-mission").render()
+        )
+        await pilot.press("g")
+        await tui.until(pilot, lambda: "start: accepted" in tui.log_text(app), what="start")
+        await tui.until(pilot, lambda: (vehicle.monitor.status().mission_seq or 0) >= 3, 30)
+        await pilot.press("h")  # pause ...
+        await tui.until(pilot, lambda: vehicle.monitor.status().mode == "LOITER", what="HOLD")
+        paused_at = vehicle.monitor.status().mission_seq
+        await pilot.press("r")  # ... and resume from the current item
+        await tui.until(pilot, lambda: "resume: accepted" in tui.log_text(app), what="resume")
+        assert vehicle.monitor.status().mission_seq >= paused_at
+        await tui.until(
+            pilot, lambda: "mission complete" in tui.log_text(app), timeout=60, what="the end"
+        )
+        status = vehicle.monitor.status()
+        assert status.mission_state == "COMPLETE" and status.alive
+        goal = plan.spec.trajectory.goal
+        track = vehicle.recorder.track()
+        radius = plan.spec.mission.acceptance_radius / plan.spec.geo.length_scale
+        assert abs(track.x[-1] - goal[0]) < 3 * radius and abs(track.y[-1] - goal[1]) < 3 * radius
+        assert "complete" in str(app.query_one("#vehicle-status").render())
+        assert any(m.text == "◆" for m in vehicle.fmap.markers)
+        assert len(vehicle.fmap.paths) == 2  # the plan's trajectory and the live track
+
+        # ---- Reconstruct: live samples (Kalman), then the recorded log
+        await pilot.press("4", "k")
+        recon = app.query_one("#reconstruct-view")
+        await tui.until(pilot, lambda: recon.report is not None, timeout=60, what="a report")
+        await pilot.press("k")  # live off
+        report = recon.report
+        assert report.samples > 100 and report.error < 3 * report.floor
+        summary = str(app.query_one("#recon-summary").render())
+        assert f"error {report.error:.4g}" in summary and f"floor {report.floor:.4g}" in summary
+        assert app.query_one("#recon-map").has_field and app.query_one("#recon-error").has_field
+        assert len(app.query_one("#recon-over-time").data) > 10
+        await pilot.press("3", "c")  # disconnect: the log is closed
+        assert tlog.stat().st_size > 10_000
+        await pilot.press("4")
+        recon.open_log(tlog)
+        await tui.until(pilot, lambda: recon.source == str(tlog), timeout=60, what="log report")
+        assert recon.report.samples >= report.samples
+        assert recon.report.error < 3 * recon.report.floor
+        summary = str(app.query_one("#recon-summary").render())
+        assert summary.startswith(tlog.name) and f"error {recon.report.error:.4g}" in summary
+
+    tui.run(tui.app(), scenario)
+    assert not _pid_alive(seen["pid"]), "quitting the app stops the SITL"
