@@ -9,7 +9,8 @@ and on an operator stop. Flow samples and the track are collected live, in flow 
 ``t0 + s / time_scale`` for vehicle seconds ``s`` since boot, ``t0`` the plan's first time
 (the built-in SITL's clock when started with ``--t0`` that time). The track's offset from
 the plan is measured in plan-aligned time: the vehicle second at which the plan's first
-time was flown (``start_time``) is flow time ``t0``.
+time was flown (``start_time``: when a mission's start item was reached, or when offboard
+following began) is flow time ``t0``.
 
 Next to the log, ``LOG.json`` records the flight (mode, backend, ``start_time``, result)
 for ``dcs-gcs reconstruct``; :func:`flight_start` finds the start in a log without it.
@@ -129,12 +130,15 @@ def sidecar_path(log: str | Path) -> Path:
 class _MissionWatch:
     """MISSION_CURRENT and MISSION_ITEM_REACHED of the vehicle, from the reader thread."""
 
-    def __init__(self, conn: MavConnection):
+    def __init__(self, conn: MavConnection, clock: VehicleClock, start_seq: int):
         self.conn = conn
+        self.clock = clock
+        self.start_seq = start_seq
         self.reached: set[int] = set()
         self.current = -1
         self.state = 0
         self.started = False
+        self.at_start: float | None = None  # vehicle seconds when the start item was reached
 
     def __call__(self, msg: Any) -> None:
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.conn.target:
@@ -142,6 +146,8 @@ class _MissionWatch:
         kind = msg.get_type()
         if kind == "MISSION_ITEM_REACHED" and self.started:
             self.reached.add(int(msg.seq))
+            if msg.seq == self.start_seq and self.at_start is None:
+                self.at_start = self.clock.now()
         elif kind == "MISSION_CURRENT":
             self.current = int(msg.seq)
             self.state = int(getattr(msg, "mission_state", 0) or 0)
@@ -170,14 +176,14 @@ def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress,
             items, home_item=mission.has_home_item, progress=stage
         )
     result.upload = up.to_dict()
-    watch = _MissionWatch(conn)
+    watch = _MissionWatch(conn, clock, 1 if mission.has_home_item else 0)
     conn.add_listener(watch)
     try:
         if arm and not is_armed(conn.last_heartbeat):
             control.arm()
         watch.started = True
         control.start_mission()
-        result.start_time = clock.now()
+        result.start_time = clock.now()  # until the start item is reached
         last = len(items) - 1
         duration = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
         deadline = result.start_time + MISSION_TIME_FACTOR * duration + MISSION_SLACK
@@ -197,6 +203,8 @@ def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress,
             if finished:
                 result.reached = len(items)
                 break
+            if watch.at_start is not None:
+                result.start_time = watch.at_start  # the plan begins at its start point
             if clock.now() > deadline:
                 raise LinkError(
                     f"mission not finished {deadline - result.start_time:.0f} s (vehicle time) "
@@ -370,9 +378,14 @@ def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
 
 # --------------------------------------------------------------------------- from a log
 def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | None:
-    """Vehicle seconds at which a logged flight began: ``start_time`` from ``LOG.json`` if
-    there is one, else the vehicle clock (latest ``time_boot_ms``) when its HEARTBEAT first
-    reported a mission or offboard mode while armed; None if neither is found."""
+    """Vehicle seconds at which a logged flight began following its plan.
+
+    ``start_time`` from ``LOG.json`` if there is one. Else, for an offboard flight (the log
+    holds our SET_POSITION_TARGET_LOCAL_NED), the ``time_boot_ms`` of the last setpoint at
+    the start point before the setpoints move on; for a mission, the vehicle clock (latest
+    ``time_boot_ms``) when the vehicle, armed in its mission mode, reported its start item
+    reached. None if neither is found.
+    """
     side = sidecar_path(log)
     if side.is_file():
         try:
@@ -381,17 +394,29 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
             start = None
         if isinstance(start, int | float) and math.isfinite(start):
             return float(start)
-    stamp = None
+    stamp = held = None
+    start_seq = mission_start = None
     for _, msg in read_tlog(log):
-        if (msg.get_srcSystem(), msg.get_srcComponent()) != tuple(source):
+        vehicle = (msg.get_srcSystem(), msg.get_srcComponent()) == tuple(source)
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle:
+            if held is None or (msg.x, msg.y) == held[:2]:
+                held = (msg.x, msg.y, msg.time_boot_ms)
+            else:
+                return held[2] * 1e-3
+        elif not vehicle:
             continue
-        if hasattr(msg, "time_boot_ms"):
+        elif hasattr(msg, "time_boot_ms"):
             stamp = msg.time_boot_ms * 1e-3
         elif (
-            msg.get_type() == "HEARTBEAT"
-            and stamp is not None
-            and is_armed(msg)
-            and (is_mode(msg, "mission") or is_mode(msg, "offboard"))
+            kind == "HEARTBEAT" and start_seq is None and is_armed(msg) and is_mode(msg, "mission")
         ):
-            return stamp
-    return None
+            start_seq = 1 if msg.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 0
+        elif (
+            kind == "MISSION_ITEM_REACHED"
+            and msg.seq == start_seq
+            and mission_start is None
+            and stamp is not None
+        ):
+            mission_start = stamp
+    return None if held is not None else mission_start

@@ -1,0 +1,148 @@
+"""``fly`` against the built-in SITL: both modes through both backends, recorded to a log
+pymavlink's own tools read; a vehicle that stops answering; signing; the flight start found
+in a log; nothing left running."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from dcs_gcs.errors import LinkError
+from dcs_gcs.link.commands import is_mode
+from dcs_gcs.link.connection import NoHeartbeat, mavutil
+from dcs_gcs.link.fly import flight_start, fly, sidecar_path
+from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
+from dcs_gcs.link.offboard import VehicleLost
+from dcs_gcs.link.tlog import read_tlog
+from sitl.launcher import SitlProcess
+
+SPEEDUP = 10.0
+SHORT = np.array([[0.1, 0.1], [0.3, 0.3], [0.5, 0.25]])
+#: a vehicle able to fly the plan; a stream-loss timeout that survives a busy machine
+VEHICLE = ("--param", "SIM_POS_P=2", "--param", "SIM_OFF_LOSS_T=5")
+KEY = "5a" * 32
+
+
+@pytest.fixture
+def sitl():
+    started: list[SitlProcess] = []
+
+    def start(*args: str) -> SitlProcess:
+        argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", str(SPEEDUP), *VEHICLE, *args]
+        started.append(SitlProcess(argv).start())
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            proc.stop()
+
+
+def url_of(proc: SitlProcess) -> str:
+    return f"udpout:127.0.0.1:{proc.local_port}"
+
+
+def vehicle_heartbeats(log) -> list:
+    return [m for _, m in read_tlog(log) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+
+
+@pytest.mark.parametrize("via", ["pymavlink", "mavsdk"])
+@pytest.mark.parametrize("mode", ["mission", "offboard"])
+def test_fly(sitl, plan_factory, tmp_path, mode, via):
+    plan = plan_factory(points=SHORT, spacing=10.0)
+    proc = sitl()
+    log = tmp_path / "flight.tlog"
+    seen = []
+    result = fly(
+        plan, url_of(proc), mode=mode, via=via, log=log, progress=lambda *a: seen.append(a)
+    )
+    assert (result.mode, result.via, result.aborted) == (mode, via, None)
+    assert 0.5 * SPEEDUP < result.speedup < 1.05 * SPEEDUP  # a busy SITL slips, never gains
+    planned = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
+    flown = result.end_time - result.start_time
+    if mode == "mission":
+        assert result.upload["verified"] and result.reached == result.items > 5
+        assert any(label.startswith("upload:") for *_, label in seen)
+        assert flown == pytest.approx(planned, rel=0.3)
+        assert result.offset_mean < 10.0
+    else:
+        assert result.states[-1] == "Done" and result.offboard["setpoints"] > 0
+        assert flown == pytest.approx(planned, abs=0.1)
+        assert result.offset_max < 5.0
+    assert seen[-1][0] == seen[-1][1]  # the last stage ran to the end
+    # the log: every message in and out, readable by pymavlink's own reader
+    ours = [m for _, m in read_tlog(log)]
+    theirs = mavutil.mavlink_connection(str(log), dialect="common")
+    count = 0
+    while theirs.recv_match() is not None:
+        count += 1
+    assert count == len(ours) > 500
+    senders = {m.get_srcSystem() for m in ours if m.get_type() == "COMMAND_LONG"}
+    assert senders == {245 if via == "mavsdk" else 255}  # every command from the backend
+    assert len([m for m in ours if m.get_type() == "WIND_COV"]) >= len(result.samples) > 100
+    assert is_mode(vehicle_heartbeats(log)[-1], "hold")  # left in HOLD
+    assert flight_start(log) == result.start_time  # from LOG.json
+
+
+def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
+    plan = plan_factory(points=SHORT, spacing=10.0)
+    proc = sitl()
+    log = tmp_path / "lost.tlog"
+    killed = []
+
+    def progress(done, total, label):
+        if label.startswith("mission") and done >= 2 and not killed:
+            proc.stop()
+            killed.append(time.monotonic())
+
+    with pytest.raises(
+        VehicleLost, match=r"udpout:127\.0\.0\.1:\d+: no heartbeat from vehicle 1:1"
+    ):
+        fly(plan, url_of(proc), log=log, progress=progress)
+    assert time.monotonic() - killed[0] < 3.0 + 1.5  # heartbeat timeout + a quick HOLD try
+    records = [m for _, m in read_tlog(log)]  # the log is kept, complete
+    assert sum(m.get_type() == "MISSION_ITEM_REACHED" for m in records) >= 2
+    assert sidecar_path(log).is_file()
+
+
+@pytest.mark.parametrize("mode", ["mission", "offboard"])
+def test_flight_start_from_the_log_alone(sitl, plan_factory, tmp_path, mode):
+    plan = plan_factory(points=SHORT[:2], spacing=10.0)
+    log = tmp_path / "f.tlog"
+    result = fly(plan, url_of(sitl()), mode=mode, log=log)
+    sidecar_path(log).unlink()
+    tolerance = 0.15 if mode == "mission" else 1e-9  # telemetry at 10 Hz; exact setpoints
+    assert flight_start(log) == pytest.approx(result.start_time, abs=tolerance)
+
+
+def test_signing(sitl, plan_factory):
+    plan = plan_factory(points=SHORT[:2], spacing=10.0)
+    proc = sitl("--signing-key", KEY)
+    with pytest.raises(NoHeartbeat):
+        fly(plan, url_of(proc), signing_key="a5" * 32, timeout=1.0)
+    result = fly(plan, url_of(proc), signing_key=KEY)
+    assert result.upload["verified"] and result.reached == result.items
+
+
+def test_bad_requests_are_refused(sitl, plan_factory):
+    plan = plan_factory(points=SHORT[:2], spacing=10.0)
+    with pytest.raises(ValueError, match="mode"):
+        fly(plan, "udpout:127.0.0.1:9", mode="loiter")
+    with pytest.raises(MavsdkUnsupported, match="signing"):
+        fly(plan, "udpout:127.0.0.1:9", via="mavsdk", signing_key=KEY)
+    proc = sitl("--autopilot", "ardupilot")
+    with pytest.raises(LinkError, match="for px4 but the vehicle is ArduPilot"):
+        fly(plan, url_of(proc))
+
+
+def test_fly_leaves_nothing_running(sitl, plan_factory):
+    plan = plan_factory(points=SHORT[:2], spacing=10.0)
+    proc = sitl()
+    before = set(threading.enumerate())
+    fly(plan, url_of(proc), via="mavsdk", mode="offboard")
+    time.sleep(0.2)
+    assert set(threading.enumerate()) - before == set()
