@@ -45,7 +45,9 @@ class FlightReview:
 
     ``error`` / ``floor`` / ``ratio`` of the flown samples; ``planned_error`` of the planned
     path's samples; ``offset_mean`` / ``offset_max`` metres; ``sigma`` the sensor noise in
-    domain velocity units (0: none); ``figures`` written PNG paths.
+    domain velocity units (0: none); ``figures`` written PNG paths; ``report`` /
+    ``planned_report`` the two :class:`~dcs_gcs.reconstruct.ReconstructionReport`; ``estimate``
+    the flown samples' :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display).
     """
 
     samples: int
@@ -62,6 +64,7 @@ class FlightReview:
     figures: list[str] = field(default_factory=list)
     report: Any = None
     planned_report: Any = None
+    estimate: Any = None
 
     @property
     def ratio(self) -> float:
@@ -197,6 +200,7 @@ def review_flight(
         seconds=0.0,
         report=rep_f,
         planned_report=rep_p,
+        estimate=est_f,
     )
     if outdir is not None:
         report(progress, 3, 4, "figures")
