@@ -146,12 +146,16 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
         await pilot.press("3", "c")  # disconnect: the log is closed
         assert tlog.stat().st_size > 10_000
         await pilot.press("4")
-        recon.open_log(tlog)
-        await tui.until(pilot, lambda: recon.source == str(tlog), timeout=60, what="log report")
-        assert recon.report.samples >= report.samples
-        assert recon.report.error < 3 * recon.report.floor
+        recon.open_log(tlog)  # as `dcs-gcs reconstruct LOG --plan plan.json`
+        await tui.until(pilot, lambda: recon.source == str(tlog), timeout=60, what="log review")
+        review = recon.review
+        assert review.samples >= report.samples and review.error < 3 * review.floor
+        assert review.planned_error < 3 * review.floor
         summary = str(app.query_one("#recon-summary").render())
-        assert summary.startswith(tlog.name) and f"error {recon.report.error:.4g}" in summary
+        assert summary.startswith(tlog.name) and f"error {review.error:.4g}" in summary
+        assert f"planned path {review.planned_error:.4g}" in summary
+        # the offset from the plan in plan-aligned time (large here: the flight was paused)
+        assert f"offset {review.offset_mean:.1f} m" in summary
 
     tui.run(tui.app(), scenario)
     assert not _pid_alive(seen["pid"]), "quitting the app stops the SITL"

@@ -32,7 +32,8 @@ class Reconstructor:
     """The harmonic model of a reference flow and a Kalman filter fed with samples.
 
     Built once per reference flow (fitting the model is the slow part); :meth:`update`
-    fuses the samples not seen yet and returns the estimate and its report.
+    fuses the samples not seen yet and returns the estimate and its report. The noise
+    ``sigma`` defaults, as the planner's, to 1 % of the flow's RMS velocity.
     """
 
     def __init__(self, data: Any, sigma: float | None = None):
@@ -68,14 +69,14 @@ class ReconstructView(Vertical):
     ]
 
     class Done(Message):
-        def __init__(self, source: str, estimate: Any, report: Any, samples: Any) -> None:
+        """A reconstruction; ``review`` is the FlightReview of a log (None when live)."""
+
+        def __init__(
+            self, source: str, estimate: Any, report: Any, samples: Any, review: Any = None
+        ) -> None:
             super().__init__()
-            self.source, self.estimate, self.report, self.samples = (
-                source,
-                estimate,
-                report,
-                samples,
-            )
+            self.source, self.estimate, self.report = source, estimate, report
+            self.samples, self.review = samples, review
 
     class Failed(Message):
         def __init__(self, error: str) -> None:
@@ -91,6 +92,7 @@ class ReconstructView(Vertical):
         self.report = None
         self.samples = None
         self.source = ""
+        self.review = None  # the FlightReview of a log
         self._reconstructor: Reconstructor | None = None
 
     def compose(self) -> ComposeResult:
@@ -138,13 +140,36 @@ class ReconstructView(Vertical):
         )
 
     def open_log(self, path: str | Path) -> None:
-        """Reconstruct from the flow samples recorded in ``path``."""
+        """Review a recorded flight against the current plan, as ``dcs-gcs reconstruct``
+        does: the field from the flown samples, and the error from the planned path."""
+        plan = self.app.current_plan()
+        if plan is None:
+            self.app.say(
+                "a log is reviewed against its plan: compute or load the plan first (Plan view)",
+                severity="warning",
+            )
+            return
         if self.running:
             self.app.say("a reconstruction is running", severity="warning")
             return
         self.live = False
-        self._reconstructor = None  # a log starts from the prior
-        self._start(str(path), None)
+        self.running = True
+        if self.report is None:
+            self.query_one("#recon-summary", Static).update(f"reviewing {Path(path).name} ...")
+        self.app.say(f"reviewing the flight in {path}")
+        self._review(Path(path), plan)
+
+    @work(thread=True, exclusive=True, group="reconstruct")
+    def _review(self, path: Path, plan: Any) -> None:
+        from dcs_gcs.link.postflight import read_flight, review_flight
+
+        try:
+            review = review_flight(path, plan)
+            samples = read_flight(path, plan)[0].samples()  # positions, for the map
+        except (DcsError, OSError, ValueError) as exc:
+            self.post_message(self.Failed(f"review of {path} failed: {exc}"))
+            return
+        self.post_message(self.Done(str(path), review.estimate, review.report, samples, review))
 
     def _start(self, source: str, samples: Any) -> None:
         data = self.app.flow_data
@@ -159,13 +184,9 @@ class ReconstructView(Vertical):
     @work(thread=True, exclusive=True, group="reconstruct")
     def _worker(self, source: str, samples: Any, data: Any, spec: Any) -> None:
         try:
-            if samples is None:
-                from dcs_gcs.link.samples import samples_from_tlog
-
-                samples, _ = samples_from_tlog(source, spec.geo, t0=spec.trajectory.t0)
             rec = self._reconstructor
             if rec is None or rec.data is not data:
-                rec = Reconstructor(data)
+                rec = Reconstructor(data, sigma=spec.planner.noise or None)
                 self._reconstructor = rec
             estimate, report = rec.update(samples)
         except (DcsError, OSError, ValueError) as exc:
@@ -182,22 +203,31 @@ class ReconstructView(Vertical):
     def on_reconstruct_view_done(self, event: Done) -> None:
         self.running = False
         self.estimate, self.report, self.samples = event.estimate, event.report, event.samples
-        self.source = event.source
-        r = event.report
-        self.query_one("#recon-summary", Static).update(
-            f"{Path(event.source).name}\n{r.samples} samples"
-            + (f" ({sum(r.dropped.values())} dropped)" if sum(r.dropped.values()) else "")
-            + f"\nerror {r.error:.4g}\nfloor {r.floor:.4g}\nratio {r.ratio:.2f}"
-        )
+        self.source, self.review = event.source, event.review
+        r, review = event.report, event.review
+        lines = [
+            Path(event.source).name,
+            f"{r.samples} samples"
+            + (f" ({sum(r.dropped.values())} dropped)" if sum(r.dropped.values()) else ""),
+            f"error {r.error:.4g}",
+            f"floor {r.floor:.4g}",
+            f"ratio {r.ratio:.2f}",
+        ]
+        if review is not None:
+            lines.append(f"planned path {review.planned_error:.4g}")
+            if review.offset_mean is not None:
+                lines.append(f"offset {review.offset_mean:.1f} m (max {review.offset_max:.1f})")
+        self.query_one("#recon-summary", Static).update("\n".join(lines))
         series = np.asarray(r.error_over_time)
         step = max(1, series.size // 60)
         self.query_one("#recon-over-time", Sparkline).data = list(series[::step])
         self.query_one("#recon-times", Static).update(
             f"t {r.times[0]:g}..{r.times[-1]:g}  max {series.max():.3g}"
         )
+        planned = f"; planned path {review.planned_error:.4g}" if review is not None else ""
         self.app.say(
             f"reconstruction from {event.source}: {r.samples} samples, error {r.error:.4g} "
-            f"(floor {r.floor:.4g}, ratio {r.ratio:.2f})"
+            f"(floor {r.floor:.4g}, ratio {r.ratio:.2f}){planned}"
         )
         if self.time == 0.0:
             self.time = float(r.times[0])
@@ -207,29 +237,29 @@ class ReconstructView(Vertical):
         if self.report is None:
             self.app.say("no reconstruction yet: k for live samples, o for a log")
             return
-        data = self.app.flow_data
-        t = self.time + direction * data.time_step
-        self.time = float(np.clip(t, self.report.times[0], self.report.times[-1]))
+        times = self.report.times
+        step = (times[-1] - times[0]) / 40
+        if self.app.flow_data is not None:
+            step = self.app.flow_data.time_step
+        self.time = float(np.clip(self.time + direction * step, times[0], times[-1]))
         self.draw()
 
     # ------------------------------------------------------------------ drawing
     def draw(self) -> None:
-        data = self.app.flow_data
-        if self.estimate is None or data is None:
+        """The estimate's field at :attr:`time` and the error map, on the model's own grid."""
+        if self.estimate is None:
             return
-        s = data.snapshots
+        model = self.estimate.model
+        x, y, bounds = model.grid_x, model.grid_y, model.bounds_
         u, v = self.estimate.grids(self.time)
         u, v = u[0], v[0]
+        data = self.app.flow_data
+        vmax = data.speed_max if data is not None else None
         fmap = self.query_one("#recon-map", FieldMap)
-        fmap.set_field(
-            s.x, s.y, np.hypot(u, v), u, v, label="|u|", vmin=0.0, vmax=data.speed_max,
-            bounds=data.flow.bounds,
-        )  # fmt: skip
+        fmap.set_field(x, y, np.hypot(u, v), u, v, label="|u|", vmin=0.0, vmax=vmax, bounds=bounds)
         fmap.set_caption(f"t = {self.time:.2f}")
         emap = self.query_one("#recon-error", FieldMap)
-        emap.set_field(
-            s.x, s.y, self.report.error_map, label="err", vmin=0.0, bounds=data.flow.bounds
-        )
+        emap.set_field(x, y, self.report.error_map, label="err", vmin=0.0, bounds=bounds)
         emap.set_caption("RMS")
         markers, _ = plan_overlays(self.app.current_spec(), self.app.current_plan())
         pts = np.column_stack([self.samples.x, self.samples.y]) if len(self.samples) else None
