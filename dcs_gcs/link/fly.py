@@ -380,11 +380,12 @@ def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
 def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | None:
     """Vehicle seconds at which a logged flight began following its plan.
 
-    ``start_time`` from ``LOG.json`` if there is one. Else, for an offboard flight (the log
-    holds our SET_POSITION_TARGET_LOCAL_NED), the ``time_boot_ms`` of the last setpoint at
-    the start point before the setpoints move on; for a mission, the vehicle clock (latest
-    ``time_boot_ms``) when the vehicle, armed in its mission mode, reported its start item
-    reached. None if neither is found.
+    ``start_time`` from ``LOG.json`` if there is one. Else the moment, on the vehicle clock,
+    of: for an offboard flight (the log holds our SET_POSITION_TARGET_LOCAL_NED), the last
+    setpoint at the start point before the setpoints move on; for a mission, the vehicle,
+    armed in its mission mode, reporting its start item reached. That moment is the record's
+    log time, mapped to the vehicle clock by interpolating between the vehicle's stamped
+    messages (``time_boot_ms``) around it. None if neither is found.
     """
     side = sidecar_path(log)
     if side.is_file():
@@ -394,29 +395,32 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
             start = None
         if isinstance(start, int | float) and math.isfinite(start):
             return float(start)
-    stamp = held = None
-    start_seq = mission_start = None
-    for _, msg in read_tlog(log):
+    wall: list[float] = []
+    stamps: list[float] = []
+    held = None  # (x, y, log time) of the setpoint at the start point
+    event = None  # log time of the start
+    start_seq = None
+    for when, msg in read_tlog(log):
         vehicle = (msg.get_srcSystem(), msg.get_srcComponent()) == tuple(source)
         kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle:
+        if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle and event is None:
             if held is None or (msg.x, msg.y) == held[:2]:
-                held = (msg.x, msg.y, msg.time_boot_ms)
+                held = (msg.x, msg.y, when)
             else:
-                return held[2] * 1e-3
+                event = held[2]
         elif not vehicle:
             continue
         elif hasattr(msg, "time_boot_ms"):
-            stamp = msg.time_boot_ms * 1e-3
+            wall.append(when)
+            stamps.append(msg.time_boot_ms * 1e-3)
+            if event is not None and wall[-1] > event + 1.0:
+                break  # enough stamps after the start
         elif (
             kind == "HEARTBEAT" and start_seq is None and is_armed(msg) and is_mode(msg, "mission")
         ):
             start_seq = 1 if msg.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 0
-        elif (
-            kind == "MISSION_ITEM_REACHED"
-            and msg.seq == start_seq
-            and mission_start is None
-            and stamp is not None
-        ):
-            mission_start = stamp
-    return None if held is not None else mission_start
+        elif kind == "MISSION_ITEM_REACHED" and msg.seq == start_seq and held is None:
+            event = when if event is None else event
+    if event is None or len(wall) < 2:
+        return None
+    return float(np.interp(event, wall, stamps))

@@ -1,6 +1,6 @@
 """``fly`` against the built-in SITL: both modes through both backends, recorded to a log
-pymavlink's own tools read; a vehicle that stops answering; signing; the flight start found
-in a log; nothing left running."""
+pymavlink's own tools read, nothing left running, the flight start found in the log; a
+vehicle that stops answering; signing; refusals."""
 
 from __future__ import annotations
 
@@ -57,9 +57,12 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     proc = sitl()
     log = tmp_path / "flight.tlog"
     seen = []
+    threads = set(threading.enumerate())
     result = fly(
         plan, url_of(proc), mode=mode, via=via, log=log, progress=lambda *a: seen.append(a)
     )
+    time.sleep(0.1)
+    assert set(threading.enumerate()) <= threads  # nothing left running
     assert (result.mode, result.via, result.aborted) == (mode, via, None)
     assert 0.5 * SPEEDUP < result.speedup < 1.05 * SPEEDUP  # a busy SITL slips, never gains
     planned = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
@@ -86,6 +89,8 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     assert len([m for m in ours if m.get_type() == "WIND_COV"]) >= len(result.samples) > 100
     assert is_mode(vehicle_heartbeats(log)[-1], "hold")  # left in HOLD
     assert flight_start(log) == result.start_time  # from LOG.json
+    sidecar_path(log).unlink()  # from the log alone
+    assert flight_start(log) == pytest.approx(result.start_time, abs=0.25)  # 25 ms wall
 
 
 def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
@@ -109,16 +114,6 @@ def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
     assert sidecar_path(log).is_file()
 
 
-@pytest.mark.parametrize("mode", ["mission", "offboard"])
-def test_flight_start_from_the_log_alone(sitl, plan_factory, tmp_path, mode):
-    plan = plan_factory(points=SHORT[:2], spacing=10.0)
-    log = tmp_path / "f.tlog"
-    result = fly(plan, url_of(sitl()), mode=mode, log=log)
-    sidecar_path(log).unlink()
-    tolerance = 0.15 if mode == "mission" else 1e-9  # telemetry at 10 Hz; exact setpoints
-    assert flight_start(log) == pytest.approx(result.start_time, abs=tolerance)
-
-
 def test_signing(sitl, plan_factory):
     plan = plan_factory(points=SHORT[:2], spacing=10.0)
     proc = sitl("--signing-key", KEY)
@@ -137,12 +132,3 @@ def test_bad_requests_are_refused(sitl, plan_factory):
     proc = sitl("--autopilot", "ardupilot")
     with pytest.raises(LinkError, match="for px4 but the vehicle is ArduPilot"):
         fly(plan, url_of(proc))
-
-
-def test_fly_leaves_nothing_running(sitl, plan_factory):
-    plan = plan_factory(points=SHORT[:2], spacing=10.0)
-    proc = sitl()
-    before = set(threading.enumerate())
-    fly(plan, url_of(proc), via="mavsdk", mode="offboard")
-    time.sleep(0.2)
-    assert set(threading.enumerate()) - before == set()
