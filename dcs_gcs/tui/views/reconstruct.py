@@ -97,8 +97,9 @@ class ReconstructView(Vertical):
 
     def compose(self) -> ComposeResult:
         with Horizontal():
-            yield FieldMap(id="recon-map")
-            yield FieldMap(id="recon-error")
+            with Vertical(id="recon-maps"):
+                yield FieldMap(id="recon-map")
+                yield FieldMap(id="recon-error")
             with Vertical(id="recon-side", classes="side"):
                 yield Static("no reconstruction", id="recon-summary")
                 yield Label("error over time", classes="heading")
