@@ -31,9 +31,9 @@ def test_bad_form_cancel_and_infeasible_plan(tui, tmp_path):
         assert form.field_widget("flow.source").value == str(coarse)
 
         # cancel: the key is handled while the worker runs; planning stops at its next step
-        await pilot.press("p")
-        assert view.planning
-        await pilot.press("x")
+        tui.send_keys(app, ("p", "p"))
+        await tui.until(pilot, lambda: view.planning, what="the planner to start")
+        tui.send_keys(app, ("x", "x"))
         await tui.until(pilot, lambda: not view.planning, timeout=60, what="the cancel")
         assert "cancelled" in str(app.query_one("#plan-status").render())
         assert "planning cancelled by the operator" in tui.log_text(app)
