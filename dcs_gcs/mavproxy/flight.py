@@ -131,3 +131,54 @@ def start_steps(master: Any, mavlink: Any, autopilot: str) -> list[Step]:
         Step(f"mode {mode}", mavlink.MAV_CMD_DO_SET_MODE, lambda: master.set_mode(mode)),
         Step("MISSION_START", mavlink.MAV_CMD_MISSION_START, mission_start),
     ]
+
+
+#: MISSION_CURRENT.mission_state values (MAVLink MISSION_STATE).
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_COMPLETE = 5
+
+
+class MissionProgress:
+    """Sensing waypoints passed and the end of a linear mission of ``count`` items.
+
+    Fed with MISSION_ITEM_REACHED (sent once per item: item ``seq`` and all before it are
+    done) and with the periodic MISSION_CURRENT (items before the current one are done;
+    ``mission_state`` COMPLETE means all are), so a REACHED lost on a busy UDP link costs
+    nothing. MISSION_CURRENT counts only once one has said ACTIVE, so a report from before
+    the start (of a previous flight) is not taken for progress. Each call returns the new
+    events: ``("sensing", k, seq)`` for the k-th sensing waypoint (from 1), then
+    ``("complete",)``.
+    """
+
+    def __init__(self, count: int, sensing: list[int]):
+        self.count = count
+        self.sensing = list(sensing)
+        self.done_through = -1
+        self.active_seen = False
+        self.complete = False
+
+    def on_reached(self, seq: int) -> list[tuple]:
+        return self._done(int(seq))
+
+    def on_current(self, seq: int, state: int) -> list[tuple]:
+        if state == MISSION_STATE_ACTIVE:
+            self.active_seen = True
+        if not self.active_seen:
+            return []
+        if state == MISSION_STATE_COMPLETE:
+            return self._done(self.count - 1)
+        return self._done(int(seq) - 1)
+
+    def _done(self, through: int) -> list[tuple]:
+        if self.complete or through <= self.done_through:
+            return []
+        events = [
+            ("sensing", k + 1, s)
+            for k, s in enumerate(self.sensing)
+            if self.done_through < s <= through
+        ]
+        self.done_through = through
+        if through >= self.count - 1:
+            self.complete = True
+            events.append(("complete",))
+        return events

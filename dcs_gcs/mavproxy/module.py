@@ -21,7 +21,7 @@ from pymavlink import mavutil
 from dcs_gcs.errors import DcsError, LinkError
 from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
 from dcs_gcs.mavproxy import work
-from dcs_gcs.mavproxy.flight import FlightError, StartSequence, start_steps
+from dcs_gcs.mavproxy.flight import FlightError, MissionProgress, StartSequence, start_steps
 from dcs_gcs.mavproxy.jobs import Event, Job, one_line
 from dcs_gcs.mavproxy.upload import UploadError, UploadWatch, hand_to_wp
 
@@ -91,7 +91,8 @@ class DcsModule(mp_module.MPModule):
         self.reference_cache: dict = {}
         self.upload_watch: UploadWatch | None = None
         self.starter: StartSequence | None = None
-        self.flight: dict | None = None  # the mission being flown: items, sensing, reached
+        self.flight: MissionProgress | None = None  # the mission being flown
+        self.flight_started = 0.0
         self.extractor: SampleExtractor | None = None
         self.recording = False
         self.record_started = 0.0
@@ -355,28 +356,27 @@ class DcsModule(mp_module.MPModule):
             if self.starter.done:
                 self.starter = None
                 mission = self.uploaded
-                self.flight = {
-                    "mission": mission,
-                    "last": len(mission) - 1,
-                    "sensing": list(mission.sensing_seq),
-                    "reached": set(),
-                    "started": now,
-                }
+                self.flight = MissionProgress(len(mission), mission.sensing_seq)
+                self.flight_started = now
                 hint = "" if self.recording else "; dcs record on to sample the flow"
                 self.say_line(f"dcs fly: mission started ({len(mission)} items){hint}")
-        elif kind == "MISSION_ITEM_REACHED" and self.flight is not None:
-            f, seq = self.flight, int(msg.seq)
-            if seq in f["reached"]:
-                return
-            f["reached"].add(seq)
-            if seq in f["sensing"]:
-                k = f["sensing"].index(seq) + 1
-                self.say_line(f"dcs: sensing waypoint {k}/{len(f['sensing'])} reached (item {seq})")
-            if seq == f["last"]:
-                self.say_line(
-                    f"dcs: mission complete ({f['last'] + 1} items, {now - f['started']:.1f} s)"
-                )
-                self.flight = None
+        elif self.flight is not None and kind != "COMMAND_ACK":
+            if kind == "MISSION_ITEM_REACHED":
+                events = self.flight.on_reached(msg.seq)
+            else:  # MISSION_CURRENT
+                events = self.flight.on_current(msg.seq, getattr(msg, "mission_state", 0))
+            for event in events:
+                self._progress_event(event, now)
+
+    def _progress_event(self, event: tuple, now: float) -> None:
+        f = self.flight
+        if event[0] == "sensing":
+            _, k, seq = event
+            self.say_line(f"dcs: sensing waypoint {k}/{len(f.sensing)} reached (item {seq})")
+        else:
+            elapsed = now - self.flight_started
+            self.say_line(f"dcs: mission complete ({f.count} items, {elapsed:.1f} s)")
+            self.flight = None
 
     # ------------------------------------------------------------------ recording
     def cmd_record(self, args: list[str]) -> None:
@@ -480,9 +480,10 @@ class DcsModule(mp_module.MPModule):
             lines.append(f"  flight: starting ({', '.join(self.starter.accepted) or 'sent'})")
         elif self.flight is not None:
             f = self.flight
+            passed = sum(s <= f.done_through for s in f.sensing)
             lines.append(
-                f"  flight: flying, {len(f['reached'] & set(f['sensing']))}/{len(f['sensing'])} "
-                "sensing waypoints reached"
+                f"  flight: flying, item {f.done_through + 1} of {f.count}, {passed}/"
+                f"{len(f.sensing)} sensing waypoints reached"
             )
         if self.extractor is not None:
             lines.append(
@@ -531,7 +532,7 @@ class DcsModule(mp_module.MPModule):
             self.extractor.add(msg)
         if self.upload_watch is not None and kind.startswith("MISSION_"):
             self._upload_news(msg, now)
-        if kind in ("COMMAND_ACK", "MISSION_ITEM_REACHED"):
+        if kind in ("COMMAND_ACK", "MISSION_ITEM_REACHED", "MISSION_CURRENT"):
             self._flight_news(msg, now)
 
     def idle_task(self) -> None:

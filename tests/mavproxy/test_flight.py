@@ -1,11 +1,19 @@
-"""The non-blocking start sequence: one command at a time, ACKs, retries, refusals."""
+"""The non-blocking start sequence (one command at a time, ACKs, retries, refusals) and the
+mission progress (sensing waypoints, completion) from REACHED and MISSION_CURRENT."""
 
 from __future__ import annotations
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from dcs_gcs.mavproxy.flight import FlightError, StartSequence, Step
+from dcs_gcs.mavproxy.flight import (
+    MISSION_STATE_ACTIVE,
+    MISSION_STATE_COMPLETE,
+    FlightError,
+    MissionProgress,
+    StartSequence,
+    Step,
+)
 
 ARM, MODE, START = (
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
@@ -57,3 +65,33 @@ def test_unanswered_command_is_resent_then_given_up():
     assert sent == ["ARM"] * 3
     with pytest.raises(FlightError, match="no COMMAND_ACK for ARM after 3 tries"):
         seq.poll(3.3)
+
+
+def test_progress_from_reached_and_current():
+    p = MissionProgress(10, [3, 6])
+    assert p.on_current(9, MISSION_STATE_COMPLETE) == []  # before the start: not ours
+    assert p.on_current(2, MISSION_STATE_ACTIVE) == []
+    assert p.on_reached(3) == [("sensing", 1, 3)]
+    assert p.on_reached(3) == []
+    # REACHED for 4..7 lost: MISSION_CURRENT moving to 8 says 6 was passed.
+    assert p.on_current(8, MISSION_STATE_ACTIVE) == [("sensing", 2, 6)]
+    assert p.on_current(8, MISSION_STATE_ACTIVE) == []
+    assert p.on_reached(9) == [("complete",)]
+    assert p.complete and p.on_current(9, MISSION_STATE_COMPLETE) == []
+
+
+def test_progress_complete_from_mission_state_alone():
+    p = MissionProgress(5, [1, 2])
+    assert p.on_current(0, MISSION_STATE_ACTIVE) == []
+    assert p.on_current(4, MISSION_STATE_COMPLETE) == [
+        ("sensing", 1, 1),
+        ("sensing", 2, 2),
+        ("complete",),
+    ]
+
+
+def test_progress_without_mission_state_uses_reached_only():
+    p = MissionProgress(3, [1])
+    assert p.on_current(2, 0) == []  # MAVLink 1 or an old autopilot: no state, no trust
+    assert p.on_reached(1) == [("sensing", 1, 1)]
+    assert p.on_reached(2) == [("complete",)]

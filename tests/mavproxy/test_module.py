@@ -27,7 +27,7 @@ from sitl.launcher import free_udp_port
 #: faster: the vehicle's mission timeouts run on its clock (250 ms per item is 25 ms of wall
 #: time at 10x), and at 20x MAVProxy's main loop sometimes answers too late (the vehicle
 #: cancels the upload).
-FAST_VEHICLE = ("--speedup", "10", "--param", "SIM_MAX_SPD=10", "--param", "SIM_POS_P=2")
+FAST_VEHICLE = ("--speedup", "5", "--param", "SIM_MAX_SPD=10", "--param", "SIM_POS_P=2")
 LOAD = "module load dcs_gcs.mavproxy"
 LOADED = r"Loaded module dcs_gcs\.mavproxy"
 #: A small plan: 3 waypoints, one shuffled ordering, few time nodes (a few seconds of IPOPT).
