@@ -83,7 +83,7 @@ class DcsApp(App[None]):
                 with TabPane(f"{i + 1} {title}", id=tab):
                     yield view(id=f"{tab}-view")
         yield RichLog(id="log", markup=False, wrap=True, max_lines=500)
-        yield Footer(show_command_palette=False)
+        yield Footer(show_command_palette=False, compact=True)
 
     def on_mount(self) -> None:
         self.query_one(Tabs).can_focus = False
