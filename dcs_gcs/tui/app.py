@@ -1,9 +1,10 @@
 """The operator's terminal UI: Flow, Plan, Vehicle and Reconstruct views over the library.
 
 Every view is a thin layer over the same library calls as the CLI. Long work (loading a
-flow, planning, the vehicle link, reconstruction) runs in thread workers; workers talk to
-the UI only by posting messages (``post_message`` is thread-safe) or through
-``call_from_thread``, never by touching widgets.
+flow, planning, the SITL, the vehicle link, commands, uploads, streams, reconstruction)
+runs in thread workers, which talk to the UI only by posting messages (``post_message`` is
+thread-safe), never by touching widgets; live vehicle state is read by UI timers from the
+library's thread-safe monitor and sample recorder.
 """
 
 from __future__ import annotations

@@ -56,13 +56,13 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
         tui.send_keys(app, ("p", "p"))
         await tui.until(pilot, lambda: view.planning, what="the planner to start")
         started = time.monotonic()
-        flow_map = app.query_one("#flow-map")
-        tui.send_keys(app, ("1", "1"))
-        await tui.until(pilot, lambda: app.focused is flow_map, what="the Flow view")
-        tui.send_keys(app, ("right_square_bracket", "]"))
-        await tui.until(pilot, lambda: flow_map.caption == "t = 0.50", what="the time step")
+        log = app.query_one("#log")
+        tui.send_keys(app, ("ctrl+l", None))  # hide the log panel while the planner works
+        await tui.until(pilot, lambda: not log.display, what="the log panel to hide")
         answered = time.monotonic() - started
-        assert view.planning, f"the plan ended before the keys were handled ({answered:.2f} s)"
+        assert view.planning, f"the plan ended before the key was handled ({answered:.2f} s)"
+        tui.send_keys(app, ("ctrl+l", None))
+        await tui.until(pilot, lambda: log.display, what="the log panel to show")
         await tui.until(pilot, lambda: not view.planning, timeout=120, what="the plan")
         plan = view.plan
         assert plan is not None, tui.log_text(app)

@@ -41,7 +41,11 @@ def plan_overlays(spec: MissionSpec, plan: Plan | None) -> tuple[list[Marker], l
 
 
 class PlanView(Vertical):
-    """Mission spec form, planning progress, the plan over the flow, orderings tried."""
+    """Mission spec form, planning progress, the plan over the flow, orderings tried.
+
+    The orderings table has one row per ordering the planner solved: ``*`` marks the one
+    chosen (least J), ``!`` one without a feasible trajectory.
+    """
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("p", "plan", "Plan", tooltip="Compute waypoints and trajectory (Algorithm 1)"),
@@ -276,14 +280,6 @@ class PlanView(Vertical):
             f"{plan.trajectory.duration:.3f}, J {c['J']:.4g}; {len(plan.orderings)} orderings "
             f"tried in {plan.seconds:.1f} s"
         )
-        self.post_message(self.Ready(plan))
-
-    class Ready(Message):
-        """A plan is ready (the other views take it from here)."""
-
-        def __init__(self, plan: Plan) -> None:
-            super().__init__()
-            self.plan = plan
 
     # ------------------------------------------------------------------ export
     def out_dir(self) -> Path:

@@ -1,9 +1,11 @@
 """The Reconstruct view: the whole field from the vehicle's flow samples, and its error.
 
-Samples come from the live link (the Vehicle view's recorder, fused by a causal Kalman
-filter as they arrive) or from a recorded ``.tlog``. The reconstruction is compared with
-the reference flow loaded in the Flow view: the reconstructed field at a chosen time, the
-error map, and the relative full-field error over time beside the harmonic model's floor.
+Two sources: the live link (the Vehicle view's sample recorder, fused by a causal Kalman
+filter as samples arrive, compared with the flow loaded in the Flow view), or a recorded
+``.tlog`` reviewed against the current plan by :func:`dcs_gcs.link.postflight.review_flight`,
+exactly as ``dcs-gcs reconstruct LOG --plan plan.json`` does (flown and planned-path errors,
+the track's offset). Shown: the reconstructed field at a chosen time, the error map (RMS
+over time), and the relative full-field error over time beside the harmonic model's floor.
 """
 
 from __future__ import annotations
