@@ -52,11 +52,18 @@ class Driver:
         return DcsApp(**kwargs)
 
     @staticmethod
-    def run(app: DcsApp, scenario: Callable, size: tuple[int, int] = (80, 24)) -> None:
-        """Run ``await scenario(app, pilot)`` inside ``app.run_test`` at terminal ``size``."""
+    def run(
+        app: DcsApp,
+        scenario: Callable,
+        size: tuple[int, int] = (80, 24),
+        messages: list | None = None,
+    ) -> None:
+        """Run ``await scenario(app, pilot)`` inside ``app.run_test`` at terminal ``size``;
+        every message the app's widgets receive is appended to ``messages`` if given."""
 
         async def main() -> None:
-            async with app.run_test(size=size) as pilot:
+            hook = messages.append if messages is not None else None
+            async with app.run_test(size=size, message_hook=hook) as pilot:
                 await scenario(app, pilot)
 
         asyncio.run(main())

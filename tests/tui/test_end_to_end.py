@@ -12,6 +12,7 @@ import os
 import time
 
 from dcs_gcs.plan import Plan
+from dcs_gcs.tui.views.vehicle import VehicleView
 from sitl.launcher import free_udp_port
 
 #: Small planner settings (m = 5 as required; fewer sets, orderings and nodes: fast).
@@ -37,6 +38,7 @@ def _pid_alive(pid: int) -> bool:
 def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
     port = free_udp_port()
     seen: dict = {}
+    messages: list = []
 
     async def scenario(app, pilot):
         # ---- Flow: the built-in double gyre
@@ -105,6 +107,12 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
         await pilot.press("u")
         await tui.until(pilot, lambda: vehicle.uploaded is not None, timeout=30, what="upload")
         n_items = len(vehicle.mission)
+        # item-by-item progress reached the UI: every item sent, then every item read back
+        steps = [(m.done, m.label) for m in messages if isinstance(m, VehicleView.UploadProgress)]
+        sent = [done for done, label in steps if label.startswith("upload item")]
+        read = [done for done, label in steps if label.startswith("download item")]
+        assert sorted(set(sent)) == list(range(1, n_items + 1)), steps
+        assert sorted(set(read)) == list(range(1, n_items + 1)), steps
         bar = app.query_one("#vehicle-progress")
         assert bar.total == n_items and bar.progress == n_items
         assert f"uploaded {n_items} items, verified" in str(
@@ -157,5 +165,5 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
         # the offset from the plan in plan-aligned time (large here: the flight was paused)
         assert f"offset {review.offset_mean:.1f} m" in summary
 
-    tui.run(tui.app(), scenario)
+    tui.run(tui.app(), scenario, messages=messages)
     assert not _pid_alive(seen["pid"]), "quitting the app stops the SITL"
