@@ -259,8 +259,10 @@ class PlanView(Vertical):
         )
         table = self.query_one(DataTable)
         table.clear()
+        starred = False
         for i, o in enumerate(plan.orderings):
-            chosen = list(o.order) == list(plan.order)
+            chosen = not starred and o.success and list(o.order) == list(plan.order)
+            starred = starred or chosen  # an order found by the search and a shuffle: once
             mark = "*" if chosen else ("" if o.success else "!")
             table.add_row(
                 mark + str(i + 1),

@@ -65,7 +65,7 @@ class ReconstructView(Vertical):
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("k", "live", "Live", tooltip="Reconstruct from the live samples (Kalman), on/off"),
-        Binding("o", "open", "Open log", tooltip="Reconstruct from a recorded .tlog"),
+        Binding("o", "open", "Open log", tooltip="Review a recorded .tlog against the plan"),
         Binding("left_square_bracket", "step(-1)", "t-", tooltip="Earlier time"),
         Binding("right_square_bracket", "step(1)", "t+", tooltip="Later time"),
     ]
