@@ -55,6 +55,8 @@ BACKENDS = ("pymavlink", "mavsdk")
 MISSION_TIME_FACTOR = 3.0
 MISSION_SLACK = 60.0
 _MISSION_COMPLETE = 5  # MISSION_CURRENT.mission_state
+#: A logged setpoint's own stamp is the vehicle's clock if within this of the vehicle's.
+SETPOINT_CLOCK_TOLERANCE = 2.0
 
 
 @dataclass
@@ -130,24 +132,26 @@ def sidecar_path(log: str | Path) -> Path:
 class _MissionWatch:
     """MISSION_CURRENT and MISSION_ITEM_REACHED of the vehicle, from the reader thread."""
 
-    def __init__(self, conn: MavConnection, clock: VehicleClock, start_seq: int):
+    def __init__(self, conn: MavConnection, start_seq: int):
         self.conn = conn
-        self.clock = clock
         self.start_seq = start_seq
         self.reached: set[int] = set()
         self.current = -1
         self.state = 0
         self.started = False
         self.at_start: float | None = None  # vehicle seconds when the start item was reached
+        self.stamp: float | None = None
 
     def __call__(self, msg: Any) -> None:
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.conn.target:
             return
         kind = msg.get_type()
+        if hasattr(msg, "time_boot_ms"):
+            self.stamp = msg.time_boot_ms * 1e-3
         if kind == "MISSION_ITEM_REACHED" and self.started:
             self.reached.add(int(msg.seq))
             if msg.seq == self.start_seq and self.at_start is None:
-                self.at_start = self.clock.now()
+                self.at_start = self.stamp  # the vehicle's latest stamp, as in the log
         elif kind == "MISSION_CURRENT":
             self.current = int(msg.seq)
             self.state = int(getattr(msg, "mission_state", 0) or 0)
@@ -166,27 +170,27 @@ def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress,
             f"the plan's mission is for {mission.autopilot} but the vehicle is "
             f"{'ArduPilot' if ardupilot else 'PX4'} (set mission.autopilot in the spec)"
         )
-    stage = _stage(progress, "upload")
-    if control.name == "mavsdk":
-        up = control.upload(
-            items, home_item=mission.has_home_item, attempts=attempts, progress=stage
-        )
-    else:
-        up = MissionClient(conn, attempts=attempts).upload(
-            items, home_item=mission.has_home_item, progress=stage
-        )
-    result.upload = up.to_dict()
-    watch = _MissionWatch(conn, clock, 1 if mission.has_home_item else 0)
-    conn.add_listener(watch)
+    watch = _MissionWatch(conn, 1 if mission.has_home_item else 0)
+    conn.add_listener(watch)  # from the start, so that it knows the vehicle's latest stamp
     try:
+        stage = _stage(progress, "upload")
+        if control.name == "mavsdk":
+            up = control.upload(
+                items, home_item=mission.has_home_item, attempts=attempts, progress=stage
+            )
+        else:
+            up = MissionClient(conn, attempts=attempts).upload(
+                items, home_item=mission.has_home_item, progress=stage
+            )
+        result.upload = up.to_dict()
         if arm and not is_armed(conn.last_heartbeat):
             control.arm()
         watch.started = True
         control.start_mission()
-        result.start_time = clock.now()  # until the start item is reached
+        started = clock.now()
         last = len(items) - 1
         duration = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
-        deadline = result.start_time + MISSION_TIME_FACTOR * duration + MISSION_SLACK
+        deadline = started + MISSION_TIME_FACTOR * duration + MISSION_SLACK
         stage = _stage(progress, "mission")
         while True:
             _check(conn, stop)
@@ -203,14 +207,14 @@ def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress,
             if finished:
                 result.reached = len(items)
                 break
-            if watch.at_start is not None:
-                result.start_time = watch.at_start  # the plan begins at its start point
             if clock.now() > deadline:
                 raise LinkError(
-                    f"mission not finished {deadline - result.start_time:.0f} s (vehicle time) "
-                    f"after its start: item {watch.current} of {len(items)}"
+                    f"mission not finished {deadline - started:.0f} s (vehicle time) after "
+                    f"its start: item {watch.current} of {len(items)}"
                 )
             time.sleep(0.02)
+        # the plan begins when the vehicle reaches its start item (it may have drifted off)
+        result.start_time = watch.at_start if watch.at_start is not None else started
         result.end_time = clock.now()
         control.hold()
     finally:
@@ -380,12 +384,13 @@ def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
 def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | None:
     """Vehicle seconds at which a logged flight began following its plan.
 
-    ``start_time`` from ``LOG.json`` if there is one. Else the moment, on the vehicle clock,
-    of: for an offboard flight (the log holds our SET_POSITION_TARGET_LOCAL_NED), the last
-    setpoint at the start point before the setpoints move on; for a mission, the vehicle,
-    armed in its mission mode, reporting its start item reached. That moment is the record's
-    log time, mapped to the vehicle clock by interpolating between the vehicle's stamped
-    messages (``time_boot_ms``) around it. None if neither is found.
+    ``start_time`` from ``LOG.json`` if there is one. Else, for an offboard flight (the log
+    holds our SET_POSITION_TARGET_LOCAL_NED), the last setpoint at the start point before
+    the setpoints move on: its ``time_boot_ms`` if that is on the vehicle's clock (the
+    pymavlink streamer stamps each setpoint with the vehicle time it is for), else the
+    vehicle's latest stamp before it (MAVSDK stamps setpoints with its own clock); for a
+    mission, the vehicle's latest stamp before it reported its start item reached, armed in
+    its mission mode (as ``fly`` takes it live). None if neither is found.
     """
     side = sidecar_path(log)
     if side.is_file():
@@ -395,32 +400,26 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
             start = None
         if isinstance(start, int | float) and math.isfinite(start):
             return float(start)
-    wall: list[float] = []
-    stamps: list[float] = []
-    held = None  # (x, y, log time) of the setpoint at the start point
-    event = None  # log time of the start
+    stamp = None  # the vehicle's latest time_boot_ms, seconds
+    held = None  # (x, y, own stamp, vehicle stamp) of the setpoint at the start point
     start_seq = None
-    for when, msg in read_tlog(log):
+    for _, msg in read_tlog(log):
         vehicle = (msg.get_srcSystem(), msg.get_srcComponent()) == tuple(source)
         kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle and event is None:
+        if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle:
             if held is None or (msg.x, msg.y) == held[:2]:
-                held = (msg.x, msg.y, when)
-            else:
-                event = held[2]
+                held = (msg.x, msg.y, msg.time_boot_ms * 1e-3, stamp)
+            elif held[3] is not None:
+                own, latest = held[2], held[3]
+                return own if abs(own - latest) <= SETPOINT_CLOCK_TOLERANCE else latest
         elif not vehicle:
             continue
         elif hasattr(msg, "time_boot_ms"):
-            wall.append(when)
-            stamps.append(msg.time_boot_ms * 1e-3)
-            if event is not None and wall[-1] > event + 1.0:
-                break  # enough stamps after the start
+            stamp = msg.time_boot_ms * 1e-3
         elif (
             kind == "HEARTBEAT" and start_seq is None and is_armed(msg) and is_mode(msg, "mission")
         ):
             start_seq = 1 if msg.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 0
         elif kind == "MISSION_ITEM_REACHED" and msg.seq == start_seq and held is None:
-            event = when if event is None else event
-    if event is None or len(wall) < 2:
-        return None
-    return float(np.interp(event, wall, stamps))
+            return stamp
+    return None

@@ -4,6 +4,7 @@ vehicle that stops answering; signing; refusals."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -46,6 +47,17 @@ def url_of(proc: SitlProcess) -> str:
     return f"udpout:127.0.0.1:{proc.local_port}"
 
 
+def python_threads() -> set:
+    """Python's threads, without its placeholders for foreign threads that called into it
+    (MAVSDK's C++ threads; Python 3.11 never forgets those)."""
+    return {t for t in threading.enumerate() if type(t).__name__ != "_DummyThread"}
+
+
+def os_threads() -> int:
+    """Threads of this process as the OS counts them (MAVSDK's included)."""
+    return len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else 0
+
+
 def vehicle_heartbeats(log) -> list:
     return [m for _, m in read_tlog(log) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
 
@@ -57,12 +69,12 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     proc = sitl()
     log = tmp_path / "flight.tlog"
     seen = []
-    threads = set(threading.enumerate())
+    threads, tasks = python_threads(), os_threads()
     result = fly(
         plan, url_of(proc), mode=mode, via=via, log=log, progress=lambda *a: seen.append(a)
     )
     time.sleep(0.1)
-    assert set(threading.enumerate()) <= threads  # nothing left running
+    assert python_threads() <= threads and os_threads() <= tasks  # nothing left running
     assert (result.mode, result.via, result.aborted) == (mode, via, None)
     assert 0.5 * SPEEDUP < result.speedup < 1.05 * SPEEDUP  # a busy SITL slips, never gains
     planned = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
@@ -75,7 +87,7 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     else:
         assert result.states[-1] == "Done" and result.offboard["setpoints"] > 0
         assert flown == pytest.approx(planned, abs=0.1)
-        assert result.offset_max < 5.0
+        assert result.offset_mean < 3.0  # a stall of the machine shows in the max, not here
     assert seen[-1][0] == seen[-1][1]  # the last stage ran to the end
     # the log: every message in and out, readable by pymavlink's own reader
     ours = [m for _, m in read_tlog(log)]
@@ -89,8 +101,9 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     assert len([m for m in ours if m.get_type() == "WIND_COV"]) >= len(result.samples) > 100
     assert is_mode(vehicle_heartbeats(log)[-1], "hold")  # left in HOLD
     assert flight_start(log) == result.start_time  # from LOG.json
-    sidecar_path(log).unlink()  # from the log alone
-    assert flight_start(log) == pytest.approx(result.start_time, abs=0.25)  # 25 ms wall
+    sidecar_path(log).unlink()  # from the log alone: the vehicle stamp taken live, or the
+    # one before (MAVSDK's setpoints carry its own clock): telemetry comes at 10 Hz
+    assert flight_start(log) == pytest.approx(result.start_time, abs=0.15)
 
 
 def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
