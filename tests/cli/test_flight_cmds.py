@@ -1,0 +1,134 @@
+"""``dcs-gcs fly``, ``dcs-gcs reconstruct`` and ``upload --via mavsdk`` against the SITL, and
+their one-line errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dcs_gcs.cli import main
+from dcs_gcs.link.fly import sidecar_path
+from sitl.launcher import SitlProcess
+
+TESTS = Path(__file__).parents[1]
+SHORT = np.array([[0.1, 0.1], [0.35, 0.3], [0.6, 0.2]])
+
+
+def _load(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+make_plan = _load(TESTS / "mission" / "conftest.py", "mission_fixtures_cli").make_plan
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    """A SITL (x10, a vehicle able to fly the plan) for the whole module; its GCS URL."""
+    argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", "10", "--param", "SIM_POS_P=2"]
+    argv += ["--param", "SIM_OFF_LOSS_T=5"]
+    proc = SitlProcess(argv).start()
+    try:
+        yield f"udpout:127.0.0.1:{proc.local_port}"
+    finally:
+        proc.stop()
+
+
+@pytest.fixture(scope="module")
+def flown(vehicle, tmp_path_factory):
+    """``dcs-gcs fly DIR/plan.json --mode offboard --json`` once: (dir, report)."""
+    folder = tmp_path_factory.mktemp("flight")
+    make_plan(points=SHORT, spacing=10.0).save(folder / "plan.json")
+    code = main(["fly", str(folder / "plan.json"), "--connect", vehicle, "--mode", "offboard"])
+    assert code == 0
+    return folder
+
+
+def test_fly_records_and_reports(flown, vehicle, capsys):
+    log = flown / "flight.tlog"  # the default log next to the plan
+    assert log.stat().st_size > 10_000 and sidecar_path(log).is_file()
+    code, out, _ = run(
+        capsys, "fly", flown, "--connect", vehicle, "--log", flown / "m.tlog", "--json"
+    )
+    assert code == 0
+    report = json.loads(out)
+    assert report["mode"] == "mission" and report["upload"]["verified"]
+    assert report["reached"] == report["items"] and report["samples"] > 100
+    assert report["log"] == str(flown / "m.tlog")
+
+
+def test_reconstruct_from_the_log(flown, capsys):
+    code, out, _ = run(
+        capsys,
+        "reconstruct",
+        flown / "flight.tlog",
+        "--plan",
+        flown,
+        "-o",
+        flown / "figs",
+        "--json",
+    )
+    assert code == 0
+    r = json.loads(out)
+    assert {"samples", "error", "floor", "seconds"} <= set(r)
+    # a short path in one corner sees little of the field: as well as the planned path does
+    assert r["samples"] > 100 and 0 < r["floor"] <= r["error"] < 1.5 * r["planned"]["error"]
+    assert r["offset"]["max"] < 10.0 and r["time_origin"] == 0.0
+    for name in ("reconstruction.png", "error.png", "comparison.png"):
+        assert (flown / "figs" / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_upload_via_mavsdk(flown, vehicle, capsys):
+    code, out, _ = run(capsys, "upload", flown, "--connect", vehicle, "--via", "mavsdk", "--json")
+    assert code == 0
+    report = json.loads(out)
+    assert report["via"] == "mavsdk" and report["verified"] and report["items"] > 5
+
+
+@pytest.fixture
+def silent_url():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:  # nobody answers here
+        sock.bind(("127.0.0.1", 0))
+        yield f"udpout:127.0.0.1:{sock.getsockname()[1]}"
+
+
+@pytest.mark.parametrize(
+    ("extra", "code", "message"),
+    [
+        (("--timeout", "0.3"), 3, "no heartbeat from system 1 component 1 within 0.3 s"),
+        (("--via", "mavsdk", "--signing-key", "ab" * 32), 3, "MAVSDK 4 has no MAVLink 2 signing"),
+        (("--signing-key", "xyz"), 3, "signing key must be 64 hex digits"),
+        (("--log", "/nonexistent/dir/f.tlog"), 2, "does not exist"),
+        (("--connect", "udp-in:1"), 3, "is not a connection URL"),
+    ],
+)
+def test_fly_errors_are_one_line(capsys, tmp_path, silent_url, extra, code, message):
+    make_plan(points=SHORT, spacing=10.0).save(tmp_path / "plan.json")
+    got, _, err = run(capsys, "fly", tmp_path, "--connect", silent_url, *extra)
+    assert got == code
+    assert err.startswith("dcs-gcs fly: error: ") and message in err and err.count("\n") == 1
+
+
+def test_reconstruct_errors_are_one_line(capsys, tmp_path, flown):
+    code, _, err = run(capsys, "reconstruct", tmp_path / "none.tlog", "--plan", flown)
+    assert code == 2 and "no such log file" in err and err.count("\n") == 1
+    code, _, err = run(
+        capsys, "reconstruct", flown / "flight.tlog", "--plan", flown, "--time-origin", "noon"
+    )
+    assert code == 2 and "--time-origin 'noon'" in err
+    (tmp_path / "empty.tlog").write_bytes(b"")
+    code, _, err = run(capsys, "reconstruct", tmp_path / "empty.tlog", "--plan", flown)
+    assert code == 2 and "no flow samples" in err
