@@ -32,6 +32,9 @@ def test_plan_screen(snap_compare, tui, tmp_path, size):
         await _flow_loaded(pilot)
         await pilot.press("2")
         assert pilot.app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+        table = pilot.app.query_one("#plan-table")
+        while table._require_update_dimensions:  # the table sizes its columns when idle
+            await pilot.pause(0.05)
         await pilot.pause()
 
     app = DcsApp(workdir=tmp_path, timestamps=False)

@@ -175,6 +175,7 @@ class VehicleView(Vertical):
         return self.query_one("#vehicle-map", FieldMap)
 
     def focus_default(self) -> None:
+        self.draw()  # at once, not at the next status tick
         self.fmap.focus()
 
     def on_mount(self) -> None:
