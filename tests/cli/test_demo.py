@@ -1,0 +1,127 @@
+"""``dcs-gcs demo``, the README's main command, as an operator runs it: the whole loop ends
+with a reconstruction error within 3x of the floor, and the SITL child process is stopped
+on every way out (the end, SIGTERM, Ctrl-C)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.spec import MissionSpec
+
+PID = re.compile(r"dcs-sitl started \(pid (\d+),")
+
+
+def console_script() -> str:
+    found = shutil.which("dcs-gcs", path=str(Path(sys.executable).parent))
+    assert found, "the dcs-gcs console script is not installed next to this Python"
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_demo(tmp_path):
+    out = tmp_path / "demo-out"
+    proc = subprocess.run(
+        [console_script(), "demo", "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=110,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    text = proc.stdout
+    m = re.search(r"reconstruction error ([\d.e+-]+) vs floor ([\d.e+-]+) \(([\d.]+)x\)", text)
+    assert m, text
+    error, floor = float(m.group(1)), float(m.group(2))
+    assert 0 < floor <= error < 3 * floor
+    assert re.search(r"^plan: 5 waypoints in visiting order", text, re.M)
+    assert re.search(r"costs D [\d.]+\s+E [\d.e+-]+\s+F [\d.]+", text)
+    assert re.search(r"upload via pymavlink: \d+ items in \d+ ms, \d+ retries, verified", text)
+    assert re.search(r"flight \(mission, SITL x20\): [\d.]+ s of vehicle time", text)
+    for name in ("plan.json", "flight.tlog", "reconstruction.png", "error.png", "comparison.png"):
+        assert (out / name).stat().st_size > 0
+    assert re.search(r"\[1/4\] planning .*\[2/4\] dcs-sitl started .*\[4/4\]", proc.stderr, re.S)
+    pid = int(PID.search(proc.stderr).group(1))
+    assert not alive(pid)  # stopped by the demo (an orphan would still be running)
+
+
+def quick_plan(path: Path) -> Path:
+    """A saved plan: one straight leg across the gyres (no planning needed)."""
+    t = np.linspace(0.0, 6.0, 13)
+    xy = np.column_stack([0.1 + 0.3 * t, 0.1 + 0.12 * t])
+    vel = np.tile([0.3, 0.12], (t.size, 1))
+    plan = Plan(MissionSpec(), xy[[6]], [0], [0], Trajectory(t, xy, vel, [0, 6, 12]), {"D": 6.0})
+    plan.save(path / "plan.json")
+    return path / "plan.json"
+
+
+def test_demo_json_offboard_via_mavsdk(tmp_path):
+    argv = ["demo", "--plan", quick_plan(tmp_path), "-o", tmp_path / "o", "--mode", "offboard"]
+    proc = subprocess.run(
+        [console_script(), *map(str, argv), "--via", "mavsdk", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=90,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    flight, rec = summary["flight"], summary["reconstruction"]
+    assert (flight["mode"], flight["via"], flight["offboard"]["states"][-1]) == (
+        "offboard",
+        "mavsdk",
+        "Done",
+    )
+    assert rec["error"] < 3 * rec["floor"] and rec["samples"] > 100
+    assert summary["sitl"]["params"]["SIM_OFF_LOSS_T"] == pytest.approx(5.0)
+    assert not alive(summary["sitl"]["pid"])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_demo_stops_the_sitl_when_interrupted(tmp_path, sig):
+    argv = ["demo", "--plan", quick_plan(tmp_path), "-o", tmp_path / "o", "--speedup", "1"]
+    proc = subprocess.Popen(
+        [console_script(), *map(str, argv)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    pid = None
+    try:
+        deadline = time.monotonic() + 30
+        while pid is None and time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            m = PID.search(line)
+            pid = int(m.group(1)) if m else None
+        assert pid is not None and alive(pid)
+        time.sleep(0.5)  # flying now
+        proc.send_signal(sig)
+        code = proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if pid is not None and alive(pid):
+            os.kill(pid, signal.SIGKILL)
+            pytest.fail(f"the demo left dcs-sitl (pid {pid}) running")
+    assert code == 130
+    assert "interrupted" in proc.stderr.read()
