@@ -6,6 +6,8 @@ every upload backend in :data:`BACKENDS`, it prints the median / min / max wall 
 upload + download-compare over ``--runs`` runs, and the ratio of the median to the target
 (0.2 s) and to the first backend (the baseline, measured in the same process).
 
+Backends: ``pymavlink`` (the mission client), ``mavsdk`` (MAVSDK's MissionRaw on its own
+link) and ``mavsdk-raw`` (MAVSDK through a shared pymavlink link, as ``fly`` uses it).
 To add a backend, add one function ``(url, items, home_item) -> seconds`` to ``BACKENDS``;
 to add a vehicle, one context manager ``() -> URL for the ground station`` to ``VEHICLES``.
 """
@@ -123,7 +125,49 @@ class _PymavlinkBackend:
             self.conn = self.url = None
 
 
-BACKENDS: dict[str, Callable[[str, list, bool], float]] = {"pymavlink": _PymavlinkBackend()}
+class _MavsdkBackend:
+    """MAVSDK's MissionRaw (``dcs_gcs.link.mavsdk_backend``), upload + download-compare.
+
+    ``shared=False``: MAVSDK opens the link itself (``dcs-gcs upload --via mavsdk``);
+    ``shared=True``: through a pymavlink connection on MAVSDK's raw transport, as ``fly``
+    and ``upload --via mavsdk --tlog`` use it (everything recorded).
+    """
+
+    def __init__(self, shared: bool = False) -> None:
+        self.shared = shared
+        self.conn = self.link = self.url = None
+
+    def __call__(self, url: str, items, home_item: bool) -> float:
+        from dcs_gcs.link.connection import MavConnection
+        from dcs_gcs.link.mavsdk_backend import MavsdkLink
+
+        if self.url != url:
+            self.close()
+            if self.shared:
+                self.conn = MavConnection(url, heartbeat_interval=0.0).open()
+                self.link = MavsdkLink(conn=self.conn, timeout=15.0)
+            else:
+                self.link = MavsdkLink(url, timeout=15.0)
+            self.url = url
+        t0 = time.perf_counter()
+        result = self.link.upload(items, home_item=home_item)
+        seconds = time.perf_counter() - t0
+        assert result.verified and result.items == len(items)
+        return seconds
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close()
+        if self.conn is not None:
+            self.conn.close()
+        self.conn = self.link = self.url = None
+
+
+BACKENDS: dict[str, Callable[[str, list, bool], float]] = {
+    "pymavlink": _PymavlinkBackend(),
+    "mavsdk": _MavsdkBackend(),
+    "mavsdk-raw": _MavsdkBackend(shared=True),
+}
 
 
 def main() -> None:
@@ -135,7 +179,7 @@ def main() -> None:
     items = mission_items(args.items)
     print(f"{args.items}-item upload + download check on loopback, {args.runs} runs each")
     print(
-        f"{'vehicle':<14} {'backend':<10} {'median s':>9} {'min s':>8} {'max s':>8}"
+        f"{'vehicle':<14} {'backend':<11} {'median s':>9} {'min s':>8} {'max s':>8}"
         f" {'/target':>8} {'/baseline':>9}"
     )
     for vname in args.vehicle or list(VEHICLES):
@@ -153,7 +197,7 @@ def main() -> None:
                 med = statistics.median(times)
                 baseline = baseline or med
                 print(
-                    f"{vname:<14} {bname:<10} {med:9.4f} {min(times):8.4f} {max(times):8.4f}"
+                    f"{vname:<14} {bname:<11} {med:9.4f} {min(times):8.4f} {max(times):8.4f}"
                     f" {med / TARGET_SECONDS:8.2f} {med / baseline:9.2f}"
                 )
                 if hasattr(backend, "close"):
