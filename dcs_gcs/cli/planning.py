@@ -42,7 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "sweep",
         help="the paper's performance evaluation: E, F, D against the waypoint count",
         description="For m in M_MIN..M_MAX: SETS waypoint sets x SHUFFLES random orderings, "
-        "mean and 1-sigma of E, F, D. Writes DIR/sweep.csv, sweep.json and sweep.png.",
+        "mean and 1-sigma of E, F, D. The sets are drawn by the spec's method with seeds "
+        "seed, seed + 1, ... (without a spec file or --method: cs, as in the paper; a "
+        "deterministic method gives equal sets). Writes DIR/sweep.csv, sweep.json and "
+        "sweep.png.",
     )
     _add_spec_arguments(s)
     s.add_argument("--m-min", type=int, default=1, help="smallest waypoint count (1)")
@@ -214,6 +217,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from dcs_gcs.sweep import run_sweep
 
     spec = build_spec(args)
+    if args.method is None and not args.spec:
+        spec.planner.method = "cs"  # the paper's evaluation draws its sets by cs
     if not 1 <= args.m_min <= args.m_max:
         raise DcsError(f"need 1 <= --m-min <= --m-max, got {args.m_min} and {args.m_max}")
     for name in ("sets", "shuffles", "jobs"):

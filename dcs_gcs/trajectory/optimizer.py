@@ -15,32 +15,44 @@ durations ``T_k``; each has ``n`` node intervals of equal length ``h_k = T_k / n
   interval a speed margin and a keep-out margin (see below).
 - Cost ``J = a1 D + a2 E + a3 F``: ``D = sum T``; ``F`` the integral of
   ``|ground velocity - flow|^2`` by composite 5-point Gauss-Lobatto quadrature on every
-  interval (so it is an integral, independent of the node count, see
-  :mod:`dcs_gcs.trajectory.evaluate`); ``E`` the error model's differentiable expected
-  reconstruction error of the samples at those same quadrature points, with the
-  quadrature weights as the time each sample stands for.
-- Speed: ``|ground velocity - flow|^2 <= (v_max - margin_i)^2`` at the 4 Lobatto points
-  ``s < 1`` of every interval and at the goal (``speed_limit = "relative"``); with
-  ``"ground"`` the hodograph of each interval is a quadratic Bezier curve, and bounding its
-  three control points bounds the whole interval exactly (convex hull).
+  interval (an integral, independent of the node count; see
+  :mod:`dcs_gcs.trajectory.evaluate`); ``E`` the error model's expected relative
+  reconstruction error from the information collected at the nodes, trapezoid weights in
+  time (:meth:`dcs_gcs.reconstruct.HarmonicModel.expected_error`). The NLP adds
+  ``SMOOTHING`` times the integral of the squared acceleration (exact for the spline) to
+  remove flat directions; reported costs exclude it.
+- Speed (``speed_limit = "relative"``): on an interval the ground velocity (hodograph) is a
+  quadratic Bezier curve with control points ``v0, 3 (p1 - p0) / h - v0 - v1, v1``. Minus
+  the quadratic interpolant of the flow at ``s = 0, 1/2, 1`` it is again one; split at
+  ``s = 1/2`` its five control points bound it (convex hull), and the first four are kept
+  within ``v_max - margin_i - 1.2 dev_i`` (the fifth is the next interval's first, the goal
+  has its own row). ``dev_i`` estimates the flow's deviation from its interpolant at the two
+  inner Lobatto points. With ``"ground"`` the same hull bounds the hodograph itself, exactly.
 - Domain: every interval is a cubic Bezier curve whose control points
   ``p0, p0 + h v0 / 3, p1 - h v1 / 3, p1`` are kept in the domain box, so the whole spline
   is in the box (convex hull), exactly.
 - Keep-out boxes (and masked cells): a smooth lower bound of the clearance
-  (:mod:`dcs_gcs.trajectory.regions`) ``>= margin_i`` at the 4 Lobatto points of every
-  interval.
+  (:mod:`dcs_gcs.trajectory.regions`) ``>= margin_i`` at ``CHECKS`` points of every interval.
 
 Margins: after each solve the saved spline is checked densely (64 points per interval)
-against the flow's own numpy velocity. Intervals whose speed exceeds ``v_max`` or that
-enter a box get a larger margin (twice the excess plus 1e-6) and the problem is re-solved
-from the previous solution, until the dense check passes (at most ``MAX_ROUNDS`` solves).
+against the flow's own numpy velocity. Intervals whose speed exceeds ``v_max`` (and their
+end node's interval) or that enter a box get a larger margin (twice the excess) and the
+problem is re-solved from the previous solution until the dense check passes (at most
+``MAX_ROUNDS`` solves; a result that still fails is marked ``success = False``).
+
+Derivatives: without ``E`` the whole NLP is SX (analytic flows). With ``E`` the objective's
+``E`` part is MX (the information matrix through the model's B-spline modes) and the rest
+stays SX: gradient, constraint Jacobian and Lagrangian Hessian are supplied as functions that
+add the exact MX Hessian of ``E`` with respect to the node data (linear in the variables) to
+the sparse SX rest, and the ``E`` problem is warm-started (primal, multipliers, margins) from
+the solution without ``E``.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import casadi as ca
@@ -73,6 +85,13 @@ IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.tol": 1e-8,
     "ipopt.max_iter": 1000,
     "ipopt.mu_strategy": "adaptive",
+    # Stop once the objective has stalled on a feasible point even if the dual residual
+    # lingers (degenerate constraints, e.g. a waypoint in a corner); the dense check
+    # still verifies the result.
+    "ipopt.acceptable_tol": 1e-2,
+    "ipopt.acceptable_iter": 5,
+    "ipopt.acceptable_constr_viol_tol": 1e-8,
+    "ipopt.acceptable_obj_change_tol": 1e-9,
 }
 
 #: The NLP with E always starts from the solution without E, multipliers included.
@@ -81,6 +100,7 @@ WARM_OPTIONS: dict[str, Any] = {
     "ipopt.mu_init": 1e-4,
     "ipopt.warm_start_bound_push": 1e-6,
     "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.max_iter": 200,
 }
 
 
@@ -489,8 +509,9 @@ class TrajectoryOptimizer:
         ``leg_times`` ``(m + 1,)`` seeds the segment durations of the straight-leg initial
         guess (e.g. from a flow-aware estimate); ``warm`` starts from an earlier solution
         through the same points instead (its variables, multipliers and margins: how the
-        problem with ``E`` starts from the one without). Raises :class:`InfeasibleError`
-        naming the point that cannot be reached.
+        problem with ``E`` starts from the one without); if that refinement fails, the warm
+        start is returned, costed with ``weights``, and its ``status`` says so. Raises
+        :class:`InfeasibleError` naming the point that cannot be reached.
         """
         started = time.perf_counter()
         points = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -548,14 +569,14 @@ class TrajectoryOptimizer:
             status = str(stats.get("return_status", ""))
             x_new = np.asarray(sol["x"]).ravel()
             if status not in ACCEPTED:
+                if warm is not None and warm.success:
+                    return self._keep_warm(warm, weights, status, iterations, started)
                 if restarted:
                     self._raise_infeasible(x_new, points, t0, labels, status)
-                # One restart before giving up: from slower straight legs (or, warm, from
-                # the warm point without its multipliers).
+                # One restart from slower straight legs before giving up.
                 restarted = True
-                if warm is None:
-                    slow = 2 * self.initial_guess(points)[-self.S :]
-                    x = np.clip(self.initial_guess(points, slow), lbx, ubx)
+                slow = 2 * self.initial_guess(points)[-self.S :]
+                x = np.clip(self.initial_guess(points, slow), lbx, ubx)
                 lam_x, lam_g = np.zeros(x.size), np.zeros(n_g)
                 continue
             x = x_new
@@ -572,6 +593,8 @@ class TrajectoryOptimizer:
             grow = 2 * np.where(bad_v, excess, 0) + 1e-7 * bad_v
             dv += grow + np.concatenate([[0], grow[:-1]])
             dk[bad_k] += 2 * -clear[bad_k] + 1e-6
+        if not ok and warm is not None and warm.success:
+            return self._keep_warm(warm, weights, f"{status}, dense check", iterations, started)
         D, E, F = (float(c) for c in nlp["costs"](x, p))
         if self.error_model is not None and weights[1] == 0:
             E = self.error_of(traj)
@@ -592,6 +615,26 @@ class TrajectoryOptimizer:
             lam_x=lam_x,
             lam_g=lam_g,
             margins=(dv, dk),
+        )
+
+    def _keep_warm(
+        self,
+        warm: TrajectoryResult,
+        weights: np.ndarray,
+        status: str,
+        iterations: int,
+        started: float,
+    ) -> TrajectoryResult:
+        """The warm start itself, costed with ``weights``, when its refinement failed."""
+        E = self.error_of(warm.trajectory)
+        return replace(
+            warm,
+            E=E,
+            J=float(weights[0] * warm.D + weights[1] * E + weights[2] * warm.F),
+            status=f"{warm.status}; refinement failed ({status}), kept the warm start",
+            iterations=iterations,
+            seconds=time.perf_counter() - started,
+            rounds=1,
         )
 
     def error_of(self, traj: Trajectory) -> float:
