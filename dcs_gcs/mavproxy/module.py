@@ -23,7 +23,7 @@ from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
 from dcs_gcs.mavproxy import work
 from dcs_gcs.mavproxy.flight import FlightError, MissionProgress, StartSequence, start_steps
 from dcs_gcs.mavproxy.jobs import Event, Job, one_line
-from dcs_gcs.mavproxy.upload import UploadError, UploadWatch, hand_to_wp
+from dcs_gcs.mavproxy.upload import RESTART_DELAY, UploadError, UploadWatch, hand_to_wp
 
 #: The module's name: what ``module load`` / ``module unload`` take.
 NAME = "dcs_gcs.mavproxy"
@@ -319,14 +319,24 @@ class DcsModule(mp_module.MPModule):
             )
 
     def _upload_again(self, reason: str, now: float) -> None:
+        """A transient failure: stop serving requests now, start again after a pause."""
         watch = self.upload_watch
+        wp = self.module("wp")
+        if wp is not None:
+            wp.loading_waypoints = False  # the wp module's own "serving an upload" flag
+        watch.wait_before_restart(now + RESTART_DELAY)
+        self.say_line(
+            f"dcs upload: {reason}; starting again in {RESTART_DELAY:g} s "
+            f"({watch.attempt + 1}/{watch.attempts})"
+        )
+
+    def _restart_upload(self, now: float) -> None:
         wp = self.module("wp")
         if wp is None:
             self.upload_watch = None
-            self.error_line("upload", f"{reason}; the wp module is gone, upload abandoned")
+            self.error_line("upload", "the wp module was unloaded; upload abandoned")
             return
-        watch.restart(now)
-        self.say_line(f"dcs upload: {reason}; starting again ({watch.attempt}/{watch.attempts})")
+        self.upload_watch.restart(now)
         hand_to_wp(wp, self.uploading, mavutil.mavlink)
 
     def cmd_fly(self, args: list[str]) -> None:
@@ -546,6 +556,8 @@ class DcsModule(mp_module.MPModule):
             self._drain(self.plan_job, "plan", self._plan_done)
         if self.recon_job is not None:
             self._drain(self.recon_job, "reconstruct", self._recon_done)
+        if self.upload_watch is not None and self.upload_watch.restart_due(now):
+            self._restart_upload(now)
         if self.upload_watch is not None:
             try:
                 reason = self.upload_watch.check(now)

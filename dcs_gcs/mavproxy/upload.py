@@ -19,9 +19,13 @@ from dcs_gcs.errors import LinkError
 from dcs_gcs.mission import Mission, MissionItem
 
 #: Seconds without a request or ACK from the vehicle before an upload attempt has failed.
-UPLOAD_TIMEOUT = 2.0
+UPLOAD_TIMEOUT = 1.5  # the mission protocol's default timeout
 #: Tries of one upload (a vehicle's cancel or silence starts it again).
 UPLOAD_ATTEMPTS = 3
+#: Seconds between a failed attempt and the next: MAVProxy answers every request it reads
+#: while loading, and a late re-request of the last item from the failed attempt would end
+#: the next one (the wp module stops loading after serving the last item).
+RESTART_DELAY = 1.0
 
 
 class UploadError(LinkError):
@@ -102,8 +106,10 @@ class UploadWatch:
     raises :class:`UploadError` when it rejects it. A transient failure (the vehicle cancels
     the transfer because items came too late, or it says nothing for ``timeout`` seconds,
     e.g. a lost MISSION_COUNT, which MAVProxy never resends) makes ``on_packet`` / ``check``
-    return its reason: the caller starts the upload again and calls :meth:`restart`, as the
-    CLI's mission client does; after the last attempt it is an :class:`UploadError`.
+    return its reason: the caller waits (:meth:`wait_before_restart`, :meth:`restart_due`)
+    until the vehicle's requests of the failed attempt are gone, then starts the upload again
+    and calls :meth:`restart`, as the CLI's mission client restarts; after the last attempt
+    it is an :class:`UploadError`.
     """
 
     def __init__(
@@ -125,15 +131,26 @@ class UploadWatch:
         self.started = now
         self.last_news = now
         self.requested: set[int] = set()
+        self.restart_at: float | None = None
+
+    def wait_before_restart(self, until: float) -> None:
+        """Ignore the vehicle until ``until`` (its requests of the failed attempt drain)."""
+        self.restart_at = until
+
+    def restart_due(self, now: float) -> bool:
+        return self.restart_at is not None and now >= self.restart_at
 
     def restart(self, now: float) -> None:
         """The upload was started again."""
         self.attempt += 1
+        self.restart_at = None
         self.last_news = now
         self.requested.clear()
 
     def on_packet(self, msg: Any, now: float) -> str | None:
         kind = msg.get_type()
+        if self.restart_at is not None:
+            return None
         if getattr(msg, "mission_type", 0) != self.mavlink.MAV_MISSION_TYPE_MISSION:
             return None
         if (getattr(msg, "target_system", 0), getattr(msg, "target_component", 0)) not in (
@@ -168,7 +185,7 @@ class UploadWatch:
         return entry.name if entry is not None else f"MAV_MISSION_RESULT {value}"
 
     def check(self, now: float) -> str | None:
-        if now - self.last_news <= self.timeout:
+        if self.restart_at is not None or now - self.last_news <= self.timeout:
             return None
         return self._transient(
             f"no answer from the vehicle for {self.timeout:g} s after {len(self.requested)} "

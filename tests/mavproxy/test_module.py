@@ -208,7 +208,7 @@ def test_errors_without_a_vehicle_are_one_line(mavproxy_factory, tmp_path, plan_
     mp.run("dcs status", r"dcs status: link: no vehicle heartbeat yet")
 
 
-RETRY = r".*; starting again \(2/3\)"
+RETRY = r".*; starting again in 1 s \(2/3\)"
 
 
 @pytest.mark.parametrize(
@@ -218,7 +218,7 @@ RETRY = r".*; starting again \(2/3\)"
         ("write-final-ack-missing-requests", [r"error: vehicle acknowledged after 3 of \d+ items"]),
         (
             "write-mission-count-no-response",
-            [RETRY, r"error: no answer from the vehicle for 2 s after 0 of \d+ items; gave up"],
+            [RETRY, r"error: no answer from the vehicle for 1.5 s after 0 of \d+ items; gave up"],
         ),
         ("write-mission-count-first-response", [RETRY, r"vehicle accepted \d+ mission items"]),
     ],

@@ -93,11 +93,16 @@ def test_watch_starts_again_after_a_vehicle_cancel():
     watch.on_packet(_request(0), 0.1)
     reason = watch.on_packet(_ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 0.2)
     assert reason.startswith("the vehicle cancelled the transfer after 1 of 3 items")
-    watch.restart(0.3)
+    watch.wait_before_restart(1.2)
+    assert watch.on_packet(_request(2), 0.3) is None  # a late request of the failed attempt
+    assert watch.on_packet(_ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 0.3) is None
+    assert watch.check(10.0) is None  # no timeout while waiting
+    assert not watch.restart_due(1.1) and watch.restart_due(1.2)
+    watch.restart(1.2)
     assert watch.requested == set() and watch.attempt == 2
     for seq in range(3):
-        watch.on_packet(_request(seq), 0.4)
-    assert watch.on_packet(_ack(mavlink.MAV_MISSION_ACCEPTED), 0.5) == "ok"
+        watch.on_packet(_request(seq), 1.3)
+    assert watch.on_packet(_ack(mavlink.MAV_MISSION_ACCEPTED), 1.4) == "ok"
     watch = UploadWatch(3, 0.0, mavlink, SOURCE, attempts=1)
     with pytest.raises(UploadError, match=r"cancelled the transfer .*gave up after 1 attempts"):
         watch.on_packet(_ack(mavlink.MAV_MISSION_OPERATION_CANCELLED), 0.2)
