@@ -33,7 +33,8 @@ class MavProxy:
     def __init__(self, args: list[str], cwd: Path):
         if not MAVPROXY.exists():
             pytest.skip(f"MAVProxy is not installed ({MAVPROXY} missing)")
-        env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env.pop("MAVLINK20", None)  # as a user starts it (dcs_gcs.link sets it in this process)
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), "--no-state", *args],
             stdin=subprocess.PIPE,
