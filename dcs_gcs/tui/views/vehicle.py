@@ -158,6 +158,14 @@ class VehicleView(Vertical):
                     yield Label("url", classes="field-label")
                     yield Input(DEFAULT_URL, id="vehicle-url", compact=True)
                 with Horizontal(classes="field"):
+                    yield Label("target", classes="field-label")
+                    yield Input("1:1", id="vehicle-target", compact=True)
+                with Horizontal(classes="field"):
+                    yield Label("signing", classes="field-label")
+                    yield Input(
+                        "", placeholder="key, 64 hex", password=True, id="vehicle-key", compact=True
+                    )
+                with Horizontal(classes="field"):
                     yield Label("timeout s", classes="field-label")
                     yield Input(repr(HEARTBEAT_TIMEOUT), id="vehicle-timeout", compact=True)
                 with Horizontal(classes="field"):
@@ -294,23 +302,33 @@ class VehicleView(Vertical):
         except ValueError:
             self.say("timeout must be a positive number of seconds", severity="error")
             return
+        from dcs_gcs.link.connection import parse_target
+
+        try:
+            target = parse_target(self.query_one("#vehicle-target", Input).value)
+        except DcsError as exc:
+            self.say(str(exc), severity="error")
+            return
+        key = self.query_one("#vehicle-key", Input).value.strip() or None
         tlog = None
         if self.record_log:
             tlog = self.app.workdir / "logs" / time.strftime("dcs-%Y%m%d-%H%M%S.tlog")
         url = self.url()
         self.busy.add("connect")
         self.query_one("#vehicle-link", Static).update(f"link: connecting to {url} ...")
-        self.say(f"connecting to {url}")
-        self._connect(url, tlog, timeout)
+        self.say(f"connecting to {url} (vehicle {target[0]}:{target[1]})")
+        self._connect(url, tlog, timeout, target, key)
 
     @work(thread=True, group="link")
-    def _connect(self, url: str, tlog: Path | None, timeout: float) -> None:
+    def _connect(
+        self, url: str, tlog: Path | None, timeout: float, target: tuple[int, int], key
+    ) -> None:
         from dcs_gcs.link.connection import MavConnection
 
         try:
             if tlog is not None:
                 tlog.parent.mkdir(parents=True, exist_ok=True)
-            conn = MavConnection(url, tlog=tlog).open()
+            conn = MavConnection(url, target=target, signing_key=key, tlog=tlog).open()
         except (DcsError, OSError) as exc:
             self.post_message(self.Failed("connect", str(exc)))
             return
@@ -329,7 +347,8 @@ class VehicleView(Vertical):
         self.busy.discard("connect")
         spec = self.app.current_spec()
         self.conn, self.tlog = event.conn, event.tlog
-        self.monitor = LinkMonitor(spec.geo, system=self.conn.target[0])
+        system, component = self.conn.target
+        self.monitor = LinkMonitor(spec.geo, system=system, component=component)
         self.monitor_thread = MonitorThread(self.conn, self.monitor).start()
         extractor = SampleExtractor(spec.geo, t0=spec.trajectory.t0, source=self.conn.target)
         self.recorder = SampleRecorder(self.conn, extractor).start()

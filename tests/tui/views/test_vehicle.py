@@ -19,12 +19,21 @@ def test_a_vehicle_that_never_answers(tui):
     async def scenario(app, pilot):
         await tui.flow_loaded(app, pilot)
         await pilot.press("3")
+        view = app.query_one("#vehicle-view")
+        app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{free_udp_port()}"
+        app.query_one("#vehicle-target").value = "1:x"
+        await pilot.press("escape", "c")
+        assert "target '1:x': expected SYS[:COMP]" in tui.log_text(app)
+        app.query_one("#vehicle-target").value = "1:1"
+        app.query_one("#vehicle-url").value = "udpin:nowhere"
+        await pilot.press("escape", "c")
+        await tui.until(pilot, lambda: "udpin:nowhere" in tui.log_text(app), what="bad URL")
+        assert view.conn is None and not view.busy
         app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{free_udp_port()}"
         app.query_one("#vehicle-timeout").value = "0.5"
-        await pilot.press("c")
+        await pilot.press("escape", "c")
         await tui.until(pilot, lambda: "no heartbeat" in tui.log_text(app), what="no heartbeat")
         assert any("no heartbeat from system 1 component 1" in n for n in tui.notifications(app))
-        view = app.query_one("#vehicle-view")
         assert view.conn is None and "failed" in str(app.query_one("#vehicle-link").render())
         await pilot.press("u")  # upload without a link or plan: a message, nothing else
         assert "nothing to upload" in tui.log_text(app)
@@ -79,9 +88,12 @@ def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
 
 
 def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
+    """Against a vehicle that signs its link (the key is given in the UI) and answers the
+    second item's request with an error ACK."""
     tui.hand_made_plan(tmp_path / "plan.json")
     port = free_udp_port()
-    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5"]
+    key = "42" * 32
+    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5", "--signing-key", key]
     with SitlProcess([*args, "--mission-fault", "write-request1-error-ack"]):
 
         async def scenario(app, pilot):
@@ -91,7 +103,8 @@ def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
             await pilot.press("3")
             view = app.query_one("#vehicle-view")
             app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
-            await pilot.press("c")
+            app.query_one("#vehicle-key").value = key
+            await pilot.press("escape", "c")
             await tui.until(pilot, lambda: view.conn is not None, what="the link")
             await pilot.press("u")
             await tui.until(pilot, lambda: "upload failed" in tui.log_text(app), what="error")
