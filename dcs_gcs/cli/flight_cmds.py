@@ -96,6 +96,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--spec", metavar="SPEC.toml", help="mission spec (default: the paper's)")
     d.add_argument("--plan", metavar="DIR/plan.json", help="fly this plan instead of planning one")
     d.add_argument(
+        "--signing-key",
+        metavar="HEX",
+        help="sign the link (MAVLink 2, 64 hex digits): the SITL and the ground station",
+    )
+    d.add_argument(
         "--noise",
         type=float,
         default=DEMO_NOISE,
@@ -319,6 +324,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise DcsError(f"--speedup must be positive, got {args.speedup}")
     if not (math.isfinite(args.noise) and args.noise >= 0):
         raise DcsError(f"--noise must be >= 0, got {args.noise}")
+    if args.signing_key:
+        from dcs_gcs.link.connection import parse_signing_key
+        from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
+
+        key = parse_signing_key(args.signing_key).hex()
+        if args.via == "mavsdk":
+            raise MavsdkUnsupported(
+                "MAVSDK 4 has no MAVLink 2 signing: use --via pymavlink with --signing-key"
+            )
     out = Path(args.output)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -348,6 +362,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sitl_args, params = vehicle_arguments(
             plan, flow, mode=args.mode, speedup=args.speedup, noise=noise
         )
+        if args.signing_key:
+            sitl_args += ["--signing-key", key]
         sitl = SitlProcess(["--connect", "udpin:127.0.0.1:0", *sitl_args])  # it picks a port
         log = out / "flight.tlog"
         try:
@@ -371,6 +387,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                     log=log,
                     progress=bar,
                     timeout=10.0,
+                    signing_key=args.signing_key,
                 )
         finally:
             sitl.stop()
@@ -391,6 +408,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             "port": sitl.info.get("local"),
             "speedup": args.speedup,
             "params": params,
+            "signed": bool(args.signing_key),
         },
         "flight": flight.to_dict(),
         "reconstruction": review.to_dict(),

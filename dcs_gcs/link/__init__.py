@@ -11,7 +11,9 @@ Public API (import from the submodules; this package imports nothing itself):
     pymavlink encoder: ``conn.mav.<msg>_encode(...)``, ``conn.mav.<msg>_send(...)``, both
     thread-safe and recorded), ``subscribe(types, *, from_target=True) -> Subscription``
     (``get(timeout)``, ``close()``), ``recv_match(types, timeout, condition=None)``,
-    ``heartbeat_age()``, ``last_heartbeat``, counters ``received`` / ``sent`` / ``rejected``;
+    ``heartbeat_age()``, ``last_heartbeat``, counters ``received`` / ``sent`` / ``rejected``,
+    ``send_raw(packet)`` (an already packed packet, recorded), ``add_listener(fn)`` /
+    ``remove_listener(fn)`` (every incoming message, on the reader thread);
     ``connect(url, *, timeout=5.0, **kwargs)`` opens and waits for the heartbeat.
     Errors: ``ConnectionUrlError``, ``ConnectionFailed``, ``NoHeartbeat``, ``SigningKeyError``.
 :mod:`dcs_gcs.link.mission_client`
@@ -37,5 +39,32 @@ Public API (import from the submodules; this package imports nothing itself):
     position="auto") -> (FlowSamples, Track)``; ``SampleRecorder(conn, extractor)`` feeds an
     extractor from a live link (``with`` block).
 
-Every error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
+:mod:`dcs_gcs.link.commands`
+    ``PymavlinkControl(conn)``: ``arm()``, ``hold(quick=False)``, ``start_mission()``,
+    ``start_offboard()``, ``send_setpoint(Setpoint)``, ``set_mode("mission" | "hold" |
+    "offboard")``, ``command(MAV_CMD, *params)``; ``Setpoint`` (local NED position and
+    velocity, ``time_boot_ms``); ``is_mode(heartbeat, kind)``, ``is_armed(heartbeat)``.
+    Errors: ``CommandDenied`` (``.result``), ``CommandTimeout``, ``ModeUnavailable``.
+:mod:`dcs_gcs.link.mavsdk_backend`
+    ``MavsdkLink(url | conn=MavConnection, *, target=(1, 1), timeout=5.0)``: the same
+    controls as ``PymavlinkControl`` plus ``upload(items, *, verify=True, home_item=False,
+    attempts=1, progress=None) -> UploadResult``, ``download()``, ``clear()``,
+    ``mission_progress()``, ``mission_finished()``, ``close()``. Errors: the mission
+    client's named errors, ``MavsdkUnsupported`` (signing, components other than 1).
+:mod:`dcs_gcs.link.offboard`
+    ``OffboardStreamer(conn, plan, control=None, *, rate=20.0, prestream=1.0, arm=True,
+    heartbeat_timeout=3.0, stop_event=None, progress=None, clock=None, frame=None).run()
+    -> OffboardResult`` (``OffboardState`` machine); ``VehicleClock`` (the vehicle's clock
+    from its ``time_boot_ms``). Errors: ``VehicleLost``, ``OffboardLost``.
+:mod:`dcs_gcs.link.fly`
+    ``fly(plan, url, mode="mission" | "offboard", via="pymavlink" | "mavsdk", log=None,
+    arm=True, progress=None, stop_event=None, *, target, signing_key, timeout, rate,
+    heartbeat_timeout, attempts, baud) -> FlightResult``; ``flight_start(log)``;
+    ``track_offset(plan, track)``; ``sidecar_path(log)`` (``LOG.json``).
+:mod:`dcs_gcs.link.postflight`
+    ``review_flight(log, plan, *, t0=None, time_origin=0.0 | "start", outdir=None,
+    progress=None) -> FlightReview`` (flown vs planned reconstruction, track offset,
+    figures); its unreadable or sample-less logs are :class:`dcs_gcs.errors.DcsError` (2).
+
+Every other error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
 """

@@ -17,10 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dcs_gcs.link.tlog import read_tlog
 from dcs_gcs.plan import Plan, Trajectory
 from dcs_gcs.spec import MissionSpec
 
 PID = re.compile(r"dcs-sitl started \(pid (\d+),")
+KEY = "3c" * 32
 
 
 def console_script() -> str:
@@ -73,10 +75,10 @@ def quick_plan(path: Path) -> Path:
     return path / "plan.json"
 
 
-def test_demo_json_offboard_via_mavsdk(tmp_path):
+def test_demo_json_offboard_signed(tmp_path):
     argv = ["demo", "--plan", quick_plan(tmp_path), "-o", tmp_path / "o", "--mode", "offboard"]
     proc = subprocess.run(
-        [console_script(), *map(str, argv), "--via", "mavsdk", "--json"],
+        [console_script(), *map(str, argv), "--signing-key", KEY, "--json"],
         capture_output=True,
         text=True,
         timeout=90,
@@ -84,14 +86,20 @@ def test_demo_json_offboard_via_mavsdk(tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     flight, rec = summary["flight"], summary["reconstruction"]
-    assert (flight["mode"], flight["via"], flight["offboard"]["states"][-1]) == (
-        "offboard",
-        "mavsdk",
-        "Done",
-    )
+    assert (flight["mode"], flight["offboard"]["states"][-1]) == ("offboard", "Done")
     assert rec["error"] < 3 * rec["floor"] and rec["samples"] > 100
     assert summary["sitl"]["params"]["SIM_OFF_LOSS_T"] == pytest.approx(5.0)
-    assert not alive(summary["sitl"]["pid"])
+    assert summary["sitl"]["signed"] and not alive(summary["sitl"]["pid"])
+    records = [m for _, m in read_tlog(tmp_path / "o" / "flight.tlog")]
+    assert len(records) > 1000 and all(m.get_msgbuf()[2] & 1 for m in records)  # both ways
+
+
+def test_demo_refuses_signing_via_mavsdk(tmp_path):
+    argv = ["demo", "--plan", quick_plan(tmp_path), "--via", "mavsdk", "--signing-key", KEY]
+    proc = subprocess.run(
+        [console_script(), *map(str, argv)], capture_output=True, text=True, timeout=30
+    )
+    assert proc.returncode == 3 and "MAVSDK 4 has no MAVLink 2 signing" in proc.stderr
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
