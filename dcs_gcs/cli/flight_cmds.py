@@ -419,6 +419,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
+    from dcs_gcs.link.fly import sidecar_path
+
     costs = plan.costs
     wps = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in plan.ordered_waypoints)
     lines = [
@@ -450,6 +452,7 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
         f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "
         f"({review.planned_error / review.floor:.2f}x)"
     )
-    lines += [f"wrote {p}" for p in [s["plan"], str(flight.log), *review.figures]]
+    files = [s["plan"], str(flight.log), str(sidecar_path(flight.log)), *review.figures]
+    lines += [f"wrote {p}" for p in files]
     lines.append(f"done in {s['seconds']:.1f} s")
     return "\n".join(lines)

@@ -127,6 +127,13 @@ def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
     assert sidecar_path(log).is_file()
 
 
+def test_ardupilot_mission_via_mavsdk(sitl, plan_factory):
+    plan = plan_factory(points=SHORT, spacing=10.0, autopilot="ardupilot")
+    result = fly(plan, url_of(sitl("--autopilot", "ardupilot")), via="mavsdk")
+    assert result.upload["verified"] and result.reached == result.items
+    assert result.offset_mean < 10.0
+
+
 def test_signing(sitl, plan_factory):
     plan = plan_factory(points=SHORT[:2], spacing=10.0)
     proc = sitl("--signing-key", KEY)
