@@ -157,7 +157,9 @@ class _MissionWatch:
             self.state = int(getattr(msg, "mission_state", 0) or 0)
 
 
-def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress, stop):
+def _fly_mission(
+    conn, control, clock, plan, result, *, arm, attempts, progress, stop, heartbeat_timeout
+):
     from dcs_gcs.mission import plan_to_mission
 
     mission = plan_to_mission(plan)
@@ -193,7 +195,7 @@ def _fly_mission(conn, control, clock, plan, result, *, arm, attempts, progress,
         deadline = started + MISSION_TIME_FACTOR * duration + MISSION_SLACK
         stage = _stage(progress, "mission")
         while True:
-            _check(conn, stop)
+            _check(conn, stop, heartbeat_timeout)
             if control.name == "mavsdk":
                 done = control.mission_progress() or (0, len(items))
                 result.reached = min(done[0], len(items))
@@ -314,6 +316,7 @@ def fly(
                     attempts=attempts,
                     progress=progress,
                     stop=stop,
+                    heartbeat_timeout=heartbeat_timeout,
                 )
             else:
                 streamer = OffboardStreamer(
@@ -337,7 +340,7 @@ def fly(
         except (Cancelled, KeyboardInterrupt) as exc:
             result.aborted = str(exc) or "interrupted"
             if conn.heartbeat_age() <= heartbeat_timeout:
-                control.hold(quick=True)
+                control.hold(quick=isinstance(exc, KeyboardInterrupt))
             if isinstance(exc, KeyboardInterrupt):
                 raise
         result.speedup = clock.rate

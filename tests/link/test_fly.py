@@ -127,6 +127,20 @@ def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
     assert sidecar_path(log).is_file()
 
 
+def test_operator_stop_leaves_the_vehicle_in_hold(sitl, plan_factory, tmp_path):
+    plan = plan_factory(points=SHORT, spacing=10.0)
+    stop = threading.Event()
+
+    def progress(done, total, label):
+        if label.startswith("mission") and done >= 3:
+            stop.set()
+
+    log = tmp_path / "stop.tlog"
+    result = fly(plan, url_of(sitl()), log=log, progress=progress, stop_event=stop)
+    assert result.aborted == "stopped by the operator" and result.reached < result.items
+    assert is_mode(vehicle_heartbeats(log)[-1], "hold")
+
+
 def test_ardupilot_mission_via_mavsdk(sitl, plan_factory):
     plan = plan_factory(points=SHORT, spacing=10.0, autopilot="ardupilot")
     result = fly(plan, url_of(sitl("--autopilot", "ardupilot")), via="mavsdk")
