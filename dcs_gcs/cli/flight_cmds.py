@@ -405,7 +405,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "plan_seconds": t_plan,
         "sitl": {
             "pid": sitl.pid,
-            "port": sitl.info.get("local"),
+            "address": sitl.info.get("local"),
             "speedup": args.speedup,
             "params": params,
             "signed": bool(args.signing_key),
