@@ -117,5 +117,5 @@ def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
     code, _, err = run(capsys, "upload", folder, "--connect", "udp-somewhere")
     assert code == 3 and "is not a connection URL" in err
     with pytest.raises(SystemExit) as exit_:
-        main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--via", "mavsdk"])
+        main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"])
     assert exit_.value.code == 2
