@@ -163,7 +163,7 @@ def test_setpoint_rate_on_the_vehicle_clock():
     accept = vehicle.offboard.accept
 
     def record(setpoint, now):
-        arrivals.append(now)
+        arrivals.append(vehicle.clock.now)  # the simulation clock, whatever ``now`` is
         accept(setpoint, now)
 
     vehicle.offboard.accept = record
