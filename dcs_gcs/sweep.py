@@ -4,14 +4,17 @@ For every waypoint count ``m``, ``sets`` waypoint sets are selected (the spec's 
 ``c1``, seeds ``planner.seed + 0, 1, ...``) and each is flown in ``shuffles`` seeded random
 orders; every trajectory is optimised like the planner does (without, then with ``E``). The
 mean and 1-sigma of E, F and D over the ``sets x shuffles`` trajectories are reported per
-``m``. Tasks (one per ``(m, set)``) run in parallel worker processes, each of which builds
-the flow, POD and harmonic model once.
+``m``. Tasks (one per ``(m, set)``) run in parallel worker processes (spawned, one BLAS
+thread each), each of which builds the flow, POD and harmonic model once.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import multiprocessing
+import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -31,6 +34,7 @@ from dcs_gcs.spec import MissionSpec
 COLUMNS = ("m", "set", "shuffle", "order", "D", "E", "F", "J", "success", "seconds")
 
 _worker: dict[str, Any] = {}
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass
@@ -91,7 +95,11 @@ def run_sweep(
             rows += _task(m, s, shuffles)
             report(progress, i + 1, len(tasks), f"m = {m}, set {s + 1}")
     else:
-        with ProcessPoolExecutor(jobs, initializer=_init, initargs=(spec,)) as pool:
+        ctx = multiprocessing.get_context("spawn")
+        with (
+            _single_threaded_children(),
+            ProcessPoolExecutor(jobs, ctx, initializer=_init, initargs=(spec,)) as pool,
+        ):
             pending = {pool.submit(_task, m, s, shuffles): (m, s) for m, s in tasks}
             done_count = 0
             try:
@@ -136,6 +144,23 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry[f"{key}_std"] = float(vals.std()) if vals.size else None
         out.append(entry)
     return out
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Spawned workers start with one BLAS / OpenMP thread each: ``jobs`` processes on as
+    many cores, each with its own thread pool, would otherwise oversubscribe them (measured:
+    twice the wall time of a solve under load)."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _init(spec: MissionSpec) -> None:

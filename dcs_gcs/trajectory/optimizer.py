@@ -345,6 +345,7 @@ class TrajectoryOptimizer:
             for r in range(CHECKS * n_box)
             if not (i % n == 0 and r < n_box)
         ]
+        keep_full = keep
         keep = ca.vec(keep)[rows]
         # The goal's speed (every interval bounds only its s < 1 part).
         vN = ca.vertcat(vx[N], vy[N])
@@ -365,7 +366,21 @@ class TrajectoryOptimizer:
         ubg = np.concatenate(
             [np.zeros(speed.numel()), np.tile(hi, N), np.full(keep.numel(), np.inf)]
         )
+        inputs = ca.vertcat(
+            ca.horzcat(nx[:N], ny[:N]).T,
+            ca.horzcat(vx[:N], vy[:N]).T,
+            ca.horzcat(nx[1:], ny[1:]).T,
+            ca.horzcat(vx[1:], vy[1:]).T,
+            tn[:N].T,
+            h.T,
+        )
         return {
+            "inputs": inputs,
+            "dv": dv,
+            "dk": dk,
+            "rows": rows,
+            "n_keep": keep_full.size1(),
+            "last": last,
             "X": X,
             "P": P,
             "a": a,
@@ -383,18 +398,13 @@ class TrajectoryOptimizer:
         if self._base_nlp is None:
             self._base_nlp = self._base()
         b = self._base_nlp
-        X, P, a, D, F, A, g, z = (b[k] for k in ("X", "P", "a", "D", "F", "A", "g", "z"))
-        if not with_error:
+        X, P, a, D, F, A, g = (b[k] for k in ("X", "P", "a", "D", "F", "A", "g"))
+        if not with_error and self.symbolic.sx:
             nlp = {"x": X, "p": P, "f": a[0] * D + a[2] * F + A, "g": g}
             solver = ca.nlpsol("trajectory", "ipopt", nlp, IPOPT_OPTIONS)
             costs = ca.Function("costs", [X, P], [D, ca.DM(0), F])
-        elif not self.symbolic.sx:
-            E = self._error_expr(z)
-            nlp = {"x": X, "p": P, "f": a[0] * D + a[1] * E + a[2] * F + A, "g": g}
-            solver = ca.nlpsol("trajectory", "ipopt", nlp, IPOPT_OPTIONS)
-            costs = ca.Function("costs", [X, P], [D, E, F])
         else:
-            solver, costs = self._split_solver(b)
+            solver, costs = self._split_solver(b, with_error)
         self.build_seconds += time.perf_counter() - started
         return {"solver": solver, "costs": costs, "lbg": b["lbg"], "ubg": b["ubg"]}
 
@@ -405,49 +415,131 @@ class TrajectoryOptimizer:
             z[:n1], z[n1 : 2 * n1], z[2 * n1 :], self.sigma, None
         )
 
-    def _split_solver(self, b: dict[str, Any]):
-        """The NLP with ``E``: SX derivatives for everything else, MX for ``E``.
+    def _split_solver(self, b: dict[str, Any], with_error: bool):
+        """The NLP from separately derived parts: everything but ``E`` (SX, or per interval
+        for MX flows, see :meth:`_rest_functions`) plus, ``with_error``, ``E`` in MX.
 
         ``E`` depends on the variables only through the node data ``z``, which is linear in
         them (``z = Jz X + const``), so its Hessian is ``Jz^T (d2E/dz2) Jz``: the MX part
-        is one dense ``(3(N + 1))^2`` Hessian, the SX part stays sparse and cheap.
+        is one dense ``(3(N + 1))^2`` Hessian, the rest stays sparse and cheap.
         """
-        X, P, a, D, F, A, g, z = (b[k] for k in ("X", "P", "a", "D", "F", "A", "g", "z"))
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
-        f_rest = a[0] * D + a[2] * F + A
-        Jz = ca.evalf(ca.jacobian(z, X))  # constant: z is linear in X
-        rest = ca.Function(
-            "rest",
-            [X, P],
-            [f_rest, ca.gradient(f_rest, X), g, ca.jacobian(g, X), z, a[1], D, F],
-        )
-        rest_hess = ca.Function(
-            "rest_hess",
-            [X, P, lam_f, lam_g],
-            [ca.triu(ca.hessian(lam_f * f_rest + ca.dot(lam_g, g), X)[0])],
-        )
-        zs = ca.MX.sym("z", z.numel())
-        E = self._error_expr(zs)
-        hE, gE = ca.hessian(E, zs)
-        e_val = ca.Function("E", [zs], [E])
-        e_grad = ca.Function("E_grad", [zs], [E, gE])
-        e_hess = ca.Function("E_hess", [zs], [hE])
+        X, P, g, z = b["X"], b["P"], b["g"], b["z"]
+        rest, rest_hess = self._rest_functions(b)
         Xm, Pm = ca.MX.sym("X", X.numel()), ca.MX.sym("P", P.numel())
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-        fr, gr, gm, jg, zm, a2, Dm, Fm = rest(Xm, Pm)
-        hr = rest_hess(Xm, Pm, lf, lg)
-        JzT = Jz.T
-        Em = e_val(zm)
-        f = fr + a2 * Em
-        Eg, gEm = e_grad(zm)
-        grad_f = ca.Function("grad_f", [Xm, Pm], [fr + a2 * Eg, gr + a2 * ca.mtimes(JzT, gEm)])
-        jac_g = ca.Function("jac_g", [Xm, Pm], [gm, jg])
-        hess = hr + ca.triu(lf * a2 * ca.mtimes(JzT, ca.mtimes(e_hess(zm), Jz)))
-        hess_lag = ca.Function("hess_lag", [Xm, Pm, lf, lg], [hess])
-        opts = dict(IPOPT_OPTIONS, **WARM_OPTIONS, grad_f=grad_f, jac_g=jac_g, hess_lag=hess_lag)
+        # One Function per output group, so that each callback evaluates only its part.
+        names = ("f", "grad", "g", "jac", "z", "a2", "D", "F")
+        fr, gr, gm, jg, zm, a2, Dm, Fm = (
+            ca.Function(f"rest_{k}", [X, P], [rest[k]])(Xm, Pm) for k in names
+        )
+        hess = rest_hess(Xm, Pm, lf, lg)
+        f, grad, Em, opts = fr, gr, ca.MX(0), dict(IPOPT_OPTIONS)
+        if with_error:
+            Jz = ca.Function("Jz", [X, P], [ca.jacobian(z, X)])(0, 0)  # z is linear in X
+            zs = ca.MX.sym("z", z.numel())
+            E = self._error_expr(zs)
+            hE, gE = ca.hessian(E, zs)
+            Em = ca.Function("E", [zs], [E])(zm)
+            Eg, gEm = ca.Function("E_grad", [zs], [E, gE])(zm)
+            hEm = ca.Function("E_hess", [zs], [hE])(zm)
+            f, grad = fr + a2 * Em, gr + a2 * ca.mtimes(Jz.T, gEm)
+            hess = hess + ca.triu(lf * a2 * ca.mtimes(Jz.T, ca.mtimes(hEm, Jz)))
+            fr = fr + a2 * Eg
+            opts.update(WARM_OPTIONS)
+        opts["grad_f"] = ca.Function("grad_f", [Xm, Pm], [fr, grad])
+        opts["jac_g"] = ca.Function("jac_g", [Xm, Pm], [gm, jg])
+        opts["hess_lag"] = ca.Function("hess_lag", [Xm, Pm, lf, lg], [hess])
         solver = ca.nlpsol("trajectory", "ipopt", {"x": Xm, "p": Pm, "f": f, "g": gm}, opts)
         costs = ca.Function("costs", [Xm, Pm], [Dm, Em, Fm])
         return solver, costs
+
+    def _rest_functions(self, b: dict[str, Any]) -> tuple[dict[str, Any], ca.Function]:
+        """Value and derivatives of everything but ``E``.
+
+        Expressions of ``X, P`` (``f``, ``grad`` of f, ``g``, ``jac`` of g, ``z``, ``a2``,
+        ``D``, ``F``) and ``rest_hess(X, P, lam_f, lam_g) -> triu(Hessian of the
+        Lagrangian)``. Analytic
+        flows: one SX expression. Gridded flows (MX B-splines): every interval's costs and
+        constraints depend on the variables only through its inputs ``w_i = Jw_i X + c``
+        (positions, velocities, start time, step: linear), so derivatives are taken per
+        interval with respect to its 10 inputs, mapped over the intervals, and assembled
+        through the constant ``Jw`` (``H = Jw^T blockdiag(H_i) Jw``), which is far cheaper
+        than differentiating the whole MX graph.
+        """
+        X, P, a, D, F, A, g, z = (b[k] for k in ("X", "P", "a", "D", "F", "A", "g", "z"))
+        f_rest = a[0] * D + a[2] * F + A
+        if self.symbolic.sx:
+            lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+            rest_hess = ca.Function(
+                "rest_hess",
+                [X, P, lam_f, lam_g],
+                [ca.triu(ca.hessian(lam_f * f_rest + ca.dot(lam_g, g), X)[0])],
+            )
+            rest = {"grad": ca.gradient(f_rest, X), "jac": ca.jacobian(g, X)}
+            return {**rest, "f": f_rest, "g": g, "z": z, "a2": a[1], "D": D, "F": F}, rest_hess
+        N, width = self.N, 10
+        w, rows = b["inputs"], b["rows"]
+        Jw = ca.Function("Jw", [X, P], [ca.jacobian(ca.vec(w), X)])(0, 0)
+        ws = ca.MX.sym("w", width)
+        dvs, dks, a3s, lfs = (ca.MX.sym(k) for k in ("dv", "dk", "a3", "lam_f"))
+        f_i, sm_i, sp_i, hu_i, ke_i = self._interval_function()(
+            ws[0:2], ws[2:4], ws[4:6], ws[6:8], ws[8], ws[9], dvs, dks
+        )
+        obj_i = a3s * f_i + SMOOTHING * sm_i
+        local = ca.Function(
+            "local",
+            [ws, dvs, dks, a3s],
+            [
+                ca.gradient(obj_i, ws),
+                ca.jacobian(sp_i, ws),
+                ca.jacobian(hu_i, ws),
+                ca.jacobian(ke_i, ws),
+            ],
+        ).map(N)
+        lsp, lhu, lke = (
+            ca.MX.sym(k, e.numel()) for k, e in (("ls", sp_i), ("lh", hu_i), ("lk", ke_i))
+        )
+        lag_i = lfs * obj_i + ca.dot(lsp, sp_i) + ca.dot(lhu, hu_i) + ca.dot(lke, ke_i)
+        local_hess = ca.Function(
+            "local_hess", [ws, dvs, dks, a3s, lfs, lsp, lhu, lke], [ca.hessian(lag_i, ws)[0]]
+        ).map(N)
+
+        def blocks(M):
+            return ca.diagcat(*ca.horzsplit(M, list(range(0, width * N + 1, width))))
+
+        dvr, dkr, a3r = b["dv"].T, b["dk"].T, ca.repmat(a[2], 1, N)
+        gobj, jsp, jhu, jke = local(w, dvr, dkr, a3r)
+        last = b["last"]
+        d_grad = ca.jacobian(D, X).T  # constant: D is the sum of the durations
+        jac_keep = ca.mtimes(blocks(jke), Jw)[rows, :] if rows else ca.MX(0, X.numel())
+        jac = ca.vertcat(
+            ca.mtimes(blocks(jsp), Jw),
+            ca.jacobian(last, X),
+            ca.mtimes(blocks(jhu), Jw),
+            jac_keep,
+        )
+        grad = a[0] * d_grad + ca.mtimes(Jw.T, ca.vec(gobj))
+        rest = {"f": f_rest, "grad": grad, "g": g, "jac": jac, "z": z, "a2": a[1], "D": D, "F": F}
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+        n_sp, n_hu, n_ke = sp_i.numel(), hu_i.numel(), ke_i.numel()
+        o1 = n_sp * N
+        o2 = o1 + 1 + n_hu * N
+        select = np.zeros((n_ke * N, len(rows)))
+        select[rows, np.arange(len(rows))] = 1
+        lke_full = ca.mtimes(ca.DM(select), lam_g[o2:]) if rows else ca.MX(n_ke * N, 1)
+        H = local_hess(
+            w,
+            dvr,
+            dkr,
+            a3r,
+            ca.repmat(lam_f, 1, N),
+            ca.reshape(lam_g[:o1], n_sp, N),
+            ca.reshape(lam_g[o1 + 1 : o2], n_hu, N),
+            ca.reshape(lke_full, n_ke, N),
+        )
+        hess = ca.mtimes(Jw.T, ca.mtimes(blocks(H), Jw)) + lam_g[o1] * ca.hessian(last, X)[0]
+        rest_hess = ca.Function("rest_hess", [X, P, lam_f, lam_g], [ca.triu(hess)])
+        return rest, rest_hess
 
     def nlp(self, with_error: bool) -> dict[str, Any]:
         """The built NLP (built on first use)."""

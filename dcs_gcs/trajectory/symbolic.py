@@ -68,7 +68,10 @@ def _spline_velocity(flow) -> SymbolicVelocity:
             c = np.moveaxis(spline.c, 0, axis)
             knots.append(list(spline.t))
         coefs.append(c)
-    coef = ca.DM(np.stack(coefs, 0).ravel(order="F"))
+    # One Function for every call, so CasADi derives (and caches) its derivatives once.
+    spline = ca.Function.bspline(
+        "flow_uv", knots, np.stack(coefs, 0).ravel(order="F").tolist(), degree, 2, {}
+    )
     period = flow.period
     lo = [x[0], y[0], t[0]]
     hi = [x[-1], y[-1], t[-1]]
@@ -81,7 +84,7 @@ def _spline_velocity(flow) -> SymbolicVelocity:
             ca.fmin(ca.fmax(ys, lo[1]), hi[1]),
             ca.fmin(ca.fmax(ts, lo[2]), hi[2]),
         )
-        uv = ca.bspline(pt, coef, knots, degree, 2, {})
+        uv = spline(pt)
         return uv[0], uv[1]
 
     return velocity
