@@ -17,8 +17,8 @@ Search
 For ``m <= EXACT_MAX`` every permutation is scored (vectorised) and the best ``k`` orders
 by the estimate are returned; for larger ``m`` nearest-neighbour and random starts are
 improved by 2-opt and or-opt moves on the estimate, and the ``k`` best distinct local optima
-returned (with the best one's best neighbours when fewer optima were found). The planner then solves the trajectory NLP for these candidates (the estimate
-ranks, the NLP decides).
+returned (with the best one's best neighbours when fewer optima were found). The planner
+then solves the trajectory NLP for these candidates (the estimate ranks, the NLP decides).
 """
 
 from __future__ import annotations
