@@ -26,8 +26,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="dcs-sitl",
         description="Simulated PX4 / ArduPilot vehicle (MAVLink 2 over UDP) in a flow field.",
-        epilog="All durations (hold times, timeouts, telemetry rates, latency) are simulation "
-        "time: at --speedup K they pass K times faster than on the wall clock.",
+        epilog="Durations (hold times, telemetry rates, latency, physics) are simulation time: "
+        "at --speedup K they pass K times faster than on the wall clock. The timeouts that "
+        "guard the link (mission protocol, offboard stream loss) run on the wall clock, so "
+        "clients answering in real time work at any speed-up; with --lockstep they too are "
+        "simulation time (or with --link-clock sim).",
     )
     link = p.add_argument_group("link")
     link.add_argument(
@@ -77,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
     world.add_argument("--t0", type=float, default=0.0, help="flow time at start (default 0)")
     clock = p.add_argument_group("clock")
     clock.add_argument("--speedup", type=float, default=1.0, help="simulation speed factor")
+    clock.add_argument(
+        "--link-clock",
+        choices=("wall", "sim"),
+        default="wall",
+        help="clock of the link timeouts (mission protocol, offboard loss) when free-running "
+        "(default wall)",
+    )
     clock.add_argument(
         "--lockstep",
         action="store_true",
@@ -154,6 +164,7 @@ def config_from_args(args: argparse.Namespace, flow):
         start=tuple(args.start),
         t0=args.t0,
         speedup=args.speedup,
+        link_clock=args.link_clock,
         lockstep=args.lockstep,
         rate=args.rate,
         loss=args.loss,

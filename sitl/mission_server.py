@@ -3,10 +3,12 @@
 One transfer runs at a time, for any of the mission, fence and rally types. Items travel as
 MISSION_ITEM_INT (legacy MISSION_ITEM / MISSION_REQUEST from a client are served too, but the
 vehicle itself only ever requests with MISSION_REQUEST_INT). Timeouts follow the protocol
-spec and run on the simulation clock: 250 ms waiting for an item, 1500 ms otherwise, 5
-retries, then the transfer is cancelled (MISSION_ACK ``MAV_MISSION_OPERATION_CANCELLED`` on
-upload). Out-of-sequence requests are served again, not errors. An upload replaces the stored
-plan only when every item has arrived and been accepted; any error leaves it unchanged.
+spec and run on the clock the caller passes as ``now`` (the vehicle's link clock: wall time
+when free-running, simulation time in lockstep): 250 ms waiting for an item, 1500 ms
+otherwise, 5 retries, then the transfer is cancelled (MISSION_ACK
+``MAV_MISSION_OPERATION_CANCELLED`` on upload). Out-of-sequence requests are served again,
+not errors. An upload replaces the stored plan only when every item has arrived and been
+accepted; any error leaves it unchanged.
 
 The final MISSION_ACK of an upload is sent again for a repeated final item (the spec's
 recovery). MAVSDK never repeats its final item: it waits and fails when that ACK is lost

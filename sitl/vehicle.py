@@ -12,6 +12,14 @@ REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, SET_MESSAGE_INTERVAL, GET_MESSA
 anything else is MAV_RESULT_UNSUPPORTED. Commands are idempotent: repeating one (as clients do
 when an ACK is lost) leaves the vehicle as the first did and gets the same answer.
 
+Link clock: the timeouts that guard the link itself (the mission protocol's 250/1500 ms, the
+offboard stream-loss and GUIDED velocity timeouts) measure the link, which runs in real time
+whatever the speed-up, so a free-running vehicle (``run()``/``start()``) times them on the
+wall clock: a client answering at wall-clock speed works at any ``speedup``. In lockstep, when
+stepped by the caller, or with ``link_clock="sim"`` they run on simulation time like everything
+else (deterministic tests; fast protocol-timeout tests at a speed-up). Everything else (hold
+times, telemetry rates, latency, the physics) is simulation time.
+
 Home is the start position at the origin's altitude (set at boot, moved only by
 DO_SET_HOME). The local NED origin is the geographic origin, the domain point (0, 0).
 """
@@ -67,6 +75,8 @@ class SitlConfig:
     t0: float = 0.0  #: flow time at simulation time 0
     speedup: float = 1.0
     lockstep: bool = False
+    #: clock of the link-guarding timeouts when free-running: "wall" or "sim"
+    link_clock: str = "wall"
     rate: float = 50.0  #: physics steps per simulated second
     loss: float = 0.0
     latency_ms: float = 0.0  #: one-way, simulation milliseconds
@@ -107,6 +117,8 @@ class Vehicle:
             self.params = Parameters(cfg.params, on_change=lambda name, value: self._apply())
             self.flow = flow if flow is not None else load_flow(cfg.flow)
             self.frame = resolve_frame(self.flow, cfg.frame)
+            if cfg.link_clock not in ("wall", "sim"):
+                raise ValueError(f"link clock must be 'wall' or 'sim', got {cfg.link_clock!r}")
             if not (math.isfinite(cfg.speedup) and cfg.speedup > 0):
                 raise ValueError(f"speedup must be positive, got {cfg.speedup}")
             for name, value in (("sysid", cfg.sysid), ("compid", cfg.compid)):
@@ -160,6 +172,7 @@ class Vehicle:
             self.link.close()
             raise SitlError(str(exc)) from None
         self.offboard = OffboardInput()
+        self._wall_link = False  # link timeouts on the wall clock (free-running run())
         self.rally: tuple[np.ndarray, ...] = ()
         self.mode: Mode = self.modes.boot_mode
         self.armed = False
@@ -240,12 +253,12 @@ class Vehicle:
         started = time.perf_counter()
         now = self.clock.now
         self._service(now)
-        self._supervise(now)
+        self._supervise()
         setpoint = self._guidance(now) if self.armed else None
         self.model.step(now, self.clock.dt, setpoint)
         self.clock.tick()
         now = self.clock.now
-        self.mission.tick(now)
+        self.mission.tick(self._link_now())
         self._telemetry(now)
         self.link.flush(now)
         self._busy += time.perf_counter() - started
@@ -261,6 +274,7 @@ class Vehicle:
         ``duration`` simulation seconds have passed)."""
         pacer = Pacer(self.config.speedup, self.config.lockstep)
         pacer.anchor(self.clock.now)
+        self._wall_link = not self.config.lockstep and self.config.link_clock == "wall"
         cpu0 = time.thread_time()
         self._send_heartbeat()
         try:
@@ -281,7 +295,12 @@ class Vehicle:
                 self.slips = pacer.slips
                 self._update_load()
         finally:
+            self._wall_link = False
             self.cpu_seconds += time.thread_time() - cpu0
+
+    def _link_now(self) -> float:
+        """Seconds on the link clock (see the module docstring)."""
+        return time.monotonic() if self._wall_link else self.clock.now
 
     def start(self) -> Vehicle:
         """Run in a daemon thread; returns self."""
@@ -354,7 +373,7 @@ class Vehicle:
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self._send(M.MAVLink_timesync_message(self.clock.time_usec * 1000, msg.ts1))
-        elif self.mission.handle(msg, now):
+        elif self.mission.handle(msg, self._link_now()):
             pass
         else:
             self.params.handle(msg, self._send, self.statustext)
@@ -435,10 +454,9 @@ class Vehicle:
             return M.MAV_RESULT_DENIED
         if mode == self.mode:
             return M.MAV_RESULT_ACCEPTED
-        now = self.clock.now
         behaviour = mode.behaviour
         px4 = self.modes.autopilot == "px4"
-        streaming = self.offboard.fresh(now, self.params["SIM_OFF_LOSS_T"])
+        streaming = self.offboard.fresh(self._link_now(), self.params["SIM_OFF_LOSS_T"])
         if behaviour is Behaviour.OFFBOARD and px4 and not streaming:
             self.statustext(M.MAV_SEVERITY_WARNING, "Offboard denied: no setpoint stream")
             return M.MAV_RESULT_DENIED
@@ -570,7 +588,7 @@ class Vehicle:
         except SetpointError as exc:
             self._warn_once(str(exc))
             return
-        self.offboard.accept(setpoint, now)
+        self.offboard.accept(setpoint, self._link_now())
 
     def _on_plan(self, mission_type: int, items: list[Item]) -> None:
         if mission_type == M.MAV_MISSION_TYPE_MISSION:
@@ -608,11 +626,11 @@ class Vehicle:
         lim.max_climb = p["SIM_MAX_VZ"]
 
     # guidance ----------------------------------------------------------------------
-    def _supervise(self, now: float) -> None:
+    def _supervise(self) -> None:
         """PX4 offboard rule: a lost setpoint stream in OFFBOARD switches to HOLD."""
         if self.mode.behaviour is not Behaviour.OFFBOARD or self.modes.autopilot != "px4":
             return
-        if not self.offboard.fresh(now, self.params["SIM_OFF_LOSS_T"]):
+        if not self.offboard.fresh(self._link_now(), self.params["SIM_OFF_LOSS_T"]):
             self._set_mode(self.modes.for_behaviour(Behaviour.HOLD))
             self.statustext(M.MAV_SEVERITY_WARNING, "Offboard signal lost, switching to Hold")
 
@@ -647,7 +665,7 @@ class Vehicle:
     def _offboard_guidance(self, now: float) -> Setpoint:
         sp = self.offboard.setpoint
         velocity_only = sp is not None and sp.position is None
-        expired = now - self.offboard.received_at > self.params["SIM_GUID_VEL_T"]
+        expired = self._link_now() - self.offboard.received_at > self.params["SIM_GUID_VEL_T"]
         if self.modes.autopilot == "ardupilot" and velocity_only and expired:
             self.offboard.clear()
             self.hold_point, self.hold_speed = self.model.position.copy(), None

@@ -24,7 +24,7 @@ from dcs_gcs.mission.items import MissionItem
 from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
 
-SPEEDUP = 10.0  # the SITL's protocol timeouts run on its clock: 10x faster than spec
+SPEEDUP = 10.0  # protocol timeouts on the SITL's clock (link_clock="sim"): 10x faster than spec
 TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
 KEY = "a5" * 32
 
@@ -41,7 +41,8 @@ class Sitl:
     def __init__(self, *args: str, signing_key: str | None = None, gcs_key: str | None = None):
         self.first = listen(gcs_key)
         self.port = self.first.local_port
-        argv = ["--connect", f"udpout:127.0.0.1:{self.port}", "--speedup", str(SPEEDUP), *args]
+        argv = ["--connect", f"udpout:127.0.0.1:{self.port}", "--speedup", str(SPEEDUP)]
+        argv += ["--link-clock", "sim", *args]
         if signing_key:
             argv += ["--signing-key", signing_key]
         self.process = SitlProcess(argv).start()
@@ -88,7 +89,12 @@ def vehicle_thread():
     def start(**config) -> MavConnection:
         conn = listen()
         started.append(conn)
-        cfg = SitlConfig(connect=f"udpout:127.0.0.1:{conn.local_port}", speedup=SPEEDUP, **config)
+        cfg = SitlConfig(
+            connect=f"udpout:127.0.0.1:{conn.local_port}",
+            speedup=SPEEDUP,
+            link_clock="sim",
+            **config,
+        )
         started.append(start_vehicle(cfg))
         conn.wait_heartbeat(10.0)
         return conn
