@@ -25,6 +25,8 @@ from dcs_gcs.cli.common import add_json_flag, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar
 
+MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
+VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
 DEMO_SPEEDUP = 20.0
 #: Wall seconds the SITL's offboard stream-loss timeout keeps at any speed-up (demo).
 DEMO_STREAM_LOSS_WALL = 0.25
@@ -44,8 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     f.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     _link_arguments(f)
-    f.add_argument("--mode", choices=("mission", "offboard"), default="mission")
-    f.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    f.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
+    f.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
     f.add_argument("--log", metavar="FILE", help="the .tlog to write (default: DIR/flight.tlog)")
     f.add_argument("--no-log", action="store_true", help="record nothing")
     f.add_argument("--no-arm", action="store_true", help="do not arm the vehicle")
@@ -91,8 +93,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     d.add_argument("-o", "--output", default="demo-out", metavar="DIR", help="output (demo-out)")
     d.add_argument("--speedup", type=float, default=DEMO_SPEEDUP, help="SITL speed-up (20)")
-    d.add_argument("--mode", choices=("mission", "offboard"), default="mission")
-    d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    d.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
+    d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
     d.add_argument("--spec", metavar="SPEC.toml", help="mission spec (default: the paper's)")
     d.add_argument("--plan", metavar="DIR/plan.json", help="fly this plan instead of planning one")
     d.add_argument(
