@@ -76,3 +76,32 @@ def test_local_search_for_many_waypoints_beats_nearest_neighbour_and_shuffles():
     assert cost[0] <= cost[1]
     shuffles, _ = est.orders(np.vstack([start, wps, goal]), np.array(random_orders(10, 50, 0)))
     assert cost[0] < shuffles.min()
+
+
+@pytest.mark.slow
+def test_search_no_worse_than_best_of_7_shuffles_on_9_of_10_sets():
+    """The done-when comparison (also printed by bench/bench_planner.py), on a coarser flow."""
+    from dcs_gcs.flow import sample
+    from dcs_gcs.planner import Context, candidate_orders, make_optimizer, select, solve_order
+    from dcs_gcs.pod import POD
+    from dcs_gcs.reconstruct import HarmonicModel
+    from dcs_gcs.spec import MissionSpec
+
+    flow = DoubleGyre(dt=0.1)
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    model = HarmonicModel().fit(pod, snaps, period=flow.period)
+    ctx = Context(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+    spec = MissionSpec()
+    spec.planner.method, spec.planner.c1 = "cs", 5
+    opt = make_optimizer(spec, ctx, spec.planner.m)
+    wins = 0
+    for seed in range(10):
+        waypoints = select(spec, ctx, seed=seed).points
+        best = {"search": np.inf, "shuffle": np.inf}
+        for order, source, legs in candidate_orders(spec, flow, waypoints, seed):
+            res = solve_order(opt, spec, waypoints, order, legs)
+            if res.success:
+                best[source] = min(best[source], res.J)
+        wins += best["search"] <= best["shuffle"] + 1e-9
+    assert wins >= 9
