@@ -7,6 +7,8 @@ Definitions (they are what the NLP optimises and what the plan reports):
   along the spline (squared domain units per flow-time unit). It is an integral, not the
   paper's sum over time steps, so it does not change with the number of nodes; the paper's
   sum over steps of length ``dt`` is ``F / dt``.
+- ``E``: the error model's expected relative reconstruction error from the samples at the
+  nodes, trapezoid weights in time (see :class:`dcs_gcs.reconstruct.HarmonicModel`).
 - The relative speed ``|ground velocity - flow|`` (or the ground speed) must stay within
   ``v_max`` everywhere, between nodes too.
 """
@@ -29,11 +31,11 @@ def interval_points(traj: Trajectory, s: np.ndarray) -> np.ndarray:
 
 
 def quadrature_samples(traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The NLP's sample points: times, positions ``(K, 2)`` and time weights ``(K,)``.
+    """The NLP's quadrature points for ``F``: times, positions ``(K, 2)``, time weights ``(K,)``.
 
     Composite 5-point Gauss-Lobatto rule on every node interval, shared nodes merged; the
-    weights sum to the duration. Both the energy ``F`` and the information term ``E`` of the
-    NLP integrate over these points.
+    weights sum to the duration. (The information term ``E`` uses the nodes with trapezoid
+    weights, the error model's default.)
     """
     h = np.diff(traj.t)
     n = h.size
