@@ -49,12 +49,15 @@ class Guidance:
     """Where the mission sends the vehicle this step.
 
     ``position`` (3,) NED metres (``position[2]`` NaN keeps the altitude); ``speed`` ground
-    speed cap (None: cruise); ``land``: the vehicle is to touch down / surface here.
+    speed cap (None: cruise); ``land``: the vehicle is to touch down / surface here;
+    ``through``: a waypoint flown through at speed, not stopped at (no hold time and another
+    waypoint next, as PX4 and ArduPilot fly them).
     """
 
     position: np.ndarray
     speed: float | None = None
     land: bool = False
+    through: bool = False
 
 
 @dataclass(frozen=True)
@@ -221,7 +224,8 @@ class MissionRunner:
             hold = math.inf
         elif cmd == mavlink.MAV_CMD_NAV_TAKEOFF and self.vertical != "air":
             return Guidance(position.copy()), True, False
-        guidance = Guidance(target, self.speed)
+        through = cmd == mavlink.MAV_CMD_NAV_WAYPOINT and hold == 0.0 and self._waypoint_next()
+        guidance = Guidance(target, self.speed, through=through)
         landing_cmd = cmd in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
         if self._landing:
             return self._land(target, position)
@@ -234,6 +238,14 @@ class MissionRunner:
             self._landing = True
             return self._land(target, position)
         return guidance, now - self._reached_at >= hold, False
+
+    def _waypoint_next(self) -> bool:
+        """Whether the next NAV item after the current one is a NAV_WAYPOINT."""
+        for item in self.items[self.current + 1 :]:
+            if item.command in PAYLOAD_COMMANDS or item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+                continue
+            return item.command == mavlink.MAV_CMD_NAV_WAYPOINT
+        return False
 
     def _land(self, target, position):
         """Descend (air) or surface (water) at the target: done when down / up."""

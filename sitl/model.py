@@ -43,7 +43,8 @@ class Setpoint:
 
     ``position`` (3,) metres: horizontal target, and a depth target in ``position[2]`` unless
     it is NaN. ``velocity`` (3,) m/s: ground velocity, alone or as feed-forward to a position.
-    ``speed`` caps the ground speed toward ``position`` (default: cruise speed).
+    ``speed`` caps the ground speed toward ``position`` (default: cruise speed); with
+    ``through`` the vehicle keeps that speed up to ``position`` instead of slowing to stop there.
     ``yaw`` in radians, or None to face the direction of travel.
     """
 
@@ -51,6 +52,7 @@ class Setpoint:
     velocity: np.ndarray | None = None
     speed: float | None = None
     yaw: float | None = None
+    through: bool = False
 
 
 class VehicleModel:
@@ -158,7 +160,9 @@ class VehicleModel:
             dist = float(np.hypot(*error))
             if dist > 1e-9:
                 cap = lim.cruise_speed if setpoint.speed is None else setpoint.speed
-                speed = min(cap, lim.pos_gain * dist, math.sqrt(2.0 * lim.max_accel * dist))
+                speed = cap
+                if not setpoint.through:
+                    speed = min(cap, lim.pos_gain * dist, math.sqrt(2.0 * lim.max_accel * dist))
                 ground = error / dist * speed
             if math.isfinite(setpoint.position[2]):
                 vz = lim.pos_gain * (float(setpoint.position[2]) - float(self.position[2]))

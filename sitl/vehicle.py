@@ -660,7 +660,7 @@ class Vehicle:
             self.statustext(M.MAV_SEVERITY_INFO, text)
         if events.landed:
             self._disarm()
-        return Setpoint(position=guidance.position, speed=guidance.speed)
+        return Setpoint(position=guidance.position, speed=guidance.speed, through=guidance.through)
 
     def _offboard_guidance(self, now: float) -> Setpoint:
         sp = self.offboard.setpoint

@@ -142,3 +142,22 @@ def test_new_upload_restarts_and_empty_mission_denies_start(bench):
     bench.upload([item(0, xy=(0.2, 0.1)), item(1, xy=(0.2, 0.2))])
     cur = bench.expect("MISSION_CURRENT", where=lambda m: m.total == 2)
     assert (cur.seq, cur.mission_state) == (0, 2)  # NOT_STARTED
+
+
+def test_pass_through_waypoints_keep_the_commanded_speed(bench_factory):
+    # Ten waypoints 10 m apart along y = 0.1 (100 m per domain unit), no hold time: the
+    # vehicle flies through them at the DO_CHANGE_SPEED speed and stops only at the last.
+    bench = bench_factory(params={"SIM_MAX_SPD": 10.0})  # 5 m/s against a 3 m/s current
+    speed = 5.0
+    legs = [item(k + 1, xy=(0.2 + 0.1 * k, 0.1), params=(0, 0, 0, 0)) for k in range(10)]
+    items = [item(0, M.MAV_CMD_DO_CHANGE_SPEED, params=(1, speed, -1, 0)), *legs]
+    assert bench.upload(items) == M.MAV_MISSION_ACCEPTED
+    bench.vehicle.model.position[:2] = GeoFrame().domain_to_ned(0.1, 0.1)
+    _start(bench)
+    assert bench.expect("MISSION_ITEM_REACHED", max_steps=2000, where=lambda m: m.seq == 1)
+    t_first = bench.vehicle.sim_time
+    assert bench.expect("MISSION_ITEM_REACHED", max_steps=5000, where=lambda m: m.seq == 9)
+    flown = bench.vehicle.sim_time - t_first
+    # 80 m at 5 m/s is 16 s; slowing down for each waypoint (speed capped by SIM_POS_P times
+    # the distance to it) takes about 35 s.
+    assert flown == pytest.approx(80.0 / speed, rel=0.1)
