@@ -23,18 +23,12 @@ from typing import Any
 
 from dcs_gcs.cli.common import add_json_flag, emit
 from dcs_gcs.errors import DcsError
+from dcs_gcs.link.simulator import SENSOR_NOISE, sitl_arguments
 from dcs_gcs.progress import ProgressBar
 
 MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
 VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
 DEMO_SPEEDUP = 20.0
-#: Wall seconds the SITL's offboard stream-loss timeout keeps at any speed-up (demo).
-DEMO_STREAM_LOSS_WALL = 0.25
-#: Position gain (1/s) of the demo's vehicle: the SITL's default 0.5 caps the speed toward a
-#: waypoint 10 m ahead at 5 m/s, too slow for the planned timing of a densified mission.
-DEMO_POSITION_GAIN = 2.0
-#: Flow-sensor noise of the demo's vehicle, as a fraction of the flow's RMS speed.
-DEMO_NOISE = 0.01
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -105,7 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument(
         "--noise",
         type=float,
-        default=DEMO_NOISE,
+        default=SENSOR_NOISE,
         help="flow-sensor noise as a fraction of the flow's RMS speed (0.01)",
     )
     add_json_flag(d)
@@ -265,54 +259,6 @@ def _stage(n: int, total: int, text: str) -> None:
     print(f"[{n}/{total}] {text}", file=sys.stderr, flush=True)
 
 
-def vehicle_arguments(plan: Any, flow: Any, *, mode: str, speedup: float, noise: float):
-    """``dcs-sitl`` options for flying ``plan``: its geography, start and flow time; a
-    vehicle able to fly it (the own speed and acceleration the trajectory needs, with a
-    margin, and a position gain of DEMO_POSITION_GAIN); sensor noise ``noise`` m/s; for
-    offboard, a stream-loss timeout of DEMO_STREAM_LOSS_WALL wall seconds at the speed-up."""
-    import numpy as np
-
-    spec, traj = plan.spec, plan.trajectory
-    geo = spec.geo
-    t, pos, vel = traj.sample(0.01)
-    u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
-    own = np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() * geo.speed_scale
-    accel = np.hypot(*np.gradient(vel, t, axis=0).T).max() * geo.length_scale / geo.time_scale**2
-    params = {
-        "SIM_MAX_SPD": max(6.0, 1.25 * float(own)),
-        "SIM_MAX_ACC": max(2.0, 1.25 * float(accel)),
-        "SIM_POS_P": DEMO_POSITION_GAIN,
-        "SIM_FLOW_NOISE": float(noise),
-    }
-    if mode == "offboard":
-        params["SIM_OFF_LOSS_T"] = max(0.5, DEMO_STREAM_LOSS_WALL * speedup)
-    argv = [
-        *("--speedup", f"{speedup:g}", "--autopilot", spec.mission.autopilot),
-        *("--lat", repr(geo.lat), "--lon", repr(geo.lon), "--alt", repr(geo.alt)),
-        *("--length-scale", repr(geo.length_scale), "--time-scale", repr(geo.time_scale)),
-        *("--start", repr(float(traj.xy[0, 0])), repr(float(traj.xy[0, 1]))),
-        *("--t0", repr(float(traj.t[0])), "--seed", "0"),
-    ]
-    if spec.flow.source != "double-gyre" or spec.flow.double_gyre_params():
-        if spec.flow.double_gyre_params():
-            raise DcsError("demo: the SITL flies the default double gyre or a flow file only")
-        argv += ["--flow", spec.flow.source]
-    for name, value in params.items():
-        argv += ["--param", f"{name}={value:.6g}"]
-    return argv, params
-
-
-def flow_rms(flow: Any) -> float:
-    """RMS of u and v over the flow's grid (domain velocity units)."""
-    import numpy as np
-
-    g = flow.grid()
-    times = np.linspace(g.t[0], g.t[-1], 41)
-    X, Y, T = np.meshgrid(g.x, g.y, times, indexing="ij")
-    u, v = flow.velocity(X, Y, T)
-    return float(np.sqrt(np.nanmean(np.concatenate([np.ravel(u) ** 2, np.ravel(v) ** 2]))))
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
     from dcs_gcs.cli.mission_cmds import load_plan
     from dcs_gcs.flow import load_flow
@@ -360,9 +306,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         # 2-3. vehicle and flight
         flow = load_flow(plan.spec.flow.source, **plan.spec.flow.double_gyre_params())
-        noise = args.noise * flow_rms(flow) * plan.spec.geo.speed_scale
-        sitl_args, params = vehicle_arguments(
-            plan, flow, mode=args.mode, speedup=args.speedup, noise=noise
+        sitl_args, params = sitl_arguments(
+            plan.spec, plan, speedup=args.speedup, noise=args.noise, flow=flow
         )
         if args.signing_key:
             sitl_args += ["--signing-key", key]

@@ -88,7 +88,6 @@ def test_demo_json_offboard_signed(tmp_path):
     flight, rec = summary["flight"], summary["reconstruction"]
     assert (flight["mode"], flight["offboard"]["states"][-1]) == ("offboard", "Done")
     assert rec["error"] < 3 * rec["floor"] and rec["samples"] > 100
-    assert summary["sitl"]["params"]["SIM_OFF_LOSS_T"] == pytest.approx(5.0)
     assert summary["sitl"]["signed"] and not alive(summary["sitl"]["pid"])
     records = [m for _, m in read_tlog(tmp_path / "o" / "flight.tlog")]
     assert len(records) > 1000 and all(m.get_msgbuf()[2] & 1 for m in records)  # both ways

@@ -45,31 +45,14 @@ def sitl_url(gcs_url: str) -> str:
     raise DcsError(f"{gcs_url}: the built-in SITL speaks UDP; use udpin:HOST:PORT")
 
 
-def sitl_args(spec, plan, gcs_url: str, speedup: float, way: str) -> list[str]:
-    """``dcs-sitl`` options: with a plan, ``dcs-gcs demo``'s vehicle for it (geography,
-    start, flow time, the speed and acceleration the plan needs, 1 % sensor noise, and for
-    offboard a stream-loss timeout fixed in wall time); without one, a vehicle in the spec's
-    flow, geography and start. Loads the plan's flow: call it in a worker."""
-    connect = ["--connect", sitl_url(gcs_url)]
-    if plan is not None:
-        from dcs_gcs.cli.flight_cmds import DEMO_NOISE, flow_rms, vehicle_arguments
-        from dcs_gcs.flow import load_flow
+def sitl_args(spec, plan, gcs_url: str, speedup: float) -> list[str]:
+    """``dcs-sitl`` options: with a plan, ``dcs-gcs demo``'s vehicle for it; without one, a
+    vehicle in the spec's flow, geography and start. Loads the plan's flow: call it in a
+    worker."""
+    from dcs_gcs.link.simulator import sitl_arguments
 
-        flow = load_flow(plan.spec.flow.source, **plan.spec.flow.double_gyre_params())
-        noise = DEMO_NOISE * flow_rms(flow) * plan.spec.geo.speed_scale
-        argv, _ = vehicle_arguments(plan, flow, mode=way, speedup=speedup, noise=noise)
-        return connect + argv
-    g, t = spec.geo, spec.trajectory
-    return [
-        *connect,
-        "--flow", spec.flow.source,
-        "--lat", repr(g.lat), "--lon", repr(g.lon), "--alt", repr(g.alt),
-        "--length-scale", repr(g.length_scale), "--time-scale", repr(g.time_scale),
-        "--start", repr(t.start[0]), repr(t.start[1]),
-        "--t0", repr(t.t0),
-        "--autopilot", spec.mission.autopilot,
-        "--speedup", repr(speedup),
-    ]  # fmt: skip
+    argv, _ = sitl_arguments(spec, plan, speedup=speedup)
+    return ["--connect", sitl_url(gcs_url), *argv]
 
 
 class VehicleView(Vertical):
@@ -241,16 +224,16 @@ class VehicleView(Vertical):
         plan = self.app.current_plan()
         self.busy.add("sitl")
         self.query_one("#vehicle-sitl", Static).update("SITL: starting ...")
-        fitted = f"fitted to the plan, {self.way}" if plan is not None else "no plan yet"
+        fitted = "fitted to the plan" if plan is not None else "no plan yet"
         self.say(f"starting SITL x{speedup:g} ({fitted}) -> {target}")
-        self._start_sitl(self.app.current_spec(), plan, self.url(), speedup, self.way)
+        self._start_sitl(self.app.current_spec(), plan, self.url(), speedup)
 
     @work(thread=True, group="sitl")
-    def _start_sitl(self, spec: Any, plan: Any, url: str, speedup: float, way: str) -> None:
+    def _start_sitl(self, spec: Any, plan: Any, url: str, speedup: float) -> None:
         from sitl.launcher import SitlProcess
 
         try:
-            sitl = SitlProcess(sitl_args(spec, plan, url, speedup, way)).start()
+            sitl = SitlProcess(sitl_args(spec, plan, url, speedup)).start()
         except Exception as exc:  # SitlError, DcsError, OSError: shown, never raised
             self.post_message(self.Failed("SITL", f"SITL failed to start: {exc}"))
             return
