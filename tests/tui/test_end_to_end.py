@@ -15,16 +15,16 @@ from dcs_gcs.plan import Plan
 from dcs_gcs.tui.views.vehicle import VehicleView
 from sitl.launcher import free_udp_port
 
-#: Small planner settings (m = 5 as required; fewer sets, orderings and nodes: fast).
+#: Small planner settings (m = 5 as required; fewer sets, orderings and nodes), keeping the
+#: E term so that planning lasts long enough (seconds) for a key pressed meanwhile to tell.
 SMALL = {
     "planner.m": "5",
     "planner.c1": "2",
     "planner.c2": "2",
     "trajectory.nodes": "4",
-    "trajectory.weights": "1.0, 0.0, 0.1",  # no E term: the NLP solves fast
 }
 OPTIONAL = {"planner.candidates": "1"}
-SPEEDUP = "8"  # higher speed-ups shrink the vehicle's protocol timeouts below a busy CI's latency
+SPEEDUP = "8"  # about 60 s of vehicle time in under 8 s
 
 
 def _pid_alive(pid: int) -> bool:
