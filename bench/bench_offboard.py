@@ -99,8 +99,7 @@ def run_once(via: str, speedup: float, seconds: float, rate: float) -> dict:
     from sitl.launcher import SitlProcess
 
     plan = straight_plan(seconds)
-    loss_t = max(0.5, 0.25 * speedup)  # stream-loss timeout: 0.25 wall s at the speed-up
-    params = {"SIM_POS_P": 2, "SIM_MAX_SPD": 10, "SIM_OFF_LOSS_T": loss_t}
+    params = {"SIM_MAX_SPD": 10}
     argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", f"{speedup:g}"]
     for name, value in params.items():
         argv += ["--param", f"{name}={value:g}"]

@@ -38,8 +38,7 @@ def run(capsys, *argv):
 @pytest.fixture(scope="module")
 def vehicle():
     """A SITL (x10, a vehicle able to fly the plan) for the whole module; its GCS URL."""
-    argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", "10", "--param", "SIM_POS_P=2"]
-    argv += ["--param", "SIM_OFF_LOSS_T=5"]
+    argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", "10", "--param", "SIM_MAX_SPD=10"]
     proc = SitlProcess(argv).start()
     try:
         yield f"udpout:127.0.0.1:{proc.local_port}"

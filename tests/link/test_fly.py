@@ -22,8 +22,11 @@ from sitl.launcher import SitlProcess
 
 SPEEDUP = 10.0
 SHORT = np.array([[0.1, 0.1], [0.3, 0.3], [0.5, 0.25]])
-#: a vehicle able to fly the plan; a stream-loss timeout that survives a busy machine
-VEHICLE = ("--param", "SIM_POS_P=2", "--param", "SIM_OFF_LOSS_T=5")
+#: a vehicle able to fly the plan
+VEHICLE = (
+    "--param",
+    "SIM_MAX_SPD=10",
+)
 KEY = "5a" * 32
 
 

@@ -173,7 +173,7 @@ def test_what_mavsdk_cannot_do():
 def test_mission_progress_and_arming(sitl, plan_factory):
     short = np.array([[0.1, 0.1], [0.3, 0.3], [0.5, 0.25]])
     mission = plan_to_mission(plan_factory(spacing=10.0, points=short))
-    url = sitl("--param", "SIM_POS_P=2")
+    url = sitl()
     with MavsdkLink(url, timeout=10.0) as link:
         link.upload(mission.items)
         link.arm()

@@ -23,10 +23,11 @@ from dcs_gcs.spec import MissionSpec
 from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
 
-#: A vehicle able to fly the test plan, with a stream-loss timeout that survives a loaded
-#: machine at the speed-up (the SITL's 0.5 s default is 0.05 wall s at x10; stalls of 0.1 s
-#: and more happen on a busy CI machine).
-VEHICLE = ("--param", "SIM_POS_P=2", "--param", "SIM_OFF_LOSS_T=5")
+#: A vehicle able to fly the test plan.
+VEHICLE = (
+    "--param",
+    "SIM_MAX_SPD=10",
+)
 
 
 def rest_plan(points=((0.1, 0.1), (0.35, 0.3), (0.6, 0.2)), speed=0.3, nodes=6) -> Plan:
@@ -155,9 +156,7 @@ def test_streamer_follows_the_plan_within_the_acceptance_radius(sitl, tmp_path):
 def test_setpoint_rate_on_the_vehicle_clock():
     """Setpoints as the vehicle receives them, on its own clock (in-process SITL)."""
     plan = rest_plan(points=((0.1, 0.1), (0.3, 0.2), (0.45, 0.1)))
-    cfg = SitlConfig(
-        connect="udpin:127.0.0.1:0", speedup=4.0, params={"SIM_POS_P": 2.0, "SIM_OFF_LOSS_T": 5.0}
-    )
+    cfg = SitlConfig(connect="udpin:127.0.0.1:0", speedup=4.0)
     vehicle = start_vehicle(cfg)
     arrivals: list[float] = []
     accept = vehicle.offboard.accept

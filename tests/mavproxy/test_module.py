@@ -22,12 +22,8 @@ from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.plan import Plan
 from sitl.launcher import free_udp_port
 
-#: dcs-sitl at 10x, able to hold the plan's speeds: its position controller otherwise slows
-#: to SIM_POS_P * distance before every densified waypoint (3x the planned duration). Not
-#: faster: the vehicle's mission timeouts run on its clock (250 ms per item is 25 ms of wall
-#: time at 10x), and at 20x MAVProxy's main loop sometimes answers too late (the vehicle
-#: cancels the upload).
-FAST_VEHICLE = ("--speedup", "5", "--param", "SIM_MAX_SPD=10", "--param", "SIM_POS_P=2")
+#: dcs-sitl at 10x, able to hold the plan's speeds (up to 10 m/s through the water).
+FAST_VEHICLE = ("--speedup", "10", "--param", "SIM_MAX_SPD=10")
 LOAD = "module load dcs_gcs.mavproxy"
 LOADED = r"Loaded module dcs_gcs\.mavproxy"
 #: A small plan: 3 waypoints, one shuffled ordering, few time nodes (a few seconds of IPOPT).

@@ -23,7 +23,8 @@ def test_a_vehicle_that_never_answers(tui):
         app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{free_udp_port()}"
         app.query_one("#vehicle-target").value = "1:x"
         await pilot.press("escape", "c")
-        assert "target '1:x': expected SYS[:COMP]" in tui.log_text(app)
+        bad_target = "target '1:x': expected SYS[:COMP]"
+        await tui.until(pilot, lambda: bad_target in tui.log_text(app), what="bad target")
         app.query_one("#vehicle-target").value = "1:1"
         app.query_one("#vehicle-url").value = "udpin:nowhere"
         await pilot.press("escape", "c")
@@ -36,7 +37,7 @@ def test_a_vehicle_that_never_answers(tui):
         assert any("no heartbeat from system 1 component 1" in n for n in tui.notifications(app))
         assert view.conn is None and "failed" in str(app.query_one("#vehicle-link").render())
         await pilot.press("u")  # upload without a link or plan: a message, nothing else
-        assert "nothing to upload" in tui.log_text(app)
+        await tui.until(pilot, lambda: "nothing to upload" in tui.log_text(app), what="refusal")
         await pilot.press("1", "right_square_bracket")  # the app keeps working
         assert app.query_one("#flow-map").caption == "t = 0.50"
 
@@ -118,9 +119,8 @@ def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
 def test_offboard_stream_then_return_to_launch(tui, tmp_path):
     goal = tui.hand_made_plan(tmp_path / "plan.json", short=True).spec.trajectory.goal
     port = free_udp_port()
-    # a stream-loss timeout of 5 simulated seconds: a busy test machine may pause the stream
     args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "4"]
-    with SitlProcess([*args, "--param", "SIM_OFF_LOSS_T=5"]):
+    with SitlProcess(args):
 
         async def scenario(app, pilot):
             await tui.flow_loaded(app, pilot)
