@@ -17,10 +17,10 @@ from dcs_gcs.errors import DcsError
 
 COMMAND_MODULES: tuple[str, ...] = (
     "dcs_gcs.cli.science",
-    "dcs_gcs.cli.tui_cmd",
-    "dcs_gcs.cli.mission_cmds",
     "dcs_gcs.cli.planning",
+    "dcs_gcs.cli.mission_cmds",
     "dcs_gcs.cli.flight_cmds",
+    "dcs_gcs.cli.tui_cmd",
 )
 
 

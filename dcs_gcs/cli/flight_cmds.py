@@ -89,7 +89,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--speedup", type=float, default=DEMO_SPEEDUP, help="SITL speed-up (20)")
     d.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
     d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
-    d.add_argument("--spec", metavar="SPEC.toml", help="mission spec (default: the paper's)")
+    d.add_argument(
+        "--spec",
+        metavar="SPEC.toml",
+        help="mission spec (default: the built-in defaults, double gyre, m = 5)",
+    )
     d.add_argument("--plan", metavar="DIR/plan.json", help="fly this plan instead of planning one")
     d.add_argument(
         "--signing-key",
