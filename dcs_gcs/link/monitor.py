@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.pump import MessagePump
 
 #: Sequence gaps at least this large are taken as reordered or repeated packets, not loss.
 _REORDER_GAP = 128
@@ -173,43 +174,12 @@ class LinkMonitor:
         )
 
 
-class MonitorThread:
+class MonitorThread(MessagePump):
     """Feed a :class:`LinkMonitor` from a live connection on a daemon thread.
 
     Use as a context manager or call :meth:`start` / :meth:`stop`.
     """
 
     def __init__(self, conn: Any, monitor: LinkMonitor):
-        self.conn = conn
+        super().__init__(conn, None, monitor.add, "link monitor")
         self.monitor = monitor
-        self._stop = threading.Event()
-        self._sub = None
-        self._thread: threading.Thread | None = None
-
-    def start(self) -> MonitorThread:
-        self._sub = self.conn.subscribe(None, from_target=False)
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="link monitor", daemon=True)
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            msg = self._sub.get(0.1)
-            if msg is not None:
-                self.monitor.add(msg)
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        if self._sub is not None:
-            self._sub.close()
-            self._sub = None
-
-    def __enter__(self) -> MonitorThread:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()

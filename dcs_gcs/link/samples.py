@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.pump import MessagePump
 from dcs_gcs.link.tlog import read_tlog
 
 SAMPLE_MESSAGES = ("WIND_COV", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
@@ -188,42 +189,20 @@ def samples_from_tlog(
     return extractor.samples(), extractor.track()
 
 
-class SampleRecorder:
+class SampleRecorder(MessagePump):
     """Feed a :class:`SampleExtractor` from a live ``MavConnection`` on a background thread.
 
     Use as a context manager; :meth:`samples` / :meth:`track` may be called at any time.
     """
 
     def __init__(self, conn: Any, extractor: SampleExtractor):
-        self.conn = conn
+        super().__init__(conn, SAMPLE_MESSAGES, self._add, "samples")
         self.extractor = extractor
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._sub = None
-        self._thread: threading.Thread | None = None
 
-    def start(self) -> SampleRecorder:
-        self._sub = self.conn.subscribe(SAMPLE_MESSAGES, from_target=False)
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="samples", daemon=True)
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            msg = self._sub.get(0.1)
-            if msg is not None:
-                with self._lock:
-                    self.extractor.add(msg)
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        if self._sub is not None:
-            self._sub.close()
-            self._sub = None
+    def _add(self, msg: Any) -> None:
+        with self._lock:
+            self.extractor.add(msg)
 
     def samples(self) -> FlowSamples:
         with self._lock:
@@ -232,9 +211,3 @@ class SampleRecorder:
     def track(self) -> Track:
         with self._lock:
             return self.extractor.track()
-
-    def __enter__(self) -> SampleRecorder:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
