@@ -22,6 +22,25 @@ def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) 
         parser.add_argument("--flow", default="double-gyre", metavar="FLOW", help=help_text)
 
 
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--connect``, ``--target``, ``--signing-key``, ``--baud``, ``--timeout``."""
+    parser.add_argument(
+        "--connect",
+        required=True,
+        metavar="URL",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
+        "(MAVSDK's udpin://HOST:PORT forms too)",
+    )
+    parser.add_argument(
+        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
+    )
+    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
+    parser.add_argument("--baud", type=int, help="serial baud rate (default 57600)")
+    parser.add_argument(
+        "--timeout", type=float, default=5.0, help="seconds to wait for the vehicle (5)"
+    )
+
+
 def add_json_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 

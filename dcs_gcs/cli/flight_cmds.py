@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.link.simulator import SENSOR_NOISE, sitl_arguments
 from dcs_gcs.progress import ProgressBar
@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "end with the vehicle left in HOLD, and record every message to a .tlog.",
     )
     f.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
-    _link_arguments(f)
+    add_link_arguments(f)
     f.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
     f.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
     f.add_argument("--log", metavar="FILE", help="the .tlog to write (default: DIR/flight.tlog)")
@@ -108,24 +108,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_flag(d)
     d.set_defaults(func=cmd_demo)
-
-
-def _link_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--connect",
-        required=True,
-        metavar="URL",
-        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
-        "(MAVSDK's udpin://HOST:PORT forms too)",
-    )
-    parser.add_argument(
-        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
-    )
-    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
-    parser.add_argument("--baud", type=int, help="serial baud rate (default 57600)")
-    parser.add_argument(
-        "--timeout", type=float, default=5.0, help="seconds to wait for the vehicle (5)"
-    )
 
 
 @contextlib.contextmanager

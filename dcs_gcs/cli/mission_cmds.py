@@ -12,7 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn
 
@@ -43,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     u.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     add_link_arguments(u)
+    u.add_argument("--tlog", metavar="FILE", help="record the link to a .tlog")
     u.add_argument("--via", choices=sorted(UPLOADERS), default="pymavlink", help="upload backend")
     u.add_argument(
         "--attempts",
@@ -52,26 +53,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_flag(u)
     u.set_defaults(func=cmd_upload)
-
-
-def add_link_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--connect``, ``--target``, ``--signing-key``, ``--baud``, ``--timeout``, ``--tlog``."""
-    parser.add_argument(
-        "--connect",
-        required=True,
-        metavar="URL",
-        help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
-        "(MAVSDK's udpin://HOST:PORT forms too)",
-    )
-    parser.add_argument(
-        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
-    )
-    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
-    parser.add_argument("--baud", type=int, help="serial baud rate (default 57600)")
-    parser.add_argument(
-        "--timeout", type=float, default=5.0, help="seconds to wait for a heartbeat (5)"
-    )
-    parser.add_argument("--tlog", metavar="FILE", help="record the link to a .tlog")
 
 
 def load_plan(path: str):
