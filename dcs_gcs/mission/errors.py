@@ -21,3 +21,13 @@ class MissionFileError(SpecError):
         self.problem = problem
         where = f"{self.path}:{self.line}" if self.line else self.path
         super().__init__(f"{where}: {field}: {problem}")
+
+
+def read_text(path: Path) -> str:
+    """The file's UTF-8 text, or a :class:`MissionFileError` naming why it cannot be read."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionFileError(path, 0, "file", "no such file") from None
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(path, 0, "file", f"not UTF-8 text ({exc.reason})") from None

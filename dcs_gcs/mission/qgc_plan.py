@@ -26,7 +26,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from dcs_gcs.mission.errors import MissionFileError
+from dcs_gcs.mission.errors import MissionFileError, read_text
 from dcs_gcs.mission.items import ABSOLUTE_FRAMES, Mission, MissionItem, plain_xy
 
 FIRMWARE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
@@ -98,12 +98,7 @@ def _nan_to_null(v: float) -> float | None:
 def read_plan(path: str | Path) -> Mission:
     """Read a QGC ``.plan`` file into a :class:`Mission` (items numbered from 0)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionFileError(path, 0, "file", "no such file") from None
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(path, 0, "file", f"not UTF-8 text ({exc.reason})") from None
+    text = read_text(path)
     try:
         doc = _LineDecoder().decode(text)
     except json.JSONDecodeError as exc:

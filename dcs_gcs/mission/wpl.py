@@ -21,7 +21,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from dcs_gcs.mission.errors import MissionFileError
+from dcs_gcs.mission.errors import MissionFileError, read_text
 from dcs_gcs.mission.items import Mission, MissionItem, plain_xy
 from dcs_gcs.spec import AUTOPILOTS
 
@@ -96,12 +96,7 @@ def read_wpl(path: str | Path, autopilot: str = "px4") -> Mission:
     if autopilot not in AUTOPILOTS:
         raise ValueError(f"autopilot must be one of {AUTOPILOTS}, got {autopilot!r}")
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionFileError(path, 0, "file", "no such file") from None
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(path, 0, "file", f"not UTF-8 text ({exc.reason})") from None
+    text = read_text(path)
     lines = text.splitlines()
     if not lines or lines[0].strip() != HEADER:
         got = lines[0].strip() if lines else ""
