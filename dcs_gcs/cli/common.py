@@ -7,9 +7,6 @@ import json
 import sys
 from typing import Any
 
-from dcs_gcs.errors import DcsError
-from dcs_gcs.flow import FlowField, load_flow
-
 
 def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) -> None:
     """FLOW: ``double-gyre`` (default) or a ``.npz`` / ``.nc`` file."""
@@ -43,16 +40,6 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def open_flow(source: str) -> FlowField:
-    """Load a flow, turning any unreadable input into a one-line :class:`DcsError`."""
-    try:
-        return load_flow(source)
-    except DcsError:
-        raise
-    except (OSError, ValueError) as exc:
-        raise DcsError(f"{source}: {exc}") from None
 
 
 def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:

@@ -6,7 +6,7 @@ import argparse
 import time
 from typing import Any
 
-from dcs_gcs.cli.common import add_flow_argument, add_json_flag, emit, open_flow
+from dcs_gcs.cli.common import add_flow_argument, add_json_flag, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn, report
 
@@ -63,10 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _snapshots(source: str, progress: ProgressFn | None):
-    from dcs_gcs.flow import sample
+    from dcs_gcs.flow import load_flow, sample
 
     report(progress, 0, 3, "loading flow")
-    flow = open_flow(source)
+    flow = load_flow(source)
     report(progress, 1, 3, "sampling")
     return flow, sample(flow)
 

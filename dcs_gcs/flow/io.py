@@ -25,7 +25,8 @@ def load_flow(source: str | Path, **params: float) -> FlowField:
     path to a ``.npz`` / ``.nc`` file.
 
     Keyword arguments set the built-in flow's parameters (``A``, ``epsilon``, ``omega``,
-    grid ``nx``, ``ny``, ``t_end``, ``dt``); they are an error for files.
+    grid ``nx``, ``ny``, ``t_end``, ``dt``); they are an error for files. Anything that
+    cannot be loaded is a :class:`FlowDataError` naming the source.
     """
     text = str(source)
     names = "', '".join(BUILTIN_FLOWS)
@@ -47,10 +48,15 @@ def load_flow(source: str | Path, **params: float) -> FlowField:
         raise FlowDataError(f"{path}: no such file (FLOW is '{names}' or a .npz / .nc file)")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        return load_npz(path)
-    if suffix in (".nc", ".nc4", ".netcdf", ".cdf"):
-        return load_netcdf(path)
-    raise FlowDataError(f"{path}: unknown flow file type '{suffix}' (expected .npz or .nc)")
+        loader = load_npz
+    elif suffix in (".nc", ".nc4", ".netcdf", ".cdf"):
+        loader = load_netcdf
+    else:
+        raise FlowDataError(f"{path}: unknown flow file type '{suffix}' (expected .npz or .nc)")
+    try:
+        return loader(path)
+    except (OSError, ValueError) as exc:  # unreadable file, or values of the wrong kind
+        raise FlowDataError(f"{path}: {exc}") from None
 
 
 def load_npz(path: str | Path) -> GriddedFlow:

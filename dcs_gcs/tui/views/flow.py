@@ -70,8 +70,7 @@ def load_flow_data(source: str) -> FlowData:
     The last few results are kept, keyed by the source and, for files, their size and
     modification time, so loading the same flow again is instant.
     """
-    from dcs_gcs.cli.common import open_flow
-    from dcs_gcs.flow import sample
+    from dcs_gcs.flow import load_flow, sample
     from dcs_gcs.pod import POD
 
     path = Path(source)
@@ -80,7 +79,7 @@ def load_flow_data(source: str) -> FlowData:
     with _CACHE_LOCK:
         if key in _CACHE:
             return _CACHE[key]
-    flow = open_flow(source)
+    flow = load_flow(source)
     snapshots = sample(flow)
     pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots.matrix(copy=False))
     data = FlowData(source, flow, snapshots, pod)
