@@ -4,7 +4,8 @@ A spec has five tables, every key optional (defaults below)::
 
     [flow]        source = "double-gyre" | "path/to/file.npz|.nc"; A, epsilon, omega
     [planner]     m, method, c1, c2, ordering, modes, noise, seed, keep_out
-    [trajectory]  start, goal, v_max, weights = [a1, a2, a3], t0, speed_limit, nodes
+    [trajectory]  start, goal, v_max, a_max, rest_at_ends, weights = [a1, a2, a3], t0,
+                  speed_limit, nodes
     [geo]         lat, lon, alt, length_scale, time_scale
     [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot
 
@@ -14,6 +15,7 @@ Errors name the file and the key: ``spec.toml: planner.m must be an integer >= 1
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,11 +73,18 @@ class PlannerSpec:
 
 @dataclass
 class TrajectorySpec:
-    """Trajectory problem: start g1, goal g2, speed limit, cost weights J = a1 D + a2 E + a3 F.
+    """Trajectory problem: start g1, goal g2, vehicle limits, cost weights J = a1 D + a2 E + a3 F.
 
-    ``t0`` is the start time in flow time; ``speed_limit`` bounds the speed relative to the
-    water (``relative``, the paper's) or over ground (``ground``); ``nodes`` node intervals
-    per segment (between consecutive waypoints).
+    ``t0`` is the start time in flow time; ``speed_limit`` bounds the speed ``v_max``
+    relative to the water (``relative``, the paper's) or over ground (``ground``); ``nodes``
+    node intervals per segment (between consecutive waypoints).
+
+    ``a_max`` is the vehicle's largest acceleration over ground, in domain units per
+    flow-time unit squared: ``a[m/s^2] = a_max * length_scale / time_scale**2`` (the geo
+    frame's scales); the default 2.0 is 2 m/s^2 with the default 100 m and 10 s per unit.
+    ``rest_at_ends``: the vehicle starts at rest at g1 and ends at rest at g2 (ground
+    velocity zero there), as a real vehicle waiting at the start does. The paper has
+    neither constraint (``missions/paper.toml`` relaxes both).
 
     The default weights make the three terms comparable on the default mission (D about 8,
     F about 4, E about 1.5e-3 with 1 % noise): time first, energy shapes the path, and
@@ -85,6 +94,8 @@ class TrajectorySpec:
     start: list[float] = field(default_factory=lambda: [0.1, 0.1])
     goal: list[float] = field(default_factory=lambda: [1.9, 0.9])
     v_max: float = 0.7
+    a_max: float = 2.0
+    rest_at_ends: bool = True
     weights: list[float] = field(default_factory=lambda: [1.0, 1000.0, 1.0])
     t0: float = 0.0
     speed_limit: str = "relative"
@@ -189,6 +200,13 @@ class MissionSpec:
             value = getattr(t, key)
             need(len(value) == 2, f"trajectory.{key}", "[x, y]", value)
         need(t.v_max > 0, "trajectory.v_max", "a number > 0", t.v_max)
+        need(math.isfinite(t.a_max) and t.a_max > 0, "trajectory.a_max", "a number > 0", t.a_max)
+        need(
+            isinstance(t.rest_at_ends, bool),
+            "trajectory.rest_at_ends",
+            "true or false",
+            t.rest_at_ends,
+        )
         need(
             len(t.weights) == 3 and all(w >= 0 for w in t.weights) and any(t.weights),
             "trajectory.weights",
@@ -237,7 +255,10 @@ def _build(kind: type, table: Any, where: str):
     values = {}
     for name, value in table.items():
         default = getattr(kind(), name)
-        if isinstance(default, float) or (default is None and name in ("A", "epsilon", "omega")):
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise SpecError(f"{where}.{name}: expected true or false, got {value!r}")
+        elif isinstance(default, float) or (default is None and name in ("A", "epsilon", "omega")):
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise SpecError(f"{where}.{name}: expected a number, got {value!r}")
             value = float(value)

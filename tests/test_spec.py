@@ -11,6 +11,20 @@ def test_default_round_trip(tmp_path):
     assert MissionSpec.load(path) == spec
 
 
+def test_vehicle_limits_round_trip(tmp_path):
+    spec = MissionSpec()
+    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (2.0, True)
+    spec.trajectory.a_max, spec.trajectory.rest_at_ends = 3.5, False
+    path = tmp_path / "spec.toml"
+    spec.save(path)
+    assert "a_max = 3.5" in path.read_text() and "rest_at_ends = false" in path.read_text()
+    back = MissionSpec.load(path)
+    assert (back.trajectory.a_max, back.trajectory.rest_at_ends) == (3.5, False)
+    path.write_text("[trajectory]\na_max = 4\nrest_at_ends = true\n")
+    spec = MissionSpec.load(path)
+    assert spec.trajectory.a_max == 4.0 and isinstance(spec.trajectory.a_max, float)
+
+
 def test_partial_file_keeps_defaults(tmp_path):
     path = tmp_path / "spec.toml"
     path.write_text('name = "lake"\n[planner]\nm = 3\n[geo]\nlat = 10\n')
@@ -30,6 +44,11 @@ def test_partial_file_keeps_defaults(tmp_path):
         ("[trajectory]\nstart = [1.0]\n", "trajectory.start must be [x, y]"),
         ("[trajectory]\nv_max = -1\n", "trajectory.v_max must be a number > 0"),
         ("[trajectory]\nweights = [0, 0, 0]\n", "trajectory.weights"),
+        ("[trajectory]\na_max = 0\n", "trajectory.a_max must be a number > 0, got 0.0"),
+        ("[trajectory]\na_max = -2.0\n", "trajectory.a_max must be a number > 0"),
+        ("[trajectory]\na_max = inf\n", "trajectory.a_max must be a number > 0, got inf"),
+        ("[trajectory]\na_max = 'fast'\n", "trajectory.a_max: expected a number"),
+        ("[trajectory]\nrest_at_ends = 1\n", "trajectory.rest_at_ends: expected true or false"),
         ("[geo]\nlat = 123\n", "not a valid lat/lon"),
         ("[mission]\nautopilot = 'inav'\n", "mission.autopilot must be one of"),
         ("[planner]\nkeep_out = [[1, 0, 0, 1]]\n", "planner.keep_out[0]"),

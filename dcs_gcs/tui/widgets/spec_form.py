@@ -57,6 +57,8 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("trajectory", "start", "start"),
     Field("trajectory", "goal", "goal"),
     Field("trajectory", "v_max", "v_max"),
+    Field("trajectory", "a_max", "a_max"),
+    Field("trajectory", "rest_at_ends", "rest ends"),
     Field("trajectory", "weights", "a1,a2,a3"),
     Field("trajectory", "t0", "t0"),
     Field("trajectory", "speed_limit", "limit", SPEED_LIMITS),
@@ -108,6 +110,8 @@ def format_value(value: Any, top: bool = True) -> str:
     """A spec value as the text a field shows (the inverse of :func:`parse_value`)."""
     if value is None:
         return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, list):
         inner = ", ".join(format_value(v, top=False) for v in value)
         flat = not any(isinstance(v, list) for v in value)
