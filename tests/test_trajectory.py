@@ -22,6 +22,17 @@ def dense(traj, per_interval=200):
     return t, pos, vel
 
 
+def dense_acceleration(traj, per_interval=200):
+    """|acceleration| inside every node interval by central differences of ``traj.at``'s
+    velocity (exact for the spline's quadratic velocity; not the optimiser's formula)."""
+    s = np.linspace(0.001, 0.999, per_interval)
+    h = np.diff(traj.t)
+    t = (traj.t[:-1, None] + h[:, None] * s).ravel()
+    d = np.repeat(h, per_interval) * 1e-4
+    acc = (traj.at(t + d)[1] - traj.at(t - d)[1]) / (2 * d[:, None])
+    return np.linalg.norm(acc, axis=1)
+
+
 def fine_energy(traj, flow, order=20):
     """F by Gauss-Legendre with ``order`` points per node interval (not the NLP's rule)."""
     x, w = np.polynomial.legendre.leggauss(order)
@@ -64,6 +75,66 @@ def test_relative_speed_never_exceeds_vmax_between_nodes(solved, gyre):
     assert speed.max() <= 0.7 + 1e-6
     # the optimum is time-heavy, so it rides the limit somewhere
     assert speed.max() > 0.69
+
+
+@pytest.fixture(scope="module")
+def limited(gyre):
+    """A vehicle at rest at both ends with a_max = 2 (2 m/s^2 at 100 m and 10 s per unit)."""
+    opt = TrajectoryOptimizer(gyre, 2, v_max=0.7, a_max=2.0, rest_at_ends=True, nodes=6)
+    points = np.vstack([START, WAYPOINTS, GOAL])
+    return opt, points, opt.solve(points, weights=(1.0, 0.0, 1.0))
+
+
+def test_rest_at_ends_and_acceleration_limit_hold_everywhere(limited, solved, gyre):
+    _, points, res = limited
+    traj = res.trajectory
+    assert res.success
+    np.testing.assert_array_equal(traj.velocity[[0, -1]], 0.0)  # at rest at start and goal
+    pos, _ = traj.at(traj.t[traj.waypoint_nodes])
+    np.testing.assert_allclose(pos, points, atol=1e-6)
+    acc = dense_acceleration(traj)
+    assert acc.max() <= 2.0 + 1e-6
+    assert acc.max() > 1.99  # the limit binds: it shapes the path
+    assert res.acceleration == pytest.approx(acc.max(), abs=1e-4)
+    t, pos, vel = dense(traj)
+    u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+    assert gyre.bounds.contains(pos[:, 0], pos[:, 1], tol=1e-12).all()
+    # the unlimited vehicle starts at speed, accelerates harder and arrives sooner
+    free = solved[2]
+    assert np.linalg.norm(free.trajectory.velocity[0]) > 0.5
+    assert dense_acceleration(free.trajectory).max() > 4.0
+    assert free.D < res.D
+    assert pytest.approx(fine_energy(traj, gyre), rel=1e-6) == res.F
+    assert pytest.approx(traj.duration, rel=1e-12) == res.D
+
+
+@pytest.mark.parametrize("a_max", [5.0, 50.0])
+def test_acceleration_limit_that_binds_at_a_few_turns_or_not_at_all(solved, gyre, a_max):
+    """Limits above the guess's needs: the problem without them is solved first and kept
+    when it complies (50), or slowed down and re-solved with them (5)."""
+    opt = TrajectoryOptimizer(gyre, 2, v_max=0.7, a_max=a_max, nodes=6)
+    _, points, free = solved
+    res = opt.solve(points, weights=(1.0, 0.0, 1.0))
+    acc = dense_acceleration(res.trajectory)
+    assert res.success and acc.max() <= a_max + 1e-6
+    if a_max > acc.max() + 1:
+        assert pytest.approx(free.J, rel=1e-6) == res.J  # the unlimited optimum complies
+    else:
+        assert acc.max() > a_max - 0.01 and res.J > free.J
+    t, pos, vel = dense(res.trajectory)
+    u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+
+
+def test_waypoint_unreachable_under_the_acceleration_limit_is_named(gyre):
+    # from rest, 1.8 units need 2 sqrt(1.8 / a) = 85 time units at a = 1e-3; at most 20 allowed
+    opt = TrajectoryOptimizer(gyre, 0, a_max=1e-3, rest_at_ends=True, nodes=4)
+    with pytest.raises(InfeasibleError) as info:
+        opt.solve(np.vstack([START, GOAL]))
+    msg = str(info.value)
+    assert msg.startswith("goal (1.9, 0.9) cannot be reached from start (0.1, 0.1)")
+    assert "a_max = 0.001" in msg and "acceleration limit" in msg and "\n" not in msg
 
 
 def test_stays_in_domain(solved, gyre):
@@ -164,15 +235,23 @@ def test_unreachable_waypoint_against_the_current_is_named():
     assert "\n" not in msg
 
 
-def test_gridded_flow_with_masked_cells_is_avoided():
+def test_rest_in_a_current_faster_than_vmax_is_named():
+    opt = TrajectoryOptimizer(_river(1.0), 1, v_max=0.3, rest_at_ends=True, nodes=4)
+    with pytest.raises(InfeasibleError, match=r"^start \(1.5, 0.5\): the flow there \(1\) is"):
+        opt.solve(np.array([[1.5, 0.5], [0.5, 0.5], [1.8, 0.5]]))
+
+
+@pytest.mark.parametrize("vehicle", [{}, {"a_max": 0.5, "rest_at_ends": True}])
+def test_gridded_flow_with_masked_cells_is_avoided(vehicle):
     mask = np.zeros((11, 21), dtype=bool)
     mask[4:7, 9:12] = True  # an island around (1.0, 0.5)
     flow = _river(0.1, mask)
     boxes = masked_boxes(flow)
     assert boxes.shape == (1, 4)
     np.testing.assert_allclose(boxes[0], [0.85, 1.15, 0.35, 0.65])
-    opt = TrajectoryOptimizer(flow, 0, v_max=0.5, nodes=12)
+    opt = TrajectoryOptimizer(flow, 0, v_max=0.5, nodes=12, **vehicle)
     res = opt.solve(np.array([[0.4, 0.5], [1.6, 0.5]]))
+    assert res.success
     _, pos, vel = dense(res.trajectory, 400)
     b = boxes[0]
     inside = (pos[:, 0] > b[0]) & (pos[:, 0] < b[1]) & (pos[:, 1] > b[2]) & (pos[:, 1] < b[3])
@@ -180,6 +259,9 @@ def test_gridded_flow_with_masked_cells_is_avoided():
     t, _, _ = dense(res.trajectory, 400)
     u, v = flow.velocity(pos[:, 0], pos[:, 1], t)
     assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.5 + 1e-6
+    if vehicle:
+        np.testing.assert_array_equal(res.trajectory.velocity[[0, -1]], 0.0)
+        assert 0.49 < dense_acceleration(res.trajectory).max() <= 0.5 + 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -190,9 +272,10 @@ def model():
     return HarmonicModel().fit(pod, snaps, period=flow.period)
 
 
-def test_information_term_is_the_models_and_lowers_j(gyre, model):
+@pytest.mark.parametrize("vehicle", [{}, {"a_max": 2.0, "rest_at_ends": True}])
+def test_information_term_is_the_models_and_lowers_j(gyre, model, vehicle):
     sigma = 0.01 * model.velocity_rms_
-    opt = TrajectoryOptimizer(gyre, 1, nodes=6, error_model=model, sigma=sigma)
+    opt = TrajectoryOptimizer(gyre, 1, nodes=6, error_model=model, sigma=sigma, **vehicle)
     points = np.vstack([START, [1.0, 0.7], GOAL])
     weights = (1.0, 1000.0, 1.0)
     plain = opt.solve(points, weights=(1.0, 0.0, 1.0))
@@ -213,3 +296,6 @@ def test_information_term_is_the_models_and_lowers_j(gyre, model):
     t, pos, vel = dense(traj)
     u, v = gyre.velocity(pos[:, 0], pos[:, 1], t)
     assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+    if vehicle:
+        np.testing.assert_array_equal(traj.velocity[[0, -1]], 0.0)
+        assert dense_acceleration(traj).max() <= 2.0 + 1e-6

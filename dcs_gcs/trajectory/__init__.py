@@ -1,6 +1,11 @@
 """Trajectory optimisation through ordered waypoints in a time-varying flow."""
 
-from dcs_gcs.trajectory.evaluate import energy, quadrature_samples, speed_excess
+from dcs_gcs.trajectory.evaluate import (
+    accelerations,
+    energy,
+    quadrature_samples,
+    speed_excess,
+)
 from dcs_gcs.trajectory.optimizer import (
     ErrorModel,
     TrajectoryOptimizer,
@@ -12,6 +17,7 @@ __all__ = [
     "ErrorModel",
     "TrajectoryOptimizer",
     "TrajectoryResult",
+    "accelerations",
     "clearance",
     "energy",
     "masked_boxes",

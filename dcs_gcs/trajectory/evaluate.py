@@ -10,7 +10,9 @@ Definitions (they are what the NLP optimises and what the plan reports):
 - ``E``: the error model's expected relative reconstruction error from the samples at the
   nodes, trapezoid weights in time (see :class:`dcs_gcs.reconstruct.HarmonicModel`).
 - The relative speed ``|ground velocity - flow|`` (or the ground speed) must stay within
-  ``v_max`` everywhere, between nodes too.
+  ``v_max`` everywhere, between nodes too; the acceleration over ground within ``a_max``
+  (on a node interval it is linear in time, so it is largest at an end; a C1 spline's
+  acceleration jumps at the nodes).
 """
 
 from __future__ import annotations
@@ -82,3 +84,16 @@ def positions_dense(traj: Trajectory, samples: int = 64) -> np.ndarray:
     """Positions ``(N - 1, samples, 2)`` sampled densely on every node interval."""
     pos, _ = traj.at(interval_points(traj, np.linspace(0.0, 1.0, samples)))
     return pos
+
+
+def accelerations(traj: Trajectory, samples: int = 64) -> np.ndarray:
+    """Ground accelerations ``(N - 1, samples, 2)`` on every node interval, both ends included.
+
+    The second derivative of the cubic Hermite interpolant, interval by interval (one-sided
+    at the nodes, where a C1 spline's acceleration jumps).
+    """
+    s = np.linspace(0.0, 1.0, samples)[None, :, None]
+    h = np.diff(traj.t)[:, None, None]
+    p0, p1 = traj.xy[:-1, None], traj.xy[1:, None]
+    m0, m1 = traj.velocity[:-1, None] * h, traj.velocity[1:, None] * h
+    return ((12 * s - 6) * (p0 - p1) + (6 * s - 4) * m0 + (6 * s - 2) * m1) / h**2
