@@ -16,7 +16,8 @@ Steps (the paper's Algorithm 1, with its gaps filled):
 4. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
    ``planner.ordering = "search"``, the ``planner.candidates`` best orders of the flow-aware
    search (:mod:`dcs_gcs.ordering`).
-5. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering):
+5. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering;
+   the vehicle's ``v_max`` and ``a_max``, at rest at the ends with ``rest_at_ends``):
    first without ``E`` from straight legs timed by the leg estimate, then, when ``a2 > 0``,
    with ``E`` warm-started from that solution. The trajectory of least ``J`` wins.
 """
@@ -82,6 +83,8 @@ def make_optimizer(spec: MissionSpec, ctx: Context, m: int) -> TrajectoryOptimiz
         ctx.flow,
         m,
         v_max=t.v_max,
+        a_max=t.a_max,
+        rest_at_ends=t.rest_at_ends,
         nodes=t.nodes,
         speed_limit=t.speed_limit,
         keep_out=keep_out_boxes(spec),
@@ -247,6 +250,7 @@ def plan_mission(
             "solves": sum(r is not None and r.success for r in solved.values()),
             "iterations": sum(o.iterations for o, _ in results),
             "max_speed_excess": best.excess,
+            "max_acceleration": best.acceleration,
             "min_clearance": best.clearance if np.isfinite(best.clearance) else None,
             "status": best.status,
             "ordering": ordering_summary([o for o, _ in results], best_o),

@@ -51,6 +51,7 @@ def test_plan_is_the_best_ordering(planned):
     np.testing.assert_allclose(traj.xy[traj.waypoint_nodes[1:-1]], plan.ordered_waypoints)
     np.testing.assert_allclose(traj.xy[0], [0.1, 0.1])
     np.testing.assert_allclose(traj.xy[-1], [1.9, 0.9])
+    np.testing.assert_array_equal(traj.velocity[[0, -1]], 0.0)  # rest_at_ends, the default
     c = plan.costs
     assert c["J"] == pytest.approx(c["D"] + 1000 * c["E"] + c["F"])
 
@@ -73,6 +74,7 @@ def test_selection_report_and_solver_stats(planned):
     assert plan.selection["sigma"] > 0
     assert plan.solver["solves"] == len({tuple(o.order) for o in plan.orderings if o.success})
     assert plan.solver["max_speed_excess"] <= 1e-6
+    assert plan.solver["max_acceleration"] <= plan.spec.trajectory.a_max + 1e-6
     assert plan.solver["build_seconds"] > 0
 
 

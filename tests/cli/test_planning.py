@@ -79,6 +79,24 @@ def test_speed_never_exceeds_vmax_checked_densely(planned):
     assert flow.bounds.contains(pos[:, 0], pos[:, 1]).all()
 
 
+def test_rest_at_ends_and_acceleration_checked_densely(planned):
+    _, _, plan = planned
+    traj = plan.trajectory
+    t = plan.spec.trajectory
+    assert (t.rest_at_ends, t.a_max) == (True, 2.0)
+    np.testing.assert_array_equal(traj.velocity[[0, -1]], 0.0)
+    # central differences of the saved spline's velocity inside every node interval
+    h = np.diff(traj.t)
+    s = np.linspace(0.001, 0.999, 400)
+    times = (traj.t[:-1, None] + h[:, None] * s).ravel()
+    d = np.repeat(h, s.size)[:, None] * 1e-4
+    acc = (traj.at(times + d[:, 0])[1] - traj.at(times - d[:, 0])[1]) / (2 * d)
+    assert np.linalg.norm(acc, axis=1).max() <= 2.0 + 1e-6
+    assert plan.solver["max_acceleration"] == pytest.approx(
+        np.linalg.norm(acc, axis=1).max(), abs=1e-4
+    )
+
+
 def test_costs_recomputed_from_the_saved_trajectory(planned):
     _, _, plan = planned
     traj = plan.trajectory
