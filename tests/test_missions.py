@@ -44,3 +44,5 @@ def test_paper_mission_is_the_papers_setting():
     spec = MissionSpec.load(next(p for p in MISSIONS if p.name == "paper.toml"))
     p = spec.planner
     assert (p.method, p.c1, p.c2, p.m, p.ordering) == ("cs", 20, 7, 5, "shuffle")
+    t = spec.trajectory
+    assert not t.rest_at_ends and t.a_max >= 100  # the paper has neither constraint
