@@ -71,6 +71,12 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal g2")
     p.add_argument("--vmax", type=float, help="speed limit v_max")
     p.add_argument("--speed-limit", choices=("relative", "ground"), help="what v_max bounds")
+    p.add_argument("--a-max", type=float, help="acceleration limit over ground a_max")
+    p.add_argument(
+        "--rest-at-ends",
+        action=argparse.BooleanOptionalAction,
+        help="start and end at rest (--no-rest-at-ends: free end velocities)",
+    )
     p.add_argument("--weights", type=float, nargs=3, metavar=("A1", "A2", "A3"), help="J weights")
     p.add_argument("--t0", type=float, help="start time in the flow")
     p.add_argument("--nodes", type=int, help="node intervals per segment")
@@ -109,6 +115,8 @@ def build_spec(args: argparse.Namespace):
         (p, "noise", args.noise),
         (t, "v_max", args.vmax),
         (t, "speed_limit", args.speed_limit),
+        (t, "a_max", args.a_max),
+        (t, "rest_at_ends", args.rest_at_ends),
         (t, "t0", args.t0),
         (t, "nodes", args.nodes),
         (t, "start", args.start),
@@ -155,6 +163,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "energy": c["F"],
         "error": c["E"],
         "J": c["J"],
+        "max_acceleration": plan.solver.get("max_acceleration"),
         "orderings_tried": [
             {k: getattr(o, k) for k in ("order", "source", "D", "E", "F", "J", "success")}
             for o in plan.orderings

@@ -18,6 +18,7 @@ from dcs_gcs.cli import main
 from dcs_gcs.flow import DoubleGyre
 from dcs_gcs.plan import Plan
 from dcs_gcs.planner import Context
+from dcs_gcs.spec import MissionSpec
 
 RUN = "import sys; from dcs_gcs.cli import main; sys.exit(main())"
 
@@ -46,6 +47,7 @@ def test_json_keys_and_files(planned):
     assert len(data["waypoints"]) == 5 and sorted(data["order"]) == list(range(5))
     assert data["duration"] == plan.costs["D"] and data["energy"] == plan.costs["F"]
     assert data["error"] == plan.costs["E"]
+    assert data["max_acceleration"] == plan.solver["max_acceleration"]
     assert len(data["orderings_tried"]) == len(plan.orderings) >= 8
     for name in ("plan.json", "waypoints.png", "trajectory.png", "reconstruction.png"):
         path = out / name
@@ -144,6 +146,19 @@ def test_spec_file_and_overrides(tmp_path, capsys):
     code = main(["plan", "--weights", "1", "-2", "1", "-o", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "trajectory.weights" in err and err.count("\n") == 1
+
+
+def test_vehicle_limits_from_the_command_line(tmp_path):
+    from dcs_gcs.cli import build_parser
+    from dcs_gcs.cli.planning import build_spec
+
+    spec_path = tmp_path / "m.toml"
+    MissionSpec().save(spec_path)
+    argv = ["plan", str(spec_path), "--a-max", "3.5", "--no-rest-at-ends", "-o", str(tmp_path)]
+    spec = build_spec(build_parser().parse_args(argv))
+    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (3.5, False)
+    spec = build_spec(build_parser().parse_args(["plan", "-o", str(tmp_path)]))
+    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (2.0, True)
 
 
 def test_goal_outside_the_domain_exits_4(tmp_path, capsys):
