@@ -71,7 +71,7 @@ def _plan() -> Plan:
 
 def test_plan_json_round_trip(tmp_path):
     plan = _plan()
-    path = tmp_path / "plan.json"
+    path = tmp_path / "new" / "plan.json"  # parent directories are created
     plan.save(path)
     back = Plan.load(path)
     assert back.spec == plan.spec

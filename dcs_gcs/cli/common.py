@@ -7,10 +7,13 @@ import json
 import sys
 from typing import Any
 
+#: What FLOW may be, for every command's help.
+FLOW_HELP = "'double-gyre', 'multi-gyre' or a .npz / .nc flow file"
+
 
 def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) -> None:
-    """FLOW: ``double-gyre`` (default) or a ``.npz`` / ``.nc`` file."""
-    help_text = "'double-gyre' (default) or a .npz / .nc flow file"
+    """FLOW: ``double-gyre`` (default), ``multi-gyre`` or a ``.npz`` / ``.nc`` file."""
+    help_text = f"{FLOW_HELP} (default: double-gyre)"
     if positional:
         parser.add_argument(
             "flow", nargs="?", default="double-gyre", metavar="FLOW", help=help_text

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, emit
+from dcs_gcs.cli.common import FLOW_HELP, add_json_flag, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar
 
@@ -62,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="mission spec (default: defaults)")
-    p.add_argument("--flow", metavar="FLOW", help="'double-gyre' or a .npz / .nc flow file")
+    p.add_argument("--flow", metavar="FLOW", help=FLOW_HELP)
     p.add_argument("--method", choices=("optimal", "qr", "cs", "random"), help="waypoint method")
     p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
     p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")

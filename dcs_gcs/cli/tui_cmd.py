@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from dcs_gcs.cli.common import FLOW_HELP
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -16,7 +18,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--flow",
         metavar="FLOW",
-        help="'double-gyre' or a .npz / .nc flow file (default: the spec's flow source)",
+        help=f"{FLOW_HELP} (default: the spec's flow source)",
     )
     p.set_defaults(func=run)
 

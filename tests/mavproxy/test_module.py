@@ -184,7 +184,7 @@ def test_errors_without_a_vehicle_are_one_line(mavproxy_factory, tmp_path, plan_
         ("dcs record on 12.5", r"dcs record: recording .*vehicle clock 12.5 s"),
         ("dcs record on", r"dcs record: error: already recording"),
         ("dcs reconstruct", r"dcs reconstruct: error: no usable samples"),
-        (f"dcs save {tmp_path / 'no' / 'such' / 'dir.json'}", r"dcs save: error: .*cannot write"),
+        (f"dcs save {bad / 'plan.json'}", r"dcs save: error: .*bad.toml/plan.json: cannot write"),
     ]
     for command, expected in cases:
         start = mp.send(command)
