@@ -10,11 +10,9 @@ thread each), each of which builds the flow, POD and harmonic model once.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import multiprocessing
-import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -27,6 +25,7 @@ import numpy as np
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.ordering import random_orders
 from dcs_gcs.planner import Context, make_optimizer, select, solve_order
+from dcs_gcs.planner_process import single_threaded_children
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
 
@@ -34,7 +33,6 @@ from dcs_gcs.spec import MissionSpec
 COLUMNS = ("m", "set", "shuffle", "order", "D", "E", "F", "J", "success", "seconds")
 
 _worker: dict[str, Any] = {}
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass
@@ -97,7 +95,7 @@ def run_sweep(
     else:
         ctx = multiprocessing.get_context("spawn")
         with (
-            _single_threaded_children(),
+            single_threaded_children(),
             ProcessPoolExecutor(jobs, ctx, initializer=_init, initargs=(spec,)) as pool,
         ):
             pending = {pool.submit(_task, m, s, shuffles): (m, s) for m, s in tasks}
@@ -144,23 +142,6 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry[f"{key}_std"] = float(vals.std()) if vals.size else None
         out.append(entry)
     return out
-
-
-@contextlib.contextmanager
-def _single_threaded_children():
-    """Spawned workers start with one BLAS / OpenMP thread each: ``jobs`` processes on as
-    many cores, each with its own thread pool, would otherwise oversubscribe them (measured:
-    twice the wall time of a solve under load)."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update(dict.fromkeys(_THREAD_VARS, "1"))
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 def _init(spec: MissionSpec) -> None:

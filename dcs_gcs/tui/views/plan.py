@@ -215,20 +215,20 @@ class PlanView(Vertical):
 
     @work(thread=True, exclusive=True, group="plan")
     def _plan_worker(self, spec: MissionSpec) -> None:
-        from dcs_gcs.planner import plan_mission
+        """Plan in a child process (the UI keeps the interpreter to itself), following it
+        from this thread; the cancel key ends the child at once."""
+        from dcs_gcs.planner_process import plan_in_process
 
         def progress(done: int, total: int, label: str) -> None:
-            if self._cancel.is_set():
-                raise Cancelled("planning cancelled by the operator")
             self.post_message(self.Progress(done, total, label))
 
         try:
-            plan = plan_mission(spec, progress=progress)
+            plan = plan_in_process(spec, progress=progress, cancel=self._cancel)
         except Cancelled as exc:
             self.post_message(self.Finished(None, str(exc), cancelled=True))
         except DcsError as exc:
             self.post_message(self.Finished(None, str(exc)))
-        except Exception as exc:  # a solver failure must not take the UI down
+        except Exception as exc:  # the process machinery itself: never take the UI down
             self.post_message(self.Finished(None, f"planning failed: {type(exc).__name__}: {exc}"))
         else:
             self.post_message(self.Finished(plan))

@@ -30,7 +30,7 @@ def test_bad_form_cancel_and_infeasible_plan(tui, tmp_path):
         await pilot.press("escape")
         assert form.field_widget("flow.source").value == str(coarse)
 
-        # cancel: the key is handled while the worker runs; planning stops at its next step
+        # cancel: the key is handled while the planner runs; its child process is ended
         tui.send_keys(app, ("p", "p"))
         await tui.until(pilot, lambda: view.planning, what="the planner to start")
         tui.send_keys(app, ("x", "x"))

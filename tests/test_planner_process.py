@@ -1,0 +1,60 @@
+"""Algorithm 1 in a spawned child: the same plan, progress in the caller, cancel, errors."""
+
+import multiprocessing
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from dcs_gcs.errors import Cancelled, InfeasibleError
+from dcs_gcs.planner import plan_mission
+from dcs_gcs.planner_process import plan_in_process
+from dcs_gcs.spec import MissionSpec
+
+
+def small_spec() -> MissionSpec:
+    spec = MissionSpec()
+    spec.planner.m = 2
+    spec.planner.c2 = 2
+    spec.planner.candidates = 1
+    spec.trajectory.nodes = 4
+    return spec
+
+
+def test_the_same_plan_as_in_process_with_progress_in_the_caller():
+    calls = []
+    caller = threading.get_ident()
+    plan = plan_in_process(
+        small_spec(), progress=lambda *a: calls.append((threading.get_ident(), *a))
+    )
+    here = plan_mission(small_spec())
+    assert plan.order == here.order
+    np.testing.assert_allclose(plan.waypoints, here.waypoints)
+    assert plan.costs["J"] == pytest.approx(here.costs["J"], rel=1e-6)
+    assert {c[0] for c in calls} == {caller}
+    assert calls[-1][1] == calls[-1][2] and calls[0][1] == 0  # from 0 to the total
+    assert not multiprocessing.active_children()
+
+
+def test_cancel_ends_the_child_at_once():
+    cancel = threading.Event()
+    seen = []
+
+    def progress(done, total, label):
+        seen.append(label)
+        cancel.set()  # at the first step
+
+    started = time.monotonic()
+    with pytest.raises(Cancelled, match="cancelled by the operator"):
+        plan_in_process(small_spec(), progress=progress, cancel=cancel)
+    assert seen and time.monotonic() - started < 30
+    assert not multiprocessing.active_children()
+
+
+def test_the_planners_errors_come_back_as_they_are():
+    spec = small_spec()
+    spec.trajectory.start = [-0.5, 0.2]
+    with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
+        plan_in_process(spec)
+    assert not multiprocessing.active_children()
