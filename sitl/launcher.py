@@ -19,6 +19,7 @@ a thread (stop it with ``vehicle.stop()`` or a ``with`` block).
 from __future__ import annotations
 
 import collections
+import contextlib
 import os
 import queue
 import socket
@@ -167,6 +168,14 @@ class SitlProcess:
             if stream is not None:
                 stream.close()
         return proc.returncode
+
+    def kill(self) -> None:
+        """SIGKILL the child now and reap it (the last resort of a clean-up that hangs)."""
+        proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(1.0)
 
     def wait(self, timeout: float | None = None) -> int:
         """Wait for the child to exit by itself (e.g. with ``--duration``)."""

@@ -5,7 +5,8 @@ the link to a ``.tlog``; ``reconstruct`` rebuilds the flow from such a log, next
 reconstruction from the planned path (the paper's Fig. 8); ``demo`` does everything on the
 built-in double gyre: plan, start ``dcs-sitl`` as a child process, fly, reconstruct,
 summarise. SIGTERM is handled like Ctrl-C (the vehicle is put in HOLD, child processes are
-stopped), and every error is one line with an exit code.
+stopped; a clean-up that hangs is cut short after :data:`CLEANUP_GRACE` seconds or at a
+second Ctrl-C), and every error is one line with an exit code.
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,8 @@ from dcs_gcs.progress import ProgressBar
 MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
 VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
 DEMO_SPEEDUP = 20.0
+#: Seconds the clean-up after Ctrl-C / SIGTERM may take before the process ends anyway.
+CLEANUP_GRACE = 10.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -111,20 +115,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 @contextlib.contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
-    """Within the block, SIGTERM raises KeyboardInterrupt (cleanup runs as for Ctrl-C)."""
+def interrupt_handling(
+    force: Callable[[], None] | None = None, grace: float = CLEANUP_GRACE
+) -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise KeyboardInterrupt, so that the clean-up
+    runs (the vehicle put in HOLD, child processes stopped). Should the process still be
+    running ``grace`` seconds after the first signal, or at a second signal, ``force()``
+    runs (e.g. kill the child processes) and it exits with 130 at once."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    interrupted = threading.Event()
+
+    def end_now() -> None:
+        print("dcs-gcs: the clean-up did not finish: ending now", file=sys.stderr, flush=True)
+        if force is not None:
+            with contextlib.suppress(Exception):
+                force()
+        os._exit(130)
 
     def handler(signum, frame):
+        if interrupted.is_set():
+            end_now()
+        interrupted.set()
+        timer = threading.Timer(grace, end_now)
+        timer.daemon = True
+        timer.start()
         raise KeyboardInterrupt(f"signal {signum}")
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 # --------------------------------------------------------------------------- fly
@@ -141,7 +165,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             Path(args.log) if args.log else (base if base.is_dir() else base.parent) / "flight.tlog"
         )
         _check_writable(log)
-    with sigterm_as_interrupt(), ProgressBar() as bar:
+    with interrupt_handling(), ProgressBar() as bar:
         result = fly(
             plan,
             args.connect,
@@ -274,7 +298,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise DcsError(f"{out}: cannot create the directory ({exc.strerror})") from None
     started = time.perf_counter()
     total = 4
-    with sigterm_as_interrupt():
+    children: list[SitlProcess] = []
+    with interrupt_handling(force=lambda: [child.kill() for child in children]):
         # 1. plan
         if args.plan:
             plan = load_plan(args.plan)
@@ -298,6 +323,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         if args.signing_key:
             sitl_args += ["--signing-key", key]
         sitl = SitlProcess(["--connect", "udpin:127.0.0.1:0", *sitl_args])  # it picks a port
+        children.append(sitl)
         log = out / "flight.tlog"
         try:
             try:

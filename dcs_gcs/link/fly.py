@@ -205,10 +205,11 @@ def _fly_mission(
                 finished = last in watch.reached or (
                     watch.state == _MISSION_COMPLETE and watch.current == last
                 )
-            report(stage, result.reached, len(items), f"item {watch.current}")
             if finished:
                 result.reached = len(items)
+                report(stage, len(items), len(items), "mission complete")
                 break
+            report(stage, result.reached, len(items), f"item {watch.current}")
             if clock.now() > deadline:
                 raise LinkError(
                     f"mission not finished {deadline - started:.0f} s (vehicle time) after "

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import signal
 import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -131,3 +134,47 @@ def test_reconstruct_errors_are_one_line(capsys, tmp_path, flown):
     (tmp_path / "empty.tlog").write_bytes(b"")
     code, _, err = run(capsys, "reconstruct", tmp_path / "empty.tlog", "--plan", flown)
     assert code == 2 and "no flow samples" in err
+
+
+# ------------------------------------------------------------------ interrupt handling
+HANGING_CLEANUP = """
+import sys, threading, time
+from pathlib import Path
+from dcs_gcs.cli.flight_cmds import interrupt_handling
+
+marker, grace = Path(sys.argv[1]), float(sys.argv[2])
+stuck = threading.Lock()
+stuck.acquire()
+with interrupt_handling(force=lambda: marker.write_text("forced"), grace=grace):
+    print("ready", flush=True)
+    try:
+        time.sleep(60)
+    except KeyboardInterrupt:
+        print("cleaning up", flush=True)
+        stuck.acquire()  # a clean-up that never ends
+"""
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_hanging_cleanup_is_cut_short(tmp_path, signals):
+    marker = tmp_path / "forced"
+    grace = 1.0 if signals == 1 else 60.0  # two signals: no waiting for the grace period
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HANGING_CLEANUP, str(marker), str(grace)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGINT)
+        assert proc.stdout.readline().strip() == "cleaning up"
+        if signals == 2:
+            proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 130 and marker.read_text() == "forced"
+    assert "the clean-up did not finish: ending now" in proc.stderr.read()
