@@ -82,9 +82,13 @@ class POD:
         else:
             k = min(self.n_modes or 50, rank_bound)
             U, s, Vt = self._randomized_svd(X, k)
-        self.modes_ = U[:, :k]
+        # SVD signs are arbitrary (they change with the LAPACK path and the BLAS thread
+        # count): each mode's largest entry is made positive, so that results are repeatable.
+        signs = np.sign(U[np.abs(U[:, :k]).argmax(axis=0), np.arange(k)])
+        signs[signs == 0] = 1.0
+        self.modes_ = U[:, :k] * signs
         self.singular_values_ = s[:k]
-        self.coefficients_ = s[:k, None] * Vt[:k]
+        self.coefficients_ = (s[:k] * signs)[:, None] * Vt[:k]
         if self.method == "randomized":
             # Energy beyond the kept modes, from the residual itself: ``total - kept`` would
             # cancel catastrophically (relative accuracy 1e-8 instead of rounding level).

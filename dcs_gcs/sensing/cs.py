@@ -36,7 +36,7 @@ from scipy.optimize import linprog
 
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.sensing.problem import SensingProblem
+from dcs_gcs.sensing.problem import ABS_TOLERANCE, SensingProblem, first_best
 
 
 class FullBasis:
@@ -116,4 +116,4 @@ def select_cs(
         sets[trial] = picked
     report(progress, trials, trials, "cs trials")
     errors = problem.search_errors(sets)
-    return sets[int(np.argmin(errors))], errors, fills
+    return sets[first_best(errors, atol=ABS_TOLERANCE)], errors, fills

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.linalg import cho_factor, solve_triangular
 
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.sensing.problem import SensingProblem
+from dcs_gcs.sensing.problem import ABS_TOLERANCE, SensingProblem, first_best
 
 #: Upper bound on exchange sweeps (each is m batched evaluations of every candidate).
 MAX_SWEEPS = 25
@@ -43,7 +43,7 @@ def greedy_logdet(problem: SensingProblem, m: int) -> np.ndarray:
         d = np.einsum("ij,ij->j", Vv, Vv)
         gain = np.log(np.maximum((1 + a) * (1 + d) - b * b, 1.0))
         gain[~free] = -np.inf
-        i = int(np.argmax(gain))
+        i = first_best(gain, maximise=True)
         chosen.append(i)
         free[i] = False
         M = M + G[i]
@@ -69,8 +69,8 @@ def exchange(
             if candidates.size == 0:
                 return locs
             errors = problem.swap_errors(locs, j, candidates)
-            best = int(np.argmin(errors))
-            if errors[best] < current * (1 - TOLERANCE):
+            best = first_best(errors, atol=ABS_TOLERANCE)
+            if errors[best] < current * (1 - TOLERANCE) - ABS_TOLERANCE:
                 locs[j] = candidates[best]
                 current = float(errors[best])
                 improved = True

@@ -50,6 +50,29 @@ from dcs_gcs.sensing.swap import swap_parts
 
 #: Modes kept for the search criterion beyond the ``r`` used (at least this many in all).
 MIN_BASIS_MODES = 40
+#: Modes used by default have ``s_j > RESOLVED * s_1``: below that a mode's shape is rounding
+#: (it differs between exact and randomised POD, and with the BLAS thread count), and its
+#: energy, under 1e-20 of the first mode's, changes no error that matters.
+RESOLVED = 1e-10
+#: Differences of the relative error below which two scores tie and an exchange is not
+#: worth taking: errors this small are rounding (every full-rank set of a flow that r modes
+#: resolve scores ~1e-11).
+ABS_TOLERANCE = 1e-12
+#: Scores this close (relative) are ties, broken by the lowest candidate index: the double
+#: gyre is symmetric, and rounding alone (another BLAS thread count) must not pick the mirror.
+TIE = 1e-6
+
+
+def first_best(values: np.ndarray, maximise: bool = False, atol: float = 0.0) -> int:
+    """Index of the best of ``values`` (lowest index among ties within :data:`TIE`
+    relative, or ``atol`` absolute)."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return 0
+    best = finite.max() if maximise else finite.min()
+    slack = max(TIE * abs(best), atol)
+    near = values >= best - slack if maximise else values <= best + slack
+    return int(np.flatnonzero(near)[0])
 
 
 class SensingProblem:
@@ -65,9 +88,9 @@ class SensingProblem:
         A POD fitted to ``snapshots.matrix()`` (fitted here, randomised, when ``None``).
     modes
         Number of POD modes ``r``. ``None``: ``2m`` (what ``m`` locations determine), capped
-        by the numerical rank and, with noise, by the modes above the noise (mode ``j`` is kept
-        while ``s_j^2 > T sigma^2 n / m``: its energy exceeds the noise it brings in through an
-        isotropic design of ``m`` of ``n`` locations).
+        by the resolved modes (:data:`RESOLVED`) and, with noise, by the modes above the
+        noise (mode ``j`` is kept while ``s_j^2 > T sigma^2 n / m``: its energy exceeds the
+        noise it brings in through an isotropic design of ``m`` of ``n`` locations).
     noise
         Measurement noise ``sigma`` (standard deviation, velocity units of the flow).
     keep_out
@@ -135,7 +158,8 @@ class SensingProblem:
         self.pod = pod
         k = pod.modes_.shape[1]
         if modes is None:
-            r = min(want, max(pod.rank, 1), k)
+            resolved = int(np.sum(pod.singular_values_ > RESOLVED * pod.singular_values_[0]))
+            r = min(want, max(min(pod.rank, resolved), 1), k)
             if self.noise > 0:
                 above = pod.singular_values_**2 > self.T * self.noise**2 * self.n / self.m
                 r = min(r, max(int(above.sum()), 1))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.sensing.problem import SensingProblem
+from dcs_gcs.sensing.problem import SensingProblem, first_best
 
 
 def select_qr(
@@ -39,7 +39,7 @@ def select_qr(
         if score[free].max() <= 1e-12 * scale * scale:  # one direction left: norms decide
             score = norms
         score[~free] = -1.0
-        i = int(np.argmax(score))
+        i = first_best(score, maximise=True)
         chosen.append(i)
         free[i] = False
         block = residual[:, [i, n + i]]

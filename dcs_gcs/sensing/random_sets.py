@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.sensing.problem import SensingProblem
+from dcs_gcs.sensing.problem import ABS_TOLERANCE, SensingProblem, first_best
 
 
 def select_random(
@@ -23,4 +23,4 @@ def select_random(
     sets = np.array([rng.choice(allowed, problem.m, replace=False) for _ in range(trials)])
     errors = problem.search_errors(sets)
     report(progress, trials, trials, "random sets")
-    return sets[int(np.argmin(errors))], errors
+    return sets[first_best(errors, atol=ABS_TOLERANCE)], errors

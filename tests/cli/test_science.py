@@ -141,7 +141,7 @@ def test_console_script_waypoints_qr_json():
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
-    assert data["method"] == "qr" and len(data["waypoints"]) == 5 and data["modes"] == 9
+    assert data["method"] == "qr" and len(data["waypoints"]) == 5 and data["modes"] == 8
     assert data["error"] <= 1e-9  # the double gyre at m = 5 is at rounding level
 
 

@@ -1,12 +1,15 @@
 """Each method's own behaviour: greedy + exchanges, block QR, literal CS, random sets."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.optimize import linprog
 
+from dcs_gcs.pod import POD
 from dcs_gcs.sensing import SensingProblem
 from dcs_gcs.sensing.cs import FullBasis, l1_solution, select_cs
-from dcs_gcs.sensing.optimal import exchange, greedy_logdet
+from dcs_gcs.sensing.optimal import exchange, greedy_logdet, select_optimal
 from dcs_gcs.sensing.qr import select_qr
 from dcs_gcs.sensing.random_sets import select_random
 
@@ -91,3 +94,20 @@ def test_random_sets_are_distinct_allowed_and_best_is_kept(small_gyre):
     best, errors = select_random(problem, 10, np.random.default_rng(0))
     assert len(set(best.tolist())) == 3 and problem.allowed[best].all()
     assert problem.search_errors(best[None])[0] == pytest.approx(errors.min())
+
+
+@pytest.mark.parametrize("m", [1, 2, 4, 5, 8])
+def test_optimal_choice_does_not_follow_rounding(gyre, m):
+    """The double gyre is symmetric: mirrored sets tie, and a perturbation at rounding level
+    (what another BLAS thread count does to the POD) must not pick the other one."""
+    snaps, pod = gyre
+    rng = np.random.default_rng(m)
+    scale = 1e-13 * np.abs(snaps.u).max()
+    nudged = replace(
+        snaps,
+        u=snaps.u + scale * rng.standard_normal(snaps.u.shape),
+        v=snaps.v + scale * rng.standard_normal(snaps.v.shape),
+    )
+    here = select_optimal(SensingProblem(snaps, m, pod=pod))[0]
+    there = select_optimal(SensingProblem(nudged, m, pod=POD(40).fit(nudged.matrix())))[0]
+    assert sorted(here) == sorted(there)

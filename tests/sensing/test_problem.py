@@ -4,12 +4,15 @@ import numpy as np
 import pytest
 
 from dcs_gcs.sensing import SensingProblem
+from dcs_gcs.sensing.problem import RESOLVED
 
 
-def test_default_modes_are_2m_capped_by_rank_and_noise(gyre):
+def test_default_modes_are_2m_capped_by_resolved_modes_and_noise(gyre):
     snaps, pod = gyre
     assert SensingProblem(snaps, 3, pod=pod).r == 6
-    assert SensingProblem(snaps, 7, pod=pod).r == pod.rank == 9
+    s = pod.singular_values_
+    resolved = int(np.sum(s > RESOLVED * s[0]))
+    assert SensingProblem(snaps, 7, pod=pod).r == resolved == 8 < pod.rank  # mode 9: rounding
     noisy = SensingProblem(snaps, 4, pod=pod, noise=0.01)
     s2 = pod.singular_values_**2
     threshold = snaps.n_snapshots * 0.01**2 * snaps.n_locations / 4

@@ -23,7 +23,7 @@ def test_default_within_1_3_of_floor_on_double_gyre(gyre, m):
 def test_default_at_rounding_level_beyond_four(gyre, m):
     snaps, pod = gyre
     sel = select_waypoints(snaps, m, pod=pod)
-    assert sel.modes == pod.rank < 2 * m  # capped by the numerical rank
+    assert sel.modes == 8 < min(pod.rank, 2 * m)  # capped by the resolved modes
     assert sel.error <= 1e-9
 
 
