@@ -1,5 +1,9 @@
 """Errors an operator sees: one line naming what is wrong and where, and an exit code."""
 
+from __future__ import annotations
+
+from pathlib import Path
+
 
 class DcsError(Exception):
     """Base of every error the CLI reports as one line (never a traceback)."""
@@ -31,3 +35,14 @@ class Cancelled(DcsError):
     """Raised by a progress callback to abort long work (the TUI's cancel key)."""
 
     exit_code = 130
+
+
+def make_directory(path: str | Path) -> Path:
+    """Create the output directory ``path`` (and its parents) if needed, or raise
+    :class:`DcsError` naming it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DcsError(f"{path}: cannot create the output directory ({exc.strerror})") from None
+    return path

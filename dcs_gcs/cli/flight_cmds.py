@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
-from dcs_gcs.errors import DcsError
+from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.link.simulator import SENSOR_NOISE, sitl_arguments
 from dcs_gcs.progress import ProgressBar
 
@@ -291,11 +291,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise MavsdkUnsupported(
                 "MAVSDK 4 has no MAVLink 2 signing: use --via pymavlink with --signing-key"
             )
-    out = Path(args.output)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DcsError(f"{out}: cannot create the directory ({exc.strerror})") from None
+    out = make_directory(args.output)
     started = time.perf_counter()
     total = 4
     children: list[SitlProcess] = []

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from dcs_gcs.cli.common import FLOW_HELP, add_json_flag, emit
-from dcs_gcs.errors import DcsError
+from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 
 #: Fraction of the flow's RMS velocity used as noise for the reconstruction figure.
@@ -139,11 +139,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     spec = build_spec(args)
-    out = Path(args.output)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DcsError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    out = make_directory(args.output)
     with ProgressBar() as bar:
         ctx = Context.build(spec)
         plan = plan_mission(spec, progress=bar, context=ctx)
@@ -233,11 +229,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     for name in ("sets", "shuffles", "jobs"):
         if getattr(args, name) < 1:
             raise DcsError(f"--{name} must be >= 1, got {getattr(args, name)}")
-    out = Path(args.output)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DcsError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    out = make_directory(args.output)
     with ProgressBar() as bar:
         result = run_sweep(
             spec,

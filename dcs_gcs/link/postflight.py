@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from dcs_gcs.errors import DcsError
+from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.link.fly import flight_start, track_offset
 from dcs_gcs.link.samples import SAMPLE_MESSAGES, FlowSamples, SampleExtractor, Track
 from dcs_gcs.link.tlog import read_tlog
@@ -230,10 +230,7 @@ def write_figures(outdir: Path, snaps, planned, flown, reports, flown_samples) -
         reconstruction_figure,
     )
 
-    try:
-        outdir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DcsError(f"{outdir}: cannot create the directory ({exc.strerror})") from None
+    make_directory(outdir)
     t_mid = float(np.median(flown_samples[0]))
     paths = [outdir / name for name in FIGURES]
     try:

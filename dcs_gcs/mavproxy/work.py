@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from dcs_gcs.errors import DcsError
+from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.link.samples import FlowSamples, Track
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
@@ -110,11 +110,7 @@ def reconstruct(
     from dcs_gcs.reconstruct import reconstruct_batch
     from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
-    out = Path(outdir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DcsError(f"{out}: cannot create the output directory ({exc.strerror})") from None
+    out = make_directory(outdir)
     ref = reference_for(spec, cache, progress)
     model = ref.model
     sigma = spec.planner.noise if spec.planner.noise > 0 else 0.01 * model.velocity_rms_
