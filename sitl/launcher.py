@@ -88,6 +88,11 @@ class SitlProcess:
         """The vehicle's own UDP port (from the ready line)."""
         return int(self.info["local"].rsplit(":", 1)[1])
 
+    @property
+    def gcs_url(self) -> str:
+        """The URL a ground station on this host reaches a ``--connect udpin:`` vehicle at."""
+        return f"udpout:127.0.0.1:{self.local_port}"
+
     def start(self) -> SitlProcess:
         """Start the child and wait for its ready line."""
         if self._proc is not None:

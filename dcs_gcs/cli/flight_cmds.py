@@ -336,7 +336,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             with ProgressBar() as bar:
                 flight = fly(
                     plan,
-                    f"udpout:127.0.0.1:{port}",
+                    sitl.gcs_url,
                     mode=args.mode,
                     via=args.via,
                     log=log,

@@ -32,15 +32,7 @@ def console_script() -> str:
     return found
 
 
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def test_demo(tmp_path):
+def test_demo(tmp_path, pid_alive):
     out = tmp_path / "demo-out"
     proc = subprocess.run(
         [console_script(), "demo", "-o", str(out)],
@@ -63,7 +55,7 @@ def test_demo(tmp_path):
         assert (out / name).stat().st_size > 0
     assert re.search(r"\[1/4\] planning .*\[2/4\] dcs-sitl started .*\[4/4\]", proc.stderr, re.S)
     pid = int(PID.search(proc.stderr).group(1))
-    assert not alive(pid)  # stopped by the demo (an orphan would still be running)
+    assert not pid_alive(pid)  # stopped by the demo (an orphan would still be running)
 
 
 def quick_plan(path: Path) -> Path:
@@ -76,7 +68,7 @@ def quick_plan(path: Path) -> Path:
     return path / "plan.json"
 
 
-def test_demo_json_offboard_signed(tmp_path):
+def test_demo_json_offboard_signed(tmp_path, pid_alive):
     argv = ["demo", "--plan", quick_plan(tmp_path), "-o", tmp_path / "o", "--mode", "offboard"]
     proc = subprocess.run(
         [console_script(), *map(str, argv), "--signing-key", KEY, "--json"],
@@ -89,7 +81,7 @@ def test_demo_json_offboard_signed(tmp_path):
     flight, rec = summary["flight"], summary["reconstruction"]
     assert (flight["mode"], flight["offboard"]["states"][-1]) == ("offboard", "Done")
     assert rec["error"] < 3 * rec["floor"] and rec["samples"] > 100
-    assert summary["sitl"]["signed"] and not alive(summary["sitl"]["pid"])
+    assert summary["sitl"]["signed"] and not pid_alive(summary["sitl"]["pid"])
     records = [m for _, m in read_tlog(tmp_path / "o" / "flight.tlog")]
     assert len(records) > 1000 and all(m.get_msgbuf()[2] & 1 for m in records)  # both ways
 
@@ -103,7 +95,7 @@ def test_demo_refuses_signing_via_mavsdk(tmp_path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_demo_stops_the_sitl_when_interrupted(tmp_path, sig):
+def test_demo_stops_the_sitl_when_interrupted(tmp_path, sig, pid_alive):
     argv = ["demo", "--plan", quick_plan(tmp_path), "-o", tmp_path / "o", "--speedup", "1"]
     proc = subprocess.Popen(
         [console_script(), *map(str, argv)],
@@ -120,7 +112,7 @@ def test_demo_stops_the_sitl_when_interrupted(tmp_path, sig):
                 break
             m = PID.search(line)
             pid = int(m.group(1)) if m else None
-        assert pid is not None and alive(pid)
+        assert pid is not None and pid_alive(pid)
         time.sleep(0.5)  # flying now
         proc.send_signal(sig)
         code = proc.wait(timeout=20)
@@ -128,7 +120,7 @@ def test_demo_stops_the_sitl_when_interrupted(tmp_path, sig):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-        if pid is not None and alive(pid):
+        if pid is not None and pid_alive(pid):
             os.kill(pid, signal.SIGKILL)
             pytest.fail(f"the demo left dcs-sitl (pid {pid}) running")
     err = proc.stderr.read()

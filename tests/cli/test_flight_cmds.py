@@ -44,7 +44,7 @@ def vehicle():
     argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", "10", "--param", "SIM_MAX_SPD=10"]
     proc = SitlProcess(argv).start()
     try:
-        yield f"udpout:127.0.0.1:{proc.local_port}"
+        yield proc.gcs_url
     finally:
         proc.stop()
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import importlib.util
 import queue
-import socket
 import subprocess
 import sys
 import threading
@@ -16,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from dcs_gcs.link.connection import mavlink, mavutil  # MAVLink 2, pymavlink kept consistent
+from sitl.launcher import SitlProcess, free_udp_port
 
 HERE = Path(__file__).parent
 
@@ -37,10 +37,26 @@ def plan_factory():
     return make_plan
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+#: Arguments of a SITL vehicle able to fly the test plans.
+FLIGHT_VEHICLE = ("--param", "SIM_MAX_SPD=10")
+
+
+@pytest.fixture
+def flight_sitl():
+    """Start ``dcs-sitl`` children able to fly the test plans, listening on a port they pick
+    (``proc.gcs_url`` reaches them); stopped at the end."""
+    started: list[SitlProcess] = []
+
+    def start(*args: str, speedup: float = 10.0) -> SitlProcess:
+        argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", str(speedup)]
+        started.append(SitlProcess([*argv, *FLIGHT_VEHICLE, *args]).start())
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            proc.stop()
 
 
 class MavsdkVehicle:

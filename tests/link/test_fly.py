@@ -18,36 +18,10 @@ from dcs_gcs.link.fly import flight_start, fly, sidecar_path
 from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
 from dcs_gcs.link.offboard import VehicleLost
 from dcs_gcs.link.tlog import read_tlog
-from sitl.launcher import SitlProcess
 
 SPEEDUP = 10.0
 SHORT = np.array([[0.1, 0.1], [0.3, 0.3], [0.5, 0.25]])
-#: a vehicle able to fly the plan
-VEHICLE = (
-    "--param",
-    "SIM_MAX_SPD=10",
-)
 KEY = "5a" * 32
-
-
-@pytest.fixture
-def sitl():
-    started: list[SitlProcess] = []
-
-    def start(*args: str) -> SitlProcess:
-        argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", str(SPEEDUP), *VEHICLE, *args]
-        started.append(SitlProcess(argv).start())
-        return started[-1]
-
-    try:
-        yield start
-    finally:
-        for proc in started:
-            proc.stop()
-
-
-def url_of(proc: SitlProcess) -> str:
-    return f"udpout:127.0.0.1:{proc.local_port}"
 
 
 def python_threads() -> set:
@@ -67,14 +41,14 @@ def vehicle_heartbeats(log) -> list:
 
 @pytest.mark.parametrize("via", ["pymavlink", "mavsdk"])
 @pytest.mark.parametrize("mode", ["mission", "offboard"])
-def test_fly(sitl, plan_factory, tmp_path, mode, via):
+def test_fly(flight_sitl, plan_factory, tmp_path, mode, via):
     plan = plan_factory(points=SHORT, spacing=10.0)
-    proc = sitl()
+    proc = flight_sitl(speedup=SPEEDUP)
     log = tmp_path / "flight.tlog"
     seen = []
     threads, tasks = python_threads(), os_threads()
     result = fly(
-        plan, url_of(proc), mode=mode, via=via, log=log, progress=lambda *a: seen.append(a)
+        plan, proc.gcs_url, mode=mode, via=via, log=log, progress=lambda *a: seen.append(a)
     )
     time.sleep(0.1)
     assert python_threads() <= threads and os_threads() <= tasks  # nothing left running
@@ -109,9 +83,9 @@ def test_fly(sitl, plan_factory, tmp_path, mode, via):
     assert flight_start(log) == pytest.approx(result.start_time, abs=0.5)  # 50 ms wall
 
 
-def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
+def test_vehicle_that_stops_answering(flight_sitl, plan_factory, tmp_path):
     plan = plan_factory(points=SHORT, spacing=10.0)
-    proc = sitl()
+    proc = flight_sitl()
     log = tmp_path / "lost.tlog"
     killed = []
 
@@ -123,14 +97,14 @@ def test_vehicle_that_stops_answering(sitl, plan_factory, tmp_path):
     with pytest.raises(
         VehicleLost, match=r"udpout:127\.0\.0\.1:\d+: no heartbeat from vehicle 1:1"
     ):
-        fly(plan, url_of(proc), log=log, progress=progress)
+        fly(plan, proc.gcs_url, log=log, progress=progress)
     assert time.monotonic() - killed[0] < 3.0 + 1.5  # heartbeat timeout + a quick HOLD try
     records = [m for _, m in read_tlog(log)]  # the log is kept, complete
     assert sum(m.get_type() == "MISSION_ITEM_REACHED" for m in records) >= 2
     assert sidecar_path(log).is_file()
 
 
-def test_operator_stop_leaves_the_vehicle_in_hold(sitl, plan_factory, tmp_path):
+def test_operator_stop_leaves_the_vehicle_in_hold(flight_sitl, plan_factory, tmp_path):
     plan = plan_factory(points=SHORT, spacing=10.0)
     stop = threading.Event()
 
@@ -139,33 +113,33 @@ def test_operator_stop_leaves_the_vehicle_in_hold(sitl, plan_factory, tmp_path):
             stop.set()
 
     log = tmp_path / "stop.tlog"
-    result = fly(plan, url_of(sitl()), log=log, progress=progress, stop_event=stop)
+    result = fly(plan, flight_sitl().gcs_url, log=log, progress=progress, stop_event=stop)
     assert result.aborted == "stopped by the operator" and result.reached < result.items
     assert is_mode(vehicle_heartbeats(log)[-1], "hold")
 
 
-def test_ardupilot_mission_via_mavsdk(sitl, plan_factory):
+def test_ardupilot_mission_via_mavsdk(flight_sitl, plan_factory):
     plan = plan_factory(points=SHORT, spacing=10.0, autopilot="ardupilot")
-    result = fly(plan, url_of(sitl("--autopilot", "ardupilot")), via="mavsdk")
+    result = fly(plan, flight_sitl("--autopilot", "ardupilot").gcs_url, via="mavsdk")
     assert result.upload["verified"] and result.reached == result.items
     assert result.offset_mean < 10.0
 
 
-def test_signing(sitl, plan_factory):
+def test_signing(flight_sitl, plan_factory):
     plan = plan_factory(points=SHORT[:2], spacing=10.0)
-    proc = sitl("--signing-key", KEY)
+    proc = flight_sitl("--signing-key", KEY)
     with pytest.raises(NoHeartbeat):
-        fly(plan, url_of(proc), signing_key="a5" * 32, timeout=1.0)
-    result = fly(plan, url_of(proc), signing_key=KEY)
+        fly(plan, proc.gcs_url, signing_key="a5" * 32, timeout=1.0)
+    result = fly(plan, proc.gcs_url, signing_key=KEY)
     assert result.upload["verified"] and result.reached == result.items
 
 
-def test_bad_requests_are_refused(sitl, plan_factory):
+def test_bad_requests_are_refused(flight_sitl, plan_factory):
     plan = plan_factory(points=SHORT[:2], spacing=10.0)
     with pytest.raises(ValueError, match="mode"):
         fly(plan, "udpout:127.0.0.1:9", mode="loiter")
     with pytest.raises(MavsdkUnsupported, match="signing"):
         fly(plan, "udpout:127.0.0.1:9", via="mavsdk", signing_key=KEY)
-    proc = sitl("--autopilot", "ardupilot")
+    proc = flight_sitl("--autopilot", "ardupilot")
     with pytest.raises(LinkError, match="for px4 but the vehicle is ArduPilot"):
-        fly(plan, url_of(proc))
+        fly(plan, proc.gcs_url)

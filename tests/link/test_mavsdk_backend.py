@@ -36,7 +36,7 @@ def sitl():
     def start(*args: str) -> str:
         proc = SitlProcess(["--connect", "udpin:127.0.0.1:0", "--speedup", str(SPEEDUP), *args])
         started.append(proc.start())
-        return f"udpout:127.0.0.1:{proc.local_port}"
+        return proc.gcs_url
 
     try:
         yield start

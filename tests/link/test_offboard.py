@@ -20,14 +20,8 @@ from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
 from dcs_gcs.link.tlog import read_tlog
 from dcs_gcs.plan import Plan, Trajectory
 from dcs_gcs.spec import MissionSpec
-from sitl.launcher import SitlProcess, start_vehicle
+from sitl.launcher import start_vehicle
 from sitl.vehicle import SitlConfig
-
-#: A vehicle able to fly the test plan.
-VEHICLE = (
-    "--param",
-    "SIM_MAX_SPD=10",
-)
 
 
 def rest_plan(points=((0.1, 0.1), (0.35, 0.3), (0.6, 0.2)), speed=0.3, nodes=6) -> Plan:
@@ -46,26 +40,6 @@ def rest_plan(points=((0.1, 0.1), (0.35, 0.3), (0.6, 0.2)), speed=0.3, nodes=6) 
     traj = Trajectory(t, xy, curve(t, 1), np.arange(points.shape[0]) * nodes)
     n = points.shape[0] - 2
     return Plan(spec, points[1:-1], np.arange(n), list(range(n)), traj, {"D": tp[-1]})
-
-
-@pytest.fixture
-def sitl():
-    started: list[SitlProcess] = []
-
-    def start(*args: str, speedup: float = 10.0) -> SitlProcess:
-        argv = ["--connect", "udpin:127.0.0.1:0", "--speedup", str(speedup), *VEHICLE, *args]
-        started.append(SitlProcess(argv).start())
-        return started[-1]
-
-    try:
-        yield start
-    finally:
-        for proc in started:
-            proc.stop()
-
-
-def url_of(proc: SitlProcess) -> str:
-    return f"udpout:127.0.0.1:{proc.local_port}"
 
 
 # --------------------------------------------------------------------------- the clock
@@ -123,11 +97,11 @@ def test_setpoints_follow_the_plan_through_the_geo_frame():
 
 
 # --------------------------------------------------------------------------- on the SITL
-def test_streamer_follows_the_plan_within_the_acceptance_radius(sitl, tmp_path):
+def test_streamer_follows_the_plan_within_the_acceptance_radius(flight_sitl, tmp_path):
     plan = rest_plan()
-    proc = sitl(speedup=5.0)
+    proc = flight_sitl(speedup=5.0)
     log = tmp_path / "off.tlog"
-    with connect(url_of(proc), timeout=10.0, tlog=log) as conn:
+    with connect(proc.gcs_url, timeout=10.0, tlog=log) as conn:
         extractor = SampleExtractor(plan.spec.geo)
         with SampleRecorder(conn, extractor):
             streamer = OffboardStreamer(conn, plan)
@@ -177,16 +151,16 @@ def test_setpoint_rate_on_the_vehicle_clock():
     assert rate == pytest.approx(20.0, rel=0.1)
 
 
-def test_operator_stop_holds(sitl):
+def test_operator_stop_holds(flight_sitl):
     plan = rest_plan()
-    proc = sitl()
+    proc = flight_sitl()
     stop = threading.Event()
 
     def progress(done, total, label):
         if done > total // 4:
             stop.set()
 
-    with connect(url_of(proc), timeout=10.0) as conn:
+    with connect(proc.gcs_url, timeout=10.0) as conn:
         result = OffboardStreamer(conn, plan, stop_event=stop, progress=progress).run()
         time.sleep(0.3)
         assert is_mode(conn.last_heartbeat, "hold")
@@ -194,9 +168,9 @@ def test_operator_stop_holds(sitl):
     assert [s for s, _ in result.states][-3:] == ["Following", "Aborting", "Aborted"]
 
 
-def test_lost_vehicle_fails_within_the_heartbeat_timeout(sitl):
+def test_lost_vehicle_fails_within_the_heartbeat_timeout(flight_sitl):
     plan = rest_plan()
-    proc = sitl()
+    proc = flight_sitl()
     failed_at = []
 
     def progress(done, total, label):
@@ -204,7 +178,7 @@ def test_lost_vehicle_fails_within_the_heartbeat_timeout(sitl):
             proc.stop()
             failed_at.append(time.monotonic())
 
-    with connect(url_of(proc), timeout=10.0) as conn:
+    with connect(proc.gcs_url, timeout=10.0) as conn:
         streamer = OffboardStreamer(conn, plan, heartbeat_timeout=1.0, progress=progress)
         with pytest.raises(VehicleLost, match="no heartbeat from vehicle 1:1 for 1 s"):
             streamer.run()

@@ -8,7 +8,6 @@ and read the error in the UI. Quitting stops the SITL.
 
 from __future__ import annotations
 
-import os
 import time
 
 from dcs_gcs.plan import Plan
@@ -27,15 +26,7 @@ OPTIONAL = {"planner.candidates": "1"}
 SPEEDUP = "8"  # about 60 s of vehicle time in under 8 s
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
+def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
     port = free_udp_port()
     seen: dict = {}
     messages: list = []
@@ -166,4 +157,4 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path):
         assert f"offset {review.offset_mean:.1f} m" in summary
 
     tui.run(tui.app(), scenario, messages=messages)
-    assert not _pid_alive(seen["pid"]), "quitting the app stops the SITL"
+    assert not pid_alive(seen["pid"]), "quitting the app stops the SITL"

@@ -2,17 +2,7 @@
 
 from __future__ import annotations
 
-import os
-
 from sitl.launcher import SitlProcess, free_udp_port
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def test_a_vehicle_that_never_answers(tui):
@@ -44,7 +34,7 @@ def test_a_vehicle_that_never_answers(tui):
     tui.run(tui.app(), scenario)
 
 
-def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
+def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path, pid_alive):
     port = free_udp_port()
     seen = {}
 
@@ -57,7 +47,7 @@ def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
         await pilot.press("t")
         await tui.until(pilot, lambda: view.sitl is not None, what="the SITL")
         seen["pid"] = view.sitl.pid
-        assert _pid_alive(seen["pid"])
+        assert pid_alive(seen["pid"])
         assert f"pid {seen['pid']}" in str(app.query_one("#vehicle-sitl").render())
         await pilot.press("c")
         await tui.until(pilot, lambda: view.conn is not None, what="the link")
@@ -83,7 +73,7 @@ def test_sitl_from_the_app_status_log_and_stop(tui, tmp_path):
         await pilot.press("t")
         await tui.until(pilot, lambda: view.sitl is None, what="the SITL to stop")
         assert "SITL: stopped" in str(app.query_one("#vehicle-sitl").render())
-        assert not _pid_alive(seen["pid"])
+        assert not pid_alive(seen["pid"])
 
     tui.run(tui.app(), scenario)
 
