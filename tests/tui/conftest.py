@@ -102,6 +102,17 @@ class Driver:
     def notifications(app: DcsApp) -> list[str]:
         return [n.message for n in app._notifications]
 
+    @staticmethod
+    async def notified(pilot, text: str, timeout: float = 10.0) -> None:
+        """Wait for a notification containing ``text`` (``App.notify`` posts a message, so
+        it lands after the handler that raised it has returned)."""
+        await Driver.until(
+            pilot,
+            lambda: any(text in n for n in Driver.notifications(pilot.app)),
+            timeout,
+            what=f"a notification containing {text!r}",
+        )
+
 
 @pytest.fixture
 def tui(tmp_path) -> Driver:

@@ -49,7 +49,7 @@ def test_bad_path_and_malformed_file_keep_the_app_working(tui, tmp_path):
         ):
             view.load(source)
             await tui.until(pilot, lambda e=expected: e in tui.log_text(app), what=expected)
-            assert any(expected in n for n in tui.notifications(app))
+            await tui.notified(pilot, expected)
             assert "load failed" in str(app.query_one("#flow-info").render())
         # the double gyre stays loaded and usable
         assert app.flow_data.source == "double-gyre"

@@ -46,7 +46,7 @@ def test_bad_form_cancel_and_infeasible_plan(tui, tmp_path):
         await pilot.press("escape", "p")
         await tui.until(pilot, lambda: not view.planning, timeout=60, what="the error")
         assert "failed" in str(app.query_one("#plan-status").render())
-        assert any("start" in n for n in tui.notifications(app)), tui.notifications(app)
+        await tui.notified(pilot, "start")
         assert view.plan is None
         await pilot.press("e")
         assert "nothing to export" in tui.log_text(app)

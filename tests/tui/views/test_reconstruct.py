@@ -25,7 +25,7 @@ def test_nothing_to_reconstruct_from(tui, tmp_path):
         assert app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
         view.open_log(empty)
         await tui.until(pilot, lambda: not view.running, what="the review")
-        assert any("empty.tlog: no flow samples" in n for n in tui.notifications(app))
+        await tui.notified(pilot, "empty.tlog: no flow samples")
         assert "failed" in str(app.query_one("#recon-summary").render())
         assert view.report is None
         await pilot.press("1", "right_square_bracket")  # still working

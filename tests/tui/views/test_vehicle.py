@@ -24,7 +24,7 @@ def test_a_vehicle_that_never_answers(tui):
         app.query_one("#vehicle-timeout").value = "0.5"
         await pilot.press("escape", "c")
         await tui.until(pilot, lambda: "no heartbeat" in tui.log_text(app), what="no heartbeat")
-        assert any("no heartbeat from system 1 component 1" in n for n in tui.notifications(app))
+        await tui.notified(pilot, "no heartbeat from system 1 component 1")
         assert view.conn is None and "failed" in str(app.query_one("#vehicle-link").render())
         await pilot.press("u")  # upload without a link or plan: a message, nothing else
         await tui.until(pilot, lambda: "nothing to upload" in tui.log_text(app), what="refusal")
@@ -100,7 +100,7 @@ def test_upload_errors_are_named_and_the_app_recovers(tui, tmp_path):
             await pilot.press("u")
             await tui.until(pilot, lambda: "upload failed" in tui.log_text(app), what="error")
             assert "MissionRejected" in str(app.query_one("#vehicle-mission").render())
-            assert any("MissionRejected" in n for n in tui.notifications(app))
+            await tui.notified(pilot, "MissionRejected")
             assert "upload" not in view.busy and view.conn is not None
 
         tui.run(tui.app(), scenario)

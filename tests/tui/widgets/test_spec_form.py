@@ -39,7 +39,7 @@ def test_form_validates_saves_and_loads(tui, tmp_path):
         # saving an invalid form is refused with a message, nothing written
         app.query_one("#plan-map").focus()
         await pilot.press("s")
-        assert any("spec not saved" in n for n in tui.notifications(app))
+        await tui.notified(pilot, "spec not saved")
         assert not (tmp_path / "mission.toml").exists()
         m.value = "4"
         form.field_widget("trajectory.start").value = "0.2, 0.3"
@@ -75,7 +75,7 @@ def test_spec_given_at_start_and_bad_spec_files(tui, tmp_path):
         view = app.query_one("#plan-view")
         assert not view.load_spec(bad)
         await pilot.pause()
-        assert any("bad.toml: planner.m: expected an integer" in n for n in tui.notifications(app))
+        await tui.notified(pilot, "bad.toml: planner.m: expected an integer")
         assert form.field_widget("planner.m").value == "3"  # the form is kept
         assert not view.load_spec(tmp_path / "nope.toml")
         await pilot.pause()
