@@ -4,10 +4,11 @@ A ``.tlog`` is a sequence of records: an 8-byte big-endian timestamp (microsecon
 UNIX epoch) followed by one raw MAVLink packet (v1 or v2, signed or not). pymavlink's
 ``mavutil.mavlink_connection("x.tlog")``, ``mavlogdump.py`` and MAVProxy read it.
 
-:class:`TlogWriter` is thread-safe and flushes to the operating system at least every
-``flush_interval`` seconds from a background thread, so a process that is killed loses at
-most that much of the log (the OS keeps what was flushed). :func:`read_tlog` reads a log
-back and stops cleanly at a record cut off mid-way.
+:class:`TlogWriter` is thread-safe. A packet is queued in memory; a background thread writes
+the queue to the operating system at least every ``flush_interval`` seconds, so a process that
+is killed loses at most that much of the log (the OS keeps what was written), and a sender (the
+offboard setpoint stream) never waits on the disk. :func:`read_tlog` reads a log back and stops
+cleanly at a record cut off mid-way.
 """
 
 from __future__ import annotations
@@ -34,8 +35,9 @@ class TlogWriter:
         self.path = Path(path)
         self.flush_interval = float(flush_interval)
         self._file = open(self.path, "ab" if append else "wb")  # noqa: SIM115 (closed in close())
-        self._lock = threading.Lock()
-        self._dirty = False
+        self._lock = threading.Lock()  # the queue; never held during file I/O
+        self._io_lock = threading.Lock()  # the file
+        self._queue: list[bytes] = []
         self._closed = threading.Event()
         self.count = 0
         self._flusher = threading.Thread(target=self._flush_loop, name="tlog flush", daemon=True)
@@ -45,32 +47,35 @@ class TlogWriter:
         """Record one raw packet, stamped ``timestamp`` (UNIX seconds; now by default)."""
         stamp = time.time() if timestamp is None else timestamp
         usec = int(stamp * 1e6) & ~3  # pymavlink keeps the low 2 bits for a link number
+        record = _STAMP.pack(usec) + bytes(packet)
         with self._lock:
-            if self._file.closed:
+            if self._closed.is_set():
                 return
-            self._file.write(_STAMP.pack(usec) + bytes(packet))
-            self._dirty = True
+            self._queue.append(record)
             self.count += 1
 
     def flush(self) -> None:
-        with self._lock:
-            if not self._file.closed and self._dirty:
+        """Write the queued records to the operating system."""
+        with self._io_lock:
+            with self._lock:
+                records, self._queue = self._queue, []
+            if records and not self._file.closed:
+                self._file.write(b"".join(records))
                 self._file.flush()
-                self._dirty = False
 
     def _flush_loop(self) -> None:
         while not self._closed.wait(self.flush_interval):
             self.flush()
 
     def close(self) -> None:
-        """Flush and close (idempotent)."""
-        self._closed.set()
+        """Write what is queued and close (idempotent)."""
+        with self._lock:
+            self._closed.set()
         if self._flusher.is_alive() and self._flusher is not threading.current_thread():
             self._flusher.join(timeout=2.0)
-        with self._lock:
-            if not self._file.closed:
-                self._file.flush()
-                self._file.close()
+        self.flush()
+        with self._io_lock:
+            self._file.close()
 
     def __enter__(self) -> TlogWriter:
         return self

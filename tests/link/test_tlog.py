@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -44,6 +45,20 @@ def test_pymavlink_reads_our_log(tmp_path):
     assert stamps[3][1] == 1_700_000_003  # our timestamps, to the microsecond
     ours = [(t, m.time_boot_ms) for t, m in read_tlog(path)]
     assert ours[-1] == (1_700_000_049, 49)
+
+
+def test_a_stalled_disk_write_does_not_hold_up_senders(tmp_path):
+    packet = mavlink.MAVLink_system_time_message(0, 0).pack(mavlink.MAVLink(None))
+    log = TlogWriter(tmp_path / "stall.tlog", flush_interval=0.01)
+    sent = threading.Event()
+    with log._io_lock:  # the flusher is stuck in a file write (a disk stall)
+        sender = threading.Thread(
+            target=lambda: [log.write(packet) for _ in range(500)] and sent.set()
+        )
+        sender.start()
+        assert sent.wait(5.0), "a sender waited on the disk"
+    log.close()
+    assert len(list(read_tlog(log.path))) == 500
 
 
 def test_mavlogdump_reads_a_recorded_upload(tmp_path, scripted_peer):
