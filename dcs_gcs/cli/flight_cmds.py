@@ -202,7 +202,8 @@ def _flight_text(r: Any) -> str:
     if r.offboard:
         o = r.offboard
         lines.append(
-            f"  offboard: {o['setpoints']} setpoints at {o['rate']:g} Hz, {o['late']} late"
+            f"  offboard: {o['setpoints']} setpoints at {o['rate']:g} Hz, {o['late']} late, "
+            f"longest gap {o['max_gap']:.3f} s"
         )
     if r.start_time is not None and r.end_time is not None:
         lines.append(f"  vehicle time {r.start_time:.2f} s to {r.end_time:.2f} s")

@@ -27,12 +27,18 @@ from its first to its last time; HOLDING switches to HOLD at the goal. An operat
 :class:`~dcs_gcs.errors.Cancelled`, Ctrl-C) ends in HOLD and ABORTED; a heartbeat silent
 for ``heartbeat_timeout`` wall seconds, or the vehicle leaving the offboard mode by itself,
 tries HOLD and raises :class:`VehicleLost` / :class:`OffboardLost`.
+
+While setpoints are streamed the objects alive when the stream began are frozen out of the
+cyclic garbage collector's scans (:func:`gc.freeze`): a full collection of a large heap (a
+ground station with the UI, the solvers and a flow loaded) otherwise stops every thread,
+the setpoint sender with them, for 100-250 ms, a quarter of PX4's stream-loss timeout.
 """
 
 from __future__ import annotations
 
 import collections
 import enum
+import gc
 import math
 import threading
 import time
@@ -66,6 +72,27 @@ class VehicleLost(LinkError):
 
 class OffboardLost(LinkError):
     """The vehicle left the offboard mode by itself (e.g. stream loss on its side)."""
+
+
+_freeze_lock = threading.Lock()
+_freeze_depth = 0
+
+
+def _freeze_heap() -> None:
+    """Freeze the heap out of the collector's scans (nested streams share one freeze)."""
+    global _freeze_depth
+    with _freeze_lock:
+        if _freeze_depth == 0:
+            gc.freeze()
+        _freeze_depth += 1
+
+
+def _thaw_heap() -> None:
+    global _freeze_depth
+    with _freeze_lock:
+        _freeze_depth -= 1
+        if _freeze_depth == 0:
+            gc.unfreeze()
 
 
 # --------------------------------------------------------------------------- the clock
@@ -186,12 +213,14 @@ class OffboardResult:
     ``setpoints`` sent in all; ``start_time`` / ``end_time`` the vehicle seconds at the
     trajectory's first and last time (``start_time`` None if following never began);
     ``late`` setpoint slots skipped because the sender fell more than one period behind;
+    ``max_gap`` the longest wall-clock gap between two setpoints sent, seconds;
     ``states`` (name, vehicle seconds) in order; ``aborted`` the reason of an abort.
     """
 
     rate: float
     setpoints: int = 0
     late: int = 0
+    max_gap: float = 0.0
     start_time: float | None = None
     end_time: float | None = None
     states: list[tuple[str, float]] = field(default_factory=list)
@@ -202,6 +231,7 @@ class OffboardResult:
             "rate": self.rate,
             "setpoints": self.setpoints,
             "late": self.late,
+            "max_gap": self.max_gap,
             "start_time": self.start_time,
             "end_time": self.end_time,
             "states": [s for s, _ in self.states],
@@ -307,12 +337,17 @@ class OffboardStreamer:
         try:
             period = 1.0 / self.rate
             k = math.ceil(self.clock.now() * self.rate)
+            last_sent = None
             while not self._pump_stop.is_set():
                 due = k * period
                 sleep_until(self.clock.wall_at(due), self._pump_stop, slice_=0.01)
                 if self._pump_stop.is_set():
                     return
                 self.control.send_setpoint(self.setpoint_at(due))
+                sent = time.monotonic()
+                if last_sent is not None:
+                    self.result.max_gap = max(self.result.max_gap, sent - last_sent)
+                last_sent = sent
                 self.result.setpoints += 1
                 k += 1
                 behind = math.floor(self.clock.now() * self.rate) - k
@@ -324,6 +359,7 @@ class OffboardStreamer:
 
     def _start_pump(self) -> None:
         self._pump_stop.clear()
+        _freeze_heap()
         self._pump = threading.Thread(target=self._run_pump, name="offboard setpoints")
         self._pump.daemon = True
         self._pump.start()
@@ -333,6 +369,7 @@ class OffboardStreamer:
         if self._pump is not None:
             self._pump.join(timeout=2.0)
             self._pump = None
+            _thaw_heap()
 
     # ------------------------------------------------------------------ the machine
     def _enter(self, state: OffboardState) -> None:
@@ -359,8 +396,9 @@ class OffboardStreamer:
             said = f": it said '{self.vehicle_text}'" if self.vehicle_text else ""
             raise OffboardLost(
                 f"vehicle left the offboard mode by itself (now {mavutil.mode_string_v10(hb)},"
-                f" {self.state.value}){said}; at a simulation speed-up its stream-loss "
-                "timeout is that much shorter on the wall clock"
+                f" {self.state.value}){said}; the longest gap between our setpoints was "
+                f"{self.result.max_gap:.2f} s (wall clock; a PX4 SITL times its stream-loss "
+                "timeout on simulation time, so at a speed-up that much shorter)"
             )
 
     def _wait_vehicle(self, seconds: float) -> None:

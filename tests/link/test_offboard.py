@@ -4,6 +4,7 @@ measured on the vehicle's own clock, operator stop, lost vehicle)."""
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 from itertools import pairwise
@@ -103,8 +104,11 @@ def test_streamer_follows_the_plan_within_the_acceptance_radius(flight_sitl, tmp
     log = tmp_path / "off.tlog"
     with connect(proc.gcs_url, timeout=10.0, tlog=log) as conn:
         extractor = SampleExtractor(plan.spec.geo)
+        frozen = []  # objects out of the collector's scans while following
         with SampleRecorder(conn, extractor):
-            streamer = OffboardStreamer(conn, plan)
+            streamer = OffboardStreamer(
+                conn, plan, progress=lambda *_: frozen.append(gc.get_freeze_count())
+            )
             result = streamer.run()
         hb = conn.last_heartbeat
         assert is_mode(hb, "hold")  # left in HOLD at the goal
@@ -113,6 +117,7 @@ def test_streamer_follows_the_plan_within_the_acceptance_radius(flight_sitl, tmp
         "Sync", "Prestream", "Arming", "RequestOffboard", "ToStart", "Following", "Holding", "Done"
     ]  # fmt: skip
     assert streamer.clock.rate == pytest.approx(5.0, rel=0.1)
+    assert min(frozen) > 10_000 and gc.get_freeze_count() == 0  # frozen while streaming only
     extractor.time_origin = result.start_time  # plan-aligned
     t, dist = track_offset(plan, extractor.track())
     assert t.size > 0.9 * plan.trajectory.duration * plan.spec.geo.time_scale * 10  # 10 Hz
@@ -125,6 +130,12 @@ def test_streamer_follows_the_plan_within_the_acceptance_radius(flight_sitl, tmp
     }
     stamps = np.array([m.time_boot_ms for m in sent])
     assert np.all(np.diff(stamps) > 0) and np.median(np.diff(stamps)) == 50
+    # the longest gap between sends, as the log's own stamps (taken as each was sent) show it
+    logged = np.array(
+        [t for t, m in read_tlog(log) if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+    )
+    assert result.max_gap > 0.5 / (20 * 5)  # at least half a period (20 Hz at 5x)
+    assert result.max_gap == pytest.approx(np.diff(logged).max(), abs=0.006)
 
 
 def test_setpoint_rate_on_the_vehicle_clock():
