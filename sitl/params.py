@@ -34,7 +34,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_MAX_VZ", 1.0, 0.01, 20.0, "vertical speed (copter, sub), m/s"),
     ParamSpec("SIM_ACC_RAD", 2.0, 0.01, 1000.0, "default waypoint acceptance radius, m"),
     ParamSpec("SIM_FLOW_NOISE", 0.0, 0.0, 100.0, "flow sensor (WIND_COV) noise, 1-STD m/s"),
-    ParamSpec("SIM_OFF_LOSS_T", 0.5, 0.01, 60.0, "offboard stream-loss timeout (PX4), s"),
+    ParamSpec("SIM_OFF_LOSS_T", 1.0, 0.01, 60.0, "offboard stream-loss timeout (COM_OF_LOSS_T), s"),
     ParamSpec("SIM_GUID_VEL_T", 3.0, 0.01, 60.0, "GUIDED velocity-command timeout (APM), s"),
 )
 

@@ -96,13 +96,13 @@ def test_px4_offboard_needs_a_stream_and_falls_back_to_hold(bench):
     _stream(bench, 0.0, 1.5, n=150)  # 3 s at 50 Hz
     assert v.model.ground_velocity[:2] == pytest.approx([0.0, 1.5], abs=0.01)
     bench.gcs.clear()
-    bench.steps(round(0.45 / v.clock.dt))
-    assert v.mode.name == "OFFBOARD"  # still within the 0.5 s loss timeout
+    bench.steps(round(0.95 / v.clock.dt))
+    assert v.mode.name == "OFFBOARD"  # still within the 1 s loss timeout (PX4's default)
     bench.steps(round(0.1 / v.clock.dt))
     assert v.mode.name == "HOLD"
     texts = [t.text for t in bench.gcs.take("STATUSTEXT")]
     assert "Offboard signal lost, switching to Hold" in texts
-    assert bench.expect("HEARTBEAT").custom_mode == 0x03040000
+    bench.expect("HEARTBEAT", where=lambda m: m.custom_mode == 0x03040000)  # HOLD (Loiter)
 
 
 def test_loss_timeout_is_a_parameter(bench_factory):
