@@ -365,17 +365,15 @@ class TrajectoryOptimizer:
         tn = t0 + ca.mtimes(ca.DM(mats["times"]), T)
         h = ca.mtimes(ca.DM(mats["steps"]), T)
         fn = self._interval_function(accel).map(N)
-        f, smooth, speed, hull, acc, keep = fn(
+        node_data = (  # per interval: p0, v0, p1, v1, start time, length
             ca.horzcat(nx[:N], ny[:N]).T,
             ca.horzcat(vx[:N], vy[:N]).T,
             ca.horzcat(nx[1:], ny[1:]).T,
             ca.horzcat(vx[1:], vy[1:]).T,
             tn[:N].T,
             h.T,
-            dv.T,
-            dk.T,
-            da.T,
         )
+        f, smooth, speed, hull, acc, keep = fn(*node_data, dv.T, dk.T, da.T)
         # Keep-out rows at fixed nodes (s = 0 of a segment's first interval) do not depend
         # on the variables; those points are checked before solving instead.
         n_box = len(self.boxes)
@@ -417,16 +415,8 @@ class TrajectoryOptimizer:
                 np.full(keep.numel(), np.inf),
             ]
         )
-        inputs = ca.vertcat(
-            ca.horzcat(nx[:N], ny[:N]).T,
-            ca.horzcat(vx[:N], vy[:N]).T,
-            ca.horzcat(nx[1:], ny[1:]).T,
-            ca.horzcat(vx[1:], vy[1:]).T,
-            tn[:N].T,
-            h.T,
-        )
         return {
-            "inputs": inputs,
+            "inputs": ca.vertcat(*node_data),
             "dv": dv,
             "dk": dk,
             "da": da,
