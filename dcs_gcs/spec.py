@@ -9,7 +9,13 @@ A spec has five tables, every key optional (defaults below)::
     [geo]         lat, lon, alt, length_scale, time_scale
     [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot
 
-Errors name the file and the key: ``spec.toml: planner.m must be an integer >= 1, got 'x'``.
+Each key is a dataclass field: its type hint is the type a file must give (``int``, ``float``
+(an integer is taken as a number), ``bool``, ``str``, ``list[float]``, ``list[list[float]]``,
+``X | None``), and its :func:`rule` (field metadata) the condition the value must meet, checked
+by :meth:`MissionSpec.validate`. A new key is one field with a hint and, where needed, a rule.
+
+Errors name the file and the key: ``spec.toml: planner.m must be an integer >= 1, got 0``
+(a rule) or ``spec.toml: planner.m: expected an integer, got 'x'`` (the type).
 """
 
 from __future__ import annotations
@@ -17,6 +23,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import types
+import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +39,34 @@ METHODS = ("optimal", "qr", "cs", "random")
 ORDERINGS = ("search", "shuffle")
 SPEED_LIMITS = ("relative", "ground")
 AUTOPILOTS = ("px4", "ardupilot")
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A field's condition: ``ok(value)`` must hold (for each item with ``each``), else the
+    error says the key "must be ``what``"."""
+
+    what: str
+    ok: Callable[[Any], bool]
+    each: bool = False
+
+
+def rule(what: str, ok: Callable[[Any], bool], *, each: bool = False) -> dict[str, Rule]:
+    """Field metadata: ``field(default=5, metadata=rule("an integer >= 1", lambda v: v >= 1))``."""
+    return {"rule": Rule(what, ok, each)}
+
+
+def _one_of(choices: tuple[str, ...]) -> dict[str, Rule]:
+    return rule(f"one of {choices}", lambda v: v in choices)
+
+
+def _at_least(low: int) -> dict[str, Rule]:
+    return rule(f"an integer >= {low}", lambda v: v >= low)
+
+
+_POSITIVE = rule("a number > 0", lambda v: v > 0)
+_NON_NEGATIVE = rule("a number >= 0", lambda v: v >= 0)
+_POINT = rule("[x, y]", lambda v: len(v) == 2)
 
 
 @dataclass
@@ -59,16 +96,23 @@ class PlannerSpec:
     ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter.
     """
 
-    m: int = 5
-    method: str = "optimal"
-    c1: int = 20
-    c2: int = 7
-    ordering: str = "search"
-    candidates: int = 3
-    modes: int = 0
-    noise: float = 0.0
+    m: int = field(default=5, metadata=_at_least(1))
+    method: str = field(default="optimal", metadata=_one_of(METHODS))
+    c1: int = field(default=20, metadata=_at_least(1))
+    c2: int = field(default=7, metadata=_at_least(1))
+    ordering: str = field(default="search", metadata=_one_of(ORDERINGS))
+    candidates: int = field(default=3, metadata=_at_least(1))
+    modes: int = field(default=0, metadata=_at_least(0))
+    noise: float = field(default=0.0, metadata=_NON_NEGATIVE)
     seed: int = 0
-    keep_out: list[list[float]] = field(default_factory=list)
+    keep_out: list[list[float]] = field(
+        default_factory=list,
+        metadata=rule(
+            "[xmin, xmax, ymin, ymax] with min < max",
+            lambda b: len(b) == 4 and b[0] < b[1] and b[2] < b[3],
+            each=True,
+        ),
+    )
 
 
 @dataclass
@@ -91,15 +135,23 @@ class TrajectorySpec:
     ``a2 = 1000`` lets information trade against a few percent of time.
     """
 
-    start: list[float] = field(default_factory=lambda: [0.1, 0.1])
-    goal: list[float] = field(default_factory=lambda: [1.9, 0.9])
-    v_max: float = 0.7
-    a_max: float = 2.0
+    start: list[float] = field(default_factory=lambda: [0.1, 0.1], metadata=_POINT)
+    goal: list[float] = field(default_factory=lambda: [1.9, 0.9], metadata=_POINT)
+    v_max: float = field(default=0.7, metadata=_POSITIVE)
+    a_max: float = field(
+        default=2.0, metadata=rule("a number > 0", lambda v: math.isfinite(v) and v > 0)
+    )
     rest_at_ends: bool = True
-    weights: list[float] = field(default_factory=lambda: [1.0, 1000.0, 1.0])
+    weights: list[float] = field(
+        default_factory=lambda: [1.0, 1000.0, 1.0],
+        metadata=rule(
+            "[a1, a2, a3], non-negative, not all zero",
+            lambda w: len(w) == 3 and all(x >= 0 for x in w) and any(w),
+        ),
+    )
     t0: float = 0.0
-    speed_limit: str = "relative"
-    nodes: int = 10
+    speed_limit: str = field(default="relative", metadata=_one_of(SPEED_LIMITS))
+    nodes: int = field(default=10, metadata=_at_least(2))
 
 
 @dataclass
@@ -112,10 +164,10 @@ class MissionParams:
     """
 
     altitude: float = 10.0
-    acceptance_radius: float = 2.0
-    hold_time: float = 0.0
-    spacing: float = 10.0
-    autopilot: str = "px4"
+    acceptance_radius: float = field(default=2.0, metadata=_POSITIVE)
+    hold_time: float = field(default=0.0, metadata=_NON_NEGATIVE)
+    spacing: float = field(default=10.0, metadata=_POSITIVE)
+    autopilot: str = field(default="px4", metadata=_one_of(AUTOPILOTS))
 
 
 @dataclass
@@ -168,67 +220,13 @@ class MissionSpec:
 
     # ---------------------------------------------------------------- validation
     def validate(self, where: str = "spec") -> None:
-        """Raise :class:`SpecError` naming the first bad value."""
-        p, t, m = self.planner, self.trajectory, self.mission
-
-        def need(ok: bool, key: str, what: str, value: Any) -> None:
-            if not ok:
-                raise SpecError(f"{where}: {key} must be {what}, got {value!r}")
-
-        need(_is_int(p.m) and p.m >= 1, "planner.m", "an integer >= 1", p.m)
-        need(p.method in METHODS, "planner.method", f"one of {METHODS}", p.method)
-        need(_is_int(p.c1) and p.c1 >= 1, "planner.c1", "an integer >= 1", p.c1)
-        need(_is_int(p.c2) and p.c2 >= 1, "planner.c2", "an integer >= 1", p.c2)
-        need(p.ordering in ORDERINGS, "planner.ordering", f"one of {ORDERINGS}", p.ordering)
-        need(
-            _is_int(p.candidates) and p.candidates >= 1,
-            "planner.candidates",
-            "an integer >= 1",
-            p.candidates,
-        )
-        need(_is_int(p.modes) and p.modes >= 0, "planner.modes", "an integer >= 0", p.modes)
-        need(p.noise >= 0, "planner.noise", "a number >= 0", p.noise)
-        need(_is_int(p.seed), "planner.seed", "an integer", p.seed)
-        for i, box in enumerate(p.keep_out):
-            need(
-                len(box) == 4 and box[0] < box[1] and box[2] < box[3],
-                f"planner.keep_out[{i}]",
-                "[xmin, xmax, ymin, ymax] with min < max",
-                box,
-            )
-        for key in ("start", "goal"):
-            value = getattr(t, key)
-            need(len(value) == 2, f"trajectory.{key}", "[x, y]", value)
-        need(t.v_max > 0, "trajectory.v_max", "a number > 0", t.v_max)
-        need(math.isfinite(t.a_max) and t.a_max > 0, "trajectory.a_max", "a number > 0", t.a_max)
-        need(
-            isinstance(t.rest_at_ends, bool),
-            "trajectory.rest_at_ends",
-            "true or false",
-            t.rest_at_ends,
-        )
-        need(
-            len(t.weights) == 3 and all(w >= 0 for w in t.weights) and any(t.weights),
-            "trajectory.weights",
-            "[a1, a2, a3], non-negative, not all zero",
-            t.weights,
-        )
-        need(
-            t.speed_limit in SPEED_LIMITS,
-            "trajectory.speed_limit",
-            f"one of {SPEED_LIMITS}",
-            t.speed_limit,
-        )
-        need(_is_int(t.nodes) and t.nodes >= 2, "trajectory.nodes", "an integer >= 2", t.nodes)
-        need(
-            m.acceptance_radius > 0,
-            "mission.acceptance_radius",
-            "a number > 0",
-            m.acceptance_radius,
-        )
-        need(m.hold_time >= 0, "mission.hold_time", "a number >= 0", m.hold_time)
-        need(m.spacing > 0, "mission.spacing", "a number > 0", m.spacing)
-        need(m.autopilot in AUTOPILOTS, "mission.autopilot", f"one of {AUTOPILOTS}", m.autopilot)
+        """Raise :class:`SpecError` naming the first value that does not have its field's type
+        or break its field's :func:`rule`."""
+        for section in _SECTIONS:
+            table = getattr(self, section)
+            hints = _hints(type(table))
+            for f in dataclasses.fields(table):
+                _check(getattr(table, f.name), hints[f.name], f, f"{section}.{f.name}", where)
 
 
 _SECTIONS: dict[str, type] = {
@@ -244,47 +242,100 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def _hints(kind: type) -> dict[str, Any]:
+    return typing.get_type_hints(kind)
+
+
+def _optional(hint: Any) -> tuple[Any, bool]:
+    """``(X, True)`` for ``X | None``, else ``(hint, False)``."""
+    if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union:
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1:
+            return args[0], True
+    return hint, False
+
+
+_PLURAL = {
+    "a number": "numbers",
+    "an integer": "integers",
+    "a string": "strings",
+    "true or false": "booleans",
+}
+
+
+def _describe(hint: Any) -> str:
+    """What a value of type ``hint`` is, in an error message."""
+    hint, _ = _optional(hint)
+    if typing.get_origin(hint) is list:
+        inner = _describe(typing.get_args(hint)[0])
+        return "a list of " + _PLURAL.get(inner, inner.replace("a list", "lists"))
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+    if hint not in names:
+        raise TypeError(f"spec fields of type {hint!r} are not supported")
+    return names[hint]
+
+
+def _read(value: Any, hint: Any) -> Any:
+    """``value`` (from TOML) as type ``hint``: numbers as floats; raises ValueError if it is
+    not of that type."""
+    hint, optional = _optional(hint)
+    if value is None and optional:
+        return None
+    if typing.get_origin(hint) is list:
+        if not isinstance(value, list):
+            raise ValueError
+        return [_read(item, typing.get_args(hint)[0]) for item in value]
+    if hint is bool:
+        ok = isinstance(value, bool)
+    elif hint is int:
+        ok = _is_int(value)
+    elif hint is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif hint is str:
+        ok = isinstance(value, str)
+    else:
+        raise TypeError(f"spec fields of type {hint!r} are not supported")
+    if not ok:
+        raise ValueError
+    return value
+
+
+def _check(value: Any, hint: Any, f: dataclasses.Field, key: str, where: str) -> None:
+    """The field's type, then its rule; a :class:`SpecError` naming ``key`` if broken."""
+    found: Rule | None = f.metadata.get("rule")
+    what = found.what if found else _describe(hint)
+    try:
+        _read(value, hint)
+    except ValueError:
+        raise SpecError(f"{where}: {key} must be {what}, got {value!r}") from None
+    if found is None or value is None:
+        return
+    items = list(enumerate(value)) if found.each else [(None, value)]
+    for i, item in items:
+        if not found.ok(item):
+            name = key if i is None else f"{key}[{i}]"
+            raise SpecError(f"{where}: {name} must be {what}, got {item!r}")
+
+
 def _build(kind: type, table: Any, where: str):
-    """Instantiate dataclass ``kind`` from a TOML table, checking keys and value types."""
+    """Instantiate dataclass ``kind`` from a TOML table; each value must have the type of its
+    field's hint."""
     if not isinstance(table, dict):
         raise SpecError(f"{where}: expected a table, got {table!r}")
-    fields = {f.name: f for f in dataclasses.fields(kind)}
-    unknown = set(table) - set(fields)
+    hints = _hints(kind)
+    unknown = set(table) - {f.name for f in dataclasses.fields(kind)}
     if unknown:
         raise SpecError(f"{where}.{sorted(unknown)[0]}: unknown key")
     values = {}
     for name, value in table.items():
-        default = getattr(kind(), name)
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise SpecError(f"{where}.{name}: expected true or false, got {value!r}")
-        elif isinstance(default, float) or (default is None and name in ("A", "epsilon", "omega")):
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise SpecError(f"{where}.{name}: expected a number, got {value!r}")
-            value = float(value)
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise SpecError(f"{where}.{name}: expected a string, got {value!r}")
-        elif isinstance(default, int) and not _is_int(value):
-            raise SpecError(f"{where}.{name}: expected an integer, got {value!r}")
-        elif isinstance(default, list):
-            if not isinstance(value, list):
-                raise SpecError(f"{where}.{name}: expected a list, got {value!r}")
-            value = _numbers(value, f"{where}.{name}")
-        values[name] = value
+        try:
+            values[name] = _read(value, hints[name])
+        except ValueError:
+            raise SpecError(
+                f"{where}.{name}: expected {_describe(hints[name])}, got {value!r}"
+            ) from None
     try:
         return kind(**values)
     except ValueError as exc:  # GeoFrame's own checks
         raise SpecError(f"{where}: {exc}") from None
-
-
-def _numbers(value: list, where: str) -> list:
-    """A list of numbers (or of lists of numbers), as floats."""
-    out = []
-    for item in value:
-        if isinstance(item, list):
-            out.append(_numbers(item, where))
-        elif isinstance(item, int | float) and not isinstance(item, bool):
-            out.append(float(item))
-        else:
-            raise SpecError(f"{where}: expected numbers, got {item!r}")
-    return out

@@ -72,3 +72,39 @@ def test_missing_file(tmp_path):
 def test_double_gyre_overrides():
     spec = MissionSpec.from_dict({"flow": {"source": "double-gyre", "epsilon": 0.1}})
     assert spec.flow.double_gyre_params() == {"epsilon": 0.1}
+
+
+def test_types_come_from_the_field_hints(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text("[flow]\nA = 1\n[trajectory]\nt0 = 2\nstart = [0, 1]\n")
+    spec = MissionSpec.load(path)  # float hints: integers read as numbers
+    assert spec.flow.A == 1.0 and isinstance(spec.flow.A, float)
+    assert spec.trajectory.t0 == 2.0 and isinstance(spec.trajectory.t0, float)
+    assert all(isinstance(v, float) for v in spec.trajectory.start)
+    path.write_text("[flow]\nA = 'strong'\n")  # a None default, a float | None hint
+    with pytest.raises(SpecError, match=r"flow\.A: expected a number, got 'strong'"):
+        MissionSpec.load(path)
+    path.write_text("[planner]\nkeep_out = [1, 2, 3, 4]\n")
+    with pytest.raises(SpecError, match=r"planner\.keep_out: expected a list of lists of numbers"):
+        MissionSpec.load(path)
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "message"),
+    [
+        ("planner", "m", 2.5, "planner.m must be an integer >= 1, got 2.5"),
+        ("planner", "seed", "7", "planner.seed must be an integer, got '7'"),
+        ("flow", "A", "x", "flow.A must be a number, got 'x'"),
+        ("trajectory", "weights", [1, "x", 1], "trajectory.weights must be [a1, a2, a3]"),
+        ("trajectory", "rest_at_ends", 1, "trajectory.rest_at_ends must be true or false"),
+        ("planner", "keep_out", [[0, 1, 0, 1], [1, 1, 0, 1]], "planner.keep_out[1] must be"),
+        ("mission", "spacing", 0, "mission.spacing must be a number > 0, got 0"),
+    ],
+)
+def test_validate_checks_each_field_set_in_code(section, key, value, message):
+    """The CLI and the TUI set fields directly: validate checks the type and the rule."""
+    spec = MissionSpec()
+    setattr(getattr(spec, section), key, value)
+    with pytest.raises(SpecError) as info:
+        spec.validate("here")
+    assert str(info.value).startswith("here: ") and message in str(info.value)
