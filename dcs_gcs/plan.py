@@ -5,12 +5,18 @@ A :class:`Trajectory` is a C1 cubic Hermite spline through time nodes: node ``i`
 and between nodes position is the cubic Hermite interpolant of those values. That
 interpolant *is* the trajectory: costs, constraints and the vehicle's setpoints all refer
 to it.
+
+Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
+``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
+costs read as unknown.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +26,9 @@ from dcs_gcs import __version__
 from dcs_gcs.errors import SpecError
 from dcs_gcs.spec import MissionSpec
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Versions :meth:`Plan.from_dict` reads.
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -97,22 +105,99 @@ class Trajectory:
         return cls(data["t"], data["xy"], data["velocity"], data["waypoint_nodes"])
 
 
+@dataclass(frozen=True)
+class Costs:
+    """The costs of a trajectory: ``D`` its duration, ``E`` the expected reconstruction
+    error, ``F`` the energy, ``J = a1 D + a2 E + a3 F``; ``None`` where not known (an
+    ordering without a trajectory). ``costs["J"]`` reads like ``costs.J``."""
+
+    D: float | None = None
+    E: float | None = None
+    F: float | None = None
+    J: float | None = None
+
+    @classmethod
+    def of(cls, value: Costs | Mapping[str, Any]) -> Costs:
+        """``value`` itself, or the costs a mapping names (missing, null or non-finite:
+        ``None``); other keys are an error."""
+        if isinstance(value, Costs):
+            return value
+        unknown = set(value) - set(COST_KEYS)
+        if unknown:
+            raise ValueError(f"unknown cost {sorted(unknown)[0]!r}")
+        return cls(**{k: _finite(value.get(k)) for k in COST_KEYS})
+
+    def __getitem__(self, key: str) -> float | None:
+        if key not in COST_KEYS:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def text(self, key: str, spec: str = ".4g") -> str:
+        """One cost formatted with ``spec``; ``-`` when not known."""
+        value = self[key]
+        return "-" if value is None else format(value, spec)
+
+    def line(self, keys: str = "DEFJ", spec: str = ".4g", sep: str = "  ") -> str:
+        """``D 4.744  E 0.002424  F 1.623  J 8.792`` (the ``keys`` in that order)."""
+        return sep.join(f"{k} {self.text(k, spec)}" for k in keys)
+
+    @property
+    def known(self) -> bool:
+        """All four costs are known."""
+        return all(getattr(self, k) is not None for k in COST_KEYS)
+
+    def to_dict(self) -> dict[str, float | None]:
+        return asdict(self)
+
+
+COST_KEYS = tuple(f.name for f in fields(Costs))
+
+
+def _finite(value: Any) -> float | None:
+    """A cost as a float; None, NaN and infinities are not known."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
 @dataclass
 class OrderingResult:
     """One waypoint ordering the planner solved: costs and solver outcome.
 
-    ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``.
+    ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``;
+    ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null).
     """
 
     order: list[int]
     source: str
-    D: float
-    E: float
-    F: float
-    J: float
+    D: float | None
+    E: float | None
+    F: float | None
+    J: float | None
     success: bool
     iterations: int = 0
     seconds: float = 0.0
+
+    def __post_init__(self) -> None:
+        for key in COST_KEYS:
+            setattr(self, key, _finite(getattr(self, key)))
+
+    @property
+    def costs(self) -> Costs:
+        return Costs(self.D, self.E, self.F, self.J)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**vars(self), "order": list(map(int, self.order))}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], version: int = SCHEMA_VERSION) -> OrderingResult:
+        """From :meth:`to_dict`; in a version-1 plan the zero costs of a failed ordering
+        stood for unknown ones."""
+        data = dict(data)
+        if version == 1 and not data.get("success", False):
+            data.update({k: None for k in COST_KEYS if data.get(k) == 0.0})
+        return cls(**data)
 
 
 @dataclass
@@ -120,8 +205,8 @@ class Plan:
     """Algorithm 1's output and all its inputs.
 
     ``waypoints`` (m, 2) in domain units, as selected; ``indices`` their candidate-location
-    indices; ``order`` the visiting order (indices into ``waypoints``); ``costs`` has
-    ``D``, ``E``, ``F``, ``J`` of the chosen trajectory; ``selection`` the waypoint
+    indices; ``order`` the visiting order (indices into ``waypoints``); ``costs`` the
+    :class:`Costs` of the chosen trajectory (a mapping is taken too); ``selection`` the waypoint
     method's report (``method``, ``error``, ``pod_floor``, ``modes``, ...); ``solver`` the
     NLP statistics.
     """
@@ -131,7 +216,7 @@ class Plan:
     indices: np.ndarray
     order: list[int]
     trajectory: Trajectory
-    costs: dict[str, float]
+    costs: Costs
     orderings: list[OrderingResult] = field(default_factory=list)
     selection: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
@@ -140,6 +225,7 @@ class Plan:
     def __post_init__(self) -> None:
         self.waypoints = np.asarray(self.waypoints, dtype=float).reshape(-1, 2)
         self.indices = np.asarray(self.indices, dtype=int)
+        self.costs = Costs.of(self.costs)
 
     @property
     def ordered_waypoints(self) -> np.ndarray:
@@ -155,8 +241,8 @@ class Plan:
             "indices": self.indices.tolist(),
             "order": list(map(int, self.order)),
             "trajectory": self.trajectory.to_dict(),
-            "costs": {k: float(v) for k, v in self.costs.items()},
-            "orderings": [vars(o) for o in self.orderings],
+            "costs": self.costs.to_dict(),
+            "orderings": [o.to_dict() for o in self.orderings],
             "selection": _jsonable(self.selection),
             "solver": _jsonable(self.solver),
             "seconds": float(self.seconds),
@@ -167,9 +253,10 @@ class Plan:
         if not isinstance(data, dict):
             raise SpecError(f"{where}: expected a JSON object")
         version = data.get("schema_version")
-        if version != SCHEMA_VERSION:
+        if version not in READABLE_VERSIONS or isinstance(version, bool):
             raise SpecError(
-                f"{where}: schema_version {version!r} is not supported (expected {SCHEMA_VERSION})"
+                f"{where}: schema_version {version!r} is not supported "
+                f"(expected one of {', '.join(map(str, READABLE_VERSIONS))})"
             )
         try:
             return cls(
@@ -178,8 +265,8 @@ class Plan:
                 indices=data["indices"],
                 order=[int(i) for i in data["order"]],
                 trajectory=Trajectory.from_dict(data["trajectory"]),
-                costs={k: float(v) for k, v in data["costs"].items()},
-                orderings=[OrderingResult(**o) for o in data.get("orderings", [])],
+                costs=Costs.of(data["costs"]),
+                orderings=[OrderingResult.from_dict(o, version) for o in data.get("orderings", [])],
                 selection=data.get("selection", {}),
                 solver=data.get("solver", {}),
                 seconds=float(data.get("seconds", 0.0)),

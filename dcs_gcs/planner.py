@@ -33,7 +33,7 @@ import numpy as np
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.flow import FlowField, Snapshots, load_flow, sample
 from dcs_gcs.ordering import LegEstimator, random_orders, search_orders
-from dcs_gcs.plan import OrderingResult, Plan
+from dcs_gcs.plan import Costs, OrderingResult, Plan
 from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.reconstruct import HarmonicModel
@@ -206,7 +206,7 @@ def plan_mission(
                 solved[key] = None
         res = solved[key]
         if res is None:
-            results.append((OrderingResult(order, source, *[float("nan")] * 4, False), None))
+            results.append((OrderingResult(order, source, *[None] * 4, False), None))
             continue
         results.append(
             (
@@ -237,8 +237,8 @@ def plan_mission(
         indices=selection.indices,
         order=best_o.order,
         trajectory=best.trajectory,
-        costs={"D": best.D, "E": best.E, "F": best.F, "J": best.J},
-        orderings=[_jsonable_result(o) for o, _ in results],
+        costs=Costs(best.D, best.E, best.F, best.J),
+        orderings=[o for o, _ in results],
         selection={
             **selection.to_dict(),
             "harmonic_model": ctx.model.describe(),
@@ -270,14 +270,6 @@ def ordering_summary(results: list[OrderingResult], best: OrderingResult) -> dic
         out["search_gain"] = r - s
         out["search_gain_percent"] = 100 * (r - s) / r if r else 0.0
     return out
-
-
-def _jsonable_result(o: OrderingResult) -> OrderingResult:
-    """NaN costs (failed solves) as 0 so the plan stays valid JSON; success tells."""
-    for key in ("D", "E", "F", "J"):
-        if not np.isfinite(getattr(o, key)):
-            setattr(o, key, 0.0)
-    return o
 
 
 def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:

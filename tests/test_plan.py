@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dcs_gcs.errors import SpecError
-from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.plan import Costs, OrderingResult, Plan, Trajectory
 from dcs_gcs.spec import MissionSpec
 
 
@@ -105,3 +105,48 @@ def test_not_json(tmp_path):
     path.write_text("{not json")
     with pytest.raises(SpecError, match="not valid JSON"):
         Plan.load(path)
+
+
+def test_costs_are_a_typed_record():
+    plan = _plan()
+    assert isinstance(plan.costs, Costs) and plan.costs.J == plan.costs["J"] == 2.15
+    assert plan.costs.known and plan.costs.line() == "D 2  E 0.1  F 0.5  J 2.15"
+    partial = Costs.of({"D": 2.0, "J": float("nan")})  # missing and non-finite: not known
+    assert (partial.E, partial.J) == (None, None) and not partial.known
+    assert partial.text("J") == "-"
+    with pytest.raises(ValueError, match="unknown cost 'K'"):
+        Costs.of({"K": 1.0})
+    with pytest.raises(KeyError):
+        plan.costs["K"]
+
+
+def test_failed_orderings_are_saved_with_null_costs(tmp_path):
+    plan = _plan()
+    plan.orderings = [
+        OrderingResult([1, 0], "search", 2.0, 0.1, 0.5, 2.15, True, 10, 0.1),
+        OrderingResult([0, 1], "shuffle", float("nan"), None, None, None, False),
+    ]
+    path = tmp_path / "plan.json"
+    plan.save(path)
+    saved = json.loads(path.read_text())  # strict JSON: no NaN
+    assert saved["schema_version"] == 2
+    assert [saved["orderings"][1][k] for k in "DEFJ"] == [None] * 4
+    back = Plan.load(path)
+    assert back.orderings[1].costs == Costs() and back.orderings[0].costs == plan.costs
+
+
+def test_a_version_1_plan_still_loads(tmp_path):
+    """Version 1 saved a failed ordering's costs as 0.0: they are read as unknown."""
+    data = _plan().to_dict()
+    data["schema_version"] = 1
+    failed = {"order": [0, 1], "source": "shuffle", "success": False, "iterations": 0}
+    data["orderings"] = [
+        {"order": [1, 0], "source": "search", "D": 2.0, "E": 0.1, "F": 0.5, "J": 2.15,
+         "success": True, "iterations": 10, "seconds": 0.1},
+        {**failed, "D": 0.0, "E": 0.0, "F": 0.0, "J": 0.0, "seconds": 0.0},
+    ]  # fmt: skip
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    back = Plan.load(path)
+    assert back.costs == _plan().costs
+    assert back.orderings[0].J == 2.15 and back.orderings[1].costs == Costs()

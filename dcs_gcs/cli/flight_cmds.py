@@ -357,7 +357,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     summary = {
         "plan": str(plan_path),
         "waypoints": plan.ordered_waypoints.tolist(),
-        "costs": dict(plan.costs),
+        "costs": plan.costs.to_dict(),
         "plan_seconds": t_plan,
         "sitl": {
             "pid": sitl.pid,
@@ -377,13 +377,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
     from dcs_gcs.link.fly import sidecar_path
 
-    costs = plan.costs
     wps = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in plan.ordered_waypoints)
     lines = [
         f"plan: {len(plan.ordered_waypoints)} waypoints in visiting order {wps}",
-        f"  costs D {costs.get('D', float('nan')):.4g}  E {costs.get('E', float('nan')):.4g}  "
-        f"F {costs.get('F', float('nan')):.4g}  J {costs.get('J', float('nan')):.4g} "
-        f"({s['plan_seconds']:.1f} s)",
+        f"  costs {plan.costs.line()} ({s['plan_seconds']:.1f} s)",
     ]
     if flight.upload:
         u = flight.upload

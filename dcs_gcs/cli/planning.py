@@ -155,10 +155,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "plan": str(plan_path),
         "waypoints": plan.waypoints.tolist(),
         "order": plan.order,
-        "duration": c["D"],
-        "energy": c["F"],
-        "error": c["E"],
-        "J": c["J"],
+        "duration": c.D,
+        "energy": c.F,
+        "error": c.E,
+        "J": c.J,
         "max_acceleration": plan.solver.get("max_acceleration"),
         "orderings_tried": [
             {k: getattr(o, k) for k in ("order", "source", "D", "E", "F", "J", "success")}
@@ -174,7 +174,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     lines = [
         f"{spec.planner.m} waypoints ({plan.selection.get('method')}), visiting order "
         f"{plan.order} ({summary.get('winner')})",
-        f"D = {c['D']:.4f}  F = {c['F']:.4f}  E = {c['E']:.4g}  J = {c['J']:.4f}",
+        f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
+        f"J = {c.text('J', '.4f')}",
     ]
     if summary.get("search_gain") is not None:
         lines.append(

@@ -202,8 +202,7 @@ class DcsModule(mp_module.MPModule):
         c = plan.costs
         self.say_line(
             f"dcs plan: done in {self.plan_job.elapsed:.1f} s: {len(plan.order)} waypoints, "
-            f"J {c.get('J', float('nan')):.4g} D {c.get('D', float('nan')):.4g} "
-            f"E {c.get('E', float('nan')):.4g} F {c.get('F', float('nan')):.4g}; "
+            f"{c.line('JDEF', sep=' ')}; "
             f"{len(mission)} mission items (dcs show, dcs upload)"
         )
 
@@ -238,9 +237,7 @@ class DcsModule(mp_module.MPModule):
                 f"{lat[k]:12.7f}  {lon[k]:12.7f}  {t:8.3f}"
             )
         c = plan.costs
-        lines.append(
-            "  costs: " + "  ".join(f"{k} {c[k]:.4g}" for k in ("J", "D", "E", "F") if k in c)
-        )
+        lines.append(f"  costs: {c.line('JDEF')}")
         traj = plan.trajectory
         lines.append(
             f"  trajectory: flow time {traj.t[0]:g} to {traj.t[-1]:g} "

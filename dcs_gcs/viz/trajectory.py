@@ -70,7 +70,8 @@ def plot_trajectory(
     draw_trajectory(ax, plan)
     c = plan.costs
     ax.set_title(
-        f"D = {c['D']:.3f}, F = {c['F']:.3f}, E = {c['E']:.3g}, J = {c['J']:.3f} "
+        f"D = {c.text('D', '.3f')}, F = {c.text('F', '.3f')}, E = {c.text('E', '.3g')}, "
+        f"J = {c.text('J', '.3f')} "
         f"(flow at t = {t:g})",
         fontsize="medium",
     )

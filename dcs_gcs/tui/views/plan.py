@@ -255,7 +255,8 @@ class PlanView(Vertical):
         self.plan = plan
         c = plan.costs
         self.query_one("#plan-status", Label).update(
-            f"J {c['J']:.4g}  D {c['D']:.3g}  E {c['E']:.3g}  F {c['F']:.3g}"
+            f"J {c.text('J')}  D {c.text('D', '.3g')}  E {c.text('E', '.3g')}  "
+            f"F {c.text('F', '.3g')}"
         )
         table = self.query_one(DataTable)
         table.clear()
@@ -268,10 +269,8 @@ class PlanView(Vertical):
                 mark + str(i + 1),
                 o.source,
                 "-".join(str(k + 1) for k in o.order),
-                f"{o.D:.3g}",
-                f"{o.E:.3g}",
-                f"{o.F:.3g}",
-                f"{o.J:.4g}",
+                *(o.costs.text(k, ".3g") for k in "DEF"),
+                o.costs.text("J"),
             )
         self.draw()
         order = " ".join(
@@ -279,7 +278,7 @@ class PlanView(Vertical):
         )
         self.app.say(
             f"plan: {len(plan.waypoints)} waypoints {order}; duration "
-            f"{plan.trajectory.duration:.3f}, J {c['J']:.4g}; {len(plan.orderings)} orderings "
+            f"{plan.trajectory.duration:.3f}, J {c.text('J')}; {len(plan.orderings)} orderings "
             f"tried in {plan.seconds:.1f} s"
         )
 
