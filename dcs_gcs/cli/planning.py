@@ -15,6 +15,7 @@ from typing import Any
 from dcs_gcs.cli.common import FLOW_HELP, add_json_flag, emit
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
+from dcs_gcs.spec import METHODS
 
 #: Fraction of the flow's RMS velocity used as noise for the reconstruction figure.
 FIGURE_NOISE = 0.01
@@ -63,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="mission spec (default: defaults)")
     p.add_argument("--flow", metavar="FLOW", help=FLOW_HELP)
-    p.add_argument("--method", choices=("optimal", "qr", "cs", "random"), help="waypoint method")
+    p.add_argument("--method", choices=METHODS, help="waypoint method")
     p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
     p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")
     p.add_argument("--noise", type=float, help="measurement noise sigma (0: 1 %% for E)")

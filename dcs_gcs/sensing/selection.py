@@ -1,10 +1,17 @@
-"""One interface to every waypoint-selection method, and its result."""
+"""One interface to every waypoint-selection method, and its result.
+
+The methods are a registry (:data:`REGISTRY`, name -> :class:`Method`), each a function
+``(problem, trials, rng, progress) -> Choice``; :class:`WaypointSelector` looks its method
+up there (a new method is one entry; ``dcs_gcs.spec.METHODS`` lists the names a mission file
+may give).
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -19,11 +26,53 @@ from dcs_gcs.sensing.problem import SensingProblem
 from dcs_gcs.sensing.qr import select_qr
 from dcs_gcs.sensing.random_sets import select_random
 
-#: Selection methods; the first is the default.
-METHODS = ("optimal", "qr", "cs", "random")
+
+class Choice(NamedTuple):
+    """What a method chose: location ``indices`` (m,), the expected error of each trial
+    (randomised methods, else None), and the locations drawn at random to fill the set."""
+
+    indices: np.ndarray
+    trial_errors: np.ndarray | None = None
+    fills: int = 0
+
+
+Choose = Callable[[SensingProblem, int, np.random.Generator, ProgressFn | None], Choice]
+
+
+@dataclass(frozen=True)
+class Method:
+    """A selection method: ``choose(problem, trials, rng, progress)``; ``randomised``
+    methods draw ``trials`` random trials (seeded by ``rng``) and keep the best."""
+
+    choose: Choose
+    randomised: bool = False
+
+
+def _optimal(problem: SensingProblem, trials: int, rng, progress) -> Choice:
+    return Choice(*select_optimal(problem, progress))
+
+
+def _qr(problem: SensingProblem, trials: int, rng, progress) -> Choice:
+    return Choice(*select_qr(problem, progress))
+
+
+def _cs(problem: SensingProblem, trials: int, rng, progress) -> Choice:
+    return Choice(*select_cs(problem, trials, rng, progress))
+
+
+def _random(problem: SensingProblem, trials: int, rng, progress) -> Choice:
+    return Choice(*select_random(problem, trials, rng, progress))
+
+
+#: Selection methods by name, in the order the help lists them; the first is the default.
+REGISTRY: dict[str, Method] = {
+    "optimal": Method(_optimal),
+    "qr": Method(_qr),
+    "cs": Method(_cs, randomised=True),
+    "random": Method(_random, randomised=True),
+}
+METHODS = tuple(REGISTRY)
 DEFAULT_METHOD = METHODS[0]
-#: Methods that draw random trials and keep the best.
-RANDOMISED = ("cs", "random")
 
 
 @dataclass(frozen=True)
@@ -139,8 +188,8 @@ class WaypointSelector:
         seed: int = 0,
         keep_out: KeepOut = None,
     ):
-        if method not in METHODS:
-            raise DcsError(f"unknown selection method {method!r} (choose {', '.join(METHODS)})")
+        if method not in REGISTRY:
+            raise DcsError(f"unknown selection method {method!r} (choose {', '.join(REGISTRY)})")
         if isinstance(trials, bool) or int(trials) != trials or trials < 1:
             raise DcsError(f"trials must be an integer >= 1, got {trials!r}")
         self.m = m
@@ -169,15 +218,8 @@ class WaypointSelector:
             seed=self.seed,
         )
         rng = np.random.default_rng([int(self.seed), 0xC5])
-        fills = 0
-        if self.method == "optimal":
-            indices, trial_errors = select_optimal(problem, progress)
-        elif self.method == "qr":
-            indices, trial_errors = select_qr(problem, progress)
-        elif self.method == "random":
-            indices, trial_errors = select_random(problem, self.trials, rng, progress)
-        else:
-            indices, trial_errors, fills = select_cs(problem, self.trials, rng, progress)
+        method = REGISTRY[self.method]
+        indices, trial_errors, fills = method.choose(problem, self.trials, rng, progress)
         indices = np.asarray(indices, dtype=int)
         error, expected = problem.evaluate(indices)
         self.problem_ = problem
@@ -190,7 +232,7 @@ class WaypointSelector:
             expected_error=expected,
             pod_floor=problem.pod_floor,
             noise=problem.noise,
-            trials=self.trials if self.method in RANDOMISED else 1,
+            trials=self.trials if method.randomised else 1,
             trial_errors=trial_errors,
             seconds=time.perf_counter() - start,
             seed=int(self.seed),

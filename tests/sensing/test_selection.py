@@ -162,3 +162,24 @@ def test_estimator_keeps_its_problem(small_gyre):
     calls = []
     select_waypoints(snaps, 3, "cs", pod=pod, trials=3, progress=lambda *a: calls.append(a))
     assert calls and calls[-1][0] == calls[-1][1]
+
+
+def test_methods_come_from_the_registry(small_gyre, monkeypatch):
+    """The selector calls the registered function of its method (no list of names of its
+    own), and a mission file may name exactly the registered methods."""
+    from dcs_gcs import spec
+    from dcs_gcs.sensing import selection
+
+    assert spec.METHODS == METHODS == tuple(selection.REGISTRY)
+    snaps, pod = small_gyre
+    calls = []
+
+    def corner(problem, trials, rng, progress):
+        calls.append(trials)
+        return selection.Choice(np.flatnonzero(problem.allowed)[:2])
+
+    monkeypatch.setitem(selection.REGISTRY, "corner", selection.Method(corner, randomised=True))
+    selector = WaypointSelector(2, "corner", trials=4).fit(snaps, pod=pod)
+    sel = selector.selection_
+    assert calls == [4] and sel.indices.tolist() == [0, 1] and sel.trials == 4
+    assert (sel.error, sel.expected_error) == selector.problem_.evaluate(np.array([0, 1]))
