@@ -24,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dcs_gcs.flow import DoubleGyre
-from dcs_gcs.link.samples import FlowSamples, Track
+from dcs_gcs.flow import DoubleGyre, FlowSamples, Track
 from dcs_gcs.mavproxy import work
 from dcs_gcs.planner import plan_mission
 from dcs_gcs.spec import MissionSpec

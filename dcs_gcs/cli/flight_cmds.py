@@ -25,8 +25,8 @@ from typing import Any
 
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError, make_directory
-from dcs_gcs.link.simulator import SENSOR_NOISE, sitl_arguments
 from dcs_gcs.progress import ProgressBar
+from sitl.options import SENSOR_NOISE
 
 MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
 VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
@@ -275,6 +275,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from dcs_gcs.flow import load_flow
     from dcs_gcs.link.fly import fly
     from dcs_gcs.link.postflight import review_flight
+    from dcs_gcs.mission.sitl import sitl_arguments
     from dcs_gcs.spec import MissionSpec
     from sitl.launcher import SitlProcess
     from sitl.vehicle import SitlError

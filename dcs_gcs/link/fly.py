@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from dcs_gcs.errors import Cancelled, LinkError
+from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.link.commands import PymavlinkControl, is_armed, is_mode
 from dcs_gcs.link.connection import MavConnection, mavlink, parse_target
 from dcs_gcs.link.mission_client import MissionClient
@@ -44,7 +45,7 @@ from dcs_gcs.link.offboard import (
     VehicleClock,
     VehicleLost,
 )
-from dcs_gcs.link.samples import FlowSamples, SampleExtractor, SampleRecorder, Track
+from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
 from dcs_gcs.link.tlog import read_tlog
 from dcs_gcs.plan import Plan
 from dcs_gcs.progress import ProgressFn, report

@@ -3,8 +3,10 @@
 The vehicle's flow sensor reports WIND_COV (``wind_x`` north, ``wind_y`` east, m/s; no
 MAVLink message carries water current), its position GLOBAL_POSITION_INT (preferred) or
 LOCAL_POSITION_NED (assumed to be NED about the geo origin). :class:`SampleExtractor` turns
-them into :class:`FlowSamples` (the reconstructor's input) and a :class:`Track`, in flow
-time and domain units, through :class:`~dcs_gcs.geo.GeoFrame` only.
+them into :class:`~dcs_gcs.flow.FlowSamples` (the reconstructor's input) and a
+:class:`~dcs_gcs.flow.Track`, in flow time and domain units, through
+:class:`~dcs_gcs.geo.GeoFrame` only; the sensor's own noise level (``var_horiz``, 1-STD m/s,
+as the MAVLink message defines it) is kept too (:meth:`SampleExtractor.sensor_noise`).
 
 Time: every stamp is the *vehicle's* clock (``WIND_COV.time_usec``, ``time_boot_ms``),
 assumed to be one clock, in seconds since the vehicle started. The vehicle's clock reads
@@ -20,49 +22,17 @@ stamp, or, after the last fix, the last fix moved on by its velocity if it is at
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dcs_gcs.flow.measurements import FlowSamples, Track
 from dcs_gcs.geo import GeoFrame
 from dcs_gcs.link.pump import MessagePump
 from dcs_gcs.link.tlog import read_tlog
 
 SAMPLE_MESSAGES = ("WIND_COV", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
-
-
-@dataclass
-class FlowSamples:
-    """Flow measurements along the path, each (N,): flow time ``t``, domain position ``x``,
-    ``y`` and domain flow velocity ``u``, ``v`` (domain units per flow-time unit)."""
-
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.t.size)
-
-    @property
-    def points(self) -> np.ndarray:
-        """(N, 2) sample positions."""
-        return np.column_stack([self.x, self.y])
-
-
-@dataclass
-class Track:
-    """The vehicle's position fixes, each (N,): flow time ``t``, domain ``x``, ``y``."""
-
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.t.size)
 
 
 class SampleExtractor:
@@ -92,6 +62,7 @@ class SampleExtractor:
         self.position = position
         self.max_age = float(max_age)
         self._wind: list[tuple[float, float, float]] = []
+        self._noise: list[float] = []
         self._global: list[tuple[float, float, float, float, float]] = []
         self._local: list[tuple[float, float, float, float, float]] = []
         self.dropped = 0
@@ -105,6 +76,7 @@ class SampleExtractor:
         kind = msg.get_type()
         if kind == "WIND_COV":
             self._wind.append((msg.time_usec * 1e-6, msg.wind_x, msg.wind_y))
+            self._noise.append(msg.var_horiz)
         elif kind == "GLOBAL_POSITION_INT":
             fix = (msg.time_boot_ms * 1e-3, msg.lat * 1e-7, msg.lon * 1e-7)
             self._global.append((*fix, msg.vx / 100, msg.vy / 100))
@@ -113,6 +85,14 @@ class SampleExtractor:
 
     def __len__(self) -> int:
         return len(self._wind)
+
+    def sensor_noise(self) -> float:
+        """The sensor's noise as the vehicle reports it: the median WIND_COV ``var_horiz``
+        (1-STD, m/s) in domain velocity units; 0.0 when it reports none (zero or invalid)."""
+        noise = np.asarray(self._noise, dtype=float)
+        noise = noise[np.isfinite(noise)]
+        median = float(np.median(noise)) if noise.size else 0.0
+        return median / self.geo.speed_scale if median > 0 else 0.0
 
     def flow_time(self, seconds: np.ndarray) -> np.ndarray:
         """Vehicle seconds -> flow time (see the module docstring)."""
@@ -211,3 +191,7 @@ class SampleRecorder(MessagePump):
     def track(self) -> Track:
         with self._lock:
             return self.extractor.track()
+
+    def sensor_noise(self) -> float:
+        with self._lock:
+            return self.extractor.sensor_noise()

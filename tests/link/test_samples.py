@@ -172,3 +172,18 @@ def test_sitl_flow_sensor_round_trip(tmp_path):
     u, v = FLOW.velocity(samples.x, samples.y, samples.t)
     assert np.abs(samples.u - u).max() < 1e-3 and np.abs(samples.v - v).max() < 1e-3
     assert np.hypot(samples.u, samples.v).max() > 0.01  # a real flow, not zeros
+
+
+def test_the_sensor_noise_the_vehicle_reports():
+    """WIND_COV var_horiz (1-STD, m/s) in domain velocity units; none reported: 0."""
+    _, messages = vehicle_messages()
+    extractor = SampleExtractor(GEO)
+    for msg in messages:
+        extractor.add(msg)
+    assert extractor.sensor_noise() == pytest.approx(0.01 / GEO.speed_scale)
+    silent = SampleExtractor(GEO)
+    for msg in messages:
+        if msg.get_type() == "WIND_COV":
+            msg.var_horiz = 0.0
+        silent.add(msg)
+    assert len(silent) == 40 and silent.sensor_noise() == 0.0

@@ -49,7 +49,7 @@ def sitl_args(spec, plan, gcs_url: str, speedup: float) -> list[str]:
     """``dcs-sitl`` options: with a plan, ``dcs-gcs demo``'s vehicle for it; without one, a
     vehicle in the spec's flow, geography and start. Loads the plan's flow: call it in a
     worker."""
-    from dcs_gcs.link.simulator import sitl_arguments
+    from dcs_gcs.mission.sitl import sitl_arguments
 
     argv, _ = sitl_arguments(spec, plan, speedup=speedup)
     return ["--connect", sitl_url(gcs_url), *argv]

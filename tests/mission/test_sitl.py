@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from dcs_gcs.flow import DoubleGyre
-from dcs_gcs.link.simulator import flow_acceleration, sitl_arguments, vehicle_limits
+from dcs_gcs.flow.statistics import flow_acceleration
+from dcs_gcs.mission.sitl import sitl_arguments, vehicle_limits
 from dcs_gcs.plan import Plan, Trajectory
 from dcs_gcs.spec import MissionSpec
 
@@ -18,23 +19,6 @@ def spec_with(**trajectory) -> MissionSpec:
     for key, value in trajectory.items():
         setattr(spec.trajectory, key, value)
     return spec
-
-
-def test_flow_acceleration_of_the_double_gyre():
-    """A bound of |du/dt + (v . grad) u| checked against finite differences along paths."""
-    flow = DoubleGyre()
-    bound = flow_acceleration(flow, 0.7)
-    rng = np.random.default_rng(0)
-    x, y, t = rng.uniform(0, 2, 2000), rng.uniform(0, 1, 2000), rng.uniform(0, 20, 2000)
-    u = np.stack(flow.velocity(x, y, t), axis=-1)
-    angle = rng.uniform(0, 2 * np.pi, 2000)
-    v = u + 0.7 * np.stack([np.cos(angle), np.sin(angle)], axis=-1)  # own speed v_max
-    e = 1e-6
-    ahead = np.stack(flow.velocity(x + e * v[:, 0], y + e * v[:, 1], t + e), axis=-1)
-    behind = np.stack(flow.velocity(x - e * v[:, 0], y - e * v[:, 1], t - e), axis=-1)
-    seen = np.linalg.norm((ahead - behind) / (2 * e), axis=1)
-    assert seen.max() <= bound < 2 * seen.max()
-    assert flow_acceleration(flow, 0.0) < bound  # slower vehicles see less of it
 
 
 def test_limits_from_the_spec_through_the_geo_scales():
