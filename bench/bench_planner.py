@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from dcs_gcs.planner import (
-    Context,
+    build_reference,
     candidate_orders,
     make_optimizer,
     plan_mission,
@@ -67,7 +67,7 @@ def main() -> None:
         print(f"  {'dcs-gcs plan paper.toml':28} {took:6.2f} s  (new process, 3 figures; {status})")
 
     print(f"\n2. ordering search vs best of 7 random shuffles, {args.sets} cs waypoint sets")
-    ctx = Context.build(searched)
+    ctx = build_reference(searched)
     opt = make_optimizer(searched, ctx, searched.planner.m)
     print(f"  {'set':>3} {'search J':>9} {'shuffle J':>10} {'gain %':>7}  winner order")
     wins = 0

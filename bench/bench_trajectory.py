@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from dcs_gcs.ordering import LegEstimator, random_orders
-from dcs_gcs.planner import Context, make_optimizer, select, solve_order
+from dcs_gcs.planner import build_reference, make_optimizer, select, solve_order
 from dcs_gcs.spec import MissionSpec
 
 ORDERS = 7
@@ -27,7 +27,7 @@ ORDERS = 7
 def main() -> None:
     spec = MissionSpec()
     t0 = time.perf_counter()
-    ctx = Context.build(spec)
+    ctx = build_reference(spec)
     waypoints = select(spec, ctx).points
     print(
         f"cores: {os.cpu_count()}; flow, POD, harmonic model, selection: "

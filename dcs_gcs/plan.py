@@ -294,6 +294,19 @@ class Plan:
         return cls.from_dict(data, where=str(path))
 
 
+def track_offset(plan: Plan, track: Any) -> tuple[np.ndarray, np.ndarray]:
+    """How far a flown ``track`` (``t``, ``x``, ``y`` arrays in plan-aligned flow time and
+    domain units) was from the plan: the track's times within the trajectory's span, and the
+    distance in metres from each fix to the planned position at that time."""
+    traj = plan.trajectory
+    t = np.asarray(track.t, dtype=float)
+    inside = (t >= traj.t[0]) & (t <= traj.t[-1])
+    pos, _ = traj.at(t[inside])
+    x, y = np.asarray(track.x, dtype=float)[inside], np.asarray(track.y, dtype=float)[inside]
+    dist = np.hypot(x - pos[..., 0], y - pos[..., 1])
+    return t[inside], dist * plan.spec.geo.length_scale
+
+
 def _jsonable(value: Any) -> Any:
     """Numpy scalars and arrays inside nested dicts/lists as plain JSON values."""
     if isinstance(value, dict):

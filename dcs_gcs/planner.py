@@ -6,17 +6,16 @@
 
 Steps (the paper's Algorithm 1, with its gaps filled):
 
-1. The flow is sampled on its grid and decomposed by POD (SVD of the mean-subtracted
-   snapshots; randomised, ``POD_MODES`` modes).
+1. The flow's reference (:class:`dcs_gcs.analysis.Reference`): sampled on its grid,
+   decomposed by POD, the temporal model of the POD coefficients fitted; the model gives the
+   information term ``E`` of the trajectory cost, with noise ``planner.noise`` (or 1 % of
+   the flow's RMS velocity when that is 0).
 2. ``m`` waypoints are selected by ``planner.method`` (``c1`` trials for the randomised
    methods ``cs`` and ``random``) among the valid cells outside the keep-out areas.
-3. The harmonic model of the POD coefficients is fitted (:mod:`dcs_gcs.reconstruct`); it
-   gives the information term ``E`` of the trajectory cost, with noise ``planner.noise``
-   (or 1 % of the flow's RMS velocity when that is 0).
-4. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
+3. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
    ``planner.ordering = "search"``, the ``planner.candidates`` best orders of the flow-aware
    search (:mod:`dcs_gcs.ordering`).
-5. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering;
+4. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering;
    the vehicle's ``v_max`` and ``a_max``, at rest at the ends with ``rest_at_ends``):
    first without ``E`` from straight legs timed by the leg estimate, then, when ``a2 > 0``,
    with ``E`` warm-started from that solution. The trajectory of least ``J`` wins.
@@ -25,50 +24,27 @@ Steps (the paper's Algorithm 1, with its gaps filled):
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from dcs_gcs.analysis import Reference, reference_flow
 from dcs_gcs.errors import InfeasibleError
-from dcs_gcs.flow import FlowField, Snapshots, load_flow, sample
+from dcs_gcs.flow import FlowField
 from dcs_gcs.ordering import LegEstimator, random_orders, search_orders
 from dcs_gcs.plan import Costs, OrderingResult, Plan
-from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.reconstruct import HarmonicModel
 from dcs_gcs.sensing import select_waypoints
 from dcs_gcs.spec import MissionSpec
 from dcs_gcs.trajectory import TrajectoryOptimizer, TrajectoryResult, masked_boxes
 
-#: POD modes computed for selection and the harmonic model.
-POD_MODES = 40
-#: Noise of the E term, as a fraction of the flow's RMS velocity, when planner.noise is 0.
-DEFAULT_NOISE = 0.01
 
-
-@dataclass
-class Context:
-    """What every plan on one flow shares: snapshots, POD, harmonic model, noise sigma."""
-
-    flow: FlowField
-    snapshots: Snapshots
-    pod: POD
-    model: HarmonicModel
-    sigma: float
-
-    @classmethod
-    def build(cls, spec: MissionSpec, flow: FlowField | None = None) -> Context:
-        """Sample the spec's flow (or ``flow``), fit the POD and the harmonic model."""
-        flow = flow or load_flow(spec.flow.source, **spec.flow.double_gyre_params())
-        _check_endpoints(spec, flow)
-        snapshots = sample(flow)
-        X = snapshots.matrix()
-        k = min(POD_MODES, X.shape[0], X.shape[1] - 1)
-        pod = POD(k, seed=spec.planner.seed).fit(X)
-        model = HarmonicModel().fit(pod, snapshots, period=flow.period)
-        sigma = spec.planner.noise or DEFAULT_NOISE * model.velocity_rms_
-        return cls(flow, snapshots, pod, model, float(sigma))
+def build_reference(spec: MissionSpec, flow: FlowField | None = None) -> Reference:
+    """The reference of the spec's flow (or of ``flow``), after checking that the start and
+    the goal are inside it (named errors before the slow part)."""
+    flow = flow or reference_flow(spec)
+    _check_endpoints(spec, flow)
+    return Reference.build(spec, flow)
 
 
 def keep_out_boxes(spec: MissionSpec) -> list[list[float]]:
@@ -76,7 +52,7 @@ def keep_out_boxes(spec: MissionSpec) -> list[list[float]]:
     return [list(map(float, b)) for b in spec.planner.keep_out]
 
 
-def make_optimizer(spec: MissionSpec, ctx: Context, m: int) -> TrajectoryOptimizer:
+def make_optimizer(spec: MissionSpec, ctx: Reference, m: int) -> TrajectoryOptimizer:
     """The trajectory NLP for ``m`` waypoints of this spec (not built until first solved)."""
     t = spec.trajectory
     return TrajectoryOptimizer(
@@ -93,7 +69,7 @@ def make_optimizer(spec: MissionSpec, ctx: Context, m: int) -> TrajectoryOptimiz
     )
 
 
-def select(spec: MissionSpec, ctx: Context, seed: int | None = None, progress=None):
+def select(spec: MissionSpec, ctx: Reference, seed: int | None = None, progress=None):
     """Waypoint selection of the spec (``seed`` overrides ``planner.seed``)."""
     p = spec.planner
     return select_waypoints(
@@ -161,13 +137,13 @@ def candidate_orders(
 
 
 def plan_mission(
-    spec: MissionSpec, progress: ProgressFn | None = None, context: Context | None = None
+    spec: MissionSpec, progress: ProgressFn | None = None, context: Reference | None = None
 ) -> Plan:
     """Run Algorithm 1 for ``spec`` and return the :class:`~dcs_gcs.plan.Plan`.
 
     ``progress(done, total, label)`` is called at every step (a callback may raise
-    :class:`~dcs_gcs.errors.Cancelled`). ``context`` reuses the flow, POD and harmonic
-    model of an earlier :meth:`Context.build` of the same spec's flow. Raises
+    :class:`~dcs_gcs.errors.Cancelled`). ``context`` reuses the reference (flow, POD,
+    temporal model) of an earlier :func:`build_reference` of the same spec's flow. Raises
     :class:`~dcs_gcs.errors.InfeasibleError` when no ordering has a feasible trajectory
     (naming the point that cannot be reached), and :class:`~dcs_gcs.errors.DcsError`
     subclasses for bad flows or parameters.
@@ -180,7 +156,7 @@ def plan_mission(
     report(progress, 0, total, "POD")
     if context is not None:
         _check_endpoints(spec, context.flow)
-    ctx = context or Context.build(spec)
+    ctx = context or build_reference(spec)
     report(progress, 1, total, "waypoints")
 
     def inner(done: int, count: int, label: str) -> None:

@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.ordering import random_orders
-from dcs_gcs.planner import Context, make_optimizer, select, solve_order
+from dcs_gcs.planner import build_reference, make_optimizer, select, solve_order
 from dcs_gcs.planner_process import single_threaded_children
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
@@ -148,14 +149,14 @@ def _init(spec: MissionSpec) -> None:
     """Worker set-up: the flow, POD and harmonic model, once per process."""
     _worker.clear()
     _worker["spec"] = spec
-    _worker["ctx"] = Context.build(spec)
+    _worker["ctx"] = build_reference(spec)
     _worker["optimizers"] = {}
 
 
 def _task(m: int, set_index: int, shuffles: int) -> list[dict[str, Any]]:
     """One waypoint set of ``m`` points flown in ``shuffles`` random orders."""
     spec: MissionSpec = _worker["spec"]
-    ctx: Context = _worker["ctx"]
+    ctx: Reference = _worker["ctx"]
     spec_m = replace(spec, planner=replace(spec.planner, m=m))
     seed = spec.planner.seed + set_index
     waypoints = select(spec_m, ctx, seed=seed).points

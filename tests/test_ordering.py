@@ -81,8 +81,9 @@ def test_local_search_for_many_waypoints_beats_nearest_neighbour_and_shuffles():
 @pytest.mark.slow
 def test_search_no_worse_than_best_of_7_shuffles_on_9_of_10_sets():
     """The done-when comparison (also printed by bench/bench_planner.py), on a coarser flow."""
+    from dcs_gcs.analysis import Reference
     from dcs_gcs.flow import sample
-    from dcs_gcs.planner import Context, candidate_orders, make_optimizer, select, solve_order
+    from dcs_gcs.planner import candidate_orders, make_optimizer, select, solve_order
     from dcs_gcs.pod import POD
     from dcs_gcs.reconstruct import HarmonicModel
     from dcs_gcs.spec import MissionSpec
@@ -91,7 +92,7 @@ def test_search_no_worse_than_best_of_7_shuffles_on_9_of_10_sets():
     snaps = sample(flow)
     pod = POD(20).fit(snaps)
     model = HarmonicModel().fit(pod, snaps, period=flow.period)
-    ctx = Context(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+    ctx = Reference(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
     spec = MissionSpec()
     spec.planner.method, spec.planner.c1 = "cs", 5
     opt = make_optimizer(spec, ctx, spec.planner.m)

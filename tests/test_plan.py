@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from dcs_gcs.errors import SpecError
-from dcs_gcs.plan import Costs, OrderingResult, Plan, Trajectory
+from dcs_gcs.flow import Track
+from dcs_gcs.plan import Costs, OrderingResult, Plan, Trajectory, track_offset
 from dcs_gcs.spec import MissionSpec
 
 
@@ -150,3 +151,19 @@ def test_a_version_1_plan_still_loads(tmp_path):
     back = Plan.load(path)
     assert back.costs == _plan().costs
     assert back.orderings[0].J == 2.15 and back.orderings[1].costs == Costs()
+
+
+def test_track_offset():
+    """Metres from each flown fix to the planned position at its time; fixes outside the
+    plan's span are left out."""
+    t = np.linspace(0, 4, 41)
+    xy = np.column_stack([t * 0.5, np.zeros_like(t)])
+    plan = _plan()
+    plan.trajectory = Trajectory(t, xy, np.tile([0.5, 0.0], (t.size, 1)), [0, 20, 40])
+    scale = plan.spec.geo.length_scale
+    flown = Track(t[5:-5], t[5:-5] * 0.5 + 0.03, np.full(31, 0.04))
+    times, offset = track_offset(plan, flown)
+    assert np.allclose(times, t[5:-5]) and np.allclose(offset, 0.05 * scale)
+    early = Track(np.array([-1.0, 1.0]), np.array([0.0, 0.5]), np.array([0.0, 0.0]))
+    times, offset = track_offset(plan, early)
+    assert times.tolist() == [1.0] and offset.tolist() == [0.0]

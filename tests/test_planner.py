@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import Cancelled, InfeasibleError
 from dcs_gcs.flow import DoubleGyre, sample
 from dcs_gcs.plan import Plan
-from dcs_gcs.planner import Context, plan_mission
+from dcs_gcs.planner import plan_mission
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct import HarmonicModel
 from dcs_gcs.spec import MissionSpec
@@ -18,7 +19,7 @@ def ctx():
     snaps = sample(flow)
     pod = POD(20).fit(snaps)
     model = HarmonicModel().fit(pod, snaps, period=flow.period)
-    return Context(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+    return Reference(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
 
 
 def small_spec(**planner) -> MissionSpec:

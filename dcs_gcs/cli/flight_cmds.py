@@ -235,16 +235,16 @@ def _time_origin(text: str) -> float | str:
 
 
 def cmd_reconstruct(args: argparse.Namespace) -> int:
+    from dcs_gcs.analysis import review_flight
     from dcs_gcs.cli.mission_cmds import load_plan
-    from dcs_gcs.link.postflight import review_flight
+    from dcs_gcs.link.flight_log import read_flight
 
     plan = load_plan(args.plan)
     origin = _time_origin(args.time_origin)
     outdir = Path(args.output) if args.output else Path(args.log).parent
+    flight = read_flight(args.log, plan, t0=args.t0, time_origin=origin)
     with ProgressBar() as bar:
-        review = review_flight(
-            args.log, plan, t0=args.t0, time_origin=origin, outdir=outdir, progress=bar
-        )
+        review = review_flight(plan, flight, outdir=outdir, progress=bar)
     emit(args, review.to_dict(), _review_text(review))
     return 0
 
@@ -255,6 +255,7 @@ def _review_text(r: Any) -> str:
         f"(floor {r.floor:.4g}, {r.ratio:.2f}x)",
         f"planned path ({r.planned_samples} samples): error {r.planned_error:.4g} "
         f"({r.planned_error / r.floor:.2f}x floor)",
+        f"noise sigma {r.sigma:.3g} ({r.noise_source})",
     ]
     if r.offset_mean is not None:
         lines.append(
@@ -271,10 +272,11 @@ def _stage(n: int, total: int, text: str) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from dcs_gcs.analysis import review_flight
     from dcs_gcs.cli.mission_cmds import load_plan
     from dcs_gcs.flow import load_flow
+    from dcs_gcs.link.flight_log import read_flight
     from dcs_gcs.link.fly import fly
-    from dcs_gcs.link.postflight import review_flight
     from dcs_gcs.mission.sitl import sitl_arguments
     from dcs_gcs.spec import MissionSpec
     from sitl.launcher import SitlProcess
@@ -350,11 +352,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
             sitl.stop()
         # 4. reconstruct
         _stage(4, total, "reconstructing")
+        flown = read_flight(log, plan, t0=float(plan.trajectory.t[0]), time_origin=0.0)
         with ProgressBar() as bar:
-            review = review_flight(
-                log, plan, t0=float(plan.trajectory.t[0]), time_origin=0.0, outdir=out,
-                progress=bar,
-            )  # fmt: skip
+            review = review_flight(plan, flown, outdir=out, progress=bar)
     summary = {
         "plan": str(plan_path),
         "waypoints": plan.ordered_waypoints.tolist(),

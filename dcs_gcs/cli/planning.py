@@ -17,9 +17,6 @@ from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import METHODS
 
-#: Fraction of the flow's RMS velocity used as noise for the reconstruction figure.
-FIGURE_NOISE = 0.01
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -136,13 +133,13 @@ def build_spec(args: argparse.Namespace):
 def cmd_plan(args: argparse.Namespace) -> int:
     import time
 
-    from dcs_gcs.planner import Context, plan_mission
+    from dcs_gcs.planner import build_reference, plan_mission
 
     started = time.perf_counter()
     spec = build_spec(args)
     out = make_directory(args.output)
     with ProgressBar() as bar:
-        ctx = Context.build(spec)
+        ctx = build_reference(spec)
         plan = plan_mission(spec, progress=bar, context=ctx)
     plan.seconds = time.perf_counter() - started  # the whole plan, flow and POD included
     plan_path = out / "plan.json"
@@ -185,7 +182,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         )
     if recon is not None:
         lines.append(
-            f"reconstruction from the path (1 % noise): error {recon['error']:.3g}, "
+            f"reconstruction from the path (noise sigma {recon['noise']:.3g}): error "
+            f"{recon['error']:.3g}, "
             f"model floor {recon['floor']:.3g}"
         )
     lines.append(f"wrote {plan_path}" + (f" and {len(figures)} figures" if figures else ""))
@@ -196,27 +194,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
     """waypoints.png, trajectory.png and reconstruction.png (from the path's samples)."""
-    import numpy as np
-
-    from dcs_gcs.reconstruct import reconstruct_batch
-    from dcs_gcs.reconstruct.harmonic import SAMPLE_DT
+    from dcs_gcs.analysis import reconstruct_path
     from dcs_gcs.viz.reconstruction import reconstruction_figure
     from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
 
     paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
     plot_waypoints(ctx.snapshots, plan, paths[0])
     plot_trajectory(ctx.flow, plan, paths[1])
-    t, pos, _ = plan.trajectory.sample(SAMPLE_DT)
-    u, v = ctx.flow.velocity(pos[:, 0], pos[:, 1], t)
-    sigma = FIGURE_NOISE * ctx.model.velocity_rms_
-    rng = np.random.default_rng(plan.spec.planner.seed)
-    u = u + sigma * rng.standard_normal(u.shape)
-    v = v + sigma * rng.standard_normal(v.shape)
-    estimate = reconstruct_batch(ctx.model, t, pos[:, 0], pos[:, 1], u, v, sigma=sigma, ridge=True)
-    rep = estimate.report(ctx.snapshots)
-    when = float(min(t[-1], ctx.snapshots.t[-1]))
-    reconstruction_figure(ctx.snapshots, estimate, when, (t, pos[:, 0], pos[:, 1]), path=paths[2])
-    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": sigma}
+    path = reconstruct_path(plan, ctx)
+    s, rep = path.samples, path.report
+    when = float(min(s.t[-1], ctx.snapshots.t[-1]))
+    reconstruction_figure(ctx.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2])
+    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": path.sigma}
     return [str(p) for p in paths], recon
 
 

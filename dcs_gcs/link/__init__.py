@@ -1,4 +1,6 @@
-"""The vehicle link: connections, the mission protocol, telemetry logs and flow samples.
+"""The vehicle link: connections, the mission protocol, streaming, telemetry logs and the
+flow samples they carry. No science here: what is computed on the samples is
+:mod:`dcs_gcs.analysis`'s.
 
 Public API (import from the submodules; this package imports nothing itself):
 
@@ -32,10 +34,10 @@ Public API (import from the submodules; this package imports nothing itself):
     timestamp=None)``, ``close()``); ``read_tlog(path)`` yields ``(unix_time, message)``
     and stops cleanly at a cut-off record; ``packet_length(buf, offset)``.
 :mod:`dcs_gcs.link.samples`
-    ``FlowSamples`` (``t, x, y, u, v`` (N,) in flow time and domain units) and ``Track``
-    (``t, x, y``); ``SampleExtractor(geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
-    position="auto", max_age=1.0)`` fed with ``add(msg)``, read with ``samples()`` /
-    ``track()``; ``samples_from_tlog(path, geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
+    ``SampleExtractor(geo, *, t0=0.0, time_origin=0.0, source=(1, 1), position="auto",
+    max_age=1.0)`` fed with ``add(msg)``, read with ``samples()`` / ``track()``
+    (:class:`dcs_gcs.flow.FlowSamples`, :class:`dcs_gcs.flow.Track`) and
+    ``sensor_noise()`` (WIND_COV ``var_horiz``, domain units); ``samples_from_tlog(path, geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
     position="auto") -> (FlowSamples, Track)``; ``SampleRecorder(conn, extractor)`` feeds an
     extractor from a live link (``with`` block).
 
@@ -60,11 +62,12 @@ Public API (import from the submodules; this package imports nothing itself):
     ``fly(plan, url, mode="mission" | "offboard", via="pymavlink" | "mavsdk", log=None,
     arm=True, progress=None, stop_event=None, *, target, signing_key, timeout, rate,
     heartbeat_timeout, attempts, baud) -> FlightResult``; ``flight_start(log)``;
-    ``track_offset(plan, track)``; ``sidecar_path(log)`` (``LOG.json``).
-:mod:`dcs_gcs.link.postflight`
-    ``review_flight(log, plan, *, t0=None, time_origin=0.0 | "start", outdir=None,
-    progress=None) -> FlightReview`` (flown vs planned reconstruction, track offset,
-    figures); its unreadable or sample-less logs are :class:`dcs_gcs.errors.DcsError` (2).
+    ``sidecar_path(log)`` (``LOG.json``).
+:mod:`dcs_gcs.link.flight_log`
+    ``read_flight(log, plan, *, t0=None, time_origin=0.0 | "start", source=(1, 1)) ->
+    FlightLog`` (``samples``, plan-aligned ``track``, the sensor's ``noise``, ``t0``,
+    ``time_origin``), which :func:`dcs_gcs.analysis.review_flight` takes; unreadable or
+    sample-less logs are :class:`dcs_gcs.errors.DcsError` (2).
 
 Every other error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
 """

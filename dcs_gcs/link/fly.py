@@ -47,7 +47,7 @@ from dcs_gcs.link.offboard import (
 )
 from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
 from dcs_gcs.link.tlog import read_tlog
-from dcs_gcs.plan import Plan
+from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.progress import ProgressFn, report
 
 MODES = ("mission", "offboard")
@@ -110,17 +110,6 @@ class FlightResult:
             "offset_mean": self.offset_mean,
             "offset_max": self.offset_max,
         }
-
-
-def track_offset(plan: Plan, track: Track) -> tuple[np.ndarray, np.ndarray]:
-    """Times of the track within the plan's span, and the distance (metres) from each fix
-    to the planned position at that time."""
-    traj = plan.trajectory
-    inside = (track.t >= traj.t[0]) & (track.t <= traj.t[-1])
-    t = np.asarray(track.t[inside], dtype=float)
-    pos, _ = traj.at(t)
-    dist = np.hypot(track.x[inside] - pos[..., 0], track.y[inside] - pos[..., 1])
-    return t, dist * plan.spec.geo.length_scale
 
 
 def sidecar_path(log: str | Path) -> Path:

@@ -9,6 +9,7 @@ flow samples come from ``mavlink_packet`` into a :class:`~dcs_gcs.link.samples.S
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -435,8 +436,9 @@ class DcsModule(mp_module.MPModule):
             )
         outdir = args[0] if args else (self.logdir or ".")
         spec = self.current_spec()
+        reconstruct = functools.partial(work.reconstruct, noise=self.extractor.sensor_noise())
         self.recon_job = Job(
-            "reconstruct", work.reconstruct, spec, samples, track, outdir, self.reference_cache
+            "reconstruct", reconstruct, spec, samples, track, outdir, self.reference_cache
         ).start()
         note = " (still recording: uses the samples so far)" if self.recording else ""
         self.say_line(f"dcs reconstruct: {len(samples)} samples, writing to {outdir}{note}")

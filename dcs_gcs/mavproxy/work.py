@@ -1,5 +1,7 @@
 """The library calls the ``dcs`` command runs on its worker threads: planning and
-reconstruction. Nothing here knows MAVProxy; both take a ``progress`` callback.
+reconstruction. Nothing here knows MAVProxy; both take a ``progress`` callback. The science
+is :mod:`dcs_gcs.analysis`'s (the flow's reference, the noise rule, the estimate); this module
+keeps the reference between reconstructions and writes the files.
 """
 
 from __future__ import annotations
@@ -12,12 +14,10 @@ from typing import Any
 import numpy as np
 
 from dcs_gcs.errors import DcsError, make_directory
-from dcs_gcs.link.samples import FlowSamples, Track
+from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
 
-#: POD modes kept for the reconstruction model (as the TUI's Flow view).
-RECONSTRUCTION_MODES = 10
 #: Files :func:`reconstruct` writes into its output directory.
 OUTPUT_FILES = {
     "figure": "dcs-reconstruction.png",
@@ -41,16 +41,6 @@ def plan(spec: MissionSpec, *, progress: ProgressFn | None = None):
 
 
 @dataclass
-class Reference:
-    """A reference flow's snapshots and the harmonic model fitted to them (the slow part,
-    kept between reconstructions of the same flow)."""
-
-    key: tuple
-    snapshots: Any
-    model: Any
-
-
-@dataclass
 class ReconstructionResult:
     """What :func:`reconstruct` produced: the report, the files written, the model's
     description."""
@@ -58,37 +48,32 @@ class ReconstructionResult:
     report: Any
     files: dict[str, str] = field(default_factory=dict)
     sigma: float = 0.0
+    noise_source: str = ""
 
     def summary(self) -> dict[str, Any]:
         out = self.report.summary()
         out["sigma"] = self.sigma
+        out["noise_source"] = self.noise_source
         out["files"] = dict(self.files)
         return out
 
 
-def reference_for(spec: MissionSpec, cache: dict, progress: ProgressFn | None) -> Reference:
-    """The spec's flow sampled on its grid, with a fitted harmonic model (cached by flow)."""
-    from dcs_gcs.flow import load_flow, sample
-    from dcs_gcs.pod import POD
-    from dcs_gcs.reconstruct import HarmonicModel
+def reference_for(spec: MissionSpec, cache: dict, progress: ProgressFn | None):
+    """The :class:`~dcs_gcs.analysis.Reference` of the spec's flow, kept in ``cache`` (one
+    at a time: they are large) by :func:`~dcs_gcs.analysis.reference_key`."""
+    from dcs_gcs.analysis import Reference, reference_flow, reference_key
 
-    params = spec.flow.double_gyre_params()
-    key = (spec.flow.source, tuple(sorted(params.items())))
+    key = reference_key(spec.flow.source, spec.flow.double_gyre_params())
     if key in cache:
         return cache[key]
     report(progress, 0, 5, "loading the reference flow")
-    try:
-        flow = load_flow(spec.flow.source, **params)
-    except (OSError, ValueError) as exc:  # FlowDataError (a DcsError) passes through
-        raise DcsError(f"{spec.flow.source}: {exc}") from None
-    snapshots = sample(flow)
-    report(progress, 1, 5, "POD of the reference")
-    pod = POD(n_modes=RECONSTRUCTION_MODES, method="randomized").fit(snapshots.matrix(copy=False))
-    report(progress, 2, 5, "fitting the harmonic model")
-    model = HarmonicModel().fit(pod, snapshots, period=flow.period)
-    cache.clear()  # one reference at a time: they are large
-    cache[key] = Reference(key, snapshots, model)
-    return cache[key]
+    flow = reference_flow(spec)
+    reference = Reference.fit(
+        flow, progress=lambda done, _, label: report(progress, done, 5, label)
+    )
+    cache.clear()
+    cache[key] = reference
+    return reference
 
 
 def reconstruct(
@@ -98,25 +83,26 @@ def reconstruct(
     outdir: str | Path,
     cache: dict,
     *,
+    noise: float = 0.0,
     progress: ProgressFn | None = None,
 ) -> ReconstructionResult:
     """Reconstruct the whole field from ``samples`` and compare it with the spec's flow.
 
-    The estimate is the harmonic model's MAP (ridge) fit for measurement noise ``sigma`` =
-    ``spec.planner.noise`` if set, else 1 % of the reference's velocity RMS (the package's
-    convention). Writes the figures, the samples and a JSON summary (:data:`OUTPUT_FILES`)
+    The estimate is the reference's MAP (ridge) fit for the noise of
+    :func:`~dcs_gcs.analysis.noise_sigma`: ``noise`` (the sensor's reported noise, domain
+    velocity units) if positive, else ``spec.planner.noise``, else 1 % of the reference's
+    RMS velocity. Writes the figures, the samples and a JSON summary (:data:`OUTPUT_FILES`)
     into ``outdir``.
     """
-    from dcs_gcs.reconstruct import reconstruct_batch
+    from dcs_gcs.analysis import noise_sigma
     from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
     out = make_directory(outdir)
     ref = reference_for(spec, cache, progress)
-    model = ref.model
-    sigma = spec.planner.noise if spec.planner.noise > 0 else 0.01 * model.velocity_rms_
+    sigma, source = noise_sigma(ref.model, spec.planner.noise, noise)
     report(progress, 3, 5, f"estimating from {len(samples)} samples")
     s = samples
-    estimate = reconstruct_batch(model, s.t, s.x, s.y, s.u, s.v, sigma=sigma, ridge=True)
+    estimate = ref.estimate(s, sigma)
     rep = estimate.report(ref.snapshots)
     report(progress, 4, 5, "writing figures")
     files = {name: str(out / fname) for name, fname in OUTPUT_FILES.items()}
@@ -136,7 +122,7 @@ def reconstruct(
             track_x=track.x,
             track_y=track.y,
         )
-        result = ReconstructionResult(rep, files, float(sigma))
+        result = ReconstructionResult(rep, files, float(sigma), source)
         Path(files["summary"]).write_text(json.dumps(result.summary(), indent=1) + "\n")
     except OSError as exc:
         raise DcsError(f"{out}: cannot write the results ({exc.strerror or exc})") from None

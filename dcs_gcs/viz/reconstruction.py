@@ -135,31 +135,22 @@ def error_figure(
     return _save(fig, path)
 
 
-def track_offset(planned: Track, flown: Track) -> tuple[np.ndarray, np.ndarray]:
-    """Times of the flown track within the plan's span and the distance (domain units) from
-    each flown sample to the planned position at the same time (linear in the plan's
-    samples)."""
-    tp, xp, yp = (np.asarray(a, dtype=float) for a in planned)
-    tf, xf, yf = (np.asarray(a, dtype=float) for a in flown)
-    order = np.argsort(tp)
-    tp, xp, yp = tp[order], xp[order], yp[order]
-    inside = (tf >= tp[0]) & (tf <= tp[-1])
-    tf, xf, yf = tf[inside], xf[inside], yf[inside]
-    return tf, np.hypot(xf - np.interp(tf, tp, xp), yf - np.interp(tf, tp, yp))
-
-
 def comparison_figure(
     reference: Snapshots,
-    planned: tuple[MovingEstimate, Track],
-    flown: tuple[MovingEstimate, Track],
+    planned: tuple[MovingEstimate, ReconstructionReport, Track],
+    flown: tuple[MovingEstimate, ReconstructionReport, Track],
     time: float,
+    *,
+    offset: tuple[np.ndarray, np.ndarray],
     component: str = "u",
     path: str | Path | None = None,
 ):
-    """Planned path vs flown track (the paper's Fig. 8): both tracks and the track's offset
-    from the plan over time (left), then for each sample set its reconstruction of
-    ``component`` at the snapshot nearest ``time`` and its error map, with overall errors."""
-    (est_p, trk_p), (est_f, trk_f) = planned, flown
+    """Planned path vs flown track (the paper's Fig. 8): both tracks and the track's
+    ``offset`` from the plan over time (``(times, metres)``, as
+    :func:`dcs_gcs.plan.track_offset` gives it) on the left, then for each sample set
+    ``(estimate, its report, its track)`` the reconstruction of ``component`` at the snapshot
+    nearest ``time`` and its error map, titled with the report's overall error."""
+    (est_p, rep_p, trk_p), (est_f, rep_f, trk_f) = planned, flown
     fig = _figure(13, 6.4)
     axes = fig.subplots(2, 3)
     ax = axes[0, 0]
@@ -171,20 +162,20 @@ def comparison_figure(
     ax.set_aspect("equal")
     ax.set_title("(a) planned path and flown track", fontsize=9)
     ax.legend(fontsize=7)
-    t_off, off = track_offset(trk_p, trk_f)
+    t_off, off = (np.asarray(a, dtype=float) for a in offset)
     ax = axes[1, 0]
     ax.plot(t_off, off, color="C3")
     ax.set_xlabel("flow time")
-    ax.set_ylabel("offset from plan (domain units)")
+    ax.set_ylabel("offset from plan (m)")
     peak = float(off.max()) if off.size else 0.0
-    ax.set_title(f"track offset (max {peak:.3g})", fontsize=9)
+    ax.set_title(f"track offset (max {peak:.3g} m)", fontsize=9)
     ax.grid(True, alpha=0.3)
     k, ref, _ = _component_maps(reference, est_p, time, component)
     lim = float(np.nanmax(np.abs(ref))) or 1.0
     tk = float(reference.t[k])
-    for row, (name, est, trk) in enumerate((("planned", est_p, trk_p), ("flown", est_f, trk_f))):
+    rows = (("planned", est_p, rep_p, trk_p), ("flown", est_f, rep_f, trk_f))
+    for row, (name, est, rep, trk) in enumerate(rows):
         _, ref, rec = _component_maps(reference, est, time, component)
-        err = est.report(reference).error
         letter = "bc"[row]
         im = _field_panel(
             axes[row, 1],
@@ -201,7 +192,7 @@ def comparison_figure(
             axes[row, 2],
             reference,
             diff,
-            f"{name}: error map (overall relative error {err:.3g})",
+            f"{name}: error map (overall relative error {rep.error:.3g})",
             -dlim,
             dlim,
             "PuOr_r",

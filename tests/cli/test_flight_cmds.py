@@ -146,8 +146,8 @@ marker, grace = Path(sys.argv[1]), float(sys.argv[2])
 stuck = threading.Lock()
 stuck.acquire()
 with interrupt_handling(force=lambda: marker.write_text("forced"), grace=grace):
-    print("ready", flush=True)
-    try:
+    try:  # ready only inside the try: a signal right after the line is caught too
+        print("ready", flush=True)
         time.sleep(60)
     except KeyboardInterrupt:
         print("cleaning up", flush=True)

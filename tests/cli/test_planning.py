@@ -14,10 +14,10 @@ import sys
 import numpy as np
 import pytest
 
+from dcs_gcs.analysis import Reference
 from dcs_gcs.cli import main
 from dcs_gcs.flow import DoubleGyre
 from dcs_gcs.plan import Plan
-from dcs_gcs.planner import Context
 from dcs_gcs.spec import MissionSpec
 
 RUN = "import sys; from dcs_gcs.cli import main; sys.exit(main())"
@@ -113,7 +113,7 @@ def test_costs_recomputed_from_the_saved_trajectory(planned):
     f = ((vel[:, 0] - u) ** 2 + (vel[:, 1] - v) ** 2).reshape(h.size, -1) @ (w / 2)
     assert float(np.sum(h * f)) == pytest.approx(plan.costs["F"], rel=1e-6)
     # E: the harmonic model's numpy path, on the nodes with trapezoid weights
-    ctx = Context.build(plan.spec)
+    ctx = Reference.build(plan.spec)
     assert ctx.sigma == pytest.approx(plan.selection["sigma"])
     e = ctx.model.expected_error(traj.t, traj.xy[:, 0], traj.xy[:, 1], ctx.sigma)
     assert e == pytest.approx(plan.costs["E"], rel=1e-8)

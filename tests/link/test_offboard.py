@@ -15,11 +15,10 @@ from scipy.interpolate import CubicSpline
 
 from dcs_gcs.link.commands import POSITION_VELOCITY_MASK, is_mode
 from dcs_gcs.link.connection import connect, mavlink
-from dcs_gcs.link.fly import track_offset
 from dcs_gcs.link.offboard import OffboardStreamer, VehicleClock, VehicleLost
 from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
 from dcs_gcs.link.tlog import read_tlog
-from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.plan import Plan, Trajectory, track_offset
 from dcs_gcs.spec import MissionSpec
 from sitl.launcher import start_vehicle
 from sitl.vehicle import SitlConfig

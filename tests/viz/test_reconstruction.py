@@ -7,12 +7,7 @@ from dcs_gcs.flow import DoubleGyre, sample
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct.harmonic import HarmonicModel
 from dcs_gcs.reconstruct.moving import KalmanReconstructor, reconstruct_batch
-from dcs_gcs.viz.reconstruction import (
-    comparison_figure,
-    error_figure,
-    reconstruction_figure,
-    track_offset,
-)
+from dcs_gcs.viz.reconstruction import comparison_figure, error_figure, reconstruction_figure
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -65,28 +60,20 @@ def test_error_figure_shows_error_and_floor(setup, tmp_path):
     assert any("floor" in (ln.get_label() or "") for ln in lines)
 
 
-def test_track_offset():
-    t = np.linspace(0, 4, 41)
-    planned = (t, t * 0.5, np.zeros_like(t))
-    flown = (t[5:-5], t[5:-5] * 0.5 + 0.03, np.full(31, 0.04))
-    times, offset = track_offset(planned, flown)
-    assert np.allclose(times, t[5:-5]) and np.allclose(offset, 0.05)
-    early = (np.array([-1.0, 1.0]), np.array([0.0, 0.5]), np.array([0.0, 0.0]))
-    times, offset = track_offset(planned, early)  # outside the plan's span: left out
-    assert times.tolist() == [1.0] and offset.tolist() == [0.0]
-
-
 def test_comparison_figure(setup, tmp_path):
     flow, snaps, model, (t, x, y), est, sigma = setup
     xf, yf = x + 0.02 * np.sin(3 * t), y + 0.02
     uf, vf = flow.velocity(xf, yf, t)
     flown = reconstruct_batch(model, t, xf, yf, uf, vf, sigma=sigma)
+    rep_p, rep_f = est.report(snaps), flown.report(snaps)
+    offset = (t, 100 * np.hypot(0.02 * np.sin(3 * t), 0.02))  # metres, as the caller has it
     out = tmp_path / "comparison.png"
-    fig = comparison_figure(snaps, (est, (t, x, y)), (flown, (t, xf, yf)), time=1.0, path=out)
+    fig = comparison_figure(
+        snaps, (est, rep_p, (t, x, y)), (flown, rep_f, (t, xf, yf)), 1.0, offset=offset, path=out
+    )
     assert _is_png(out)
     offset_line = fig.axes[3].get_lines()[0]  # second row, first panel
-    assert np.allclose(offset_line.get_ydata(), np.hypot(0.02 * np.sin(3 * t), 0.02))
+    assert np.allclose(offset_line.get_ydata(), offset[1])
+    assert fig.axes[3].get_ylabel() == "offset from plan (m)"
     titles = " ".join(ax.get_title() for ax in fig.axes)
-    assert (
-        f"{flown.report(snaps).error:.3g}" in titles and f"{est.report(snaps).error:.3g}" in titles
-    )
+    assert f"{rep_f.error:.3g}" in titles and f"{rep_p.error:.3g}" in titles

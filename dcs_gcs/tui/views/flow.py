@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -16,23 +15,25 @@ from textual.widgets import Input, Label, Sparkline, Static
 
 from dcs_gcs.tui.widgets.field_map import FieldMap
 
-#: POD modes computed for the spectrum (the CLI's `modes` command reports the same energies).
+#: POD modes shown in the spectrum (the CLI's `modes` command reports the same energies).
 SPECTRUM_MODES = 10
 
 
 class FlowData:
-    """A loaded flow with its snapshots and POD (what the other views draw and plan on)."""
+    """A loaded flow with its snapshots and reference POD (what the other views draw and plan
+    on); :meth:`reference` completes the analysis reference of the flow."""
 
-    def __init__(self, source: str, flow, snapshots, pod):
+    def __init__(self, source: str, flow, snapshots, pod, key: tuple = ()):
         self.source = source
         self.flow = flow
         self.snapshots = snapshots
         self.pod = pod
+        self.key = key
         t = snapshots.t
         self.t_min, self.t_max = float(t[0]), float(t[-1])
         speed = np.hypot(snapshots.u, snapshots.v)
         self.speed_max = float(np.nanmax(speed)) if np.isfinite(speed).any() else 1.0
-        self._harmonic = None
+        self._model = None
         self._lock = threading.Lock()
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -46,16 +47,16 @@ class FlowData:
         v[~s.valid] = np.nan
         return s.x, s.y, u, v
 
-    def harmonic_model(self):
-        """The harmonic model of the POD coefficients (for moving-sample reconstruction),
-        fitted on first use and kept."""
-        from dcs_gcs.reconstruct import HarmonicModel
+    def reference(self, noise: float = 0.0):
+        """The :class:`~dcs_gcs.analysis.Reference` of this flow with spec noise ``noise``
+        (its temporal model fitted on first use and kept)."""
+        from dcs_gcs.analysis import Reference, noise_sigma, temporal_model
 
         with self._lock:
-            if self._harmonic is None:
-                period = self.flow.period
-                self._harmonic = HarmonicModel().fit(self.pod, self.snapshots, period=period)
-            return self._harmonic
+            if self._model is None:
+                self._model = temporal_model(self.pod, self.snapshots, self.flow)
+        sigma, _ = noise_sigma(self._model, noise)
+        return Reference(self.flow, self.snapshots, self.pod, self._model, sigma)
 
     @property
     def time_step(self) -> float:
@@ -64,25 +65,25 @@ class FlowData:
         return period / 20 if period else (self.t_max - self.t_min) / 40
 
 
-def load_flow_data(source: str) -> FlowData:
-    """Load, sample and decompose a flow (runs in a worker thread).
+def load_flow_data(source: str, params: dict[str, float] | None = None) -> FlowData:
+    """Load, sample and decompose a flow (``params``: the double gyre's; runs in a worker
+    thread).
 
-    The last few results are kept, keyed by the source and, for files, their size and
-    modification time, so loading the same flow again is instant.
+    The last few results are kept, keyed by :func:`dcs_gcs.analysis.reference_key` (the
+    source, the parameters and, for files, their size and modification time), so loading
+    the same flow again is instant, and a log's review shares the Flow view's reference.
     """
+    from dcs_gcs.analysis import fit_pod, reference_key
     from dcs_gcs.flow import load_flow, sample
-    from dcs_gcs.pod import POD
 
-    path = Path(source)
-    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
-    key = (source, stamp)
+    params = params or {}
+    key = reference_key(source, params)
     with _CACHE_LOCK:
         if key in _CACHE:
             return _CACHE[key]
-    flow = load_flow(source)
+    flow = load_flow(source, **params)
     snapshots = sample(flow)
-    pod = POD(n_modes=SPECTRUM_MODES, method="randomized").fit(snapshots.matrix(copy=False))
-    data = FlowData(source, flow, snapshots, pod)
+    data = FlowData(source, flow, snapshots, fit_pod(snapshots), key)
     with _CACHE_LOCK:
         _CACHE[key] = data
         while len(_CACHE) > _CACHE_SIZE:
@@ -209,7 +210,7 @@ class FlowView(Vertical):
     def on_flow_view_loaded(self, event: Loaded) -> None:
         self.data = data = event.data
         pod, snaps = data.pod, data.snapshots
-        per_mode = np.diff(np.concatenate([[0.0], pod.energy_]))
+        per_mode = np.diff(np.concatenate([[0.0], pod.energy_[:SPECTRUM_MODES]]))
         logs = np.log10(np.clip(per_mode, 1e-16, None)) + 16
         self.query_one("#flow-spectrum", Sparkline).data = list(logs)
         lines = [f"{k + 1:>2}: {100 * e:.4f} %" for k, e in enumerate(pod.energy_[:4])]

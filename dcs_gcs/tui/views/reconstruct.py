@@ -1,11 +1,13 @@
 """The Reconstruct view: the whole field from the vehicle's flow samples, and its error.
 
 Two sources: the live link (the Vehicle view's sample recorder, fused by a causal Kalman
-filter as samples arrive, compared with the flow loaded in the Flow view), or a recorded
-``.tlog`` reviewed against the current plan by :func:`dcs_gcs.link.postflight.review_flight`,
-exactly as ``dcs-gcs reconstruct LOG --plan plan.json`` does (flown and planned-path errors,
-the track's offset). Shown: the reconstructed field at a chosen time, the error map (RMS
-over time), and the relative full-field error over time beside the harmonic model's floor.
+filter as samples arrive, :class:`dcs_gcs.analysis.LiveReconstruction`, compared with the
+flow loaded in the Flow view), or a recorded ``.tlog`` reviewed against the current plan by
+:func:`dcs_gcs.analysis.review_flight`, exactly as ``dcs-gcs reconstruct LOG --plan
+plan.json`` does (flown and planned-path errors, the track's offset). Both use the flow's
+reference of the Flow view's cache and the analysis's noise rule (the sensor's reported
+noise, else the spec's, else 1 %). Shown: the reconstructed field at a chosen time, the error
+map (RMS over time), and the relative full-field error over time beside the model's floor.
 """
 
 from __future__ import annotations
@@ -28,36 +30,6 @@ from dcs_gcs.tui.widgets.field_map import FieldMap, Polyline
 SAMPLE_STYLE = "bold #40e0ff"
 #: Seconds between live updates.
 LIVE_INTERVAL = 2.0
-
-
-class Reconstructor:
-    """The harmonic model of a reference flow and a Kalman filter fed with samples.
-
-    Built once per reference flow (fitting the model is the slow part); :meth:`update`
-    fuses the samples not seen yet and returns the estimate and its report. The noise
-    ``sigma`` defaults, as the planner's, to 1 % of the flow's RMS velocity.
-    """
-
-    def __init__(self, data: Any, sigma: float | None = None):
-        from dcs_gcs.reconstruct import KalmanReconstructor
-
-        self.data = data
-        self.model = data.harmonic_model()
-        self.sigma = sigma or 0.01 * self.model.velocity_rms_
-        self.filter = KalmanReconstructor(self.model, self.sigma)
-        self.fused = 0
-
-    def update(self, samples: Any) -> tuple[Any, Any]:
-        """Fuse ``samples[self.fused:]``; the estimate and its report against the reference."""
-        n = len(samples)
-        if n > self.fused:
-            sl = slice(self.fused, n)
-            self.filter.update(
-                samples.t[sl], samples.x[sl], samples.y[sl], samples.u[sl], samples.v[sl]
-            )
-            self.fused = n
-        estimate = self.filter.estimate
-        return estimate, estimate.report(self.data.snapshots)
 
 
 class ReconstructView(Vertical):
@@ -95,7 +67,7 @@ class ReconstructView(Vertical):
         self.samples = None
         self.source = ""
         self.review = None  # the FlightReview of a log
-        self._reconstructor: Reconstructor | None = None
+        self._live: Any = None  # (FlowData, LiveReconstruction) of the live samples
 
     def compose(self) -> ComposeResult:
         with Horizontal():
@@ -130,9 +102,9 @@ class ReconstructView(Vertical):
             self.app.say("no live samples: connect to a vehicle first", severity="warning")
             return
         samples = recorder.samples()
-        if len(samples) == 0 or (self._reconstructor and len(samples) == self._reconstructor.fused):
+        if len(samples) == 0 or (self._live and len(samples) == self._live[1].fused):
             return
-        self._start("live samples", samples)
+        self._start("live samples", samples, recorder.sensor_noise())
 
     def action_open(self) -> None:
         from dcs_gcs.tui.screens.pick import FilePicker
@@ -164,17 +136,23 @@ class ReconstructView(Vertical):
 
     @work(thread=True, exclusive=True, group="reconstruct")
     def _review(self, path: Path, plan: Any) -> None:
-        from dcs_gcs.link.postflight import read_flight, review_flight
+        from dcs_gcs.analysis import review_flight
+        from dcs_gcs.link.flight_log import read_flight
+        from dcs_gcs.tui.views.flow import load_flow_data
 
+        flow = plan.spec.flow
         try:
-            review = review_flight(path, plan)
-            samples = read_flight(path, plan)[0].samples()  # positions, for the map
+            flight = read_flight(path, plan)
+            data = load_flow_data(flow.source, flow.double_gyre_params())  # cached, shared
+            review = review_flight(plan, flight, reference=data.reference(plan.spec.planner.noise))
         except (DcsError, OSError, ValueError) as exc:
             self.post_message(self.Failed(f"review of {path} failed: {exc}"))
             return
-        self.post_message(self.Done(str(path), review.estimate, review.report, samples, review))
+        self.post_message(
+            self.Done(str(path), review.estimate, review.report, flight.samples, review)
+        )
 
-    def _start(self, source: str, samples: Any) -> None:
+    def _start(self, source: str, samples: Any, noise: float) -> None:
         data = self.app.flow_data
         if data is None:
             self.app.say("load the reference flow first (Flow view)", severity="warning")
@@ -182,16 +160,18 @@ class ReconstructView(Vertical):
         self.running = True
         if self.report is None:
             self.query_one("#recon-summary", Static).update(f"reconstructing from {source} ...")
-        self._worker(source, samples, data, self.app.current_spec())
+        self._worker(source, samples, noise, data, self.app.current_spec())
 
     @work(thread=True, exclusive=True, group="reconstruct")
-    def _worker(self, source: str, samples: Any, data: Any, spec: Any) -> None:
+    def _worker(self, source: str, samples: Any, noise: float, data: Any, spec: Any) -> None:
+        from dcs_gcs.analysis import LiveReconstruction, noise_sigma
+
         try:
-            rec = self._reconstructor
-            if rec is None or rec.data is not data:
-                rec = Reconstructor(data, sigma=spec.planner.noise or None)
-                self._reconstructor = rec
-            estimate, report = rec.update(samples)
+            if self._live is None or self._live[0] is not data:
+                reference = data.reference(spec.planner.noise)
+                sigma, _ = noise_sigma(reference.model, spec.planner.noise, noise)
+                self._live = (data, LiveReconstruction(reference, sigma))
+            estimate, report = self._live[1].update(samples)
         except (DcsError, OSError, ValueError) as exc:
             self.post_message(self.Failed(f"reconstruction from {source} failed: {exc}"))
             return

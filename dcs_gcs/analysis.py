@@ -1,0 +1,380 @@
+"""The reference model of a flow, and what the ground station computes on it: the planner's
+information term, the reconstruction from any samples, and the review of a flight.
+
+Every front end (CLI, TUI, MAVProxy) and the planner go through this module, so that the same
+question gets the same answer everywhere. The reference chain of a flow is
+
+    flow -> snapshots on its grid -> POD -> temporal model of the POD coefficients -> sigma
+
+with one rule for each step:
+
+- **modes**: the POD keeps :data:`POD_MODES` modes (fewer if the snapshots have fewer),
+  randomised SVD with the fixed seed :data:`POD_SEED`, so the reference depends on the flow
+  only; the temporal model picks the few it needs (:func:`fit_pod`);
+- **temporal model**: :func:`temporal_model` is the one place that chooses and fits it
+  (today the harmonic model, :class:`~dcs_gcs.reconstruct.HarmonicModel`);
+- **noise**: :func:`noise_sigma`: the noise the sensor reports (WIND_COV ``var_horiz``, when
+  positive), else the spec's ``planner.noise``, else :data:`DEFAULT_NOISE` (1 %) of the
+  reference's RMS velocity.
+
+Estimates from samples are the temporal model's MAP (ridge) fit for that noise
+(:meth:`Reference.estimate`); :class:`LiveReconstruction` is the causal (Kalman) version for
+samples that arrive one at a time. :func:`review_flight` reconstructs the field from a flight's
+samples and from samples along the planned path at the same rate and noise (the paper's
+Fig. 8 experiment), with the track's offset from the plan; reading a log is the link's part
+(:func:`dcs_gcs.link.flight_log.read_flight`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.flow import FlowField, FlowSamples, Snapshots, Track, load_flow, sample
+from dcs_gcs.plan import Plan, track_offset
+from dcs_gcs.pod import POD
+from dcs_gcs.progress import ProgressFn, report
+from dcs_gcs.reconstruct import (
+    HarmonicModel,
+    KalmanReconstructor,
+    MovingEstimate,
+    ReconstructionReport,
+    reconstruct_batch,
+)
+from dcs_gcs.reconstruct.harmonic import SAMPLE_DT
+from dcs_gcs.spec import MissionSpec
+
+#: POD modes of the reference (the temporal model uses the first few).
+POD_MODES = 40
+#: Seed of the reference's randomised POD (the reference of a flow is the same for every spec).
+POD_SEED = 0
+#: Noise sigma, as a fraction of the reference's RMS velocity, when neither the sensor nor the
+#: spec gives one ("1 % noise").
+DEFAULT_NOISE = 0.01
+#: Where the noise sigma came from (the second value :func:`noise_sigma` returns).
+NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
+#: Figures :func:`review_flight` writes.
+FIGURES = ("reconstruction.png", "error.png", "comparison.png")
+
+TemporalModel = HarmonicModel
+
+
+# --------------------------------------------------------------------------- the chain
+def reference_flow(spec: MissionSpec) -> FlowField:
+    """The spec's flow (``flow.source`` with the double-gyre parameters); an unreadable
+    source is a :class:`~dcs_gcs.errors.DcsError` naming it."""
+    try:
+        return load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+    except (OSError, ValueError) as exc:  # FlowDataError (a DcsError) passes through
+        raise DcsError(f"{spec.flow.source}: {exc}") from None
+
+
+def fit_pod(snapshots: Snapshots) -> POD:
+    """The reference POD of ``snapshots``: :data:`POD_MODES` modes (fewer if the rank bound
+    is lower), randomised, seed :data:`POD_SEED`."""
+    X = snapshots.matrix(copy=False)
+    k = min(POD_MODES, X.shape[0], X.shape[1] - 1)
+    return POD(k, seed=POD_SEED).fit(X)
+
+
+def temporal_model(pod: POD, snapshots: Snapshots, flow: FlowField) -> TemporalModel:
+    """The temporal model of the POD coefficients of ``snapshots``: the one place that
+    chooses it (everything else takes the model this returns)."""
+    return HarmonicModel().fit(pod, snapshots, period=flow.period)
+
+
+def noise_sigma(
+    model: TemporalModel, spec_noise: float = 0.0, measured: float = 0.0
+) -> tuple[float, str]:
+    """``(sigma, source)``: the measurement noise (domain velocity units) to assume, and which
+    of :data:`NOISE_SOURCES` gave it: ``measured`` (the sensor's own report) if positive,
+    else ``spec_noise`` (``planner.noise``) if positive, else :data:`DEFAULT_NOISE` times
+    the model's RMS velocity."""
+    if measured > 0 and np.isfinite(measured):
+        return float(measured), NOISE_SOURCES[0]
+    if spec_noise > 0:
+        return float(spec_noise), NOISE_SOURCES[1]
+    return DEFAULT_NOISE * float(model.velocity_rms_), NOISE_SOURCES[2]
+
+
+@dataclass
+class Reference:
+    """The reference chain of one flow (see the module docstring): ``flow``, its
+    ``snapshots``, their ``pod``, the temporal ``model`` and ``sigma``, the noise the spec
+    assumes when no sensor reports one (:func:`noise_sigma` without a measurement)."""
+
+    flow: FlowField
+    snapshots: Snapshots
+    pod: POD
+    model: TemporalModel
+    sigma: float
+
+    @classmethod
+    def build(
+        cls, spec: MissionSpec, flow: FlowField | None = None, progress: ProgressFn | None = None
+    ) -> Reference:
+        """The reference of the spec's flow (or of ``flow``), with the spec's noise."""
+        return cls.fit(flow or reference_flow(spec), noise=spec.planner.noise, progress=progress)
+
+    @classmethod
+    def fit(
+        cls,
+        flow: FlowField,
+        *,
+        noise: float = 0.0,
+        snapshots: Snapshots | None = None,
+        pod: POD | None = None,
+        progress: ProgressFn | None = None,
+    ) -> Reference:
+        """Sample ``flow`` on its grid, fit the POD and the temporal model (``snapshots`` and
+        ``pod`` of an earlier :func:`fit_pod` are reused); ``noise`` is ``planner.noise``."""
+        report(progress, 0, 3, "sampling the reference flow")
+        snapshots = snapshots if snapshots is not None else sample(flow)
+        report(progress, 1, 3, "POD of the reference")
+        pod = pod if pod is not None else fit_pod(snapshots)
+        report(progress, 2, 3, "fitting the temporal model")
+        model = temporal_model(pod, snapshots, flow)
+        report(progress, 3, 3, "reference ready")
+        return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
+
+    def estimate(self, samples: FlowSamples, sigma: float | None = None) -> MovingEstimate:
+        """The field from ``samples``: the model's MAP (ridge) fit for noise ``sigma``
+        (default :attr:`sigma`)."""
+        s = samples
+        sigma = self.sigma if sigma is None else sigma
+        return reconstruct_batch(self.model, s.t, s.x, s.y, s.u, s.v, sigma=sigma, ridge=True)
+
+    def path_samples(
+        self, plan: Plan, dt: float = SAMPLE_DT, sigma: float | None = None
+    ) -> tuple[FlowSamples, Track]:
+        """What a sensor along the planned path would measure: the flow every ``dt`` (flow
+        time) along the trajectory with Gaussian noise ``sigma`` (default :attr:`sigma`) on u
+        and v, seeded by the spec's ``planner.seed``; and that path as a track."""
+        sigma = self.sigma if sigma is None else sigma
+        t, pos, _ = plan.trajectory.sample(dt)
+        u, v = self.flow.velocity(pos[:, 0], pos[:, 1], t)
+        u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+        if sigma > 0:
+            rng = np.random.default_rng(plan.spec.planner.seed)
+            u = u + rng.normal(0.0, sigma, t.size)
+            v = v + rng.normal(0.0, sigma, t.size)
+        return FlowSamples(t, pos[:, 0], pos[:, 1], u, v), Track(t, pos[:, 0], pos[:, 1])
+
+
+@dataclass
+class PathReconstruction:
+    """The field reconstructed from samples along a planned path (:func:`reconstruct_path`)."""
+
+    samples: FlowSamples
+    track: Track
+    estimate: MovingEstimate
+    report: ReconstructionReport
+    sigma: float
+
+
+def reconstruct_path(
+    plan: Plan, reference: Reference, dt: float = SAMPLE_DT, sigma: float | None = None
+) -> PathReconstruction:
+    """Reconstruct the field from the planned path's samples (:meth:`Reference.path_samples`)
+    and score it against the reference."""
+    sigma = reference.sigma if sigma is None else sigma
+    samples, track = reference.path_samples(plan, dt, sigma)
+    estimate = reference.estimate(samples, sigma)
+    return PathReconstruction(samples, track, estimate, estimate.report(reference.snapshots), sigma)
+
+
+class LiveReconstruction:
+    """A causal Kalman filter on the reference's temporal model, fed with samples as they
+    arrive (:meth:`update` takes the samples so far and fuses the new ones)."""
+
+    def __init__(self, reference: Reference, sigma: float):
+        self.reference = reference
+        self.sigma = float(sigma)
+        self.filter = KalmanReconstructor(reference.model, self.sigma)
+        self.fused = 0
+
+    def update(self, samples: FlowSamples) -> tuple[MovingEstimate, ReconstructionReport]:
+        """Fuse ``samples[self.fused:]``; the estimate and its report against the reference."""
+        n = len(samples)
+        if n > self.fused:
+            sl = slice(self.fused, n)
+            self.filter.update(
+                samples.t[sl], samples.x[sl], samples.y[sl], samples.u[sl], samples.v[sl]
+            )
+            self.fused = n
+        estimate = self.filter.estimate
+        return estimate, estimate.report(self.reference.snapshots)
+
+
+def reference_key(source: str, params: dict[str, float] | None = None) -> tuple:
+    """What a cached reference of a flow is keyed by: its source, the double-gyre
+    ``params`` and, for a file, its size and modification time."""
+    path = Path(source)
+    stamp = (path.stat().st_mtime_ns, path.stat().st_size) if path.is_file() else None
+    return (source, tuple(sorted((params or {}).items())), stamp)
+
+
+# --------------------------------------------------------------------------- a flight
+class FlightData(Protocol):
+    """What :func:`review_flight` needs of a flight (as
+    :func:`dcs_gcs.link.flight_log.read_flight` reads it from a log): the flow ``samples``
+    in flow time, the ``track`` in plan-aligned time, the sensor's reported ``noise``
+    (domain velocity units, 0 if none), and the clock mapping used (``t0``, ``time_origin``)."""
+
+    samples: FlowSamples
+    track: Track
+    noise: float
+    t0: float
+    time_origin: float
+
+
+@dataclass
+class FlightReview:
+    """The reconstruction of one flight (see :func:`review_flight`).
+
+    ``error`` / ``floor`` / ``ratio`` of the flown samples; ``planned_error`` of the planned
+    path's samples; ``offset_mean`` / ``offset_max`` metres; ``sigma`` the noise assumed
+    (domain velocity units) and ``noise_source`` where it came from (:data:`NOISE_SOURCES`);
+    ``figures`` written PNG paths; ``report`` / ``planned_report`` the two
+    :class:`~dcs_gcs.reconstruct.ReconstructionReport`; ``estimate`` the flown samples'
+    :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display).
+    """
+
+    samples: int
+    error: float
+    floor: float
+    planned_error: float
+    planned_samples: int
+    offset_mean: float | None
+    offset_max: float | None
+    sigma: float
+    noise_source: str
+    t0: float
+    time_origin: float
+    seconds: float
+    figures: list[str] = field(default_factory=list)
+    report: Any = None
+    planned_report: Any = None
+    estimate: Any = None
+
+    @property
+    def ratio(self) -> float:
+        return self.error / self.floor if self.floor > 0 else float("inf")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "samples": self.samples,
+            "error": self.error,
+            "floor": self.floor,
+            "ratio": self.ratio,
+            "seconds": self.seconds,
+            "planned": {
+                "error": self.planned_error,
+                "samples": self.planned_samples,
+                "ratio": self.planned_error / self.floor if self.floor > 0 else None,
+            },
+            "offset": {"mean": self.offset_mean, "max": self.offset_max},
+            "sigma": self.sigma,
+            "noise_source": self.noise_source,
+            "t0": self.t0,
+            "time_origin": self.time_origin,
+            "figures": list(self.figures),
+        }
+
+
+def review_flight(
+    plan: Plan,
+    flight: FlightData,
+    *,
+    reference: Reference | None = None,
+    outdir: str | Path | None = None,
+    progress: ProgressFn | None = None,
+) -> FlightReview:
+    """Reconstruct the field from the flight's samples and from the planned path's samples
+    taken at the same rate with the same noise (:func:`noise_sigma` of the sensor's report),
+    both scored against the reference of the plan's flow (``reference``, built when not
+    given); with ``outdir``, write :data:`FIGURES` there."""
+    started = time.perf_counter()
+    report(progress, 0, 4, "reference")
+    ref = reference or Reference.build(plan.spec)
+    sigma, source = noise_sigma(ref.model, plan.spec.planner.noise, flight.noise)
+    report(progress, 1, 4, "reconstruct")
+    flown = flight.samples
+    est_f = ref.estimate(flown, sigma)
+    rep_f = est_f.report(ref.snapshots)
+    dt = float(np.median(np.diff(flown.t))) if len(flown) > 1 else SAMPLE_DT
+    planned = reconstruct_path(plan, ref, max(dt, 1e-3), sigma)
+    report(progress, 2, 4, "track offset")
+    t_off, dist = track_offset(plan, flight.track)
+    review = FlightReview(
+        samples=len(flown),
+        error=rep_f.error,
+        floor=rep_f.floor,
+        planned_error=planned.report.error,
+        planned_samples=len(planned.samples),
+        offset_mean=float(dist.mean()) if dist.size else None,
+        offset_max=float(dist.max()) if dist.size else None,
+        sigma=sigma,
+        noise_source=source,
+        t0=flight.t0,
+        time_origin=flight.time_origin,
+        seconds=0.0,
+        report=rep_f,
+        planned_report=planned.report,
+        estimate=est_f,
+    )
+    if outdir is not None:
+        report(progress, 3, 4, "figures")
+        review.figures = _write_figures(
+            Path(outdir), ref.snapshots, planned, (est_f, rep_f, flight.track), flown, t_off, dist
+        )
+    review.seconds = time.perf_counter() - started
+    report(progress, 4, 4, "done")
+    return review
+
+
+def _write_figures(
+    outdir: Path,
+    snaps: Snapshots,
+    planned: PathReconstruction,
+    flown: tuple[MovingEstimate, ReconstructionReport, Track],
+    flown_samples: FlowSamples,
+    t_offset: np.ndarray,
+    offset: np.ndarray,
+) -> list[str]:
+    """The reconstruction (Fig. 6 style), error-over-time and planned-vs-flown (Fig. 8)
+    figures; returns their paths."""
+    from dcs_gcs.viz.reconstruction import (
+        comparison_figure,
+        error_figure,
+        reconstruction_figure,
+    )
+
+    est_f, rep_f, track = flown
+    make_directory(outdir)
+    s = flown_samples
+    t_mid = float(np.median(s.t))
+    paths = [outdir / name for name in FIGURES]
+    try:
+        reconstruction_figure(snaps, est_f, t_mid, track=(s.t, s.x, s.y), path=paths[0])
+        error_figure({"planned path": planned.report, "flown track": rep_f}, path=paths[1])
+        comparison_figure(
+            snaps,
+            (planned.estimate, planned.report, _tuple(planned.track)),
+            (est_f, rep_f, _tuple(track)),
+            t_mid,
+            offset=(t_offset, offset),
+            path=paths[2],
+        )
+    except OSError as exc:
+        raise DcsError(f"{outdir}: cannot write a figure ({exc.strerror})") from None
+    return [str(p) for p in paths]
+
+
+def _tuple(track: Track) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (track.t, track.x, track.y)
