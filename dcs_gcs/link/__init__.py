@@ -37,9 +37,10 @@ Public API (import from the submodules; this package imports nothing itself):
     ``SampleExtractor(geo, *, t0=0.0, time_origin=0.0, source=(1, 1), position="auto",
     max_age=1.0)`` fed with ``add(msg)``, read with ``samples()`` / ``track()``
     (:class:`dcs_gcs.flow.FlowSamples`, :class:`dcs_gcs.flow.Track`) and
-    ``sensor_noise()`` (WIND_COV ``var_horiz``, domain units); ``samples_from_tlog(path, geo, *, t0=0.0, time_origin=0.0, source=(1, 1),
-    position="auto") -> (FlowSamples, Track)``; ``SampleRecorder(conn, extractor)`` feeds an
-    extractor from a live link (``with`` block).
+    ``sensor_noise()`` (WIND_COV ``var_horiz``, domain units); ``samples_from_tlog(path,
+    geo, *, t0=0.0, time_origin=0.0, source=(1, 1), position="auto") -> (FlowSamples,
+    Track)``; ``SampleRecorder(conn, extractor)`` feeds an extractor from a live link
+    (``with`` block).
 
 :mod:`dcs_gcs.link.commands`
     ``PymavlinkControl(conn)``: ``arm()``, ``hold(quick=False)``, ``start_mission()``,
