@@ -8,9 +8,11 @@ question gets the same answer everywhere. The reference chain of a flow is
 
 with one rule for each step:
 
-- **modes**: the POD keeps :data:`POD_MODES` modes (fewer if the snapshots have fewer),
-  randomised SVD with the fixed seed :data:`POD_SEED`, so the reference depends on the flow
-  only; the temporal model picks the few it needs (:func:`fit_pod`);
+- **modes**: the POD keeps :data:`POD_MODES` modes, or twice the modes a waypoint selection
+  uses when that is more (fewer if the snapshots have fewer), randomised SVD with the fixed
+  seed :data:`POD_SEED`, so the reference depends on the flow only; the temporal model picks
+  the few it needs (:func:`fit_pod`); the energy spectrum keeps as many as hold 99 % of the
+  energy (:func:`spectrum`);
 - **temporal model**: :func:`temporal_model` is the one place that chooses and fits it
   (today the harmonic model, :class:`~dcs_gcs.reconstruct.HarmonicModel`);
 - **noise**: :func:`noise_sigma`: the noise the sensor reports (WIND_COV ``var_horiz``, when
@@ -47,10 +49,14 @@ from dcs_gcs.reconstruct import (
     reconstruct_batch,
 )
 from dcs_gcs.reconstruct.harmonic import SAMPLE_DT
+from dcs_gcs.sensing.problem import MIN_BASIS_MODES
 from dcs_gcs.spec import MissionSpec
 
-#: POD modes of the reference (the temporal model uses the first few).
-POD_MODES = 40
+#: POD modes of the reference (at least; the temporal model uses the first few): the waypoint
+#: selection's search basis.
+POD_MODES = MIN_BASIS_MODES
+#: Energy the modes of :func:`spectrum` hold.
+SPECTRUM_ENERGY = 0.99
 #: Seed of the reference's randomised POD (the reference of a flow is the same for every spec).
 POD_SEED = 0
 #: Noise sigma, as a fraction of the reference's RMS velocity, when neither the sensor nor the
@@ -74,12 +80,35 @@ def reference_flow(spec: MissionSpec) -> FlowField:
         raise DcsError(f"{spec.flow.source}: {exc}") from None
 
 
-def fit_pod(snapshots: Snapshots) -> POD:
-    """The reference POD of ``snapshots``: :data:`POD_MODES` modes (fewer if the rank bound
-    is lower), randomised, seed :data:`POD_SEED`."""
+def _rank_bound(snapshots: Snapshots) -> int:
     X = snapshots.matrix(copy=False)
-    k = min(POD_MODES, X.shape[0], X.shape[1] - 1)
-    return POD(k, seed=POD_SEED).fit(X)
+    bound = min(X.shape[0], X.shape[1] - 1)  # the mean removal costs one rank
+    if bound < 1:
+        raise DcsError(f"{snapshots.n_snapshots} snapshots are too few for a POD")
+    return bound
+
+
+def fit_pod(snapshots: Snapshots, modes: int = 0) -> POD:
+    """The reference POD of ``snapshots``: :data:`POD_MODES` modes, or ``2 * modes`` (the
+    modes a waypoint selection uses, and as many again for its search) when more; fewer if
+    the rank bound is lower. Randomised, seed :data:`POD_SEED`."""
+    k = min(_rank_bound(snapshots), max(POD_MODES, 2 * modes))
+    return POD(k, seed=POD_SEED).fit(snapshots.matrix(copy=False))
+
+
+def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
+    """The POD energy spectrum: the exact SVD (every mode), or randomised with
+    :data:`POD_MODES` modes, doubled until they hold :data:`SPECTRUM_ENERGY` of the energy."""
+    bound = _rank_bound(snapshots)
+    X = snapshots.matrix(copy=False)
+    if exact:
+        return POD(method="exact").fit(X)
+    k = min(POD_MODES, bound)
+    while True:
+        pod = POD(k, seed=POD_SEED).fit(X)
+        if pod.energy_[-1] >= SPECTRUM_ENERGY or k == bound:
+            return pod
+        k = min(2 * k, bound)
 
 
 def temporal_model(pod: POD, snapshots: Snapshots, flow: FlowField) -> TemporalModel:
@@ -118,8 +147,15 @@ class Reference:
     def build(
         cls, spec: MissionSpec, flow: FlowField | None = None, progress: ProgressFn | None = None
     ) -> Reference:
-        """The reference of the spec's flow (or of ``flow``), with the spec's noise."""
-        return cls.fit(flow or reference_flow(spec), noise=spec.planner.noise, progress=progress)
+        """The reference of the spec's flow (or of ``flow``), with the spec's noise and the
+        modes its waypoint selection uses."""
+        p = spec.planner
+        return cls.fit(
+            flow or reference_flow(spec),
+            noise=p.noise,
+            modes=p.modes or 2 * p.m,
+            progress=progress,
+        )
 
     @classmethod
     def fit(
@@ -127,16 +163,15 @@ class Reference:
         flow: FlowField,
         *,
         noise: float = 0.0,
-        snapshots: Snapshots | None = None,
-        pod: POD | None = None,
+        modes: int = 0,
         progress: ProgressFn | None = None,
     ) -> Reference:
-        """Sample ``flow`` on its grid, fit the POD and the temporal model (``snapshots`` and
-        ``pod`` of an earlier :func:`fit_pod` are reused); ``noise`` is ``planner.noise``."""
+        """Sample ``flow`` on its grid, fit the POD (:func:`fit_pod` with ``modes``) and the
+        temporal model; ``noise`` is ``planner.noise``."""
         report(progress, 0, 3, "sampling the reference flow")
-        snapshots = snapshots if snapshots is not None else sample(flow)
+        snapshots = sample(flow)
         report(progress, 1, 3, "POD of the reference")
-        pod = pod if pod is not None else fit_pod(snapshots)
+        pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
         model = temporal_model(pod, snapshots, flow)
         report(progress, 3, 3, "reference ready")

@@ -10,9 +10,6 @@ from dcs_gcs.cli.common import add_flow_argument, add_json_flag, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn, report
 
-#: Modes fitted first by ``modes`` (doubled until they hold 99 % of the energy).
-FIRST_MODES = 50
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -72,26 +69,17 @@ def _snapshots(source: str, progress: ProgressFn | None):
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
-    from dcs_gcs.pod import POD
+    from dcs_gcs.analysis import spectrum
 
     start = time.perf_counter()
     with ProgressBar() as bar:
         flow, snaps = _snapshots(args.flow, bar)
-        X = snaps.matrix(copy=False)
-        bound = min(X.shape[0], X.shape[1] - 1)
-        if bound < 1:
-            raise DcsError(f"{args.flow}: too few snapshots for a POD")
         report(bar, 2, 3, "POD")
         pod_start = time.perf_counter()
-        if args.exact:
-            pod = POD(method="exact").fit(X)
-        else:
-            k = min(FIRST_MODES, bound)
-            while True:
-                pod = POD(k).fit(X)
-                if pod.energy_[-1] >= 0.99 or k == bound:
-                    break
-                k = min(2 * k, bound)
+        try:
+            pod = spectrum(snaps, exact=args.exact)
+        except DcsError as exc:
+            raise DcsError(f"{args.flow}: {exc}") from None
         report(bar, 3, 3, "done")
     pod_seconds = time.perf_counter() - pod_start
     seconds = time.perf_counter() - start
@@ -138,7 +126,7 @@ def _keep_out(values: list[str]) -> list[list[float]]:
 
 
 def cmd_waypoints(args: argparse.Namespace) -> int:
-    from dcs_gcs.pod import POD
+    from dcs_gcs.analysis import fit_pod
     from dcs_gcs.sensing import WaypointSelector
 
     start = time.perf_counter()
@@ -155,12 +143,10 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
     with ProgressBar() as bar:
         flow, snaps = _snapshots(args.flow, bar)
         report(bar, 2, 3, "POD")
-        X = snaps.matrix(copy=False)
-        bound = min(X.shape[0], X.shape[1] - 1)
-        if bound < 1:
-            raise DcsError(f"{args.flow}: too few snapshots for a POD")
-        want = args.modes if args.modes else 2 * args.m
-        pod = POD(min(bound, max(40, 2 * max(want, 1))), seed=args.seed).fit(X)
+        try:
+            pod = fit_pod(snaps, args.modes or 2 * args.m)
+        except DcsError as exc:
+            raise DcsError(f"{args.flow}: {exc}") from None
         sel = selector.fit(snaps, pod=pod, progress=bar).selection_
     if args.figure:
         from dcs_gcs.viz.flow import plot_selection
