@@ -205,7 +205,7 @@ class Plan:
     """Algorithm 1's output and all its inputs.
 
     ``waypoints`` (m, 2) in domain units, as selected; ``indices`` their candidate-location
-    indices; ``order`` the visiting order (indices into ``waypoints``); ``costs`` the
+    indices; ``order`` the visiting order (0-based indices into ``waypoints``); ``costs`` the
     :class:`Costs` of the chosen trajectory (a mapping is taken too); ``selection`` the waypoint
     method's report (``method``, ``error``, ``pod_floor``, ``modes``, ...); ``solver`` the
     NLP statistics.
@@ -231,6 +231,21 @@ class Plan:
     def ordered_waypoints(self) -> np.ndarray:
         """Waypoints in visiting order, (m, 2)."""
         return self.waypoints[self.order]
+
+    @property
+    def visit_numbers(self) -> np.ndarray:
+        """(m,) each selected waypoint's number in visiting order, 1-based, indexed like
+        :attr:`waypoints`: the number every figure, table and message gives a waypoint (its
+        1-based selection index, where shown, goes alongside)."""
+        numbers = np.zeros(len(self.order), dtype=int)
+        numbers[np.asarray(self.order, dtype=int)] = np.arange(1, len(self.order) + 1)
+        return numbers
+
+    def order_text(self, order: list[int] | None = None) -> str:
+        """An ordering (default: the plan's) as the visiting numbers of the plan's waypoints,
+        ``1-2-3`` for the plan's own order."""
+        numbers = self.visit_numbers
+        return "-".join(str(numbers[k]) for k in (self.order if order is None else order))
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -96,7 +96,7 @@ def solve_order(
     """Optimise the trajectory through ``waypoints[order]`` (without, then with ``E``)."""
     t = spec.trajectory
     points = np.vstack([t.start, waypoints[order], t.goal])
-    labels = ["start", *(f"waypoint {i + 1}" for i in order), "goal"]
+    labels = ["start", *(f"selected waypoint {i + 1}" for i in order), "goal"]
     no_e = (t.weights[0], 0.0, t.weights[2])
     first = optimizer.solve(points, t0=t.t0, weights=no_e, leg_times=leg_times, labels=labels)
     if t.weights[1] == 0:

@@ -167,3 +167,9 @@ def test_track_offset():
     early = Track(np.array([-1.0, 1.0]), np.array([0.0, 0.5]), np.array([0.0, 0.0]))
     times, offset = track_offset(plan, early)
     assert times.tolist() == [1.0] and offset.tolist() == [0.0]
+
+
+def test_waypoints_are_numbered_in_visiting_order():
+    plan = _plan()  # order [1, 0]: the second selected waypoint is visited first
+    assert plan.visit_numbers.tolist() == [2, 1]
+    assert plan.order_text() == "1-2" and plan.order_text([0, 1]) == "2-1"

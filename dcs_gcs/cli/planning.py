@@ -170,8 +170,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     }
     summary = plan.solver.get("ordering", {})
     lines = [
-        f"{spec.planner.m} waypoints ({plan.selection.get('method')}), visiting order "
-        f"{plan.order} ({summary.get('winner')})",
+        f"{spec.planner.m} waypoints ({plan.selection.get('method')}) in visiting order "
+        f"(the {summary.get('winner')}'s):",
+        "   #  sel        x        y",
+        *(
+            f"  {k:2d}  {i + 1:3d}  {x:7.4f}  {y:7.4f}"
+            for k, (i, (x, y)) in enumerate(
+                zip(plan.order, plan.ordered_waypoints, strict=True), start=1
+            )
+        ),
         f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
         f"J = {c.text('J', '.4f')}",
     ]

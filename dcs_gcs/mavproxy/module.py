@@ -223,8 +223,8 @@ class DcsModule(mp_module.MPModule):
                 if "error" in sel and "pod_floor" in sel
                 else ""
             ),
-            f"  order (indices into the selected waypoints): {' '.join(map(str, plan.order))}",
-            "   k  wp      x       y          lat           lon   arrival t",
+            "  waypoints in visiting order (#), with their selection order (sel):",
+            "   #  sel      x       y          lat           lon   arrival t",
         ]
         ordered = plan.ordered_waypoints
         lat, lon = geo.domain_to_geodetic(ordered[:, 0], ordered[:, 1], spec.mission.altitude)
@@ -234,7 +234,7 @@ class DcsModule(mp_module.MPModule):
         for k, wp in enumerate(plan.order):
             t = arrival[k] if k < len(arrival) else float("nan")
             lines.append(
-                f"  {k + 1:2d}  {wp:2d}  {ordered[k, 0]:6.3f}  {ordered[k, 1]:6.3f}  "
+                f"  {k + 1:2d}  {wp + 1:3d}  {ordered[k, 0]:6.3f}  {ordered[k, 1]:6.3f}  "
                 f"{lat[k]:12.7f}  {lon[k]:12.7f}  {t:8.3f}"
             )
         c = plan.costs

@@ -126,8 +126,16 @@ def draw_flow(
     return artist
 
 
-def draw_waypoints(ax, points: np.ndarray, *, color: str = "red", numbers: bool = True) -> None:
-    """Waypoints ``(m, 2)`` as dots, numbered in order."""
+def draw_waypoints(
+    ax,
+    points: np.ndarray,
+    *,
+    color: str = "red",
+    numbers: bool = True,
+    labels: Sequence[str] | None = None,
+) -> None:
+    """Waypoints ``(m, 2)`` as dots, labelled ``labels`` (default: numbered 1, 2, ... in the
+    order given)."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     ax.plot(
         points[:, 0],
@@ -141,9 +149,10 @@ def draw_waypoints(ax, points: np.ndarray, *, color: str = "red", numbers: bool 
         clip_on=False,
     )
     if numbers:
-        for i, (px, py) in enumerate(points, start=1):
+        labels = labels or [str(i) for i in range(1, len(points) + 1)]
+        for label, (px, py) in zip(labels, points, strict=True):
             ax.annotate(
-                str(i),
+                label,
                 (px, py),
                 xytext=(4, 4),
                 textcoords="offset points",

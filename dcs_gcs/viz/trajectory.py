@@ -21,8 +21,9 @@ from dcs_gcs.viz.flow import draw_flow, draw_trial_errors, draw_waypoints, new_f
 def plot_waypoints(
     source: FlowField | Snapshots, plan: Plan, path: str | Path | None = None, *, t: float = 0.0
 ):
-    """The selected waypoints (numbered as selected) over the flow at ``t``, beside the
-    per-trial errors when the selection method drew trials."""
+    """The selected waypoints over the flow at ``t``, each labelled with its number in
+    visiting order and its selection index (``2 (s1)``: visited second, selected first),
+    beside the per-trial errors when the selection method drew trials."""
     sel = plan.selection
     trials = sel.get("trial_errors")
     has_trials = trials is not None and len(trials) > 1
@@ -33,13 +34,14 @@ def plot_waypoints(
     else:
         ax = fig.subplots()
     draw_flow(ax, source, t, keep_out=plan.spec.planner.keep_out)
-    draw_waypoints(ax, plan.waypoints)
+    labels = [f"{k} (s{i})" for i, k in enumerate(plan.visit_numbers, start=1)]
+    draw_waypoints(ax, plan.waypoints, labels=labels)
     error = sel.get("error")
     floor = sel.get("pod_floor")
     title = f"{sel.get('method', '?')}: m = {len(plan.waypoints)}"
     if error is not None and floor is not None:
         title += f", error {error:.3g} (POD floor {floor:.3g})"
-    ax.set_title(title, fontsize="medium")
+    ax.set_title(title + "\nnumbered in visiting order (s: selection order)", fontsize="medium")
     return save_figure(fig, path)
 
 

@@ -51,6 +51,14 @@ def test_waypoint_figure_shows_trials(plan, tmp_path):
     assert (tmp_path / "w.png").stat().st_size > 1000
 
 
+def test_waypoint_figure_numbers_in_visiting_order(plan):
+    """As on the trajectory figure, with the selection order alongside."""
+    fig = plot_waypoints(DoubleGyre(), plan)
+    labels = {t.get_text(): t.xy for ax in fig.axes for t in ax.texts if hasattr(t, "xy")}
+    assert set(labels) == {"2 (s1)", "1 (s2)"}
+    np.testing.assert_allclose(labels["1 (s2)"], plan.ordered_waypoints[0])
+
+
 def test_sweep_figure(tmp_path):
     summary = []
     for m in (1, 2, 3):

@@ -44,7 +44,9 @@ class PlanView(Vertical):
     """Mission spec form, planning progress, the plan over the flow, orderings tried.
 
     The orderings table has one row per ordering the planner solved: ``*`` marks the one
-    chosen (least J), ``!`` one without a feasible trajectory.
+    chosen (least J), ``!`` one without a feasible trajectory; an order is written in the
+    waypoints' numbers on the map (their visiting order in the chosen plan), so the chosen
+    one reads ``1-2-3``.
     """
 
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -268,7 +270,7 @@ class PlanView(Vertical):
             table.add_row(
                 mark + str(i + 1),
                 o.source,
-                "-".join(str(k + 1) for k in o.order),
+                plan.order_text(o.order),
                 *(o.costs.text(k, ".3g") for k in "DEF"),
                 o.costs.text("J"),
             )
