@@ -272,9 +272,8 @@ def _stage(n: int, total: int, text: str) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from dcs_gcs.analysis import review_flight
+    from dcs_gcs.analysis import reference_flow, review_flight
     from dcs_gcs.cli.mission_cmds import load_plan
-    from dcs_gcs.flow import load_flow
     from dcs_gcs.link.flight_log import read_flight
     from dcs_gcs.link.fly import fly
     from dcs_gcs.mission.sitl import sitl_arguments
@@ -300,23 +299,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
     total = 4
     children: list[SitlProcess] = []
     with interrupt_handling(force=lambda: [child.kill() for child in children]):
-        # 1. plan
+        # 1. plan (its flow's reference kept for the reconstruction)
+        reference = None
         if args.plan:
             plan = load_plan(args.plan)
             _stage(1, total, f"plan: {args.plan}")
         else:
-            from dcs_gcs.planner import plan_mission
+            from dcs_gcs.planner import build_reference, plan_mission
 
             spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
             _stage(1, total, f"planning on {spec.flow.source} (m={spec.planner.m})")
             with ProgressBar() as bar:
-                plan = plan_mission(spec, progress=bar)
+                reference = build_reference(spec)
+                plan = plan_mission(spec, progress=bar, context=reference)
         plan_path = out / "plan.json"
         plan.save(plan_path)
         t_plan = time.perf_counter() - started
 
         # 2-3. vehicle and flight
-        flow = load_flow(plan.spec.flow.source, **plan.spec.flow.double_gyre_params())
+        flow = reference.flow if reference else reference_flow(plan.spec)
         sitl_args, params = sitl_arguments(
             plan.spec, plan, speedup=args.speedup, noise=args.noise, flow=flow
         )
@@ -354,7 +355,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         _stage(4, total, "reconstructing")
         flown = read_flight(log, plan, t0=float(plan.trajectory.t[0]), time_origin=0.0)
         with ProgressBar() as bar:
-            review = review_flight(plan, flown, outdir=out, progress=bar)
+            review = review_flight(plan, flown, reference=reference, outdir=out, progress=bar)
     summary = {
         "plan": str(plan_path),
         "waypoints": plan.ordered_waypoints.tolist(),
