@@ -23,12 +23,11 @@ class FlowData:
     """A loaded flow with its snapshots and reference POD (what the other views draw and plan
     on); :meth:`reference` completes the analysis reference of the flow."""
 
-    def __init__(self, source: str, flow, snapshots, pod, key: tuple = ()):
+    def __init__(self, source: str, flow, snapshots, pod):
         self.source = source
         self.flow = flow
         self.snapshots = snapshots
         self.pod = pod
-        self.key = key
         t = snapshots.t
         self.t_min, self.t_max = float(t[0]), float(t[-1])
         speed = np.hypot(snapshots.u, snapshots.v)
@@ -83,7 +82,7 @@ def load_flow_data(source: str, params: dict[str, float] | None = None) -> FlowD
             return _CACHE[key]
     flow = load_flow(source, **params)
     snapshots = sample(flow)
-    data = FlowData(source, flow, snapshots, fit_pod(snapshots), key)
+    data = FlowData(source, flow, snapshots, fit_pod(snapshots))
     with _CACHE_LOCK:
         _CACHE[key] = data
         while len(_CACHE) > _CACHE_SIZE:
