@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import Bounds, Grid
 
+if TYPE_CHECKING:
+    from dcs_gcs.geo import GeoFrame
+
 #: Fewest snapshots a flow must have for POD and reconstruction to mean anything.
 MIN_SNAPSHOTS = 3
+#: Bytes of snapshots a lazily loaded flow keeps in memory for interpolation.
+FRAME_CACHE_BYTES = 256 << 20
 
 
 def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
@@ -34,11 +43,21 @@ def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
 class GriddedFlow:
     """Velocity snapshots ``u, v`` shaped ``(t, y, x)`` on 1-D axes ``x``, ``y``, ``t``.
 
+    ``u`` and ``v`` are numpy arrays, or dask arrays for a flow loaded lazily (larger than
+    memory): then nothing is read until asked for, :attr:`valid` costs one pass over the
+    data at construction, and :meth:`velocity` reads the snapshots it needs (keeping the
+    last ``FRAME_CACHE_BYTES`` of them).
+
     Axes that decrease are flipped. Cells that are NaN in any snapshot (land, missing data)
     are marked invalid in :attr:`valid` and read as zero velocity when interpolating.
     Interpolation is trilinear in ``(t, y, x)``; points outside the domain take the value
     at the nearest boundary, and times outside the data are wrapped when ``period`` is
     given and clamped otherwise.
+
+    ``frame`` is the geography of a file with coordinates (its domain is then in metres and
+    seconds, ``units = "m"``); ``epoch`` the UTC time of ``t = 0`` (ISO 8601) when the file
+    has absolute times; ``info`` what the loader did (units, depth, subsets, projection),
+    JSON-ready, with :meth:`describe` as readable lines.
 
     Raises :class:`FlowDataError` naming the problem: mismatched shapes, fewer than
     ``MIN_SNAPSHOTS`` snapshots, a non-monotonic axis, infinite values, all-NaN data.
@@ -49,30 +68,30 @@ class GriddedFlow:
         x: np.ndarray,
         y: np.ndarray,
         t: np.ndarray,
-        u: np.ndarray,
-        v: np.ndarray,
+        u,
+        v,
         *,
         period: float | None = None,
         source: str = "gridded flow",
-        origin: tuple[float, float] | None = None,
+        frame: GeoFrame | None = None,
         units: str = "domain",
+        epoch: str | None = None,
+        info: dict[str, Any] | None = None,
     ):
         where = source
         x = check_axis("x", x, where)
         y = check_axis("y", y, where)
         t = check_axis("t", t, where)
-        u = np.asarray(u, dtype=float)
-        v = np.asarray(v, dtype=float)
+        lazy = _is_dask(u) or _is_dask(v)
+        if not lazy:
+            u = np.asarray(u, dtype=float)
+            v = np.asarray(v, dtype=float)
         expected = (t.size, y.size, x.size)
         for name, arr in (("u", u), ("v", v)):
-            if arr.shape != expected:
+            if tuple(arr.shape) != expected:
                 raise FlowDataError(
-                    f"{where}: '{name}' has shape {arr.shape}, expected (t, y, x) = {expected}"
-                )
-            if np.isinf(arr).any():
-                it, iy, ix = (int(i[0]) for i in np.nonzero(np.isinf(arr)))
-                raise FlowDataError(
-                    f"{where}: '{name}' has an infinite value at (t, y, x) index ({it}, {iy}, {ix})"
+                    f"{where}: '{name}' has shape {tuple(arr.shape)}, expected (t, y, x) = "
+                    f"{expected}"
                 )
         if t.size < MIN_SNAPSHOTS:
             raise FlowDataError(f"{where}: {t.size} snapshots, at least {MIN_SNAPSHOTS} are needed")
@@ -83,27 +102,54 @@ class GriddedFlow:
             y, u, v = y[::-1], u[:, ::-1, :], v[:, ::-1, :]
         if t[0] > t[-1]:
             t, u, v = t[::-1], u[::-1], v[::-1]
-        valid = ~(np.isnan(u) | np.isnan(v)).any(axis=0)
+        valid, infinite = _scan(u, v)
+        for name, arr, bad in zip(("u", "v"), (u, v), infinite, strict=True):
+            if bad:
+                it, iy, ix = (int(i[0]) for i in np.nonzero(np.isinf(np.asarray(arr))))
+                raise FlowDataError(
+                    f"{where}: '{name}' has an infinite value at (t, y, x) index ({it}, {iy}, {ix})"
+                )
         if not valid.any():
             raise FlowDataError(f"{where}: every cell is NaN in some snapshot; no usable data")
         if period is not None and not period > 0:
             raise FlowDataError(f"{where}: period must be positive, got {period}")
         self.x, self.y, self.t = x, y, t
-        self.u = np.where(valid, u, np.nan)
-        self.v = np.where(valid, v, np.nan)
+        if lazy:
+            import dask.array as da
+
+            u, v = da.where(valid, u, np.nan), da.where(valid, v, np.nan)
+        elif not valid.all():
+            u, v = np.where(valid, u, np.nan), np.where(valid, v, np.nan)
+        self.u, self.v = u, v
         self.valid = valid
+        self.lazy = lazy
         self.period = period
         self.source = source
-        self.origin = origin
+        self.frame = frame
         self.units = units
+        self.epoch = epoch
+        self.info: dict[str, Any] = dict(info or {})
         self.bounds = Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1]))
-        filled_u = np.nan_to_num(self.u, nan=0.0)
-        filled_v = np.nan_to_num(self.v, nan=0.0)
-        from scipy.interpolate import RegularGridInterpolator  # slow import (~1 s): only when used
+        self._frames: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._lock = threading.Lock()
 
-        self._interp_u = RegularGridInterpolator((t, y, x), filled_u)
-        self._interp_v = RegularGridInterpolator((t, y, x), filled_v)
-        self._interp_valid = RegularGridInterpolator((y, x), valid.astype(float))
+    @property
+    def origin(self) -> tuple[float, float] | None:
+        """(lat, lon) of the domain point (0, 0) for a flow with geography, else None."""
+        return None if self.frame is None else (self.frame.lat, self.frame.lon)
+
+    @property
+    def n_snapshots(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def duration(self) -> float:
+        """Length of the record in flow time (seconds for files with units)."""
+        return float(self.t[-1] - self.t[0])
+
+    def describe(self) -> list[str]:
+        """What the loader did, as readable lines (empty for flows built directly)."""
+        return list(self.info.get("summary", []))
 
     def grid(self) -> Grid:
         return Grid(self.x, self.y, self.t)
@@ -112,10 +158,14 @@ class GriddedFlow:
         """True where ``(x, y)`` is interpolated from valid cells only (inside the domain)."""
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         inside = self.bounds.contains(x, y)
-        pts = np.stack(
-            [np.clip(y, self.y[0], self.y[-1]), np.clip(x, self.x[0], self.x[-1])], axis=-1
-        )
-        return inside & (self._interp_valid(pts) > 1 - 1e-9)
+        iy, wy = _cell(self.y, y)
+        ix, wx = _cell(self.x, x)
+        ok = self.valid.astype(float)
+        total = np.zeros(x.shape)
+        for dy, fy in ((0, 1 - wy), (1, wy)):
+            for dx, fx in ((0, 1 - wx), (1, wx)):
+                total += fy * fx * ok[iy + dy, ix + dx]
+        return inside & (total > 1 - 1e-9)
 
     def velocity(self, x, y, t) -> tuple[np.ndarray, np.ndarray]:
         x, y, t = np.broadcast_arrays(
@@ -123,18 +173,75 @@ class GriddedFlow:
         )
         if self.period is not None:
             t = self.t[0] + np.mod(t - self.t[0], self.period)
-        pts = np.stack(
-            [
-                np.clip(t, self.t[0], self.t[-1]),
-                np.clip(y, self.y[0], self.y[-1]),
-                np.clip(x, self.x[0], self.x[-1]),
-            ],
-            axis=-1,
-        )
-        return self._interp_u(pts).reshape(x.shape), self._interp_v(pts).reshape(x.shape)
+        it, wt = _cell(self.t, t)
+        iy, wy = _cell(self.y, y)
+        ix, wx = _cell(self.x, x)
+        if self.lazy:
+            u_data, v_data, it = self._snapshots(it)
+        else:
+            u_data, v_data = self.u, self.v
+        out = []
+        for data in (u_data, v_data):
+            total = np.zeros(x.shape)
+            for dt, ft in ((0, 1 - wt), (1, wt)):
+                for dy, fy in ((0, 1 - wy), (1, wy)):
+                    for dx, fx in ((0, 1 - wx), (1, wx)):
+                        corner = data[it + dt, iy + dy, ix + dx]
+                        total += ft * fy * fx * np.nan_to_num(corner, nan=0.0)
+            out.append(total)
+        return out[0], out[1]
+
+    def _snapshots(self, it: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stacks of the snapshots ``it`` and ``it + 1`` reads, and ``it`` as their index."""
+        import dask
+
+        need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
+        with self._lock:
+            missing = [int(k) for k in need if int(k) not in self._frames]
+            if missing:
+                us, vs = dask.compute(self.u[missing], self.v[missing])
+                for j, k in enumerate(missing):
+                    self._frames[k] = (np.asarray(us[j]), np.asarray(vs[j]))
+            frames = [self._frames[int(k)] for k in need]
+            for k in need:
+                self._frames.move_to_end(int(k))
+            per_frame = 2 * self.y.size * self.x.size * 8
+            while len(self._frames) > max(need.size, FRAME_CACHE_BYTES // per_frame):
+                self._frames.popitem(last=False)
+        u = np.stack([f[0] for f in frames])
+        v = np.stack([f[1] for f in frames])
+        return u, v, np.searchsorted(need, it)
 
     def __repr__(self) -> str:
         return (
             f"GriddedFlow({self.source!r}, nx={self.x.size}, ny={self.y.size}, "
             f"nt={self.t.size}, valid={int(self.valid.sum())})"
         )
+
+
+def _is_dask(a) -> bool:
+    return hasattr(a, "dask") and hasattr(a, "compute")
+
+
+def _scan(u, v) -> tuple[np.ndarray, tuple[bool, bool]]:
+    """Cells valid in every snapshot ``(ny, nx)`` and whether u, v hold infinities: one
+    pass over the data (blockwise for dask arrays)."""
+    parts = (
+        ~(np.isnan(u) | np.isnan(v)).any(axis=0),
+        np.isinf(u).any(),
+        np.isinf(v).any(),
+    )
+    if _is_dask(u) or _is_dask(v):
+        import dask
+
+        parts = dask.compute(*parts)
+    valid, inf_u, inf_v = parts
+    return np.asarray(valid, dtype=bool), (bool(inf_u), bool(inf_v))
+
+
+def _cell(axis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cell index ``i`` (so that ``axis[i] <= q <= axis[i + 1]``) and the weight of
+    ``axis[i + 1]``, for ``q`` clamped to the axis."""
+    q = np.clip(q, axis[0], axis[-1])
+    i = np.clip(np.searchsorted(axis, q, side="right") - 1, 0, axis.size - 2)
+    return i, (q - axis[i]) / (axis[i + 1] - axis[i])

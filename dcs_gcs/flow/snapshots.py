@@ -20,6 +20,10 @@ class Snapshots:
 
     The snapshot matrix (:meth:`matrix`) is ``(2n, T)``: row ``i`` is u at location ``i``
     and row ``n + i`` is v at location ``i``, so a location owns rows ``i`` and ``n + i``.
+
+    ``u`` and ``v`` are dask arrays when the flow was loaded lazily (:attr:`lazy`): then
+    :meth:`lazy_matrix` hands out the same matrix as a dask array without reading it,
+    for blockwise algorithms; :meth:`matrix` reads it all into memory.
     """
 
     x: np.ndarray
@@ -66,6 +70,32 @@ class Snapshots:
             cached.flags.writeable = False
             object.__setattr__(self, "_matrix", cached)
         return cached.copy() if copy else cached
+
+    @property
+    def lazy(self) -> bool:
+        """True when ``u``, ``v`` are dask arrays (nothing read yet)."""
+        return hasattr(self.u, "dask")
+
+    def lazy_matrix(self, snapshots_per_chunk: int | None = None):
+        """The ``(2n, T)`` snapshot matrix as a dask array, u rows then v rows, not read.
+
+        Its column chunks are the time chunks of ``u`` (a lazily loaded file's: a few tens
+        of MB each), or ``snapshots_per_chunk`` snapshots (numpy data is wrapped, not
+        copied); each row block is whole (all ``n`` locations of u, then of v).
+        """
+        import dask.array as da
+
+        T = self.t.size
+        parts = []
+        for comp in (self.u, self.v):
+            if not hasattr(comp, "dask"):
+                comp = da.from_array(comp, chunks=(snapshots_per_chunk or T, -1, -1))
+            elif snapshots_per_chunk:
+                comp = comp.rechunk((snapshots_per_chunk, -1, -1))
+            else:
+                comp = comp.rechunk({1: -1, 2: -1})
+            parts.append(comp.reshape(T, -1)[:, self.cells].T)
+        return da.concatenate(parts, axis=0)
 
     def rows(self, locations: np.ndarray) -> np.ndarray:
         """Matrix rows ``(2m,)`` of candidate ``locations`` ``(m,)``: their u rows, then v rows."""
