@@ -72,10 +72,10 @@ TemporalModel = HarmonicModel
 
 # --------------------------------------------------------------------------- the chain
 def reference_flow(spec: MissionSpec) -> FlowField:
-    """The spec's flow (``flow.source`` with the double-gyre parameters); an unreadable
-    source is a :class:`~dcs_gcs.errors.DcsError` naming it."""
+    """The spec's flow (``flow.source`` with the double-gyre parameters or a file's options);
+    an unreadable source is a :class:`~dcs_gcs.errors.DcsError` naming it."""
     try:
-        return load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+        return load_flow(spec.flow.source, **spec.flow.load_params())
     except (OSError, ValueError) as exc:  # FlowDataError (a DcsError) passes through
         raise DcsError(f"{spec.flow.source}: {exc}") from None
 

@@ -30,7 +30,8 @@ import numpy as np
 
 from dcs_gcs.analysis import Reference, reference_flow
 from dcs_gcs.errors import InfeasibleError
-from dcs_gcs.flow import FlowField
+from dcs_gcs.flow import FlowField, GriddedFlow
+from dcs_gcs.flow.defaults import fit_to_flow
 from dcs_gcs.ordering import LegEstimator, random_orders, search_orders
 from dcs_gcs.plan import Costs, OrderingResult, Plan
 from dcs_gcs.progress import ProgressFn, report
@@ -40,9 +41,12 @@ from dcs_gcs.trajectory import TrajectoryOptimizer, TrajectoryResult, masked_box
 
 
 def build_reference(spec: MissionSpec, flow: FlowField | None = None) -> Reference:
-    """The reference of the spec's flow (or of ``flow``), after checking that the start and
-    the goal are inside it (named errors before the slow part)."""
+    """The reference of the spec's flow (or of ``flow``), after fitting the spec's unset
+    flow-dependent keys to it in place (start, goal, v_max, a_max, a flow file's geo frame:
+    :func:`dcs_gcs.flow.defaults.fit_to_flow`) and checking that the start and the goal are
+    inside it (named errors before the slow part)."""
     flow = flow or reference_flow(spec)
+    fit_to_flow(spec, flow)
     _check_endpoints(spec, flow)
     return Reference.build(spec, flow)
 
@@ -66,7 +70,16 @@ def make_optimizer(spec: MissionSpec, ctx: Reference, m: int) -> TrajectoryOptim
         keep_out=keep_out_boxes(spec),
         error_model=ctx.model,
         sigma=ctx.sigma,
+        max_duration=record_left(ctx.flow, t.t0),
     )
+
+
+def record_left(flow: FlowField, t0: float) -> float | None:
+    """Flow time left in a finite record after ``t0`` (None for periodic or analytic flows,
+    which have no end)."""
+    if isinstance(flow, GriddedFlow) and flow.period is None:
+        return float(flow.t[-1] - t0)
+    return None
 
 
 def select(spec: MissionSpec, ctx: Reference, seed: int | None = None, progress=None):
@@ -155,6 +168,7 @@ def plan_mission(
     total = 3 + n_orders
     report(progress, 0, total, "POD")
     if context is not None:
+        fit_to_flow(spec, context.flow)
         _check_endpoints(spec, context.flow)
     ctx = context or build_reference(spec)
     report(progress, 1, total, "waypoints")
@@ -166,6 +180,7 @@ def plan_mission(
     waypoints = selection.points
     report(progress, 2, total, "ordering search")
     candidates = candidate_orders(spec, ctx.flow, waypoints, p.seed)
+    _check_record(spec, ctx.flow, candidates)
     total = 3 + len(candidates)
     optimizer = make_optimizer(spec, ctx, p.m)
     results: list[tuple[OrderingResult, TrajectoryResult | None]] = []
@@ -246,6 +261,28 @@ def ordering_summary(results: list[OrderingResult], best: OrderingResult) -> dic
         out["search_gain"] = r - s
         out["search_gain_percent"] = 100 * (r - s) / r if r else 0.0
     return out
+
+
+def _check_record(spec: MissionSpec, flow: FlowField, candidates) -> None:
+    """Refuse, before any NLP, a mission that cannot end before a finite record does: its
+    shortest estimated duration (the leg estimate over the candidate orders) against the
+    record left after ``t0``."""
+    left = record_left(flow, spec.trajectory.t0)
+    if left is None:
+        return
+    t0, record = spec.trajectory.t0, flow.t
+    span = f"the record runs from t = {record[0]:g} to {record[-1]:g} ({flow.duration:g} s, "
+    span += f"{record.size} snapshots)"
+    if not record[0] <= t0 < record[-1]:
+        raise InfeasibleError(f"trajectory.t0 = {t0:g} is outside the flow record: {span}")
+    times = [float(np.sum(lt)) for _, _, lt in candidates if lt is not None]
+    if times and min(times) > left:
+        raise InfeasibleError(
+            f"the mission needs about {min(times):.4g} s (the leg estimate of its best "
+            f"ordering at v_max = {spec.trajectory.v_max:g}), but only {left:.4g} s of flow "
+            f"are left after t0 = {t0:g}: {span}; use fewer waypoints (planner.m), a faster "
+            "vehicle (trajectory.v_max), an earlier trajectory.t0 or a longer record"
+        )
 
 
 def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:

@@ -2,11 +2,14 @@
 
 A spec has five tables, every key optional (defaults below)::
 
-    [flow]        source = "double-gyre" | "path/to/file.npz|.nc"; A, epsilon, omega
+    [flow]        source = "double-gyre" | "path/to/file.npz|.nc" | "files_*.nc"; A, epsilon,
+                  omega; for NetCDF files: depth, depth_method, time, bbox, length_units,
+                  time_units, velocity_units, velocity, velocity_axes, stagger, resolution,
+                  load
     [planner]     m, method, c1, c2, ordering, modes, noise, seed, keep_out
     [trajectory]  start, goal, v_max, a_max, rest_at_ends, weights = [a1, a2, a3], t0,
                   speed_limit, nodes
-    [geo]         lat, lon, alt, length_scale, time_scale
+    [geo]         lat, lon, alt, length_scale, time_scale, crs
     [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot
 
 Each key is a dataclass field: its type hint is the type a file must give (``int``, ``float``
@@ -33,6 +36,7 @@ from typing import Any
 import tomli_w
 
 from dcs_gcs.errors import SpecError
+from dcs_gcs.flow.options import CHECKS, LoadOptions
 from dcs_gcs.geo import GeoFrame
 
 METHODS = ("optimal", "qr", "cs", "random")
@@ -69,19 +73,68 @@ _NON_NEGATIVE = rule("a number >= 0", lambda v: v >= 0)
 _POINT = rule("[x, y]", lambda v: len(v) == 2)
 
 
+def _option(key: str) -> dict[str, Rule]:
+    """The rule of a flow file key: the loader's own check (:data:`flow.options.CHECKS`)."""
+    what, ok = CHECKS[key]
+    return rule(what, ok)
+
+
 @dataclass
 class FlowSpec:
-    """Where the flow comes from; A/epsilon/omega override the double gyre's defaults."""
+    """Where the flow comes from; A/epsilon/omega override the double gyre's defaults.
+
+    The other keys tell the NetCDF loader what a file does not say or what part of it to
+    use (:class:`dcs_gcs.flow.options.LoadOptions`): ``depth`` metres below the surface
+    (``depth_method`` ``"nearest"`` level or ``"interpolate"``; default the surface),
+    ``time = ["START", "END"]`` a UTC window, ``bbox = [lon0, lon1, lat0, lat1]``,
+    ``length_units`` / ``time_units`` / ``velocity_units`` for missing or wrong units,
+    ``velocity = ["U", "V"]`` the variable names, ``velocity_axes`` ``"east-north"`` or
+    ``"grid"``, ``stagger`` ``"c"`` / ``"none"``, ``resolution`` metres of the regridded
+    grid (0: the data's), ``load`` ``"auto"`` / ``"eager"`` / ``"lazy"`` (dask).
+    """
 
     source: str = "double-gyre"
     A: float | None = None
     epsilon: float | None = None
     omega: float | None = None
+    depth: float | None = field(default=None, metadata=_option("depth"))
+    depth_method: str = field(default="nearest", metadata=_option("depth_method"))
+    time: list[str] = field(default_factory=list, metadata=_option("time"))
+    bbox: list[float] = field(default_factory=list, metadata=_option("bbox"))
+    length_units: str = ""
+    time_units: str = ""
+    velocity_units: str = ""
+    velocity: list[str] = field(default_factory=list, metadata=_option("velocity"))
+    velocity_axes: str = field(default="auto", metadata=_option("velocity_axes"))
+    stagger: str = field(default="auto", metadata=_option("stagger"))
+    resolution: float = field(default=0.0, metadata=_option("resolution"))
+    load: str = field(default="auto", metadata=_option("load"))
 
     def double_gyre_params(self) -> dict[str, float]:
         return {
             k: getattr(self, k) for k in ("A", "epsilon", "omega") if getattr(self, k) is not None
         }
+
+    def file_options(self) -> dict[str, Any]:
+        """The NetCDF loader options that differ from their defaults (lists as tuples)."""
+        out = {}
+        for f in dataclasses.fields(LoadOptions):
+            value = getattr(self, f.name)
+            value = tuple(value) if isinstance(value, list) else value
+            if value != getattr(LoadOptions(), f.name):
+                out[f.name] = value
+        return out
+
+    def load_params(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`dcs_gcs.flow.load_flow` for this table: the double
+        gyre's parameters and the file options that are set."""
+        return {**self.double_gyre_params(), **self.file_options()}
+
+    def open(self):
+        """The flow this table describes (:func:`dcs_gcs.flow.load_flow`)."""
+        from dcs_gcs.flow import load_flow
+
+        return load_flow(self.source, **self.load_params())
 
 
 @dataclass
@@ -125,7 +178,13 @@ class TrajectorySpec:
 
     ``a_max`` is the vehicle's largest acceleration over ground, in domain units per
     flow-time unit squared: ``a[m/s^2] = a_max * length_scale / time_scale**2`` (the geo
-    frame's scales); the default 2.0 is 2 m/s^2 with the default 100 m and 10 s per unit.
+    frame's scales). For flows in metres and seconds (flow files with units) ``v_max`` is
+    in m/s and ``a_max`` in m/s^2.
+
+    ``start``, ``goal``, ``v_max`` and ``a_max`` left out (None) fit the flow
+    (:func:`dcs_gcs.flow.defaults.fit_to_flow`): the analytic flows' (0.1, 0.1), (1.9, 0.9),
+    0.7 and 2.0 (2 m/s^2 with the default 100 m and 10 s per unit); for a flow file, water
+    cells at the two ends of its domain and a 2 m/s, 0.5 m/s^2 vehicle.
     ``rest_at_ends``: the vehicle starts at rest at g1 and ends at rest at g2 (ground
     velocity zero there), as a real vehicle waiting at the start does. The paper has
     neither constraint (``missions/paper.toml`` relaxes both).
@@ -135,11 +194,11 @@ class TrajectorySpec:
     ``a2 = 1000`` lets information trade against a few percent of time.
     """
 
-    start: list[float] = field(default_factory=lambda: [0.1, 0.1], metadata=_POINT)
-    goal: list[float] = field(default_factory=lambda: [1.9, 0.9], metadata=_POINT)
-    v_max: float = field(default=0.7, metadata=_POSITIVE)
-    a_max: float = field(
-        default=2.0, metadata=rule("a number > 0", lambda v: math.isfinite(v) and v > 0)
+    start: list[float] | None = field(default=None, metadata=_POINT)
+    goal: list[float] | None = field(default=None, metadata=_POINT)
+    v_max: float | None = field(default=None, metadata=_POSITIVE)
+    a_max: float | None = field(
+        default=None, metadata=rule("a number > 0", lambda v: math.isfinite(v) and v > 0)
     )
     rest_at_ends: bool = True
     weights: list[float] = field(
@@ -227,6 +286,14 @@ class MissionSpec:
             hints = _hints(type(table))
             for f in dataclasses.fields(table):
                 _check(getattr(table, f.name), hints[f.name], f, f"{section}.{f.name}", where)
+        from dcs_gcs.flow.io import BUILTIN_FLOWS
+
+        options = self.flow.file_options()
+        if options and self.flow.source in BUILTIN_FLOWS:
+            raise SpecError(
+                f"{where}: flow.{sorted(options)[0]} applies to flow files only (source is "
+                f"{self.flow.source!r})"
+            )
 
 
 _SECTIONS: dict[str, type] = {

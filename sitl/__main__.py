@@ -64,6 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FLOW",
         help="'double-gyre' (default) or a .npz / .nc flow file",
     )
+    world.add_argument(
+        "--flow-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="flow file option, as the spec's [flow] key (repeatable; VALUE as JSON, e.g. "
+        'depth=10 or \'time=["2016-02-01", "2016-02-02"]\')',
+    )
     world.add_argument("--lat", type=float, help="latitude of domain (0, 0), degrees")
     world.add_argument("--lon", type=float, help="longitude of domain (0, 0), degrees")
     world.add_argument("--alt", type=float, help="altitude of domain (0, 0), metres")
@@ -130,6 +138,22 @@ def _params(parser: argparse.ArgumentParser, pairs: list[str]) -> dict[str, floa
     return out
 
 
+def _flow_options(parser: argparse.ArgumentParser, pairs: list[str]) -> dict:
+    import json
+
+    out = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key.strip():
+            parser.error(f"--flow-option {pair!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text  # a bare string such as depth_method=nearest
+        out[key.strip()] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
 def config_from_args(args: argparse.Namespace, flow):
     """A :class:`sitl.vehicle.SitlConfig` from parsed options and the loaded flow."""
     from sitl.vehicle import SitlConfig, SitlError, resolve_frame
@@ -186,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     from sitl.vehicle import SitlError, Vehicle
 
     try:
-        flow = load_flow(args.flow)
+        flow = load_flow(args.flow, **_flow_options(parser, args.flow_option))
         vehicle = Vehicle(config_from_args(args, flow), flow=flow)
     except (SitlError, DcsError) as exc:
         print(f"dcs-sitl: error: {exc}", file=sys.stderr)

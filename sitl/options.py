@@ -9,7 +9,9 @@ spec and a plan.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from dcs_gcs.flow import FlowField
 from dcs_gcs.flow.statistics import flow_acceleration, flow_max_speed, flow_rms
@@ -63,11 +65,19 @@ def vehicle_arguments(
     params: Mapping[str, float],
     speedup: float = 1.0,
     seed: int = 0,
+    flow_options: Mapping[str, Any] | None = None,
 ) -> list[str]:
-    """``dcs-sitl`` options (without ``--connect``): the flow, geography, autopilot, start
-    point and flow time, clock, seed and ``--param NAME=VALUE`` for each of ``params``."""
+    """``dcs-sitl`` options (without ``--connect``): the flow (with ``--flow-option KEY=JSON``
+    for each of a flow file's ``flow_options``: depth, time window, ...), geography,
+    autopilot, start point and flow time, clock, seed and ``--param NAME=VALUE`` for each of
+    ``params``."""
+    options = [
+        arg
+        for key, value in (flow_options or {}).items()
+        for arg in ("--flow-option", f"{key}={json.dumps(_plain(value))}")
+    ]
     argv = [
-        *("--flow", flow_source, "--autopilot", autopilot),
+        *("--flow", flow_source, *options, "--autopilot", autopilot),
         *("--lat", repr(geo.lat), "--lon", repr(geo.lon), "--alt", repr(geo.alt)),
         *("--length-scale", repr(geo.length_scale), "--time-scale", repr(geo.time_scale)),
         *("--start", repr(float(start[0])), repr(float(start[1]))),
@@ -76,3 +86,7 @@ def vehicle_arguments(
     for name, value in params.items():
         argv += ["--param", f"{name}={value:.6g}"]
     return argv
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value

@@ -90,14 +90,12 @@ class SitlConfig:
 
 
 def resolve_frame(flow: FlowField, frame: GeoFrame | None) -> GeoFrame:
-    """The geographic frame: as given, else a gridded flow's own origin with scales 1
-    (its domain is in metres and seconds), else the :class:`GeoFrame` defaults."""
+    """The geographic frame: as given, else a flow file's own (origin, projection, scales
+    1: its domain is in metres and seconds), else the :class:`GeoFrame` defaults."""
     if frame is not None:
         return frame
-    origin = getattr(flow, "origin", None)
-    if origin is not None:
-        return GeoFrame(lat=origin[0], lon=origin[1], length_scale=1.0, time_scale=1.0)
-    return GeoFrame()
+    own = getattr(flow, "frame", None)
+    return own if own is not None else GeoFrame()
 
 
 class Vehicle:

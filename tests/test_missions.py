@@ -4,7 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from dcs_gcs.flow import load_flow
+from dcs_gcs.flow import DoubleGyre
+from dcs_gcs.flow.defaults import fitted
 from dcs_gcs.spec import MissionSpec
 from dcs_gcs.trajectory import clearance
 
@@ -22,7 +23,7 @@ def test_mission_loads_and_round_trips(path, tmp_path):
     copy = tmp_path / path.name
     spec.save(copy)
     assert MissionSpec.load(copy).to_dict() == spec.to_dict()
-    flow = load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+    flow = spec.flow.open()
     for name in ("start", "goal"):
         x, y = getattr(spec.trajectory, name)
         assert flow.bounds.contains(x, y)
@@ -35,7 +36,10 @@ def test_mission_loads_and_round_trips(path, tmp_path):
 
 def test_default_mission_is_the_issue_setting():
     spec = MissionSpec.load(next(p for p in MISSIONS if p.name == "double_gyre.toml"))
-    assert spec.to_dict() == {**MissionSpec().to_dict(), "name": "double-gyre"}
+    # the defaults as fitted to the double gyre (start, goal, v_max, a_max are left unset in
+    # MissionSpec() and fitted to the flow when planning)
+    default = fitted(MissionSpec(), DoubleGyre())
+    assert spec.to_dict() == {**default.to_dict(), "name": "double-gyre"}
     t = spec.trajectory
     assert (t.start, t.goal, t.v_max, spec.planner.m) == ([0.1, 0.1], [1.9, 0.9], 0.7, 5)
 

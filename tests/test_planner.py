@@ -120,3 +120,21 @@ def test_start_outside_the_domain_is_named(ctx):
     spec.trajectory.start = [-0.5, 0.2]
     with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
         plan_mission(spec, context=ctx)
+
+
+def test_a_mission_longer_than_the_record_is_refused_before_the_nlp(tmp_path):
+    from tests.flow import ocean_files as of
+
+    path = tmp_path / "eddy.nc"
+    of.write_cmems(path)  # 24 h over 120 km: five waypoints at 2 m/s need longer
+    spec = MissionSpec.from_dict({"flow": {"source": str(path)}})
+    labels = []
+    with pytest.raises(InfeasibleError) as info:
+        plan_mission(spec, progress=lambda d, n, label: labels.append(label))
+    text = str(info.value)
+    assert "the mission needs about" in text and "only 8.64e+04 s of flow are left" in text
+    assert "86400 s, 9 snapshots" in text
+    assert not any(label.startswith(("search ", "shuffle ")) for label in labels)  # no NLP ran
+    spec.trajectory.t0 = 90000.0
+    with pytest.raises(InfeasibleError, match=r"trajectory\.t0 = 90000 is outside the flow record"):
+        plan_mission(spec)

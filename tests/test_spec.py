@@ -13,7 +13,8 @@ def test_default_round_trip(tmp_path):
 
 def test_vehicle_limits_round_trip(tmp_path):
     spec = MissionSpec()
-    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (2.0, True)
+    # unset until fitted to a flow (the double gyre's defaults, see dcs_gcs.flow.defaults)
+    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (None, True)
     spec.trajectory.a_max, spec.trajectory.rest_at_ends = 3.5, False
     path = tmp_path / "spec.toml"
     spec.save(path)
@@ -108,3 +109,50 @@ def test_validate_checks_each_field_set_in_code(section, key, value, message):
     with pytest.raises(SpecError) as info:
         spec.validate("here")
     assert str(info.value).startswith("here: ") and message in str(info.value)
+
+
+def test_flow_file_keys_round_trip(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text(
+        '[flow]\nsource = "roms_his.nc"\ndepth = 10\ndepth_method = "interpolate"\n'
+        'time = ["2016-02-01", "2016-02-03"]\nbbox = [-70.5, -69.5, 39.5, 40.5]\n'
+        'velocity_units = "cm/s"\nvelocity = ["u", "v"]\nload = "lazy"\n'
+    )
+    spec = MissionSpec.load(path)
+    f = spec.flow
+    assert f.depth == 10.0 and isinstance(f.depth, float)
+    assert f.time == ["2016-02-01", "2016-02-03"] and f.bbox == [-70.5, -69.5, 39.5, 40.5]
+    assert f.file_options() == {
+        "depth": 10.0,
+        "depth_method": "interpolate",
+        "time": ("2016-02-01", "2016-02-03"),
+        "bbox": (-70.5, -69.5, 39.5, 40.5),
+        "velocity_units": "cm/s",
+        "velocity": ("u", "v"),
+        "load": "lazy",
+    }
+    spec.save(tmp_path / "again.toml")
+    assert MissionSpec.load(tmp_path / "again.toml") == spec
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ('[flow]\nsource = "f.nc"\ndepth = -1\n', "flow.depth must be metres below the surface"),
+        ('[flow]\nsource = "f.nc"\ndepth_method = "cubic"\n', "flow.depth_method must be one of"),
+        ('[flow]\nsource = "f.nc"\ntime = ["2016-02-03", "2016-02-01"]\n', "flow.time must be"),
+        ('[flow]\nsource = "f.nc"\ntime = ["yesterday", "now"]\n', "flow.time must be"),
+        ('[flow]\nsource = "f.nc"\ntime = [1, 2]\n', "flow.time: expected a list of strings"),
+        ('[flow]\nsource = "f.nc"\nbbox = [0, 1, 50, 40]\n', "flow.bbox must be [lon0, lon1"),
+        ('[flow]\nsource = "f.nc"\nvelocity = ["u"]\n', "flow.velocity must be two variable"),
+        ('[flow]\nsource = "f.nc"\nload = "later"\n', "flow.load must be one of"),
+        ("[flow]\ndepth = 10\n", "flow.depth applies to flow files only"),
+        ('[geo]\ncrs = "+proj=nonsense"\n', "geo.crs is not a projection pyproj knows"),
+    ],
+)
+def test_bad_flow_file_keys_name_the_key(tmp_path, text, fragment):
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as info:
+        MissionSpec.load(path)
+    assert fragment in str(info.value) and str(info.value).startswith(str(path))

@@ -12,7 +12,14 @@ import os
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import FLOW_HELP, add_json_flag, emit
+from dcs_gcs.cli.common import (
+    FLOW_HELP,
+    add_flow_options,
+    add_json_flag,
+    emit,
+    flow_options,
+    flow_summary,
+)
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import METHODS
@@ -61,6 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="mission spec (default: defaults)")
     p.add_argument("--flow", metavar="FLOW", help=FLOW_HELP)
+    add_flow_options(p)
     p.add_argument("--method", choices=METHODS, help="waypoint method")
     p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
     p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")
@@ -126,6 +134,8 @@ def build_spec(args: argparse.Namespace):
             setattr(section, key, list(value) if isinstance(value, list) else value)
     if args.keep_out:
         p.keep_out = [*p.keep_out, *(list(b) for b in args.keep_out)]
+    for key, value in flow_options(args).items():
+        setattr(spec.flow, key, list(value) if isinstance(value, tuple) else value)
     spec.validate(where)
     return spec
 
@@ -133,13 +143,17 @@ def build_spec(args: argparse.Namespace):
 def cmd_plan(args: argparse.Namespace) -> int:
     import time
 
+    from dcs_gcs.analysis import reference_flow
+    from dcs_gcs.flow.defaults import fit_to_flow
     from dcs_gcs.planner import build_reference, plan_mission
 
     started = time.perf_counter()
     spec = build_spec(args)
     out = make_directory(args.output)
     with ProgressBar() as bar:
-        ctx = build_reference(spec)
+        flow = reference_flow(spec)
+        notes = fit_to_flow(spec, flow)  # said below; the plan's spec keeps them
+        ctx = build_reference(spec, flow)
         plan = plan_mission(spec, progress=bar, context=ctx)
     plan.seconds = time.perf_counter() - started  # the whole plan, flow and POD included
     plan_path = out / "plan.json"
@@ -168,8 +182,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "figures": figures,
         "seconds": time.perf_counter() - started,
     }
+    data["flow_info"] = getattr(ctx.flow, "info", None)
+    data["defaults"] = notes
     summary = plan.solver.get("ordering", {})
     lines = [
+        *([f"{ctx.flow.source}:", *flow_summary(ctx.flow)] if flow_summary(ctx.flow) else []),
+        *(f"default {note}" for note in notes),
         f"{spec.planner.m} waypoints ({plan.selection.get('method')}) in visiting order "
         f"(the {summary.get('winner')}'s):",
         "   #  sel        x        y",

@@ -6,7 +6,14 @@ import argparse
 import time
 from typing import Any
 
-from dcs_gcs.cli.common import add_flow_argument, add_json_flag, emit
+from dcs_gcs.cli.common import (
+    add_flow_argument,
+    add_flow_options,
+    add_json_flag,
+    emit,
+    flow_options,
+    flow_summary,
+)
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn, report
 
@@ -19,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "and print the cumulative energy of the modes.",
     )
     add_flow_argument(p)
+    add_flow_options(p)
     p.add_argument("--exact", action="store_true", help="exact SVD (slow) instead of randomised")
     add_json_flag(p)
     p.set_defaults(func=cmd_modes)
@@ -31,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "to the POD floor of the modes used.",
     )
     add_flow_argument(w)
+    add_flow_options(w)
     w.add_argument("-m", type=int, default=5, metavar="M", help="number of waypoints (5)")
     w.add_argument(
         "--method",
@@ -59,11 +68,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     w.set_defaults(func=cmd_waypoints)
 
 
-def _snapshots(source: str, progress: ProgressFn | None):
+def _snapshots(args: argparse.Namespace, progress: ProgressFn | None):
     from dcs_gcs.flow import load_flow, sample
 
     report(progress, 0, 3, "loading flow")
-    flow = load_flow(source)
+    flow = load_flow(args.flow, **flow_options(args))
     report(progress, 1, 3, "sampling")
     return flow, sample(flow)
 
@@ -73,7 +82,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     with ProgressBar() as bar:
-        flow, snaps = _snapshots(args.flow, bar)
+        flow, snaps = _snapshots(args, bar)
         report(bar, 2, 3, "POD")
         pod_start = time.perf_counter()
         try:
@@ -86,6 +95,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
     n99 = pod.modes_for(0.99)
     data: dict[str, Any] = {
         "flow": flow.source,
+        "flow_info": getattr(flow, "info", None),
         "n_locations": snaps.n_locations,
         "n_snapshots": snaps.n_snapshots,
         "method": pod.method,
@@ -98,6 +108,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
     }
     lines = [
         f"{flow.source}: {snaps.n_locations} locations, {snaps.n_snapshots} snapshots",
+        *flow_summary(flow),
         f"POD ({pod.method}, {pod_seconds:.2f} s of {seconds:.2f} s in all): numerical rank "
         f"{pod.rank}, {n99} mode(s) hold 99 % of the fluctuation energy",
         "mode  singular value  energy      cumulative",
@@ -141,7 +152,7 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
         keep_out=keep_out or None,
     )
     with ProgressBar() as bar:
-        flow, snaps = _snapshots(args.flow, bar)
+        flow, snaps = _snapshots(args, bar)
         report(bar, 2, 3, "POD")
         try:
             pod = fit_pod(snaps, args.modes or 2 * args.m)
@@ -160,12 +171,14 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
     data = sel.to_dict()
     data.update(
         flow=flow.source,
+        flow_info=getattr(flow, "info", None),
         figure=args.figure,
         total_seconds=time.perf_counter() - start,
     )
     lines = [
         f"{flow.source}: {snaps.n_locations} candidate locations "
         f"({sel.n_candidates} allowed), {snaps.n_snapshots} snapshots",
+        *flow_summary(flow),
         f"method {sel.method}, m = {sel.m}, r = {sel.modes} modes, noise sigma {sel.noise:g}"
         + (f", best of {sel.trials} trials" if sel.trials > 1 else ""),
         f"error {sel.error:.4g}  (POD floor {sel.pod_floor:.4g}, ratio {sel.ratio:.3g})"

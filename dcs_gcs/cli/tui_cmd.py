@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dcs_gcs.cli.common import FLOW_HELP
+from dcs_gcs.cli.common import FLOW_HELP, add_flow_options, flow_options
 
 
 def register(subparsers) -> None:
@@ -20,11 +20,12 @@ def register(subparsers) -> None:
         metavar="FLOW",
         help=f"{FLOW_HELP} (default: the spec's flow source)",
     )
+    add_flow_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from dcs_gcs.tui.app import DcsApp
 
-    DcsApp(spec_path=args.spec, flow=args.flow).run()
+    DcsApp(spec_path=args.spec, flow=args.flow, flow_options=flow_options(args)).run()
     return 0

@@ -55,9 +55,10 @@ class GriddedFlow:
     given and clamped otherwise.
 
     ``frame`` is the geography of a file with coordinates (its domain is then in metres and
-    seconds, ``units = "m"``); ``epoch`` the UTC time of ``t = 0`` (ISO 8601) when the file
-    has absolute times; ``info`` what the loader did (units, depth, subsets, projection),
-    JSON-ready, with :meth:`describe` as readable lines.
+    seconds, ``units = "m"``); ``origin`` (lat, lon) instead gives a tangent-plane frame in
+    metres about that point, for small metric grids; ``epoch`` the UTC time of ``t = 0``
+    (ISO 8601) when the file has absolute times; ``info`` what the loader did (units, depth,
+    subsets, projection), JSON-ready, with :meth:`describe` as readable lines.
 
     Raises :class:`FlowDataError` naming the problem: mismatched shapes, fewer than
     ``MIN_SNAPSHOTS`` snapshots, a non-monotonic axis, infinite values, all-NaN data.
@@ -74,6 +75,7 @@ class GriddedFlow:
         period: float | None = None,
         source: str = "gridded flow",
         frame: GeoFrame | None = None,
+        origin: tuple[float, float] | None = None,
         units: str = "domain",
         epoch: str | None = None,
         info: dict[str, Any] | None = None,
@@ -125,6 +127,10 @@ class GriddedFlow:
         self.lazy = lazy
         self.period = period
         self.source = source
+        if frame is None and origin is not None:
+            from dcs_gcs.geo import GeoFrame
+
+            frame = GeoFrame(lat=origin[0], lon=origin[1], length_scale=1.0, time_scale=1.0)
         self.frame = frame
         self.units = units
         self.epoch = epoch

@@ -13,7 +13,7 @@ from dcs_gcs.flow.base import FlowField
 from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import GriddedFlow
 from dcs_gcs.flow.multi_gyre import MultiGyre
-from dcs_gcs.flow.netcdf import LoadOptions, load_netcdf
+from dcs_gcs.flow.options import LoadOptions
 from dcs_gcs.flow.snapshots import sample
 
 #: The built-in analytic flows by name.
@@ -72,6 +72,14 @@ def load_flow(source: str | Path | list[str], **params: Any) -> FlowField:
     if suffix in NETCDF_SUFFIXES:
         return _netcdf(path, params)
     raise FlowDataError(f"{path}: unknown flow file type '{suffix}' (expected .npz or .nc)")
+
+
+def load_netcdf(source, **options: Any) -> GriddedFlow:
+    """A metric flow from NetCDF file(s): :func:`dcs_gcs.flow.netcdf.load_netcdf` (imported
+    when first used: xarray takes a second or two to import)."""
+    from dcs_gcs.flow import netcdf
+
+    return netcdf.load_netcdf(source, **options)
 
 
 def _netcdf(source, params: dict[str, Any]) -> GriddedFlow:

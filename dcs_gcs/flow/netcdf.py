@@ -43,7 +43,8 @@ import xarray as xr
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow import cgrid, vertical
-from dcs_gcs.flow.gridded import MIN_SNAPSHOTS, GriddedFlow
+from dcs_gcs.flow.gridded import MIN_SNAPSHOTS, GriddedFlow, check_axis
+from dcs_gcs.flow.options import LoadOptions
 from dcs_gcs.flow.regrid import Regridder
 from dcs_gcs.flow.units import conversion, is_degrees
 from dcs_gcs.geo import GeoFrame
@@ -65,68 +66,6 @@ CHUNK_BYTES = 64 << 20
 MAX_SCALE_ERROR = 0.005
 #: Grid rotation below which velocities need not be told east/north from grid-relative.
 UNROTATED = np.deg2rad(0.5)
-
-AXES = ("auto", "east-north", "grid")
-STAGGERS = ("auto", "none", "c")
-LOADS = ("auto", "eager", "lazy")
-
-
-@dataclass(frozen=True)
-class LoadOptions:
-    """What the spec's ``[flow]`` table tells the loader (defaults: the file decides).
-
-    ``*_units`` replace a file's missing or wrong units; ``velocity`` names the two
-    velocity variables; ``velocity_axes`` says whether they are east/north or along the
-    grid; ``stagger = "c"`` forces C-grid averaging, ``"none"`` forbids it; ``depth``
-    metres below the surface with ``depth_method`` ``nearest`` or ``interpolate``; ``time``
-    a UTC window ``[start, end]`` (ISO 8601, inclusive); ``bbox`` ``[lon0, lon1, lat0,
-    lat1]``; ``resolution`` metres of the grid a non-projected file is interpolated to (0:
-    the data's own); ``load`` ``auto``, ``eager`` or ``lazy``.
-    """
-
-    length_units: str = ""
-    time_units: str = ""
-    velocity_units: str = ""
-    velocity: tuple[str, ...] = ()
-    velocity_axes: str = "auto"
-    stagger: str = "auto"
-    depth: float | None = None
-    depth_method: str = "nearest"
-    time: tuple[str, ...] = ()
-    bbox: tuple[float, ...] = ()
-    resolution: float = 0.0
-    load: str = "auto"
-
-    def problems(self) -> list[tuple[str, str, Any]]:
-        """``(key, what it must be, value)`` for every bad option."""
-        out = []
-        if self.velocity and len(self.velocity) != 2:
-            out.append(("velocity", "two variable names [east, north]", list(self.velocity)))
-        for key, allowed in (
-            ("velocity_axes", AXES),
-            ("stagger", STAGGERS),
-            ("depth_method", vertical.METHODS),
-            ("load", LOADS),
-        ):
-            if getattr(self, key) not in allowed:
-                out.append((key, f"one of {allowed}", getattr(self, key)))
-        if self.depth is not None and not (np.isfinite(self.depth) and self.depth >= 0):
-            out.append(("depth", "metres below the surface, >= 0", self.depth))
-        if self.time:
-            try:
-                start, end = (_utc(text) for text in self.time)
-                ok = len(self.time) == 2 and start <= end
-            except (ValueError, TypeError):
-                ok = False
-            if not ok:
-                out.append(("time", '["START", "END"], ISO 8601 UTC, START <= END', self.time))
-        if self.bbox:
-            b = self.bbox
-            if not (len(b) == 4 and np.all(np.isfinite(b)) and -90 <= b[2] < b[3] <= 90):
-                out.append(("bbox", "[lon0, lon1, lat0, lat1] with lat0 < lat1", list(b)))
-        if not (np.isfinite(self.resolution) and self.resolution >= 0):
-            out.append(("resolution", "metres >= 0 (0: the data's own)", self.resolution))
-        return out
 
 
 def load_netcdf(source: str | Path | Sequence[str | Path], **options: Any) -> GriddedFlow:
@@ -190,16 +129,6 @@ def _open(paths: list[Path], where: str) -> xr.Dataset:
         raise FlowDataError(f"{where}: not a readable NetCDF file ({exc})") from None
 
 
-def _utc(text: str) -> np.datetime64:
-    """An ISO 8601 time as a naive UTC datetime64 (a time zone, if given, is converted)."""
-    import pandas as pd
-
-    stamp = pd.Timestamp(str(text))
-    if stamp.tzinfo is not None:
-        stamp = stamp.tz_convert("UTC").tz_localize(None)
-    return np.datetime64(stamp.to_datetime64(), "ns")
-
-
 @dataclass
 class _Grid:
     """The horizontal layout after staggering: centre positions, masks, grid angle."""
@@ -248,9 +177,9 @@ class _Reader:
         tdim = self._time_dim(u)
         if tdim not in v.dims:
             raise FlowDataError(f"{where}: '{north}' has no time dimension '{tdim}'")
+        (zu, hu), (zv, hv) = self._split(u, tdim, east), self._split(v, tdim, north)
         u, v = self._decode_time(u, tdim), self._decode_time(v, tdim)
         u, v = self._time_window(u, v, tdim)
-        (zu, hu), (zv, hv) = self._split(u, tdim, east), self._split(v, tdim, north)
         layout = self._layout(u, v, hu, hv, zu, zv, east, north)
         s_levels = zu is not None and vertical.is_s_coordinate(ds, zu)
         depth_later = s_levels and opts.depth is not None
@@ -265,13 +194,16 @@ class _Reader:
         self.info["depth"] = None if choice is None else choice.to_dict()
         if choice is not None:
             self.summary.append(f"depth: {choice.used}")
+            if choice.distance > max(1.0, 0.1 * (choice.requested or 0.0)):
+                self.info.setdefault("warnings", []).append(
+                    f"the level nearest to flow.depth = {choice.requested:g} m is "
+                    f"{choice.distance:.3g} m away from it"
+                )
         u = u.transpose(tdim, grid.ydim, grid.xdim)
         v = v.transpose(tdim, grid.ydim, grid.xdim)
         t, epoch = self._times(u[tdim], tdim)
         grid, u, v = self._region(grid, u, v)
-        ue, vn = self._east_north(
-            grid, u.data * speed.factor, v.data * speed.factor, axes, east
-        )
+        ue, vn = self._east_north(grid, u.data * speed.factor, v.data * speed.factor, axes, east)
         return self._flow(grid, t, ue, vn, epoch, speed.dimensionless)
 
     # ------------------------------------------------------------------ variables
@@ -313,7 +245,7 @@ class _Reader:
             "'eastward_sea_water_velocity' / 'northward_sea_water_velocity' (or "
             "'sea_water_x_velocity' / 'sea_water_y_velocity'), variables "
             f"{' / '.join(VELOCITY_NAMES[0])} or {' / '.join(VELOCITY_NAMES[2])}, or "
-            f"[flow] velocity = [\"U\", \"V\"]; found {sorted(ds.data_vars) or 'none'}"
+            f'[flow] velocity = ["U", "V"]; found {sorted(ds.data_vars) or "none"}'
         )
 
     def _axes_of(self, name: str) -> str:
@@ -410,7 +342,9 @@ class _Reader:
             try:
                 t = np.array([(w - values[0]).total_seconds() for w in values])
             except (TypeError, AttributeError):
-                raise FlowDataError(f"{self.where}: time '{tdim}' is not numeric or datetime")
+                raise FlowDataError(
+                    f"{self.where}: time '{tdim}' is not numeric or datetime"
+                ) from None
             calendar = getattr(values[0], "calendar", "")
             epoch = values[0].isoformat() + "Z" + (f" ({calendar} calendar)" if calendar else "")
         else:
@@ -419,6 +353,7 @@ class _Reader:
             t, epoch = values.astype(float) * c.factor, None
             if c.factor != 1.0:
                 self.summary.append(f"times in {c.units!r}, x {c.factor:g} to s")
+        t = check_axis(tdim, t, self.where)
         steps = np.diff(t)
         self.info["time"] = {
             "epoch": epoch,
@@ -454,6 +389,11 @@ class _Reader:
         depths = vertical.roms_depths(ds, zdim, self.where)
         depths = depths.rename(dict(zip(depths.dims[1:], u.dims[-2:], strict=True)))
         bottom = ds["h"].values
+        if not np.nanmax(bottom) >= opts.depth:
+            raise FlowDataError(
+                f"{self.where}: flow.depth {opts.depth:g} m is below the sea floor everywhere "
+                f"(h is at most {np.nanmax(bottom):g} m)"
+            )
         out = []
         for var in (u, v):
             var, choice = vertical.select_columns(
@@ -465,10 +405,8 @@ class _Reader:
     # ------------------------------------------------------------------ loading
     def _lazy(self, u: xr.DataArray) -> bool:
         size = 2 * 8 * int(np.prod([u.sizes[d] for d in u.dims]))
-        if self.opts.load == "auto":
-            lazy = size > LAZY_ABOVE_BYTES
-        else:
-            lazy = self.opts.load == "lazy"
+        auto = self.opts.load == "auto"
+        lazy = size > LAZY_ABOVE_BYTES if auto else self.opts.load == "lazy"
         self.info["load"] = {"lazy": lazy, "bytes": size}
         return lazy
 
@@ -485,7 +423,7 @@ class _Reader:
         if stagger == "none" and roms:
             raise FlowDataError(
                 f"{self.where}: '{east}' and '{north}' are on ROMS' staggered points "
-                "(xi_u / eta_v); flow.stagger = \"none\" cannot be used"
+                '(xi_u / eta_v); flow.stagger = "none" cannot be used'
             )
         if roms and stagger != "none":
             return "roms"
@@ -515,12 +453,14 @@ class _Reader:
         return None
 
     def _roms(self, u, v, hu, hv):
-        ds, where = self.ds, self.where
+        where = self.where
         rho = ("eta_rho", "xi_rho")
         lon = self._coord2d(["lon_rho"], rho)
         lat = self._coord2d(["lat_rho"], rho)
         if lon is None or lat is None:
-            raise FlowDataError(f"{where}: a ROMS file needs lon_rho / lat_rho on (eta_rho, xi_rho)")
+            raise FlowDataError(
+                f"{where}: a ROMS file needs lon_rho / lat_rho on (eta_rho, xi_rho)"
+            )
         ny, nx = lon.shape
         if u.sizes["eta_u"] != ny or v.sizes["xi_v"] != nx:
             raise FlowDataError(
@@ -538,11 +478,15 @@ class _Reader:
         u_mask = self._coord2d(["mask_u"], hu)
         v_mask = self._coord2d(["mask_v"], hv)
         if water is not None:
-            u_mask = u_mask if u_mask is not None else cgrid.face_mask_from_centres(
-                water, 1, u.sizes["xi_u"], u_off
+            u_mask = (
+                u_mask
+                if u_mask is not None
+                else cgrid.face_mask_from_centres(water, 1, u.sizes["xi_u"], u_off)
             )
-            v_mask = v_mask if v_mask is not None else cgrid.face_mask_from_centres(
-                water, 0, v.sizes["eta_v"], v_off
+            v_mask = (
+                v_mask
+                if v_mask is not None
+                else cgrid.face_mask_from_centres(water, 0, v.sizes["eta_v"], v_off)
             )
         u = u.rename({"eta_u": "eta_rho"})
         v = v.rename({"xi_v": "xi_rho"})
@@ -574,11 +518,19 @@ class _Reader:
             v_mask = cgrid.face_mask_from_centres(water, 0, v.sizes[ydim], 0)
         tmp = {"x": "__xface__", "y": "__yface__"}
         uc = cgrid.to_centres(
-            u.rename({xdim: tmp["x"]}), tmp["x"], xdim, u.sizes[xdim], 0,
+            u.rename({xdim: tmp["x"]}),
+            tmp["x"],
+            xdim,
+            u.sizes[xdim],
+            0,
             _face(u_mask, (ydim, tmp["x"])),
         )
         vc = cgrid.to_centres(
-            v.rename({ydim: tmp["y"]}), tmp["y"], ydim, v.sizes[ydim], 0,
+            v.rename({ydim: tmp["y"]}),
+            tmp["y"],
+            ydim,
+            v.sizes[ydim],
+            0,
             _face(v_mask, (tmp["y"], xdim)),
         )
         if water is not None:
@@ -605,10 +557,10 @@ class _Reader:
     def _collocated(self, u, dims, centre_names: bool = False) -> _Grid:
         """Positions of velocities given at the cell centres: 1-D lon/lat, 2-D lon/lat,
         projected x/y with a grid_mapping, or plain x/y."""
-        ds, meta, where = self.ds, self.meta, self.where
+        meta, where = self.meta, self.where
         ydim, xdim = dims
-        lons = meta.cf.coordinates.get("longitude", []) + ["nav_lon", "glamt", "lon", "longitude"]
-        lats = meta.cf.coordinates.get("latitude", []) + ["nav_lat", "gphit", "lat", "latitude"]
+        lons = [*meta.cf.coordinates.get("longitude", []), "nav_lon", "glamt", "lon", "longitude"]
+        lats = [*meta.cf.coordinates.get("latitude", []), "nav_lat", "gphit", "lat", "latitude"]
         if centre_names:  # NEMO: T-point positions first
             lons = ["glamt", "nav_lon", *lons]
             lats = ["gphit", "nav_lat", *lats]
@@ -754,7 +706,9 @@ class _Reader:
                 )
             ex, ey = _grid_axes_on_ground(grid)
             self.info["velocity_axes"] = "grid (projection axes)"
-            self.summary.append("velocities along the projection's x / y axes, turned to east/north")
+            self.summary.append(
+                "velocities along the projection's x / y axes, turned to east/north"
+            )
             return u * ex[0] + v * ey[0], u * ex[1] + v * ey[1]
         a = grid.angle
         if axes == "auto":
@@ -880,8 +834,10 @@ class _Reader:
         self.info["summary"] = self.summary
         flow = GriddedFlow(x, y, t, u, v, frame=frame, units=units, info=self.info, **common)
         cells = int(flow.valid.sum())
-        self.summary.append(f"{cells} water cells of {flow.valid.size} ({flow.y.size} x "
-                            f"{flow.x.size}), {'lazy (dask)' if flow.lazy else 'in memory'}")
+        self.summary.append(
+            f"{cells} water cells of {flow.valid.size} ({flow.y.size} x "
+            f"{flow.x.size}), {'lazy (dask)' if flow.lazy else 'in memory'}"
+        )
         self.info["cells"] = {"water": cells, "grid": [int(flow.y.size), int(flow.x.size)]}
         for warning in self.info.get("warnings", []):
             self.summary.append(f"warning: {warning}")

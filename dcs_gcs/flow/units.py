@@ -61,7 +61,7 @@ def conversion(
     target, dimension, key, example = KINDS[kind]
     text = (override or attrs_units or "").strip()
     given = bool(override)
-    hint = f"set [flow] {key} (e.g. {key} = \"{example}\")"
+    hint = f'set [flow] {key} (e.g. {key} = "{example}")'
     if not text:
         raise FlowDataError(f"{where}: '{variable}' has no units attribute; {hint}")
     if text == DIMENSIONLESS:
@@ -76,8 +76,7 @@ def conversion(
     if quantity.dimensionality != ureg.Quantity(1.0, target).dimensionality:
         source = "[flow] " + key if given else "its units attribute"
         raise FlowDataError(
-            f"{where}: '{variable}' has units {text!r} ({source}), not a {kind} {dimension}; "
-            f"{hint}"
+            f"{where}: '{variable}' has units {text!r} ({source}), not a {kind} {dimension}; {hint}"
         )
     return Conversion(variable, text, float(quantity.to(target).magnitude), given)
 

@@ -17,9 +17,10 @@ import numpy as np
 import xarray as xr
 
 from dcs_gcs.errors import FlowDataError
+from dcs_gcs.flow.options import DEPTH_METHODS
 from dcs_gcs.flow.units import conversion
 
-METHODS = ("nearest", "interpolate")
+METHODS = DEPTH_METHODS
 #: Names of s-coordinate dimensions (ROMS).
 S_DIMS = ("s_rho",)
 
@@ -32,6 +33,7 @@ class DepthChoice:
     method: str
     used: str  #: readable, e.g. "level 3 at 10.0 m" or "surface level (0.494 m)"
     levels: tuple[int, ...] = ()  #: indices of the z-levels taken (none for s-levels)
+    distance: float = 0.0  #: metres between the requested depth and the level taken
 
     def to_dict(self) -> dict:
         return {"requested": self.requested, "method": self.method, "used": self.used}
@@ -83,14 +85,15 @@ def select_z(
     if method == "nearest":
         k = int(np.argmin(np.abs(depths - depth)))
         used = f"nearest level {k} at {depths[k]:g} m (requested {depth:g} m)"
-        return var.isel({dim: k}), DepthChoice(depth, method, used, (k,))
+        distance = float(abs(depths[k] - depth))
+        return var.isel({dim: k}), DepthChoice(depth, method, used, (k,), distance)
     order = np.argsort(depths)
     d = depths[order]
     if not d[0] <= depth <= d[-1]:
         raise FlowDataError(
             f"{where}: flow.depth {depth:g} m is outside the levels' range [{d[0]:g}, "
             f"{d[-1]:g}] m; interpolation needs a level above and below "
-            "(depth_method = \"nearest\" takes the nearest)"
+            '(depth_method = "nearest" takes the nearest)'
         )
     j = int(min(np.searchsorted(d, depth, side="right"), d.size - 1))
     i = j - 1 if j > 0 else 0
@@ -144,6 +147,8 @@ def select_columns(
             f"nearest s-level per column to {depth:g} m (levels at {np.min(used):.3g}-"
             f"{np.max(used):.3g} m)"
         )
+        wet = np.asarray(bottom) >= depth
+        distance = float(np.max(np.abs(used - depth)[wet])) if wet.any() else 0.0
     else:
         order = np.argsort(d, axis=0)
         ds_ = np.take_along_axis(d, order, 0)
@@ -160,4 +165,5 @@ def select_columns(
             f"{depth:g} m interpolated between the s-levels around it in each column "
             "(constant above the top level's centre and below the bottom level's)"
         )
-    return out.where(deep_enough), DepthChoice(depth, method, text)
+        distance = 0.0
+    return out.where(deep_enough), DepthChoice(depth, method, text, distance=distance)

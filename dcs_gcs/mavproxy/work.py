@@ -63,7 +63,7 @@ def reference_for(spec: MissionSpec, cache: dict, progress: ProgressFn | None):
     at a time: they are large) by :func:`~dcs_gcs.analysis.reference_key`."""
     from dcs_gcs.analysis import Reference, reference_flow, reference_key
 
-    key = reference_key(spec.flow.source, spec.flow.double_gyre_params())
+    key = reference_key(spec.flow.source, spec.flow.load_params())
     if key in cache:
         return cache[key]
     report(progress, 0, 5, "loading the reference flow")

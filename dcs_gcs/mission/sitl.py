@@ -9,7 +9,8 @@ them for it.
 from __future__ import annotations
 
 from dcs_gcs.errors import DcsError
-from dcs_gcs.flow import FlowField, load_flow
+from dcs_gcs.flow import FlowField
+from dcs_gcs.flow.defaults import fitted
 from dcs_gcs.plan import Plan
 from dcs_gcs.spec import MissionSpec
 from sitl.options import SENSOR_NOISE, sensor_noise, vehicle_arguments, vehicle_params
@@ -19,8 +20,9 @@ def vehicle_limits(spec: MissionSpec, flow: FlowField | None = None) -> dict[str
     """The spec's vehicle (``v_max``, ``a_max``, ``speed_limit``, geo scales) as SITL
     parameters ``SIM_MAX_SPD`` and ``SIM_MAX_ACC`` (:func:`sitl.options.vehicle_params`).
     Neither depends on the plan. ``flow`` is loaded from the spec when not given."""
+    flow = flow or spec.flow.open()
+    spec = fitted(spec, flow)  # unset limits: the flow's defaults, as a plan on it has them
     t = spec.trajectory
-    flow = flow or load_flow(spec.flow.source, **spec.flow.double_gyre_params())
     return vehicle_params(flow, spec.geo, t.v_max, t.a_max, t.speed_limit)
 
 
@@ -34,16 +36,18 @@ def sitl_arguments(
 ) -> tuple[list[str], dict[str, float]]:
     """``dcs-sitl`` options (without ``--connect``) and the parameters among them.
 
-    The spec gives the flow, geography, autopilot, start, start time and the vehicle's
-    limits (:func:`vehicle_limits`: the plan is made to fit the vehicle, not the other way
+    The spec gives the flow (a file's options passed on), geography, autopilot, start,
+    start time and the vehicle's limits, fitted to the flow where unset
+    (:func:`vehicle_limits`: the plan is made to fit the vehicle, not the other way
     round). With a plan, the vehicle starts where the trajectory does and measures the flow
     with Gaussian noise of ``noise`` times the flow's RMS speed (``flow`` is loaded from
     the spec when not given).
     """
     if spec.flow.double_gyre_params():
         raise DcsError("the SITL flies the default double gyre or a flow file only")
+    flow = flow or spec.flow.open()
+    spec = fitted(spec, flow)  # a flow file's geography, start and limits
     start, t0 = spec.trajectory.start, spec.trajectory.t0
-    flow = flow or load_flow(spec.flow.source)
     params = vehicle_limits(spec, flow)
     if plan is not None:
         traj = plan.trajectory
@@ -57,5 +61,6 @@ def sitl_arguments(
         t0=t0,
         params=params,
         speedup=speedup,
+        flow_options=spec.flow.file_options(),
     )
     return argv, params

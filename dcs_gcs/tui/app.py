@@ -9,6 +9,7 @@ library's thread-safe monitor and sample recorder.
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from textual.binding import Binding, BindingType
 from textual.widgets import Footer, RichLog, TabbedContent, TabPane, Tabs
 
 from dcs_gcs.tui.views.flow import FlowView
-from dcs_gcs.tui.views.plan import PlanView
+from dcs_gcs.tui.views.plan import PlanView, fitted_spec
 from dcs_gcs.tui.views.reconstruct import ReconstructView
 from dcs_gcs.tui.views.vehicle import VehicleView
 
@@ -68,12 +69,14 @@ class DcsApp(App[None]):
         spec_path: str | Path | None = None,
         flow: str | None = None,
         *,
+        flow_options: dict | None = None,
         workdir: str | Path | None = None,
         timestamps: bool = True,
     ) -> None:
         super().__init__()
         self.spec_path = Path(spec_path) if spec_path else None
         self.initial_flow = flow
+        self.initial_flow_options = dict(flow_options or {})
         self.workdir = Path(workdir) if workdir else Path.cwd()
         self.timestamps = timestamps
         self.flow_data = None  # the FlowData of the Flow view, once loaded
@@ -91,6 +94,11 @@ class DcsApp(App[None]):
         plan = self.query_one(PlanView)
         if self.spec_path is not None:
             plan.load_spec(self.spec_path)
+        if self.initial_flow_options:
+            spec = copy.deepcopy(plan.form.spec)
+            for key, value in self.initial_flow_options.items():
+                setattr(spec.flow, key, list(value) if isinstance(value, tuple) else value)
+            plan.form.fill(spec)
         source = self.initial_flow or plan.form.spec.flow.source
         self.query_one(FlowView).load(source)
         self.query_one(FlowView).focus_default()
@@ -119,10 +127,16 @@ class DcsApp(App[None]):
         """The plan computed (or loaded) in the Plan view, or None."""
         return self.query_one(PlanView).plan
 
+    def flow_options(self) -> dict:
+        """The flow file keys (depth, time window, bbox, ...) of the Plan form's spec."""
+        return self.query_one(PlanView).form.spec.flow.file_options()
+
     def current_spec(self):
-        """The spec of the current plan, else the Plan form's last valid spec."""
+        """The spec of the current plan, else the Plan form's last valid spec (with the
+        defaults that fit the loaded flow, as a plan on it will have them)."""
         plan = self.current_plan()
-        return plan.spec if plan is not None else self.query_one(PlanView).form.spec
+        spec = plan.spec if plan is not None else self.query_one(PlanView).form.spec
+        return spec if self.flow_data is None else fitted_spec(spec, self.flow_data.flow)
 
     # ------------------------------------------------------------------ actions
     def active_view(self):

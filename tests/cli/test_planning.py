@@ -158,7 +158,8 @@ def test_vehicle_limits_from_the_command_line(tmp_path):
     spec = build_spec(build_parser().parse_args(argv))
     assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (3.5, False)
     spec = build_spec(build_parser().parse_args(["plan", "-o", str(tmp_path)]))
-    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (2.0, True)
+    # a_max unset: fitted to the flow when planning (2.0 on the double gyre)
+    assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (None, True)
 
 
 def test_goal_outside_the_domain_exits_4(tmp_path, capsys):
@@ -188,3 +189,50 @@ def test_sweep_in_parallel(tmp_path):
     assert (out / "sweep.png").stat().st_size > 1000
     saved = json.loads((out / "sweep.json").read_text())
     assert saved["config"]["jobs"] == 2 and len(saved["rows"]) == 4
+
+
+def test_plan_on_a_flow_file_takes_its_geography_and_says_its_defaults(tmp_path, capsys):
+    """A CMEMS-style file with a region: the plan's geo frame comes from the file, start and
+    goal are fitted (and said), and the exported mission lands at the file's lat/lon."""
+    from tests.flow import ocean_files as of
+
+    path = tmp_path / "eddy.nc"
+    of.write_cmems(path)
+    bbox = [-70.1, -69.9, 39.93, 40.07]
+    out = tmp_path / "plan"
+    argv = [
+        "plan",
+        "--flow",
+        path,
+        "--bbox",
+        *bbox,
+        "-m",
+        2,
+        "--c2",
+        1,
+        "--ordering",
+        "shuffle",
+        "--nodes",
+        4,
+        "--no-figures",
+        "-o",
+        out,
+        "--json",
+    ]
+    assert main([str(a) for a in argv]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert any(n.startswith("trajectory.start = ") and "west end" in n for n in data["defaults"])
+    assert data["flow_info"]["bbox"] == bbox
+    plan = Plan.load(out / "plan.json")
+    geo = plan.spec.geo
+    assert geo.crs.startswith("+proj=aeqd") and (geo.length_scale, geo.time_scale) == (1, 1)
+    assert plan.spec.trajectory.v_max == 2.0
+    lat, lon = geo.domain_to_geodetic(plan.waypoints[:, 0], plan.waypoints[:, 1])
+    assert ((lon > bbox[0]) & (lon < bbox[1]) & (lat > bbox[2]) & (lat < bbox[3])).all()
+    mission = tmp_path / "m.plan"
+    assert main(["export", str(out / "plan.json"), "--format", "plan", "-o", str(mission)]) == 0
+    items = json.loads(mission.read_text())["mission"]["items"]
+    first = next(it for it in items if it["command"] == 16)  # MAV_CMD_NAV_WAYPOINT
+    start_lat, start_lon = geo.domain_to_geodetic(*plan.trajectory.xy[0])
+    assert first["params"][4] == pytest.approx(start_lat, abs=1e-6)
+    assert first["params"][5] == pytest.approx(start_lon, abs=1e-6)

@@ -157,3 +157,50 @@ def test_console_script_bad_input():
         proc.stderr
         == "dcs-gcs waypoints: error: number of waypoints m must be an integer >= 1, got -3\n"
     )
+
+
+@pytest.fixture(scope="module")
+def ocean_file(tmp_path_factory):
+    from tests.flow import ocean_files as of
+
+    path = tmp_path_factory.mktemp("ocean") / "cmems.nc"
+    of.write_cmems(path)
+    return path
+
+
+def test_modes_and_waypoints_take_the_flow_file_options(capsys, ocean_file):
+    code, out, err = run(
+        capsys,
+        "modes",
+        ocean_file,
+        "--depth",
+        "10",
+        "--bbox",
+        "-70.2",
+        "-69.8",
+        "39.8",
+        "40.2",
+        "--time",
+        "2016-02-01T03:00",
+        "2016-02-01T18:00",
+        "--json",
+    )
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    info = data["flow_info"]
+    assert info["depth"]["used"].startswith("nearest level 1 at 10 m")
+    assert info["bbox"] == [-70.2, -69.8, 39.8, 40.2] and data["n_snapshots"] == 6
+    assert info["time"]["epoch"] == "2016-02-01T03:00:00Z"
+    code, out, _ = run(capsys, "waypoints", ocean_file, "-m", "3", "--depth", "10")
+    assert code == 0 and "depth: nearest level 1 at 10 m" in out and "time: 9 snapshots" in out
+
+
+def test_flow_file_errors_are_one_line(capsys, ocean_file, tmp_path):
+    code, _, err = run(
+        capsys, "modes", ocean_file, "--depth", "80", "--depth-method", "interpolate"
+    )
+    assert code == 2 and err.count("\n") == 1 and "outside the levels' range" in err
+    code, _, err = run(capsys, "modes", ocean_file, "--bbox", "10", "11", "50", "51")
+    assert code == 2 and "holds no grid point" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "modes", "double-gyre", "--depth", "3")
+    assert code == 2 and "apply to flow files only" in err

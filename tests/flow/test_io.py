@@ -1,7 +1,6 @@
 """Loading flows: built-in names, .npz and CF NetCDF files (built here with xarray)."""
 
 import numpy as np
-import pandas as pd
 import pytest
 import xarray as xr
 
@@ -16,7 +15,6 @@ from dcs_gcs.flow import (
     sample,
     save_npz,
 )
-from dcs_gcs.geo import GeoFrame
 from dcs_gcs.pod import POD
 
 GYRE = DoubleGyre(nx=20, ny=10, dt=0.1)  # 201 snapshots
@@ -33,34 +31,6 @@ def _assert_same_pod(a: POD, b: POD, k: int = 6):
     np.testing.assert_allclose(a.mean_, b.mean_, atol=1e-12)
     signs = np.sign(np.sum(a.modes_[:, :k] * b.modes_[:, :k], axis=0))
     np.testing.assert_allclose(a.modes_[:, :k], b.modes_[:, :k] * signs, atol=1e-8)
-
-
-def _cmems(path, snaps, land=None):
-    """CMEMS layout: uo/vo (time, depth, latitude, longitude), datetime times, float32."""
-    frame = GeoFrame(lat=40.0, lon=-70.0, length_scale=1000.0)  # 1 domain unit = 1 km
-    lat, _ = frame.domain_to_geodetic(np.zeros_like(snaps.y), snaps.y)
-    _, lon = frame.domain_to_geodetic(snaps.x, np.zeros_like(snaps.x))
-    u = snaps.u[:, None].astype(np.float32)
-    v = snaps.v[:, None].astype(np.float32)
-    if land is not None:
-        u[:, :, land[0], land[1]] = np.nan
-        v[:, :, land[0], land[1]] = np.nan
-    times = pd.Timestamp("2024-03-01") + pd.to_timedelta(snaps.t, unit="h")
-    dims = ("time", "depth", "latitude", "longitude")
-    ds = xr.Dataset(
-        {
-            "uo": (dims, u, {"standard_name": "eastward_sea_water_velocity", "units": "m s-1"}),
-            "vo": (dims, v, {"standard_name": "northward_sea_water_velocity", "units": "m s-1"}),
-        },
-        coords={
-            "time": times,
-            "depth": ("depth", [0.494], {"standard_name": "depth"}),
-            "latitude": ("latitude", lat, {"standard_name": "latitude"}),
-            "longitude": ("longitude", lon, {"standard_name": "longitude"}),
-        },
-    )
-    ds.to_netcdf(path, encoding={"uo": {"_FillValue": -9999.0}, "vo": {"_FillValue": -9999.0}})
-    return lat, lon
 
 
 def test_builtin_names():
@@ -90,15 +60,17 @@ def test_npz_round_trip_gives_the_analytic_pod(tmp_path, analytic):
     _assert_same_pod(POD(method="exact").fit(loaded), pod)
 
 
-def test_netcdf_xy_gives_the_analytic_pod(tmp_path, analytic):
+def test_netcdf_in_domain_units_gives_the_analytic_pod(tmp_path, analytic):
+    """A file whose values are all dimensionless ('1') is read in domain units."""
     snaps, pod = analytic
     path = tmp_path / "gyre.nc"
+    one = {"units": "1"}
     xr.Dataset(
-        {"u": (("t", "y", "x"), snaps.u), "v": (("t", "y", "x"), snaps.v)},
-        coords={"t": snaps.t, "y": snaps.y, "x": snaps.x},
+        {"u": (("t", "y", "x"), snaps.u, one), "v": (("t", "y", "x"), snaps.v, one)},
+        coords={"t": ("t", snaps.t, one), "y": ("y", snaps.y, one), "x": ("x", snaps.x, one)},
     ).to_netcdf(path)
     flow = load_flow(path)
-    assert flow.units == "domain" and flow.origin is None
+    assert flow.units == "domain" and flow.origin is None and flow.frame is None
     np.testing.assert_array_equal(flow.t, snaps.t)
     loaded = sample(flow)
     np.testing.assert_array_equal(loaded.points, snaps.points)
@@ -109,63 +81,33 @@ def test_netcdf_xy_gives_the_analytic_pod(tmp_path, analytic):
     assert abs(u - ua) < 0.01 and abs(v - va) < 0.01
 
 
-def test_cmems_style_file(tmp_path, analytic):
-    snaps, pod = analytic
-    path = tmp_path / "cmems.nc"
-    lat, lon = _cmems(path, snaps)
-    flow = load_flow(path)
-    assert flow.units == "m" and flow.origin == pytest.approx((lat[0], lon[0]))
-    np.testing.assert_allclose(flow.x, snaps.x * 1000.0, rtol=1e-6, atol=1e-3)
-    np.testing.assert_allclose(flow.y, snaps.y * 1000.0, rtol=1e-6, atol=1e-3)
-    np.testing.assert_allclose(flow.t, snaps.t * 3600.0)  # datetimes -> seconds
-    loaded = sample(flow)
-    a = POD(method="exact").fit(loaded)
-    # float32 storage: the same POD to single precision
-    np.testing.assert_allclose(a.singular_values_[:4], pod.singular_values_[:4], rtol=1e-6)
-
-
-def test_cmems_land_cells_are_dropped(tmp_path, analytic):
+def test_netcdf_in_metres_without_geography(tmp_path, analytic):
+    """x / y in km and velocities in cm/s without a grid_mapping: metres, no geography."""
     snaps, _ = analytic
-    path = tmp_path / "land.nc"
-    _cmems(path, snaps, land=(slice(0, 3), slice(0, 4)))  # a 3 x 4 block of land
-    loaded = sample(load_flow(path))
-    assert loaded.n_locations == snaps.n_locations - 12
-    assert not loaded.valid[:3, :4].any() and np.isfinite(loaded.matrix()).all()
-
-
-def test_hycom_style_file(tmp_path, analytic):
-    snaps, pod = analytic
-    path = tmp_path / "hycom.nc"
-    frame = GeoFrame(lat=21.0, lon=-158.0, length_scale=500.0)
-    lat, _ = frame.domain_to_geodetic(np.zeros_like(snaps.y), snaps.y)
-    _, lon = frame.domain_to_geodetic(snaps.x, np.zeros_like(snaps.x))
-    dims = ("time", "depth", "lat", "lon")
-    # latitudes stored north to south (the loader flips them); two depth levels, the first
-    # (the surface) is used
-    u = np.concatenate([snaps.u[:, None, ::-1, :], np.zeros_like(snaps.u[:, None])], axis=1)
-    v = np.concatenate([snaps.v[:, None, ::-1, :], np.ones_like(snaps.v[:, None])], axis=1)
-    ds = xr.Dataset(
-        {
-            "water_u": (dims, u, {"standard_name": "eastward_sea_water_velocity"}),
-            "water_v": (dims, v, {"standard_name": "northward_sea_water_velocity"}),
-        },
+    path = tmp_path / "plane.nc"
+    cms = {"units": "cm/s"}
+    xr.Dataset(
+        {"u": (("t", "y", "x"), 100 * snaps.u, cms), "v": (("t", "y", "x"), 100 * snaps.v, cms)},
         coords={
-            "time": ("time", snaps.t, {"units": "hours since 2000-01-01 00:00:00"}),
-            "depth": [0.0, 2.0],
-            "lat": lat[::-1],
-            "lon": lon,
+            "t": ("t", snaps.t, {"units": "minutes"}),
+            "y": ("y", snaps.y, {"units": "km"}),
+            "x": ("x", snaps.x, {"units": "km"}),
         },
-    )
-    ds.to_netcdf(path)
+    ).to_netcdf(path)
     flow = load_flow(path)
-    np.testing.assert_array_equal(np.diff(flow.y) > 0, True)
-    np.testing.assert_allclose(flow.t, snaps.t * 3600.0, atol=1e-6)
-    _assert_same_pod(POD(method="exact").fit(sample(flow)), pod)
+    assert flow.units == "m" and flow.frame is None
+    np.testing.assert_allclose(flow.x, 1000 * snaps.x)
+    np.testing.assert_allclose(flow.t, 60 * snaps.t)
+    np.testing.assert_allclose(flow.u, snaps.u, atol=1e-12)
 
 
 def _uv(dims, shape, **coords):
+    speed = {"units": "m s-1"}
+    units = {"t": "s", "time": "s", "lat": "degrees_north", "lon": "degrees_east"}
+    coords = {k: (k, v, {"units": units[k]}) for k, v in coords.items()}
     return xr.Dataset(
-        {"u": (dims, np.zeros(shape)), "v": (dims, np.ones(shape))}, coords=coords or None
+        {"u": (dims, np.zeros(shape), speed), "v": (dims, np.ones(shape), speed)},
+        coords=coords or None,
     )
 
 
@@ -178,15 +120,26 @@ def _uv(dims, shape, **coords):
         ),
         (
             lambda: xr.Dataset(
-                {"u": (("t", "y", "x"), np.zeros((3, 2, 2))), "v": (("t", "x"), np.zeros((3, 2)))}
+                {
+                    "u": (("t", "y", "x"), np.zeros((3, 2, 2)), {"units": "m/s"}),
+                    "v": (("t", "x"), np.zeros((3, 2)), {"units": "m/s"}),
+                },
+                coords={"t": ("t", [0.0, 1.0, 2.0], {"units": "s"})},
             ),
-            "'u' has dimensions",
+            "'v' has dimensions",
         ),
-        (lambda: _uv(("a", "y", "x"), (3, 2, 2)), "expected time and lon/lat or x/y"),
+        (lambda: _uv(("a", "y", "x"), (3, 2, 2)), "none of them time"),
         (lambda: _uv(("t", "d", "e", "y", "x"), (3, 2, 2, 2, 2)), "cannot reduce extra dimension"),
-        (lambda: _uv(("t", "y", "x"), (3, 2, 2), t=[0.0, 2.0, 1.0]), "axis 't' is not monotonic"),
         (
-            lambda: _uv(("time", "lat", "lon"), (3, 2, 2), lat=[10.0, 95.0], lon=[0.0, 1.0]),
+            lambda: _uv(
+                ("t", "lat", "lon"), (3, 2, 2), t=[0.0, 2.0, 1.0], lat=[1.0, 2.0], lon=[0.0, 1.0]
+            ),
+            "axis 't' is not monotonic",  # the file's time axis, named as it is
+        ),
+        (
+            lambda: _uv(
+                ("time", "lat", "lon"), (3, 2, 2), time=[0.0, 1, 2], lat=[10.0, 95.0], lon=[0.0, 1]
+            ),
             "are not latitudes / longitudes",
         ),
     ],

@@ -65,7 +65,8 @@ class FlowData:
 
 
 def load_flow_data(source: str, params: dict[str, float] | None = None) -> FlowData:
-    """Load, sample and decompose a flow (``params``: the double gyre's; runs in a worker
+    """Load, sample and decompose a flow (``params``: the spec's flow parameters, the double
+    gyre's or a file's options (:meth:`dcs_gcs.spec.FlowSpec.load_params`); runs in a worker
     thread).
 
     The last few results are kept, keyed by :func:`dcs_gcs.analysis.reference_key` (the
@@ -192,7 +193,10 @@ class FlowView(Vertical):
         from dcs_gcs.errors import DcsError
 
         try:
-            data = load_flow_data(source)
+            from dcs_gcs.flow import BUILTIN_FLOWS
+
+            options = {} if source in BUILTIN_FLOWS else self.app.flow_options()
+            data = load_flow_data(source, options)
         except DcsError as exc:
             self.post_message(self.Failed(source, str(exc)))
             return

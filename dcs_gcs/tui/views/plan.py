@@ -26,10 +26,24 @@ WAYPOINT_STYLE = "bold white on #d01010"
 TRAJECTORY_STYLE = "bold #ff8040"
 
 
+def fitted_spec(spec: MissionSpec, flow) -> MissionSpec:
+    """``spec`` with the defaults that fit ``flow`` (start, goal, vehicle, a file's geo), as
+    a plan on it will have them; ``spec`` itself when they cannot be fitted (the plan's
+    error will say why)."""
+    from dcs_gcs.errors import DcsError
+    from dcs_gcs.flow.defaults import fitted
+
+    try:
+        return fitted(spec, flow)
+    except DcsError:
+        return spec
+
+
 def plan_overlays(spec: MissionSpec, plan: Plan | None) -> tuple[list[Marker], list[Polyline]]:
     """Start, goal, waypoints numbered in visiting order and the trajectory, for a FieldMap."""
-    (sx, sy), (gx, gy) = spec.trajectory.start, spec.trajectory.goal
-    markers = [Marker(sx, sy, "S", START_STYLE), Marker(gx, gy, "G", GOAL_STYLE)]
+    t = spec.trajectory  # ends left unset (not fitted to a flow yet) are not drawn
+    ends = ((t.start, "S", START_STYLE), (t.goal, "G", GOAL_STYLE))
+    markers = [Marker(p[0], p[1], label, style) for p, label, style in ends if p is not None]
     paths: list[Polyline] = []
     if plan is not None:
         traj = plan.trajectory
@@ -180,10 +194,11 @@ class PlanView(Vertical):
         data = self.app.flow_data
         if data is None:
             return
-        spec = self.form.spec
+        spec = fitted_spec(self.form.spec, data.flow)
         t0 = spec.trajectory.t0
         draw_flow(self.fmap, data, t0)
-        shown = self.plan if self.plan is not None and self.plan.spec == spec else None
+        same = self.plan is not None and fitted_spec(self.plan.spec, data.flow) == spec
+        shown = self.plan if same else None
         self.fmap.set_overlays(*plan_overlays(spec, shown))
         self.fmap.set_caption(f"t0 = {t0:.2f}" + ("" if shown or not self.plan else " (edited)"))
 

@@ -143,7 +143,7 @@ class ReconstructView(Vertical):
         flow = plan.spec.flow
         try:
             flight = read_flight(path, plan)
-            data = load_flow_data(flow.source, flow.double_gyre_params())  # cached, shared
+            data = load_flow_data(flow.source, flow.load_params())  # cached, shared
             review = review_flight(plan, flight, reference=data.reference(plan.spec.planner.noise))
         except (DcsError, OSError, ValueError) as exc:
             self.post_message(self.Failed(f"review of {path} failed: {exc}"))

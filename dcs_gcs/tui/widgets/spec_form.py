@@ -21,6 +21,7 @@ from textual.message import Message
 from textual.widgets import Input, Label, Select, Static
 
 from dcs_gcs.errors import SpecError
+from dcs_gcs.flow.options import AXES, DEPTH_METHODS, LOADS, STAGGERS
 from dcs_gcs.spec import AUTOPILOTS, METHODS, ORDERINGS, SPEED_LIMITS, MissionSpec
 
 
@@ -76,6 +77,19 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("flow", "A", "gyre A"),
     Field("flow", "epsilon", "gyre eps"),
     Field("flow", "omega", "gyre omega"),
+    Field("flow", "depth", "depth m"),
+    Field("flow", "depth_method", "depth by", DEPTH_METHODS),
+    Field("flow", "time", "time window"),
+    Field("flow", "bbox", "lon/lat box"),
+    Field("flow", "velocity", "u, v names"),
+    Field("flow", "velocity_axes", "u, v along", AXES),
+    Field("flow", "stagger", "C grid", STAGGERS),
+    Field("flow", "length_units", "x/y units", text=True),
+    Field("flow", "time_units", "t units", text=True),
+    Field("flow", "velocity_units", "u/v units", text=True),
+    Field("flow", "resolution", "regrid m"),
+    Field("flow", "load", "load", LOADS),
+    Field("geo", "crs", "projection", text=True),
 )
 
 
@@ -166,7 +180,9 @@ class SpecForm(VerticalScroll):
                         compact=True,
                     )
                 else:
-                    yield Input(format_value(value), id=f.widget_id, compact=True)
+                    yield Input(
+                        format_value(value), placeholder="auto", id=f.widget_id, compact=True
+                    )
 
     # ------------------------------------------------------------------ data
     def data(self) -> dict[str, Any]:
