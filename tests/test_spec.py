@@ -54,6 +54,16 @@ def test_partial_file_keeps_defaults(tmp_path):
         ("[mission]\nautopilot = 'inav'\n", "mission.autopilot must be one of"),
         ("[planner]\nkeep_out = [[1, 0, 0, 1]]\n", "planner.keep_out[0]"),
         ("[planner\nm = 3\n", "not valid TOML"),
+        ('[flow]\nsource = "f.nc"\ndepth = -1\n', "flow.depth must be metres below the surface"),
+        ('[flow]\nsource = "f.nc"\ndepth_method = "cubic"\n', "flow.depth_method must be one of"),
+        ('[flow]\nsource = "f.nc"\ntime = ["2016-02-03", "2016-02-01"]\n', "flow.time must be"),
+        ('[flow]\nsource = "f.nc"\ntime = ["yesterday", "now"]\n', "flow.time must be"),
+        ('[flow]\nsource = "f.nc"\ntime = [1, 2]\n', "flow.time: expected a list of strings"),
+        ('[flow]\nsource = "f.nc"\nbbox = [0, 1, 50, 40]\n', "flow.bbox must be [lon0, lon1"),
+        ('[flow]\nsource = "f.nc"\nvelocity = ["u"]\n', "flow.velocity must be two variable"),
+        ('[flow]\nsource = "f.nc"\nload = "later"\n', "flow.load must be one of"),
+        ("[flow]\ndepth = 10\n", "flow.depth applies to flow files only"),
+        ('[geo]\ncrs = "+proj=nonsense"\n', "geo.crs is not a projection pyproj knows"),
     ],
 )
 def test_bad_specs_name_file_and_key(tmp_path, text, fragment):
@@ -133,26 +143,3 @@ def test_flow_file_keys_round_trip(tmp_path):
     }
     spec.save(tmp_path / "again.toml")
     assert MissionSpec.load(tmp_path / "again.toml") == spec
-
-
-@pytest.mark.parametrize(
-    ("text", "fragment"),
-    [
-        ('[flow]\nsource = "f.nc"\ndepth = -1\n', "flow.depth must be metres below the surface"),
-        ('[flow]\nsource = "f.nc"\ndepth_method = "cubic"\n', "flow.depth_method must be one of"),
-        ('[flow]\nsource = "f.nc"\ntime = ["2016-02-03", "2016-02-01"]\n', "flow.time must be"),
-        ('[flow]\nsource = "f.nc"\ntime = ["yesterday", "now"]\n', "flow.time must be"),
-        ('[flow]\nsource = "f.nc"\ntime = [1, 2]\n', "flow.time: expected a list of strings"),
-        ('[flow]\nsource = "f.nc"\nbbox = [0, 1, 50, 40]\n', "flow.bbox must be [lon0, lon1"),
-        ('[flow]\nsource = "f.nc"\nvelocity = ["u"]\n', "flow.velocity must be two variable"),
-        ('[flow]\nsource = "f.nc"\nload = "later"\n', "flow.load must be one of"),
-        ("[flow]\ndepth = 10\n", "flow.depth applies to flow files only"),
-        ('[geo]\ncrs = "+proj=nonsense"\n', "geo.crs is not a projection pyproj knows"),
-    ],
-)
-def test_bad_flow_file_keys_name_the_key(tmp_path, text, fragment):
-    path = tmp_path / "spec.toml"
-    path.write_text(text)
-    with pytest.raises(SpecError) as info:
-        MissionSpec.load(path)
-    assert fragment in str(info.value) and str(info.value).startswith(str(path))
