@@ -5,15 +5,23 @@ The snapshot matrix ``X`` is ``(2n, T)`` (u rows then v rows, see
 ``X - mean = U S V^T``: the columns of ``U`` are the modes, ``S V^T`` the coefficients.
 The covariance eigendecomposition of the paper (eqs. 6-7) squares the condition number and
 loses modes past the sixth, so it is not offered.
+
+``X`` may be a dask array (a record too large for memory, opened lazily): the randomised
+method then reads it blockwise, ``4 + 2 q`` passes for ``q`` power iterations, and keeps in
+memory only what the result holds (the ``(2n, k)`` modes, the ``(k, T)`` coefficients) and
+the ``(2n, k + oversample)`` sketch. Both kinds of input go through the same steps with the
+same sketch, so they give the same modes to rounding.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+import scipy.linalg
 
 from dcs_gcs.flow import Snapshots
+from dcs_gcs.flow.snapshots import is_lazy
 
 Method = Literal["exact", "randomized"]
 
@@ -33,6 +41,9 @@ class POD:
         1e-8 relative with one iteration (``bench/bench_pod.py``).
     seed
         Seed of the randomised sketch.
+
+    The snapshot matrix may be a dask array (see the module docstring): ``"randomized"``
+    only (an exact SVD needs the whole matrix in memory).
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -65,15 +76,23 @@ class POD:
         self.power_iterations = power_iterations
         self.seed = seed
 
-    def fit(self, X: Snapshots | np.ndarray) -> POD:
-        """Fit to snapshots ``(2n, T)`` (an array or a :class:`Snapshots`)."""
-        X = X.matrix(copy=False) if isinstance(X, Snapshots) else np.asarray(X, dtype=float)
+    def fit(self, X: Snapshots | np.ndarray | Any) -> POD:
+        """Fit to snapshots ``(2n, T)``: an array, a dask array or a :class:`Snapshots`."""
+        X = X.matrix(copy=False) if isinstance(X, Snapshots) else X
+        if is_lazy(X):
+            if self.method == "exact":
+                raise ValueError(
+                    "the exact POD needs the snapshot matrix in memory; use "
+                    "method='randomized' for a dask array (or pass X.compute())"
+                )
+            X = X.astype(float)
+        else:
+            X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] < 2:
             raise ValueError(f"snapshot matrix must be (2n, T) with T >= 2, got {X.shape}")
-        if not np.isfinite(X).all():
+        self.mean_, self.total_energy_ = _mean_and_energy(X)
+        if not (np.isfinite(self.mean_).all() and np.isfinite(self.total_energy_)):
             raise ValueError("snapshot matrix has NaN or infinite values")
-        self.mean_ = X.mean(axis=1)
-        self.total_energy_ = _centered_energy(X, self.mean_)
         rank_bound = min(X.shape[0], X.shape[1] - 1)  # mean removal costs one rank
         if self.method == "exact":
             U, s, Vt = np.linalg.svd(X - self.mean_[:, None], full_matrices=False)
@@ -92,7 +111,7 @@ class POD:
         if self.method == "randomized":
             # Energy beyond the kept modes, from the residual itself: ``total - kept`` would
             # cancel catastrophically (relative accuracy 1e-8 instead of rounding level).
-            beyond = _centered_energy(X, self.mean_, self.modes_, self.coefficients_)
+            beyond = _residual_energy(X, self.mean_, self.modes_, self.coefficients_)
             self._tail = np.concatenate([np.cumsum((s[:k] ** 2)[::-1])[::-1], [0.0]]) + beyond
         if self.total_energy_ > 0:
             self.energy_ = np.cumsum(self.singular_values_**2) / self.total_energy_
@@ -100,17 +119,17 @@ class POD:
             self.energy_ = np.ones(k)
         return self
 
-    def _randomized_svd(self, X: np.ndarray, k: int):
+    def _randomized_svd(self, X: Any, k: int):
         """Randomised SVD of ``X - mean`` without forming it (the mean enters as rank one)."""
         rng = np.random.default_rng(self.seed)
         mean = self.mean_
         ell = min(k + self.oversample, min(X.shape))
         omega = rng.standard_normal((X.shape[1], ell))
-        Q, _ = np.linalg.qr(X @ omega - np.outer(mean, omega.sum(axis=0)))
+        Q = _orthonormal(_dot(X, omega) - np.outer(mean, omega.sum(axis=0)))
         for _ in range(self.power_iterations):
-            Z, _ = np.linalg.qr(X.T @ Q - (mean @ Q)[None, :])
-            Q, _ = np.linalg.qr(X @ Z - np.outer(mean, Z.sum(axis=0)))
-        B = Q.T @ X - (Q.T @ mean)[:, None]
+            Z = _orthonormal(_tdot(X, Q) - (mean @ Q)[None, :])
+            Q = _orthonormal(_dot(X, Z) - np.outer(mean, Z.sum(axis=0)))
+        B = _tdot(X, Q).T - (Q.T @ mean)[:, None]
         Ub, s, Vt = np.linalg.svd(B, full_matrices=False)
         return Q @ Ub, s, Vt
 
@@ -146,8 +165,11 @@ class POD:
         r = max(0, min(r, self.singular_values_.size))
         return float(np.sqrt(self._tail[r] / self.total_energy_))
 
-    def transform(self, X: np.ndarray, r: int | None = None) -> np.ndarray:
-        """Coefficients ``(r, T)`` of snapshots ``(2n, T)`` in the first ``r`` modes."""
+    def transform(self, X: np.ndarray | Any, r: int | None = None) -> np.ndarray:
+        """Coefficients ``(r, T)`` of snapshots ``(2n, T)`` (an array or a dask array) in the
+        first ``r`` modes."""
+        if is_lazy(X):
+            return ((X - self.mean_[:, None]).T @ self.modes_[:, :r]).compute().T
         return self.modes_[:, :r].T @ (np.asarray(X) - self.mean_[:, None])
 
     def inverse_transform(self, coefficients: np.ndarray) -> np.ndarray:
@@ -157,18 +179,63 @@ class POD:
         return self.mean_[:, None] + self.modes_[:, :r] @ coefficients
 
 
-def _centered_energy(
-    X: np.ndarray,
-    mean: np.ndarray,
-    modes: np.ndarray | None = None,
-    coefficients: np.ndarray | None = None,
-    block: int = 256,
+def _mean_and_energy(X: Any, block: int = 256) -> tuple[np.ndarray, float]:
+    """Row means ``(2n,)`` and ``||X - mean||_F^2``, in one pass (by row blocks: no
+    full-size temporary; a dask array through its stable blockwise variance)."""
+    if is_lazy(X):
+        import dask
+
+        mean, var = dask.compute(X.mean(axis=1), X.var(axis=1))
+        return np.asarray(mean), float(np.sum(var) * X.shape[1])
+    mean = np.empty(X.shape[0])
+    total = 0.0
+    for i in range(0, X.shape[0], block):
+        rows = X[i : i + block]
+        mean[i : i + block] = rows.mean(axis=1)
+        R = rows - mean[i : i + block, None]
+        total += float(np.einsum("ij,ij->", R, R))
+    return mean, total
+
+
+def _residual_energy(
+    X: Any, mean: np.ndarray, modes: np.ndarray, coefficients: np.ndarray, block: int = 256
 ) -> float:
     """``||X - mean - modes @ coefficients||_F^2``, by row blocks (no full-size temporary)."""
+    if is_lazy(X):
+        import dask.array as da
+
+        fit = da.from_array(modes, chunks=(X.chunks[0], -1)) @ da.from_array(
+            coefficients, chunks=(-1, X.chunks[1])
+        )
+        R = X - mean[:, None] - fit
+        return float((R * R).sum().compute())
     total = 0.0
     for i in range(0, X.shape[0], block):
         R = X[i : i + block] - mean[i : i + block, None]
-        if modes is not None:
-            R -= modes[i : i + block] @ coefficients
+        R -= modes[i : i + block] @ coefficients
         total += float(np.einsum("ij,ij->", R, R))
     return total
+
+
+def _orthonormal(Y: np.ndarray) -> np.ndarray:
+    """An orthonormal basis of the columns of ``Y`` (thin Householder QR; scipy's, which
+    forms Q in about 2/3 of numpy's time)."""
+    return scipy.linalg.qr(Y, mode="economic", overwrite_a=True, check_finite=False)[0]
+
+
+def _dot(X: Any, M: np.ndarray) -> np.ndarray:
+    """``X @ M`` for ``M`` (T, l): one pass over ``X`` (blockwise for a dask array)."""
+    if is_lazy(X):
+        import dask.array as da
+
+        return (X @ da.from_array(M, chunks=(X.chunks[1], -1))).compute()
+    return X @ M
+
+
+def _tdot(X: Any, M: np.ndarray) -> np.ndarray:
+    """``X.T @ M`` for ``M`` (2n, l): one pass over ``X`` (blockwise for a dask array)."""
+    if is_lazy(X):
+        import dask.array as da
+
+        return (X.T @ da.from_array(M, chunks=(X.chunks[0], -1))).compute()
+    return X.T @ M

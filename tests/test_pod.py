@@ -1,9 +1,10 @@
 """POD by exact and randomised SVD: spectrum, modes, energy, truncation error."""
 
+import dask.array as da
 import numpy as np
 import pytest
 
-from dcs_gcs.flow import DoubleGyre, MultiGyre, sample
+from dcs_gcs.flow import DoubleGyre, MultiGyre, Snapshots, sample
 from dcs_gcs.pod import POD
 
 
@@ -112,3 +113,85 @@ def test_constant_data_has_no_energy():
 def test_bad_input(kwargs, X, message):
     with pytest.raises(ValueError, match=message):
         POD(**kwargs).fit(X)
+
+
+# ---------------------------------------------------------------- out-of-core (dask) input
+@pytest.fixture(scope="module")
+def masked():
+    """A multi-gyre with a block of invalid cells (land), as in-memory Snapshots."""
+    s = sample(MultiGyre(nx=30, ny=15, dt=0.1))  # 401 snapshots
+    valid = np.ones(s.valid.shape, dtype=bool)
+    valid[4:8, 10:16] = False
+    u, v = (np.where(valid, a, np.nan) for a in (s.u, s.v))
+    return Snapshots(s.x, s.y, s.t, u, v, valid)
+
+
+def _lazy(snaps, chunks):
+    return Snapshots(
+        snaps.x, snaps.y, snaps.t, *(da.from_array(a, chunks=chunks) for a in (snaps.u, snaps.v)),
+        snaps.valid,
+    )  # fmt: skip
+
+
+def _assert_same_pod(lazy, eager, lead):
+    np.testing.assert_allclose(lazy.mean_, eager.mean_, rtol=0, atol=1e-14)
+    assert lazy.total_energy_ == pytest.approx(eager.total_energy_, rel=1e-12)
+    s = eager.singular_values_
+    np.testing.assert_allclose(lazy.singular_values_, s, rtol=0, atol=1e-12 * s[0])
+    np.testing.assert_allclose(lazy.modes_[:, :lead], eager.modes_[:, :lead], atol=1e-9)
+    np.testing.assert_allclose(
+        lazy.coefficients_[:lead], eager.coefficients_[:lead], atol=1e-9 * s[0]
+    )
+    for r in (1, 5, lead, 20):
+        assert lazy.truncation_error(r) == pytest.approx(eager.truncation_error(r), rel=1e-6)
+
+
+def test_lazy_pod_equals_the_eager_one(masked):
+    eager = POD(20).fit(masked)
+    lazy_snaps = _lazy(masked, (100, 4, 30))  # chunks across rows (y) and time
+    X = lazy_snaps.matrix()
+    assert isinstance(X, da.Array) and X.numblocks[0] > 2 and X.numblocks[1] > 2
+    np.testing.assert_array_equal(X.compute(), masked.matrix())
+    lazy = POD(20).fit(lazy_snaps)
+    assert isinstance(lazy.modes_, np.ndarray) and lazy.modes_.shape == eager.modes_.shape
+    # same sketch, same steps: equal to rounding where the spectrum is resolved
+    lead = int(np.sum(eager.singular_values_ > 1e-6 * eager.singular_values_[0]))
+    assert lead >= 10
+    _assert_same_pod(lazy, eager, lead)
+    expected = eager.transform(masked.matrix(), 5)
+    np.testing.assert_allclose(lazy.transform(X, 5), expected, atol=1e-10)
+    # and both match the exact SVD on the leading modes
+    ref = POD(method="exact").fit(masked)
+    np.testing.assert_allclose(lazy.singular_values_[:lead], ref.singular_values_[:lead], rtol=1e-6)
+
+
+def test_lazy_pod_of_a_chunked_netcdf_file(tmp_path, masked):
+    xr = pytest.importorskip("xarray")
+    ds = xr.Dataset(
+        {name: (("time", "y", "x"), getattr(masked, name)) for name in ("u", "v")},
+        coords={"time": masked.t, "y": masked.y, "x": masked.x},
+    )
+    path = tmp_path / "flow.nc"
+    encoding = {name: {"chunksizes": (50, 5, 30)} for name in ("u", "v")}
+    ds.chunk({"time": 50}).to_netcdf(path, encoding=encoding)
+    with xr.open_dataset(path, chunks={"time": 100, "y": 5}) as opened:
+        assert isinstance(opened.u.data, da.Array)
+        valid = np.isfinite(opened.u.isel(time=0).values)
+        snaps = Snapshots(
+            opened.x.values, opened.y.values, opened.time.values,
+            opened.u.data, opened.v.data, valid,
+        )  # fmt: skip
+        lazy = POD(20).fit(snaps)
+    np.testing.assert_array_equal(valid, masked.valid)
+    eager = POD(20).fit(masked)
+    lead = int(np.sum(eager.singular_values_ > 1e-6 * eager.singular_values_[0]))
+    _assert_same_pod(lazy, eager, lead)
+
+
+def test_lazy_pod_bad_input(masked):
+    X = da.from_array(masked.matrix(), chunks=(200, 100))
+    with pytest.raises(ValueError, match="exact POD needs the snapshot matrix in memory"):
+        POD(method="exact").fit(X)
+    bad = da.where(da.arange(X.shape[0])[:, None] == 7, np.nan, X)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        POD(5).fit(bad)
