@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -49,8 +50,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="For m in M_MIN..M_MAX: SETS waypoint sets x SHUFFLES random orderings, "
         "mean and 1-sigma of E, F, D. The sets are drawn by the spec's method with seeds "
         "seed, seed + 1, ... (without a spec file or --method: cs, as in the paper; a "
-        "deterministic method gives equal sets). Writes DIR/sweep.csv, sweep.json and "
-        "sweep.png.",
+        "deterministic method gives equal sets). The NLPs run on a dask cluster: a local one "
+        "of --jobs worker processes, or the scheduler of --scheduler. Finished sets are kept "
+        "in DIR/sweep.partial.csv; the same command run again resumes from it. Writes "
+        "DIR/sweep.csv, sweep.json and sweep.png.",
     )
     _add_spec_arguments(s)
     s.add_argument("--m-min", type=int, default=1, help="smallest waypoint count (1)")
@@ -58,7 +61,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--sets", type=int, default=10, help="waypoint sets per count (10)")
     s.add_argument("--shuffles", type=int, default=7, help="random orderings per set (7)")
     s.add_argument(
-        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (all cores)"
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes of the local dask cluster (all cores); 1: in this process",
+    )
+    s.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="an existing dask scheduler to run on instead of a local cluster "
+        "(default: $DASK_SCHEDULER_ADDRESS when set)",
     )
     s.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     add_json_flag(s)
@@ -235,7 +247,7 @@ def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dcs_gcs.sweep import run_sweep
+    from dcs_gcs.sweep import PARTIAL_CSV, run_sweep
 
     spec = build_spec(args)
     if args.method is None and not args.spec:
@@ -246,21 +258,32 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if getattr(args, name) < 1:
             raise DcsError(f"--{name} must be >= 1, got {getattr(args, name)}")
     out = make_directory(args.output)
-    with ProgressBar() as bar:
-        result = run_sweep(
-            spec,
-            range(args.m_min, args.m_max + 1),
-            sets=args.sets,
-            shuffles=args.shuffles,
-            jobs=args.jobs,
-            progress=bar,
-        )
+    try:
+        with ProgressBar() as bar:
+            result = run_sweep(
+                spec,
+                range(args.m_min, args.m_max + 1),
+                sets=args.sets,
+                shuffles=args.shuffles,
+                jobs=args.jobs,
+                progress=bar,
+                scheduler=args.scheduler,
+                directory=out,
+            )
+    except KeyboardInterrupt:
+        partial = out / PARTIAL_CSV
+        if partial.exists():
+            print(
+                f"finished sets kept in {partial}; run the same command to resume", file=sys.stderr
+            )
+        raise
     paths = result.save(out)
     data = {
         "summary": result.summary,
         "seconds": result.seconds,
         "files": {k: str(v) for k, v in paths.items()},
         "config": result.config,
+        "resumed_tasks": result.resumed,
     }
     lines = [f"{'m':>3} {'n':>4} {'E':>22} {'F':>18} {'D':>18}"]
     for row in result.summary:
@@ -269,7 +292,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             mean, std = row[f"{key}_mean"], row[f"{key}_std"]
             cells.append("-" if mean is None else f"{mean:.4g} +- {std:.2g}")
         lines.append(f"{row['m']:>3} {row['n']:>4} {cells[0]:>22} {cells[1]:>18} {cells[2]:>18}")
+    failed = sum(row["failed"] for row in result.summary)
+    if failed:
+        lines.append(f"{failed} trajectories failed: see the reason column of {paths['csv']}")
     lines.append(f"wrote {', '.join(str(p) for p in paths.values())}")
-    lines.append(f"{result.seconds:.1f} s wall time with {args.jobs} job(s)")
+    c = result.config
+    where = "in this process" if "scheduler" not in c else f"on {c['workers']} dask worker(s)"
+    if c.get("scheduler", "local") != "local":
+        where += f" of {c['scheduler']}"
+    resumed = f", {result.resumed} set(s) resumed from {PARTIAL_CSV}" if result.resumed else ""
+    lines.append(f"{result.seconds:.1f} s wall time {where}{resumed}")
     emit(args, data, "\n".join(lines))
     return 0
