@@ -8,10 +8,14 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
+import psutil
 import pytest
 
 from dcs_gcs.analysis import Reference
@@ -171,24 +175,51 @@ def test_goal_outside_the_domain_exits_4(tmp_path, capsys):
     )
 
 
-def test_sweep_in_parallel(tmp_path):
+def test_sweep_interrupted_then_resumed(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) ends the sweep with exit
+    130, keeps the finished sets and stops the local cluster; the same command resumes."""
     out = tmp_path / "sweep"
-    proc = dcs_gcs(
-        "sweep", "--m-min", 1, "--m-max", 2, "--sets", 1, "--shuffles", 2, "--nodes", 4,
-        "--jobs", 2, "-o", out, "--json",
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    data = json.loads(proc.stdout)
-    assert [row["m"] for row in data["summary"]] == [1, 2]
-    assert all(row["n"] == 2 and row["failed"] == 0 for row in data["summary"])
+    argv = [
+        sys.executable, "-c", RUN, "sweep", "--m-min", "1", "--m-max", "1", "--sets", "3",
+        "--shuffles", "2", "--nodes", "4", "--jobs", "2", "-o", str(out),
+    ]  # fmt: skip
+    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    partial = out / "sweep.partial.csv"
+    try:
+        deadline = time.monotonic() + 240
+        while proc.poll() is None and time.monotonic() < deadline:
+            if partial.exists() and len(partial.read_text().splitlines()) > 1:
+                break
+            time.sleep(0.05)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert len(children) >= 2  # the two dask workers
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "dcs-gcs sweep: interrupted" in err
+    assert f"finished sets kept in {partial}; run the same command to resume" in err
+    psutil.wait_procs(children, timeout=10)
+    assert not [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
+    kept = len(partial.read_text().splitlines()) - 1
+    assert kept >= 1 and not (out / "sweep.csv").exists()
+
+    done = subprocess.run([*argv, "--json"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(done.stdout)
+    assert data["config"]["workers"] == 2
+    (summary,) = data["summary"]
+    assert (summary["m"], summary["n"], summary["failed"]) == (1, 3, 0)  # one order per set
     with (out / "sweep.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 4
-    d_m2 = [float(r["D"]) for r in rows if r["m"] == "2"]
-    assert data["summary"][1]["D_mean"] == pytest.approx(np.mean(d_m2))
-    assert (out / "sweep.png").stat().st_size > 1000
+    assert [r["set"] for r in rows] == ["0", "1", "2"] and data["resumed_tasks"] == kept
+    assert summary["D_mean"] == pytest.approx(np.mean([float(r["D"]) for r in rows]))
+    assert (out / "sweep.png").stat().st_size > 1000 and not partial.exists()
     saved = json.loads((out / "sweep.json").read_text())
-    assert saved["config"]["jobs"] == 2 and len(saved["rows"]) == 4
+    assert saved["config"]["jobs"] == 2 and len(saved["rows"]) == len(rows)
 
 
 def test_plan_on_a_flow_file_takes_its_geography_and_says_its_defaults(tmp_path, capsys):
