@@ -85,6 +85,11 @@ class POD:
                     "the exact POD needs the snapshot matrix in memory; use "
                     "method='randomized' for a dask array (or pass X.compute())"
                 )
+            if any(np.isnan(n) for n in X.shape):
+                raise ValueError(
+                    "the dask snapshot matrix has unknown chunk sizes: call "
+                    "X.compute_chunk_sizes() first"
+                )
             X = X.astype(float)
         else:
             X = np.asarray(X, dtype=float)
@@ -202,13 +207,15 @@ def _residual_energy(
 ) -> float:
     """``||X - mean - modes @ coefficients||_F^2``, by row blocks (no full-size temporary)."""
     if is_lazy(X):
-        import dask.array as da
 
-        fit = da.from_array(modes, chunks=(X.chunks[0], -1)) @ da.from_array(
-            coefficients, chunks=(-1, X.chunks[1])
-        )
-        R = X - mean[:, None] - fit
-        return float((R * R).sum().compute())
+        def block_energy(block: np.ndarray, block_info: dict) -> np.ndarray:
+            (r0, r1), (c0, c1) = block_info[0]["array-location"]
+            R = block - mean[r0:r1, None]
+            R -= modes[r0:r1] @ coefficients[:, c0:c1]
+            return np.full((1, 1), np.einsum("ij,ij->", R, R))
+
+        energies = X.map_blocks(block_energy, chunks=(1, 1), dtype=float)
+        return float(energies.sum().compute())
     total = 0.0
     for i in range(0, X.shape[0], block):
         R = X[i : i + block] - mean[i : i + block, None]

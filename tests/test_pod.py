@@ -195,3 +195,6 @@ def test_lazy_pod_bad_input(masked):
     bad = da.where(da.arange(X.shape[0])[:, None] == 7, np.nan, X)
     with pytest.raises(ValueError, match="NaN or infinite"):
         POD(5).fit(bad)
+    unknown = X[X[:, 0] > -np.inf]  # boolean selection: chunk sizes unknown until computed
+    with pytest.raises(ValueError, match=r"unknown chunk sizes: call X.compute_chunk_sizes\(\)"):
+        POD(5).fit(unknown)
