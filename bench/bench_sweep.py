@@ -74,12 +74,13 @@ def sweep(spec: MissionSpec, args: argparse.Namespace) -> None:
         out = run_sweep(spec, counts, sets=args.sets, shuffles=args.shuffles, jobs=args.jobs)
         times["dask"].append(time.perf_counter() - t0)
         results["dask"] = out.rows
-        print(f"   round: pool {times['pool'][-1]:.1f} s, dask {times['dask'][-1]:.1f} s")
-    pool, dask_ = min(times["pool"]), min(times["dask"])
+        pool, dask_ = times["pool"][-1], times["dask"][-1]
+        print(f"   round: pool {pool:.1f} s, dask {dask_:.1f} s, ratio {dask_ / pool:.3f}")
+    pool, dask_ = sum(times["pool"]), sum(times["dask"])
     n = len(results["dask"])
     print(
-        f"ProcessPoolExecutor {pool:.1f} s, dask LocalCluster {dask_:.1f} s: ratio "
-        f"{dask_ / pool:.3f} (target <= 1.10); {n} trajectories, same rows: "
+        f"ProcessPoolExecutor {pool:.1f} s, dask LocalCluster {dask_:.1f} s over the rounds: "
+        f"ratio {dask_ / pool:.3f} (target <= 1.10); {n} trajectories, same rows: "
         f"{same_rows(results['pool'], results['dask'])}"
     )
 
