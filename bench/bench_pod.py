@@ -180,10 +180,10 @@ def write_netcdf(flow: MultiGyre, path: Path, every: tuple[int, int, int] = (1, 
 
 
 def open_lazily(path: Path):
-    """The NetCDF file as Snapshots of dask arrays (chunks of 500 snapshots x 50 rows)."""
+    """The NetCDF file as Snapshots of dask arrays in chunks of 100 snapshots (as stored)."""
     import xarray as xr
 
-    ds = xr.open_dataset(path, chunks={"time": 500, "y": 50, "x": -1})
+    ds = xr.open_dataset(path, chunks={"time": 100, "y": -1, "x": -1})
     valid = np.ones((ds.y.size, ds.x.size), dtype=bool)
     snaps = Snapshots(ds.x.values, ds.y.values, ds.time.values, ds.u.data, ds.v.data, valid)
     return ds, snaps
@@ -209,7 +209,7 @@ def out_of_core(flow: MultiGyre, workdir: str | None) -> None:
         size, seconds = big.stat().st_size / 1e9, time.perf_counter() - t0
         print(f"wrote {size:.1f} GB of chunked NetCDF in {seconds:.0f} s")
         ds, snaps = open_lazily(big)
-        X = snaps.matrix()
+        X = snaps.lazy_matrix()
         print(f"lazy matrix {X.shape}: {X.numblocks[0]} x {X.numblocks[1]} chunks of {X.chunksize}")
         with RssSampler() as rss:
             base = rss.peak
@@ -226,7 +226,7 @@ def out_of_core(flow: MultiGyre, workdir: str | None) -> None:
         write_netcdf(flow, small, every=(2, 2, 5))
         ds, snaps = open_lazily(small)
         lazy = POD(50).fit(snaps)
-        in_memory_X = snaps.matrix().compute()
+        in_memory_X = snaps.matrix()
         ds.close()
         t0 = time.perf_counter()
         exact = POD(method="exact").fit(in_memory_X)

@@ -28,7 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dcs_gcs.planner import Context, candidate_orders, make_optimizer, select, solve_order
+from dcs_gcs.planner import build_reference, candidate_orders, make_optimizer, select, solve_order
 from dcs_gcs.planner_process import THREAD_VARS, single_threaded_children
 from dcs_gcs.spec import MissionSpec
 from dcs_gcs.sweep import _context, _task, run_sweep, solve_set
@@ -101,7 +101,7 @@ def plan_orderings(spec: MissionSpec) -> None:
     from dask.distributed import Client, LocalCluster
 
     spec = replace(spec, planner=replace(spec.planner, ordering="shuffle"))
-    ctx = Context.build(spec)
+    ctx = build_reference(spec)
     waypoints = select(spec, ctx).points
     candidates = candidate_orders(spec, ctx.flow, waypoints, spec.planner.seed)
     print(f"\n2. the {len(candidates)} orderings of one plan (m = {spec.planner.m})")

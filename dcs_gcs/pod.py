@@ -77,8 +77,10 @@ class POD:
         self.seed = seed
 
     def fit(self, X: Snapshots | np.ndarray | Any) -> POD:
-        """Fit to snapshots ``(2n, T)``: an array, a dask array or a :class:`Snapshots`."""
-        X = X.matrix(copy=False) if isinstance(X, Snapshots) else X
+        """Fit to snapshots ``(2n, T)``: an array, a dask array or a :class:`Snapshots`
+        (lazily loaded ones through :meth:`~dcs_gcs.flow.Snapshots.lazy_matrix`)."""
+        if isinstance(X, Snapshots):
+            X = X.lazy_matrix() if X.lazy else X.matrix(copy=False)
         if is_lazy(X):
             if self.method == "exact":
                 raise ValueError(

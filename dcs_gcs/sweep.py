@@ -35,8 +35,9 @@ from typing import Any
 import numpy as np
 from distributed import WorkerPlugin
 
-from dcs_gcs.analysis import Reference
+from dcs_gcs.analysis import Reference, reference_flow
 from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.flow.defaults import fit_to_flow
 from dcs_gcs.ordering import random_orders
 from dcs_gcs.planner import build_reference, make_optimizer, select, solve_order
 from dcs_gcs.planner_process import THREAD_VARS
@@ -132,6 +133,7 @@ def run_sweep(
     """
     started = time.perf_counter()
     spec.validate()
+    fit_to_flow(spec, reference_flow(spec))  # a bad flow fails here; every task's spec is whole
     scheduler = scheduler or _configured_scheduler()
     tasks = [_task(spec, int(m), s, shuffles) for m in counts for s in range(sets)]
     identity = {
@@ -256,18 +258,15 @@ def _reason(exc: BaseException) -> str:
 
 
 def _context(spec: MissionSpec) -> tuple[Reference, dict[int, Any]]:
-    """This thread's reference and NLPs (per ``m``) for ``spec``, built on first use (the
-    build fills the spec's unset flow-dependent keys: it is found under both forms)."""
-    key = _spec_key(spec)
-    cache: dict[str, tuple[Reference, dict[int, Any]]] = getattr(_local, "cache", {})
-    if key not in cache:
-        built = build_reference(spec), {}
-        cache = _local.cache = {key: built, _spec_key(spec): built}
-    return cache[key]
-
-
-def _spec_key(spec: MissionSpec) -> str:
-    return json.dumps(spec.to_dict(), sort_keys=True, default=str)
+    """This thread's reference and NLPs (per ``m``) for ``spec``, built on first use; the
+    spec's unset flow-dependent keys are filled for its flow as the planner does."""
+    key = json.dumps(spec.to_dict(), sort_keys=True, default=str)
+    cache = getattr(_local, "cache", None)
+    if cache is None or cache[0] != key:
+        _local.cache = cache = (key, build_reference(spec), {})
+    else:
+        fit_to_flow(spec, cache[1].flow)
+    return cache[1], cache[2]
 
 
 def _solve(

@@ -148,16 +148,18 @@ def _assert_same_pod(lazy, eager, lead):
 
 def test_lazy_pod_equals_the_eager_one(masked):
     eager = POD(20).fit(masked)
-    lazy_snaps = _lazy(masked, (100, 4, 30))  # chunks across rows (y) and time
-    X = lazy_snaps.matrix()
-    assert isinstance(X, da.Array) and X.numblocks[0] > 2 and X.numblocks[1] > 2
+    lazy_snaps = _lazy(masked, (100, 4, 30))
+    assert lazy_snaps.lazy
+    X = lazy_snaps.lazy_matrix()  # column blocks: all locations, 100 snapshots each
     np.testing.assert_array_equal(X.compute(), masked.matrix())
-    lazy = POD(20).fit(lazy_snaps)
-    assert isinstance(lazy.modes_, np.ndarray) and lazy.modes_.shape == eager.modes_.shape
-    # same sketch, same steps: equal to rounding where the spectrum is resolved
+    by_rows = da.from_array(masked.matrix(), chunks=(150, 120))  # blocks of rows and columns
     lead = int(np.sum(eager.singular_values_ > 1e-6 * eager.singular_values_[0]))
     assert lead >= 10
-    _assert_same_pod(lazy, eager, lead)
+    for data in (lazy_snaps, by_rows):
+        lazy = POD(20).fit(data)
+        assert isinstance(lazy.modes_, np.ndarray) and lazy.modes_.shape == eager.modes_.shape
+        # same sketch, same steps: equal to rounding where the spectrum is resolved
+        _assert_same_pod(lazy, eager, lead)
     expected = eager.transform(masked.matrix(), 5)
     np.testing.assert_allclose(lazy.transform(X, 5), expected, atol=1e-10)
     # and both match the exact SVD on the leading modes

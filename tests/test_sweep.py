@@ -36,7 +36,7 @@ def assert_same_rows(rows, reference):
         (r["m"], r["set"], r["shuffle"], r["order"]) for r in reference
     ]
     for row, ref in zip(rows, reference, strict=True):
-        assert row["success"] == ref["success"] and row["reason"] == ref["reason"]
+        assert (row["success"], row["reason"]) == (ref["success"], ref["reason"]), row["reason"]
         for key in COSTS:
             assert row[key] == pytest.approx(ref[key], rel=1e-6, abs=1e-9), (row, key)
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import Bounds, Grid
+from dcs_gcs.flow.snapshots import is_lazy as _is_dask
 
 if TYPE_CHECKING:
     from dcs_gcs.geo import GeoFrame
@@ -223,10 +224,6 @@ class GriddedFlow:
             f"GriddedFlow({self.source!r}, nx={self.x.size}, ny={self.y.size}, "
             f"nt={self.t.size}, valid={int(self.valid.sum())})"
         )
-
-
-def _is_dask(a) -> bool:
-    return hasattr(a, "dask") and hasattr(a, "compute")
 
 
 def _scan(u, v) -> tuple[np.ndarray, tuple[bool, bool]]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -17,7 +16,6 @@ class Snapshots:
     """A flow sampled on a grid.
 
     ``u``, ``v`` are shaped ``(T, ny, nx)`` (NaN at invalid cells); ``valid`` is ``(ny, nx)``.
-    ``u`` and ``v`` may be dask arrays (data opened lazily): the matrix is then one too.
     The *candidate locations* are the valid cells, in row-major (y, x) order: ``points``
     ``(n, 2)`` holds their ``(x, y)``, ``cells`` their flat index ``iy * nx + ix``.
 
@@ -63,18 +61,8 @@ class Snapshots:
 
         Built once and cached; ``copy=False`` returns the cached array read-only (for
         callers that only read it, such as POD and sensing), ``copy=True`` a fresh copy.
-        For dask ``u``, ``v`` a lazy dask array, chunked along the rows as ``u`` is along
-        ``y`` (``copy`` does not apply: nothing is read until it is computed).
         """
         cached = self.__dict__.get("_matrix")
-        if cached is None and is_lazy(self.u):
-            import dask.array as da
-
-            T, every = self.t.size, self.n_locations == self.valid.size
-            parts = [a.reshape(T, -1) for a in (self.u, self.v)]
-            parts = [(p if every else p[:, self.cells]).T for p in parts]
-            cached = da.concatenate(parts, axis=0)
-            object.__setattr__(self, "_matrix", cached)
         if cached is None:
             T, n = self.t.size, self.n_locations
             cached = np.empty((2 * n, T))
@@ -82,12 +70,12 @@ class Snapshots:
             cached[n:] = self.v.reshape(T, -1)[:, self.cells].T
             cached.flags.writeable = False
             object.__setattr__(self, "_matrix", cached)
-        return cached.copy() if copy and not is_lazy(cached) else cached
+        return cached.copy() if copy else cached
 
     @property
     def lazy(self) -> bool:
         """True when ``u``, ``v`` are dask arrays (nothing read yet)."""
-        return hasattr(self.u, "dask")
+        return is_lazy(self.u)
 
     def lazy_matrix(self, snapshots_per_chunk: int | None = None):
         """The ``(2n, T)`` snapshot matrix as a dask array, u rows then v rows, not read.
@@ -129,9 +117,9 @@ class Snapshots:
 
 
 def is_lazy(array: Any) -> bool:
-    """Whether ``array`` is a dask array (checked without importing dask)."""
-    module = sys.modules.get("dask.array")
-    return module is not None and isinstance(array, module.Array)
+    """Whether ``array`` is a dask array (or another lazy collection), without importing
+    dask."""
+    return hasattr(array, "dask") and hasattr(array, "compute")
 
 
 def sample(flow: FlowField, grid: Grid | None = None) -> Snapshots:
