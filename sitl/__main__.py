@@ -4,11 +4,16 @@ After opening its socket it prints one line ``dcs-sitl ready KEY=VALUE ...`` on 
 (:class:`sitl.launcher.SitlProcess` waits for it), then runs until SIGTERM / SIGINT or
 ``--duration``, and prints a summary line on stderr. Bad input is one line
 ``dcs-sitl: error: MESSAGE`` on stderr and exit code 2.
+
+The process shows as ``dcs-sitl ...`` in ``ps`` (however it was started, e.g. ``python3 -m
+sitl``), and with ``--parent-pid PID`` it stops as soon as process PID ends, however that
+ends (:mod:`sitl.lifeline`; :class:`sitl.launcher.SitlProcess` passes its own pid).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import signal
 import sys
@@ -41,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
         "or udpin:HOST:PORT (listen; port 0 picks one)",
     )
     link.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
+    link.add_argument(
+        "--parent-pid",
+        type=int,
+        metavar="PID",
+        help="stop when process PID ends, however it ends (the launcher passes its own pid)",
+    )
     link.add_argument("--compid", type=int, default=1, help="MAVLink component id (default 1)")
     link.add_argument(
         "--signing-key",
@@ -203,8 +214,11 @@ def config_from_args(args: argparse.Namespace, flow):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from sitl.lifeline import set_process_name, watch_parent
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    set_process_name(sys.argv[1:] if argv is None else argv)
     args.params = _params(parser, args.param)
     from dcs_gcs.flow import load_flow
     from sitl.vehicle import SitlError, Vehicle
@@ -224,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, request_stop)
     signal.signal(signal.SIGINT, request_stop)
+    if args.parent_pid is not None:
+        watch_parent(args.parent_pid, vehicle.request_stop)
     host, port = vehicle.local_address
     cfg = vehicle.config
     print(
@@ -237,6 +253,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         vehicle.stop()
     s = vehicle.stats()
+    with contextlib.suppress(OSError):  # a parent that died took the pipe with it
+        _summary(vehicle, s)
+    return 0
+
+
+def _summary(vehicle, s: dict) -> None:
     print(
         f"dcs-sitl: stopped at sim {s['sim_time']:.2f} s (flow time {vehicle.flow_time:.3f}); "
         f"received {s['received']} sent {s['sent']}; dropped in {s['dropped_in']} "
@@ -244,8 +266,8 @@ def main(argv: list[str] | None = None) -> int:
         f"bad-signature {s['rejected_bad_signature']}; clock slips {s['slips']}; "
         f"cpu {s['cpu_seconds']:.2f} s",
         file=sys.stderr,
+        flush=True,
     )
-    return 0
 
 
 if __name__ == "__main__":

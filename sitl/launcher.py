@@ -9,7 +9,9 @@ Typical use, with a ground station listening on a free port::
 :class:`SitlProcess` runs ``sys.executable -m sitl ARGS``, waits until the child prints its
 ``dcs-sitl ready ...`` line (raising :class:`sitl.vehicle.SitlError` with the child's error
 output if it exits or stays silent), and on exit terminates it by pid (SIGTERM, then SIGKILL
-after ``stop_timeout``). Its stdout and stderr are drained by threads, so the child never
+after ``stop_timeout``). The child gets ``--parent-pid`` of this process, so it stops by
+itself if this process dies without stopping it (a crash, SIGKILL; see
+:mod:`sitl.lifeline`), and shows as ``dcs-sitl`` in ``ps``. Its stdout and stderr are drained by threads, so the child never
 blocks on a full pipe; the last lines of stderr are kept in :attr:`SitlProcess.stderr_tail`.
 
 :func:`start_vehicle` is the in-process alternative: a :class:`sitl.vehicle.Vehicle` running in
@@ -100,7 +102,7 @@ class SitlProcess:
         env = dict(os.environ if self.env is None else self.env)
         env.setdefault("PYTHONUNBUFFERED", "1")
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl", *self.args],
+            [sys.executable, "-m", "sitl", "--parent-pid", str(os.getpid()), *self.args],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

@@ -1,5 +1,6 @@
 """``dcs-sitl`` as a process: ready line, clean stop, one-line errors; the in-process API."""
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -133,3 +134,54 @@ def test_in_process_vehicle_thread_runs_and_stops():
         gcs.close()
     assert not vehicle._thread.is_alive()
     assert np.isfinite(vehicle.stats()["cpu_seconds"])
+
+
+PARENT = """
+import sys, time
+from sitl.launcher import SitlProcess
+sitl = SitlProcess(["--connect", "udpin:127.0.0.1:0"]).start()
+print(sitl.pid, flush=True)
+time.sleep(120)
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "pidfd_open"), reason="needs Linux pidfds")
+def test_a_sigkilled_parent_leaves_no_sitl_within_2_s():
+    import select
+    import signal
+
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True, cwd=os.getcwd()
+    )
+    child = None
+    try:
+        child = int(parent.stdout.readline())
+        with open(f"/proc/{child}/comm") as f:
+            assert f.read().strip() == "dcs-sitl"  # plain ps, top and pgrep show this
+        with open(f"/proc/{child}/cmdline", "rb") as f:
+            assert f.read().split(b"\0")[0].startswith(b"dcs-sitl")  # ps aux, pgrep -f
+        fd = os.pidfd_open(child)
+        try:
+            parent.send_signal(signal.SIGKILL)
+            parent.wait(5)
+            poller = select.poll()
+            poller.register(fd, select.POLLIN)
+            assert poller.poll(2000), "the SITL child outlived its parent by 2 s"
+        finally:
+            os.close(fd)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait(5)
+        parent.stdout.close()
+        if child is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child, signal.SIGKILL)
+
+
+def test_parent_pid_already_gone_stops_at_once():
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait(10)
+    started = time.monotonic()
+    code = main(["--connect", "udpin:127.0.0.1:0", "--parent-pid", str(dead.pid)])
+    assert code == 0 and time.monotonic() - started < 10
