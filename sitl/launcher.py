@@ -11,8 +11,9 @@ Typical use, with a ground station listening on a free port::
 output if it exits or stays silent), and on exit terminates it by pid (SIGTERM, then SIGKILL
 after ``stop_timeout``). The child gets ``--parent-pid`` of this process, so it stops by
 itself if this process dies without stopping it (a crash, SIGKILL; see
-:mod:`sitl.lifeline`), and shows as ``dcs-sitl`` in ``ps``. Its stdout and stderr are drained by threads, so the child never
-blocks on a full pipe; the last lines of stderr are kept in :attr:`SitlProcess.stderr_tail`.
+:mod:`sitl.lifeline`), and shows as ``dcs-sitl`` in ``ps``. Its stdout and stderr are
+drained by threads, so the child never blocks on a full pipe; the last lines of stderr are
+kept in :attr:`SitlProcess.stderr_tail`.
 
 :func:`start_vehicle` is the in-process alternative: a :class:`sitl.vehicle.Vehicle` running in
 a thread (stop it with ``vehicle.stop()`` or a ``with`` block).

@@ -11,8 +11,8 @@ child ends, not the process, and the TUI starts its SITL from a worker thread th
 soon as the child is ready; the signal would stop the vehicle mid-flight.
 
 :func:`set_process_name` sets the process title (``/proc/PID/cmdline``, what ``ps aux``
-and ``pgrep -f`` read) with :mod:`setproctitle`, and the kernel's short name (``/proc/PID/comm``, what plain
-``ps``, ``top`` and ``pgrep`` read) to exactly ``dcs-sitl``.
+and ``pgrep -f`` read) with :mod:`setproctitle`, and the kernel's short name
+(``/proc/PID/comm``, what plain ``ps``, ``top`` and ``pgrep`` read) to exactly ``dcs-sitl``.
 """
 
 from __future__ import annotations
