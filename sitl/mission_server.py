@@ -26,6 +26,8 @@ from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.fence import check_fence_items
+
 ITEM_TIMEOUT = 0.25  #: seconds to wait for an item before requesting it again
 DEFAULT_TIMEOUT = 1.5  #: seconds to wait for any other reply
 MAX_RETRIES = 5
@@ -236,8 +238,11 @@ def check_item(item: Item, mission_type: int, ardupilot_home: bool = False) -> i
     return mavlink.MAV_MISSION_ACCEPTED
 
 
-def check_plan(items: list[Item]) -> int:
-    """MAV_MISSION_RESULT for a complete plan (DO_JUMP targets must exist)."""
+def check_plan(items: list[Item], mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION) -> int:
+    """MAV_MISSION_RESULT for a complete plan (DO_JUMP targets must exist; a fence's
+    vertices must make polygons, :func:`sitl.fence.check_fence_items`)."""
+    if mission_type == mavlink.MAV_MISSION_TYPE_FENCE:
+        return check_fence_items(items)
     for item in items:
         if item.command == mavlink.MAV_CMD_DO_JUMP and not (
             math.isfinite(item.param1) and 0 <= int(item.param1) < len(items)
@@ -444,7 +449,7 @@ class MissionServer:
             self._request(tx)
             return
         self._tx = None
-        result = check_plan(tx.items)
+        result = check_plan(tx.items, tx.mission_type)
         if self._fault == "write-final-ack-error-ack":
             result = self.fault_result
         if result == mavlink.MAV_MISSION_ACCEPTED:

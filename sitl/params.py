@@ -23,6 +23,7 @@ class ParamSpec:
     minimum: float
     maximum: float
     description: str
+    integer: bool = False  #: only whole numbers (actions, counts)
 
 
 #: Every parameter, in index order.
@@ -36,7 +37,23 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_FLOW_NOISE", 0.0, 0.0, 100.0, "flow sensor (WIND_COV) noise, 1-STD m/s"),
     ParamSpec("SIM_OFF_LOSS_T", 1.0, 0.01, 60.0, "offboard stream-loss timeout (COM_OF_LOSS_T), s"),
     ParamSpec("SIM_GUID_VEL_T", 3.0, 0.01, 60.0, "GUIDED velocity-command timeout (APM), s"),
+    # failsafes: actions are 0 none, 1 warn (STATUSTEXT), 2 hold, 3 return to launch
+    ParamSpec("SIM_FENCE_ACT", 2.0, 0.0, 3.0, "geofence breach action (PX4 GF_ACTION)", True),
+    ParamSpec("SIM_DLL_T", 10.0, 0.1, 600.0, "GCS heartbeat loss timeout (COM_DL_LOSS_T), s"),
+    ParamSpec("SIM_DLL_ACT", 3.0, 0.0, 3.0, "GCS link-loss action (PX4 NAV_DLL_ACT)", True),
+    ParamSpec("SIM_BAT_CAP", 100.0, 0.001, 1e6, "battery capacity (read at boot), Wh"),
+    ParamSpec("SIM_BAT_START", 1.0, 0.0, 1.0, "battery charge at boot, fraction of capacity"),
+    ParamSpec("SIM_BAT_IDLE", 5.0, 0.0, 1e5, "electronics power, always drawn, W"),
+    ParamSpec("SIM_BAT_DRAG", 4.0, 0.0, 1e5, "propulsion power per (m/s)^3 through the water, W"),
+    ParamSpec("SIM_BAT_HOVER", 150.0, 0.0, 1e5, "power to stay airborne (copter), W"),
+    ParamSpec("SIM_BAT_LOW", 0.15, 0.0, 1.0, "low-battery threshold, fraction (BAT_LOW_THR)"),
+    ParamSpec("SIM_BAT_ACT", 3.0, 0.0, 3.0, "low-battery action (PX4 COM_LOW_BAT_ACT)", True),
+    ParamSpec("SIM_GPS_FIX", 3.0, 0.0, 6.0, "GPS fix type (GPS_FIX_TYPE; < 3: no arming)", True),
+    ParamSpec("SIM_GPS_SATS", 12.0, 0.0, 50.0, "GPS satellites visible", True),
 )
+
+#: Failsafe action values (SIM_FENCE_ACT, SIM_DLL_ACT, SIM_BAT_ACT).
+ACTION_NONE, ACTION_WARN, ACTION_HOLD, ACTION_RTL = 0, 1, 2, 3
 
 _SPECS = {p.name: p for p in PARAMS}
 _INDEX = {p.name: i for i, p in enumerate(PARAMS)}
@@ -72,6 +89,8 @@ class Parameters:
             return f"unknown parameter {name!r} (known: {', '.join(_SPECS)})"
         if not (math.isfinite(value) and spec.minimum <= value <= spec.maximum):
             return f"{spec.name} = {value:g} is outside [{spec.minimum:g}, {spec.maximum:g}]"
+        if spec.integer and value != int(value):
+            return f"{spec.name} = {value:g} must be a whole number"
         return None
 
     def set(self, name: str, value: float) -> str | None:

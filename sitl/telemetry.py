@@ -12,6 +12,14 @@ deviation ``SIM_FLOW_NOISE``; ``wind_z`` 0 (the flow is 2-D); ``var_horiz`` and
 ``horiz_accuracy`` both carry that 1-STD noise level in m/s (the message's fields are 1-STD
 despite their names; its variance is their square); ``var_vert`` and ``vert_accuracy`` 0;
 ``wind_alt`` the vehicle's altitude (AMSL); ``time_usec`` the simulation time in microseconds.
+
+Health in SYS_STATUS: GPS unhealthy without a 3D fix; battery (MAV_SYS_STATUS_SENSOR_BATTERY)
+unhealthy at CRITICAL charge or worse, with ``voltage_battery``, ``current_battery`` and
+``battery_remaining`` filled in; the geofence present once a fence is stored, enabled unless
+DO_FENCE_ENABLE turned it off, and healthy unless breached (MAVProxy says "fence breach"
+when that bit clears). BATTERY_STATUS carries the pack (4 cells, energy and charge used,
+time remaining, charge state); FENCE_STATUS the breach count, time and state, sent only
+while a fence is stored.
 """
 
 from __future__ import annotations
@@ -21,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.battery import CELLS, BatteryReading
 
 M = mavlink
 
@@ -37,6 +47,8 @@ DEFAULT_RATES: dict[int, float] = {
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
     M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
     M.MAVLINK_MSG_ID_WIND_COV: 10.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,
     M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
 }
@@ -51,6 +63,7 @@ SENSORS = (
     | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     | M.MAV_SYS_STATUS_AHRS
     | M.MAV_SYS_STATUS_PREARM_CHECK
+    | M.MAV_SYS_STATUS_SENSOR_BATTERY
 )
 
 #: AUTOPILOT_VERSION capabilities.
@@ -114,6 +127,25 @@ def _interval(rate_hz: float) -> float | None:
 
 
 @dataclass(frozen=True)
+class FenceState:
+    """Breach bookkeeping: ``breached`` now, ``count`` breaches since boot, ``time_ms``
+    (time_boot_ms) of the last one began."""
+
+    breached: bool = False
+    count: int = 0
+    time_ms: int = 0
+
+    def breach(self, time_ms: int) -> FenceState:
+        return FenceState(True, self.count + 1, time_ms)
+
+    def cleared(self) -> FenceState:
+        return FenceState(False, self.count, self.time_ms)
+
+
+_NO_BATTERY = BatteryReading(1.0, 16.8, 0.0, 0.0, 0.0, 0.0, None, 1)
+
+
+@dataclass(frozen=True)
 class Snapshot:
     """The vehicle's state at one instant, in the units telemetry needs."""
 
@@ -145,6 +177,12 @@ class Snapshot:
     flow: tuple[float, float]  #: measured flow NED (north, east) m/s, noise included
     flow_sigma: float
     load: float  #: fraction of wall time the loop is busy
+    battery: BatteryReading = _NO_BATTERY
+    gps_fix: int = M.GPS_FIX_TYPE_3D_FIX
+    gps_sats: int = 12
+    fence_present: bool = False
+    fence_enabled: bool = True
+    fence: FenceState = FenceState()
 
     @property
     def time_boot_ms(self) -> int:
@@ -152,7 +190,8 @@ class Snapshot:
 
 
 def build(msg_id: int, s: Snapshot):
-    """The telemetry message ``msg_id`` for snapshot ``s`` (KeyError if not a stream)."""
+    """The telemetry message ``msg_id`` for snapshot ``s`` (KeyError if not a stream; None
+    if the vehicle has nothing to say, e.g. FENCE_STATUS without a fence)."""
     return _BUILDERS[msg_id](s)
 
 
@@ -165,8 +204,45 @@ def _heartbeat(s: Snapshot):
 
 def _sys_status(s: Snapshot):
     load = min(1000, round(s.load * 1000))
+    fence = M.MAV_SYS_STATUS_GEOFENCE
+    present = enabled = SENSORS
+    health = SENSORS | fence  # no fence, or one not breached, is a healthy one
+    if s.fence_present:
+        present |= fence
+        if s.fence_enabled:
+            enabled |= fence
+    if s.fence.breached:
+        health &= ~fence
+    if s.gps_fix < M.GPS_FIX_TYPE_3D_FIX:
+        health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+    b = s.battery
+    if b.charge_state >= M.MAV_BATTERY_CHARGE_STATE_CRITICAL:
+        health &= ~M.MAV_SYS_STATUS_SENSOR_BATTERY
     return M.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, load, 65535, -1, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0
+        present, enabled, health, load, round(b.voltage * 1000),
+        min(round(b.current * 100), 32767), round(b.remaining * 100), 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+
+
+def _battery_status(s: Snapshot):
+    b = s.battery
+    cell = min(round(b.voltage / CELLS * 1000), 65534)
+    left = 0 if b.time_remaining is None else min(round(b.time_remaining), 2**31 - 1)
+    return M.MAVLink_battery_status_message(
+        0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767,
+        [cell] * CELLS + [65535] * (10 - CELLS), min(round(b.current * 100), 32767),
+        round(b.consumed_mah), round(b.consumed_wh * 36), round(b.remaining * 100), left,
+        b.charge_state, [0] * 4, 0, 0,
+    )  # fmt: skip
+
+
+def _fence_status(s: Snapshot):
+    if not s.fence_present:
+        return None
+    f = s.fence
+    kind = M.FENCE_BREACH_BOUNDARY if f.breached else M.FENCE_BREACH_NONE
+    return M.MAVLink_fence_status_message(
+        int(f.breached), min(f.count, 65535), kind, f.time_ms, M.FENCE_MITIGATE_NONE
     )
 
 
@@ -201,10 +277,13 @@ def _gps_raw_int(s: Snapshot):
     v = s.velocity
     speed = math.hypot(v[0], v[1])
     cog = round(math.degrees(math.atan2(v[1], v[0])) % 360 * 100) if speed > 0.05 else 65535
+    fixed = s.gps_fix >= M.GPS_FIX_TYPE_2D_FIX
+    eph, epv = (80, 120) if fixed else (65535, 65535)  # HDOP, VDOP * 100
+    h_acc, v_acc = (300, 500) if fixed else (0, 0)  # mm; 0: unknown
     return M.MAVLink_gps_raw_int_message(
-        s.time_usec, M.GPS_FIX_TYPE_3D_FIX, round(s.lat * 1e7), round(s.lon * 1e7),
-        round(s.alt * 1000), 80, 120, round(speed * 100), cog, 12, round(s.alt * 1000),
-        300, 500, 100, 0, 0,
+        s.time_usec, s.gps_fix, round(s.lat * 1e7), round(s.lon * 1e7),
+        round(s.alt * 1000), eph, epv, round(speed * 100), cog, s.gps_sats,
+        round(s.alt * 1000), h_acc, v_acc, 100, 0, 0,
     )  # fmt: skip
 
 
@@ -257,5 +336,7 @@ _BUILDERS = {
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ned,
     M.MAVLINK_MSG_ID_ATTITUDE: _attitude,
     M.MAVLINK_MSG_ID_WIND_COV: _wind_cov,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: _battery_status,
+    M.MAVLINK_MSG_ID_FENCE_STATUS: _fence_status,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _autopilot_version,
 }

@@ -22,6 +22,23 @@ times, telemetry rates, latency, the physics) is simulation time.
 
 Home is the start position at the origin's altitude (set at boot, moved only by
 DO_SET_HOME). The local NED origin is the geographic origin, the domain point (0, 0).
+
+Safety (the failsafe actions are 0 none, 1 warn, 2 hold, 3 RTL; each is a STATUSTEXT too):
+
+- Geofence (:mod:`sitl.fence`, from the uploaded FENCE plan; DO_FENCE_ENABLE turns it off
+  and on): a breach, reported in SYS_STATUS (MAV_SYS_STATUS_GEOFENCE health) and
+  FENCE_STATUS, triggers ``SIM_FENCE_ACT`` when armed; HOLD holds at the last point that
+  was inside the fence, so the vehicle goes back in.
+- RTL: an RTL the operator asks for (DO_SET_MODE, SET_MODE, NAV_RETURN_TO_LAUNCH) is
+  DENIED when the straight line home (or to the nearest rally point) crosses an exclusion
+  or leaves the inclusion; an RTL a failsafe asks for holds instead, with a STATUSTEXT.
+- Battery (:mod:`sitl.battery`): at ``SIM_BAT_LOW`` the vehicle does ``SIM_BAT_ACT`` once;
+  empty, it gives no thrust (drifts; a copter sinks). Arming is refused at CRITICAL.
+- Link loss: once a ground station's HEARTBEAT (type GCS) has been heard, none for
+  ``SIM_DLL_T`` seconds of the link clock while armed triggers ``SIM_DLL_ACT`` (once per
+  loss; "regained" when heartbeats return; the mode is not changed back).
+- GPS: ``SIM_GPS_FIX`` and ``SIM_GPS_SATS`` are reported in GPS_RAW_INT and SYS_STATUS;
+  arming is refused without a 3D fix.
 """
 
 from __future__ import annotations
@@ -37,15 +54,17 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.flow import FlowField, load_flow
 from dcs_gcs.geo import GeoFrame
+from sitl.battery import Battery
 from sitl.clock import Pacer, SimClock, physics_step
+from sitl.fence import Fence, FenceError, Region
 from sitl.link import Link
 from sitl.mission_runner import MissionRunner, MissionState, nearest
 from sitl.mission_server import AMSL_FRAMES, GLOBAL_FRAMES, Item, MissionServer
 from sitl.model import Limits, Setpoint, VehicleModel
 from sitl.modes import Behaviour, Mode, ModeTable
 from sitl.offboard import OffboardInput, SetpointError, from_global_int, from_local_ned
-from sitl.params import Parameters
-from sitl.telemetry import Snapshot, Streams, build
+from sitl.params import ACTION_HOLD, ACTION_NONE, ACTION_RTL, Parameters
+from sitl.telemetry import FenceState, Snapshot, Streams, build
 
 M = mavlink
 VERTICAL = {"rover": "surface", "boat": "surface", "copter": "air", "sub": "water"}
@@ -172,6 +191,14 @@ class Vehicle:
         self.offboard = OffboardInput()
         self._wall_link = False  # link timeouts on the wall clock (free-running run())
         self.rally: tuple[np.ndarray, ...] = ()
+        self.fence = Fence()
+        self.fence_enabled = True
+        self.fence_state = FenceState()
+        self._last_inside = self.model.position.copy()  # last point inside the fence
+        self.battery = Battery(self.params["SIM_BAT_CAP"], self.params["SIM_BAT_START"])
+        self._battery_low = False
+        self._gcs_heard: float | None = None  # link clock of the last GCS heartbeat
+        self._link_lost = False
         self.mode: Mode = self.modes.boot_mode
         self.armed = False
         self.hold_point = self.model.position.copy()
@@ -196,7 +223,7 @@ class Vehicle:
             M.MAV_CMD_DO_REPOSITION: self._cmd_reposition,
             M.MAV_CMD_DO_PAUSE_CONTINUE: self._cmd_pause_continue,
             M.MAV_CMD_DO_SET_HOME: self._cmd_set_home,
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p, c: self._mode_for(Behaviour.RTL),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p, c: self._mode_for(Behaviour.RTL),  # checked
             M.MAV_CMD_NAV_LAND: lambda p, c: self._mode_for(Behaviour.LAND),
             M.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff,
             M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
@@ -205,6 +232,7 @@ class Vehicle:
             ),
             M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
             M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
+            M.MAV_CMD_DO_FENCE_ENABLE: self._cmd_fence_enable,
         }
 
     # public state ------------------------------------------------------------------
@@ -252,8 +280,10 @@ class Vehicle:
         now = self.clock.now
         self._service(now)
         self._supervise()
-        setpoint = self._guidance(now) if self.armed else None
+        setpoint = self._guidance(now) if self.armed and not self.battery.empty else None
         self.model.step(now, self.clock.dt, setpoint)
+        self._draw_battery(self.clock.dt)
+        self._watch_fence()
         self.clock.tick()
         now = self.clock.now
         self.mission.tick(self._link_now())
@@ -368,6 +398,9 @@ class Vehicle:
         elif kind == "SET_MODE":
             if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._set_mode(self.modes.by_number(int(msg.custom_mode)))
+        elif kind == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS:
+                self._on_gcs_heartbeat()
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self._send(M.MAVLink_timesync_message(self.clock.time_usec * 1000, msg.ts1))
@@ -421,6 +454,10 @@ class Vehicle:
     def _cmd_arm(self, p, frame) -> int:
         if p[0] == 1:
             if not self.armed:
+                refusal = self._prearm_problem()
+                if refusal is not None:
+                    self.statustext(M.MAV_SEVERITY_CRITICAL, f"Arming denied: {refusal}")
+                    return M.MAV_RESULT_DENIED
                 self.armed = True
                 self.hold_point = self.model.position.copy()
                 self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
@@ -434,6 +471,15 @@ class Vehicle:
                 self._disarm()
             return M.MAV_RESULT_ACCEPTED
         return M.MAV_RESULT_DENIED
+
+    def _prearm_problem(self) -> str | None:
+        """Why the vehicle may not arm now, or None."""
+        if self.params["SIM_GPS_FIX"] < M.GPS_FIX_TYPE_3D_FIX:
+            return "no 3D GPS fix"
+        low = self.params["SIM_BAT_LOW"]
+        if self.battery.reading(low).charge_state >= M.MAV_BATTERY_CHARGE_STATE_CRITICAL:
+            return f"battery critical ({self.battery.remaining:.0%})"
+        return None
 
     def _disarm(self) -> None:
         self.armed = False
@@ -453,6 +499,13 @@ class Vehicle:
         if mode == self.mode:
             return M.MAV_RESULT_ACCEPTED
         behaviour = mode.behaviour
+        if behaviour is Behaviour.RTL:
+            blocked = self.rtl_crossings()
+            if blocked:
+                self.statustext(
+                    M.MAV_SEVERITY_CRITICAL, f"RTL denied: way home crosses {blocked[0].label}"
+                )
+                return M.MAV_RESULT_DENIED
         px4 = self.modes.autopilot == "px4"
         streaming = self.offboard.fresh(self._link_now(), self.params["SIM_OFF_LOSS_T"])
         if behaviour is Behaviour.OFFBOARD and px4 and not streaming:
@@ -554,11 +607,22 @@ class Vehicle:
             self.hold_point[2] = float(self.home[2]) - height
         return result
 
+    def _cmd_fence_enable(self, p, frame) -> int:
+        if p[0] not in (0, 1):
+            return M.MAV_RESULT_DENIED
+        self.fence_enabled = bool(p[0])
+        if not self.fence_enabled:
+            self.fence_state = self.fence_state.cleared()
+        return M.MAV_RESULT_ACCEPTED
+
     def _cmd_request_message(self, p, frame) -> int:
         msg_id = int(p[0]) if math.isfinite(p[0]) else -1
         if not self.streams.available(msg_id):
             return M.MAV_RESULT_DENIED
-        self._after_ack.append(build(msg_id, self.snapshot()))
+        msg = build(msg_id, self.snapshot())
+        if msg is None:  # e.g. FENCE_STATUS without a fence
+            return M.MAV_RESULT_DENIED
+        self._after_ack.append(msg)
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_set_interval(self, p, frame) -> int:
@@ -594,6 +658,18 @@ class Vehicle:
             self._send_mission_current()
         elif mission_type == M.MAV_MISSION_TYPE_RALLY:
             self.rally = tuple(self._to_ned(i.lat, i.lon, self._item_alt(i)) for i in items)
+        elif mission_type == M.MAV_MISSION_TYPE_FENCE:
+            try:
+                self.fence = Fence.from_items(items, self._fence_ned)
+            except FenceError as exc:  # the upload checks the items: not expected here
+                self.fence = Fence()
+                self._warn_once(str(exc))
+            self.fence_state = self.fence_state.cleared()
+            self._last_inside = self.model.position.copy()
+
+    def _fence_ned(self, lat: float, lon: float) -> tuple[float, float]:
+        north, east, _ = self.frame.geodetic_to_ned(lat, lon, self.frame.alt)
+        return float(north), float(east)
 
     def _item_alt(self, item: Item) -> float:
         return item.z if item.frame in AMSL_FRAMES else self.home_alt + item.z
@@ -623,15 +699,99 @@ class Vehicle:
         lim.pos_gain = p["SIM_POS_P"]
         lim.max_climb = p["SIM_MAX_VZ"]
 
-    # guidance ----------------------------------------------------------------------
+    # failsafes ---------------------------------------------------------------------
     def _supervise(self) -> None:
-        """PX4 offboard rule: a lost setpoint stream in OFFBOARD switches to HOLD."""
+        """PX4 offboard rule (a lost setpoint stream in OFFBOARD switches to HOLD) and the
+        ground-station link-loss failsafe."""
+        self._watch_link()
         if self.mode.behaviour is not Behaviour.OFFBOARD or self.modes.autopilot != "px4":
             return
         if not self.offboard.fresh(self._link_now(), self.params["SIM_OFF_LOSS_T"]):
             self._set_mode(self.modes.for_behaviour(Behaviour.HOLD))
             self.statustext(M.MAV_SEVERITY_WARNING, "Offboard signal lost, switching to Hold")
 
+    def failsafe(self, action: int, reason: str, hold_at: np.ndarray | None = None) -> None:
+        """Do a failsafe ``action`` (0 none, 1 warn, 2 hold, 3 RTL) because of ``reason``.
+
+        Disarmed, only the warning is sent. HOLD holds at ``hold_at`` (default: here). An
+        RTL whose straight way home crosses the fence holds instead.
+        """
+        action = int(action)
+        if action == ACTION_NONE:
+            return
+        if not self.armed or action not in (ACTION_HOLD, ACTION_RTL):
+            self.statustext(M.MAV_SEVERITY_WARNING, reason)
+            return
+        if action == ACTION_RTL:
+            blocked = self.rtl_crossings()
+            if not blocked:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, f"{reason}: RTL")
+                self._set_mode(self.modes.for_behaviour(Behaviour.RTL))
+                return
+            reason = f"{reason}: way home crosses {blocked[0].label}"
+        self.statustext(M.MAV_SEVERITY_CRITICAL, f"{reason}: Hold")
+        self._set_mode(self.modes.for_behaviour(Behaviour.HOLD))
+        point = self.model.position if hold_at is None else hold_at
+        self.hold_point, self.hold_speed = np.array(point, dtype=float), None
+
+    def rtl_crossings(self) -> list[Region]:
+        """Fence regions the straight line to home (or the nearest rally point) violates."""
+        if not (self.fence and self.fence_enabled):
+            return []
+        target = nearest(self.model.position, self.home, self.rally)
+        return self.fence.crossings(self.model.position, target)
+
+    def _watch_fence(self) -> None:
+        """Breach bookkeeping after a step; the fence action when a breach begins."""
+        if not (self.fence and self.fence_enabled):
+            return
+        region = self.fence.breach(self.model.position)
+        if region is None:
+            self._last_inside = self.model.position.copy()
+            if self.fence_state.breached:
+                self.fence_state = self.fence_state.cleared()
+                self.statustext(M.MAV_SEVERITY_INFO, "Geofence: back inside")
+            return
+        if self.fence_state.breached:
+            return
+        self.fence_state = self.fence_state.breach(self.clock.time_usec // 1000)
+        # hold a little back from the breach: the last point inside, SIM_ACC_RAD further in
+        back = self._last_inside - self.model.position
+        size = float(np.hypot(*back[:2]))
+        hold = self._last_inside.copy()
+        if size > 1e-9:
+            hold[:2] += back[:2] / size * self.params["SIM_ACC_RAD"]
+        self.failsafe(self.params["SIM_FENCE_ACT"], f"Geofence breach: {region.label}", hold)
+
+    def _draw_battery(self, dt: float) -> None:
+        p = self.params
+        own = float(np.hypot(*self.model.own_velocity[:2]))
+        airborne = self.vertical == "air" and self.model.position[2] < -0.1
+        was_empty = self.battery.empty
+        power = Battery.draw(
+            p["SIM_BAT_IDLE"], p["SIM_BAT_DRAG"], p["SIM_BAT_HOVER"], own, self.armed, airborne
+        )
+        self.battery.step(dt, power)
+        if not self._battery_low and self.battery.remaining <= p["SIM_BAT_LOW"]:
+            self._battery_low = True
+            self.failsafe(p["SIM_BAT_ACT"], f"Low battery: {self.battery.remaining:.0%} left")
+        if self.battery.empty and not was_empty:
+            self.statustext(M.MAV_SEVERITY_EMERGENCY, "Battery empty: no thrust")
+
+    def _on_gcs_heartbeat(self) -> None:
+        self._gcs_heard = self._link_now()
+        if self._link_lost:
+            self._link_lost = False
+            self.statustext(M.MAV_SEVERITY_INFO, "Ground station connection regained")
+
+    def _watch_link(self) -> None:
+        if self._gcs_heard is None or self._link_lost or not self.armed:
+            return
+        if self._link_now() - self._gcs_heard > self.params["SIM_DLL_T"]:
+            self._link_lost = True
+            self.failsafe(self.params["SIM_DLL_ACT"], "Ground station connection lost")
+
+    # guidance ----------------------------------------------------------------------
     def _guidance(self, now: float) -> Setpoint | None:
         behaviour = self.mode.behaviour
         if behaviour is Behaviour.MANUAL:
@@ -734,6 +894,12 @@ class Vehicle:
             flow=(vn, ve),
             flow_sigma=sigma,
             load=self.load,
+            battery=self.battery.reading(self.params["SIM_BAT_LOW"]),
+            gps_fix=int(self.params["SIM_GPS_FIX"]),
+            gps_sats=int(self.params["SIM_GPS_SATS"]),
+            fence_present=bool(self.fence),
+            fence_enabled=self.fence_enabled,
+            fence=self.fence_state,
         )
 
     def _telemetry(self, now: float) -> None:
@@ -742,7 +908,9 @@ class Vehicle:
             return
         snap = self.snapshot()
         for msg_id in due:
-            self._send(build(msg_id, snap))
+            msg = build(msg_id, snap)
+            if msg is not None:
+                self._send(msg)
 
     def _send_heartbeat(self) -> None:
         self._send(build(M.MAVLINK_MSG_ID_HEARTBEAT, self.snapshot()))

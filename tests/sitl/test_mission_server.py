@@ -28,6 +28,24 @@ def _items(n: int, mission_type: int = 0, command: int = M.MAV_CMD_NAV_WAYPOINT)
     return out
 
 
+def _fence_squares(count: int, kind: int = M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION):
+    """``count`` square polygons (4 vertex items each) side by side, 0.05 units wide."""
+    frame = GeoFrame()
+    out = []
+    for k in range(count):
+        x0 = 0.2 + 0.1 * k
+        for dx, dy in ((0, 0), (0.05, 0), (0.05, 0.05), (0, 0.05)):
+            lat, lon = frame.domain_to_geodetic(x0 + dx, 0.2 + dy)
+            seq = len(out)
+            out.append(
+                Item(
+                    seq, M.MAV_FRAME_GLOBAL_INT, kind, int(seq == 0), 1, 4.0, 0.0, 0.0, 0.0,
+                    round(float(lat) * 1e7), round(float(lon) * 1e7), 0.0, FENCE,
+                )
+            )  # fmt: skip
+    return out
+
+
 def _same(a: Item, b: Item) -> bool:
     fa, fb = a.__dict__, b.__dict__
     return all(
@@ -62,6 +80,31 @@ def _download(b, mission_type=0, legacy=False):
     return out
 
 
+@pytest.mark.parametrize(
+    ("change", "result"),
+    [
+        ({"param1": 5.0}, M.MAV_MISSION_INVALID_PARAM1),  # says 5 vertices, 4 follow
+        ({"param1": 2.0}, M.MAV_MISSION_INVALID_PARAM1),  # fewer than 3
+        ({"command": M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION}, M.MAV_MISSION_INVALID_PARAM1),
+    ],
+)
+def test_a_malformed_fence_is_refused_and_the_old_one_kept(bench, change, result):
+    good = _fence_squares(2)
+    assert _upload(bench, good, FENCE).type == M.MAV_MISSION_ACCEPTED
+    bad = _fence_squares(2)
+    bad[2] = Item(**{**bad[2].__dict__, **change})
+    assert _upload(bench, bad, FENCE).type == result
+    assert bench.vehicle.mission.plans[FENCE] == good
+    assert len(bench.vehicle.fence.regions) == 2
+
+
+def test_a_self_crossing_fence_polygon_is_refused(bench):
+    bad = _fence_squares(1)
+    bad[1], bad[2] = bad[2], bad[1]  # a bow tie
+    bad = [Item(**{**it.__dict__, "seq": k}) for k, it in enumerate(bad)]
+    assert _upload(bench, bad, FENCE).type == M.MAV_MISSION_INVALID
+
+
 @pytest.mark.parametrize("mission_type", [0, FENCE, RALLY])
 def test_upload_download_round_trip_for_every_type(bench, mission_type):
     command = {
@@ -69,7 +112,7 @@ def test_upload_download_round_trip_for_every_type(bench, mission_type):
         FENCE: M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
         RALLY: M.MAV_CMD_NAV_RALLY_POINT,
     }[mission_type]
-    items = _items(12, mission_type, command)
+    items = _fence_squares(3) if mission_type == FENCE else _items(12, mission_type, command)
     items[5] = Item(**{**items[5].__dict__, "param4": math.nan})  # NaN survives the trip
     assert _upload(bench, items, mission_type).type == M.MAV_MISSION_ACCEPTED
     back = _download(bench, mission_type)
@@ -110,14 +153,14 @@ def test_int_and_float_global_frames_give_the_same_target(bench):
 
 def test_clear_and_count_zero(bench):
     _upload(bench, _items(3))
-    _upload(bench, _items(2, FENCE, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION), FENCE)
+    assert _upload(bench, _fence_squares(2), FENCE).type == M.MAV_MISSION_ACCEPTED
     bench.gcs.send(M.MAVLink_mission_clear_all_message(1, 1, 0))
     ack = bench.expect("MISSION_ACK")
     assert (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
-    assert bench.vehicle.mission.plans[0] == [] and len(bench.vehicle.mission.plans[FENCE]) == 2
+    assert bench.vehicle.mission.plans[0] == [] and len(bench.vehicle.mission.plans[FENCE]) == 8
     bench.gcs.send(M.MAVLink_mission_clear_all_message(1, 1, M.MAV_MISSION_TYPE_ALL))
     assert bench.expect("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
-    assert bench.vehicle.mission.plans[FENCE] == []
+    assert bench.vehicle.mission.plans[FENCE] == [] and not bench.vehicle.fence
     _upload(bench, _items(3))
     bench.gcs.send(M.MAVLink_mission_count_message(1, 1, 0, 0))
     assert bench.expect("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED

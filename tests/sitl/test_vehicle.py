@@ -71,7 +71,7 @@ def test_arm_disarm_acks_and_repeats_are_idempotent(bench):
 
 
 def test_unsupported_commands_get_unsupported(bench):
-    assert bench.command(M.MAV_CMD_DO_FENCE_ENABLE, 1) == M.MAV_RESULT_UNSUPPORTED
+    assert bench.command(M.MAV_CMD_DO_PARACHUTE, 1) == M.MAV_RESULT_UNSUPPORTED
     assert bench.command(31999) == M.MAV_RESULT_UNSUPPORTED
     bench.gcs.send(
         M.MAVLink_command_int_message(1, 1, 0, M.MAV_CMD_DO_SET_ROI_NONE, 0, 0, 0, 0, 0, 0, 0, 0, 0)
