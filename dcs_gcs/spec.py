@@ -10,7 +10,8 @@ A spec has five tables, every key optional (defaults below)::
     [trajectory]  start, goal, v_max, a_max, rest_at_ends, weights = [a1, a2, a3], t0,
                   speed_limit, nodes
     [geo]         lat, lon, alt, length_scale, time_scale, crs
-    [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot
+    [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot, vehicle,
+                  confirm, fence, fence_margin, fence_vertices
 
 Each key is a dataclass field: its type hint is the type a file must give (``int``, ``float``
 (an integer is taken as a number), ``bool``, ``str``, ``list[float]``, ``list[list[float]]``,
@@ -43,6 +44,7 @@ METHODS = ("optimal", "qr", "cs", "random")
 ORDERINGS = ("search", "shuffle")
 SPEED_LIMITS = ("relative", "ground")
 AUTOPILOTS = ("px4", "ardupilot")
+VEHICLES = ("boat", "rover", "copter", "sub")
 
 
 @dataclass(frozen=True)
@@ -219,7 +221,15 @@ class MissionParams:
 
     ``altitude`` metres above home; ``acceptance_radius`` metres; ``hold_time`` seconds at
     each sensing waypoint; ``spacing`` metres between densified path items; ``autopilot``
-    decides mission conventions (ArduPilot's item 0 is home).
+    decides mission conventions (ArduPilot's item 0 is home); ``vehicle`` the kind of
+    vehicle (a copter's mission begins with NAV_TAKEOFF to ``altitude``; a connected
+    vehicle's own HEARTBEAT type decides when flying).
+
+    Safety: ``confirm`` (default true) makes ``dcs-gcs fly`` ask before it uploads and
+    arms (false, or ``--yes``, for scripted use); ``fence`` uploads the geofence with the
+    mission (:mod:`dcs_gcs.mission.fence`): the domain grown by ``fence_margin`` metres,
+    the keep-out boxes, and the land of a gridded flow in at most ``fence_vertices``
+    polygon vertices.
     """
 
     altitude: float = 10.0
@@ -227,6 +237,13 @@ class MissionParams:
     hold_time: float = field(default=0.0, metadata=_NON_NEGATIVE)
     spacing: float = field(default=10.0, metadata=_POSITIVE)
     autopilot: str = field(default="px4", metadata=_one_of(AUTOPILOTS))
+    vehicle: str = field(default="boat", metadata=_one_of(VEHICLES))
+    confirm: bool = True
+    fence: bool = True
+    fence_margin: float = field(
+        default=5.0, metadata=rule("a number >= 0 (metres)", lambda v: math.isfinite(v) and v >= 0)
+    )
+    fence_vertices: int = field(default=64, metadata=_at_least(3))
 
 
 @dataclass

@@ -1,12 +1,15 @@
 """``dcs-gcs fly``, ``dcs-gcs reconstruct`` and ``dcs-gcs demo``: the closed loop.
 
 ``fly`` flies a plan on a vehicle (mission or offboard, pymavlink or MAVSDK) and records
-the link to a ``.tlog``; ``reconstruct`` rebuilds the flow from such a log, next to the
-reconstruction from the planned path (the paper's Fig. 8); ``demo`` does everything on the
-built-in double gyre: plan, start ``dcs-sitl`` as a child process, fly, reconstruct,
-summarise. SIGTERM is handled like Ctrl-C (the vehicle is put in HOLD, child processes are
-stopped; a clean-up that hangs is cut short after :data:`CLEANUP_GRACE` seconds or at a
-second Ctrl-C), and every error is one line with an exit code.
+the link to a ``.tlog``, after the operator confirms on a terminal what it is about to do
+(``--yes`` or ``mission.confirm = false`` for scripts; without a terminal and without
+either it refuses with exit code 2 and sends nothing); ``reconstruct`` rebuilds the flow
+from such a log, next to the reconstruction from the planned path (the paper's Fig. 8);
+``demo`` does everything on the built-in double gyre: plan, start ``dcs-sitl`` as a child
+process, fly, reconstruct, summarise (its own simulated vehicle: no confirmation). SIGTERM
+is handled like Ctrl-C (the vehicle is put in HOLD, child processes are stopped; a clean-up
+that hangs is cut short after :data:`CLEANUP_GRACE` seconds or at a second Ctrl-C), and
+every error is one line with an exit code.
 """
 
 from __future__ import annotations
@@ -39,8 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     f = subparsers.add_parser(
         "fly",
         help="fly a plan on a vehicle (mission or offboard) and record the link",
-        description="Upload (mission) or stream (offboard) DIR/plan.json, arm, run it to the "
-        "end with the vehicle left in HOLD, and record every message to a .tlog.",
+        description="Upload (mission) or stream (offboard) DIR/plan.json with its geofence, "
+        "arm, run it to the end with the vehicle left in HOLD, and record every message to a "
+        ".tlog. Asks for confirmation on a terminal first.",
     )
     f.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     add_link_arguments(f)
@@ -49,6 +53,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     f.add_argument("--log", metavar="FILE", help="the .tlog to write (default: DIR/flight.tlog)")
     f.add_argument("--no-log", action="store_true", help="record nothing")
     f.add_argument("--no-arm", action="store_true", help="do not arm the vehicle")
+    f.add_argument(
+        "-y",
+        "--yes",
+        action="store_true",
+        help="do not ask before uploading and arming (scripts; or mission.confirm = false)",
+    )
+    f.add_argument(
+        "--no-fence",
+        action="store_true",
+        help="do not upload the geofence (the mission is still checked against it)",
+    )
     f.add_argument(
         "--rate", type=float, default=20.0, help="offboard setpoints per vehicle second (20)"
     )
@@ -158,6 +173,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from dcs_gcs.link.fly import fly
 
     plan = load_plan(args.plan)
+    confirm = operator_confirmation(args.yes or not plan.spec.mission.confirm, "fly")
     base = Path(args.plan)
     log = None
     if not args.no_log:
@@ -180,9 +196,39 @@ def cmd_fly(args: argparse.Namespace) -> int:
             rate=args.rate,
             attempts=args.attempts,
             baud=args.baud,
+            fence=False if args.no_fence else None,
+            confirm=confirm,
         )
     emit(args, result.to_dict(), _flight_text(result))
     return 0
+
+
+def operator_confirmation(assume_yes: bool, command: str) -> Callable[[str, list[str]], bool]:
+    """The ``confirm(summary, warnings)`` of a command that arms or moves a vehicle.
+
+    With ``assume_yes`` it prints the summary and warnings on stderr and goes on; else it
+    asks on the terminal (y/N). Without a terminal and without ``assume_yes`` it refuses at
+    once (:class:`DcsError`, exit code 2): it never waits for input that cannot come.
+    """
+    if not assume_yes and not (sys.stdin.isatty() and sys.stderr.isatty()):
+        raise DcsError(
+            f"{command} arms and moves the vehicle: run it on a terminal to confirm, or pass "
+            "--yes (or set mission.confirm = false in the spec)"
+        )
+
+    def confirm(summary: str, warnings: list[str]) -> bool:
+        for text in warnings:
+            print(f"dcs-gcs {command}: warning: {text}", file=sys.stderr, flush=True)
+        if assume_yes:
+            print(f"dcs-gcs {command}: {summary}", file=sys.stderr, flush=True)
+            return True
+        print(f"\n{summary}", file=sys.stderr, flush=True)
+        sys.stderr.write("Go ahead? [y/N] ")
+        sys.stderr.flush()
+        answer = sys.stdin.readline()
+        return answer.strip().lower() in ("y", "yes")
+
+    return confirm
 
 
 def _check_writable(path: Path) -> None:
@@ -211,6 +257,13 @@ def _flight_text(r: Any) -> str:
     if r.offset_mean is not None:
         lines.append(
             f"  track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"
+        )
+    if r.fence:
+        f = r.fence
+        lines.insert(
+            1,
+            f"  fence: {f['items']} items ({f['polygons']} polygons) in {f['seconds']:.3f} s, "
+            + ("verified" if f["verified"] else "not verified"),
         )
     if r.aborted:
         lines.append(f"  aborted: {r.aborted} (vehicle left in HOLD)")

@@ -2,12 +2,20 @@
 
 ``upload`` backends are functions ``(mission, args, progress) -> dict`` listed in
 :data:`UPLOADERS` (``--via`` offers their names); the dict holds at least ``items``,
-``seconds``, ``retries`` and ``verified``. A second backend plugs in by adding one entry.
+``seconds``, ``retries`` and ``verified``, and ``fence`` (the same for the geofence, which
+goes first) when the mission has one. A second backend plugs in by adding one entry.
+
+Both commands check the mission against the plan's geofence first
+(:func:`dcs_gcs.mission.fence.prepare_mission`): a mission whose straight legs cross a
+keep-out, the land or the domain's edge is refused (exit code 4) and nothing is written or
+sent. ``export`` writes the fence into the ``.plan`` (``geoFence``) and, for MAVProxy's
+``fence load``, as ``OUT.fence.waypoints`` next to the ``.waypoints``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -15,6 +23,8 @@ from typing import Any
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn
+
+FENCE_TYPE = 1  #: MAV_MISSION_TYPE_FENCE (pymavlink is imported by the commands only)
 
 FORMATS = {"plan": ".plan", "wpl": ".waypoints"}
 
@@ -27,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     p.add_argument("--format", choices=("plan", "wpl", "both"), default="both")
+    p.add_argument("--no-fence", action="store_true", help="export no geofence")
     p.add_argument(
         "-o",
         "--output",
@@ -50,6 +61,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=3,
         help="start a transfer again after a timeout or a vehicle cancel, up to N times (3)",
+    )
+    u.add_argument(
+        "--no-fence",
+        action="store_true",
+        help="upload no geofence (the mission is still checked against it)",
     )
     add_json_flag(u)
     u.set_defaults(func=cmd_upload)
@@ -82,22 +98,45 @@ def export_paths(plan_path: str, output: str | None, fmt: str) -> list[Path]:
     return [Path(f"{stem}{FORMATS[k]}") for k in kinds]
 
 
+def checked_mission(plan: Any, no_fence: bool) -> Any:
+    """The plan's mission checked against its fence; warnings go to stderr."""
+    from dcs_gcs.mission.fence import prepare_mission
+
+    mission, warnings = prepare_mission(plan, fence=False if no_fence else None)
+    for text in warnings:
+        print(f"dcs-gcs: warning: {text}", file=sys.stderr)
+    return mission
+
+
 def cmd_export(args: argparse.Namespace) -> int:
-    from dcs_gcs.mission import plan_to_mission, write_plan, write_wpl
+    from dcs_gcs.mission import write_fence_wpl, write_plan, write_wpl
 
     plan = load_plan(args.plan)
-    mission = plan_to_mission(plan)
+    mission = checked_mission(plan, args.no_fence)
     paths = export_paths(args.plan, args.output, args.format)
-    for path in paths:
+    writes = [(path, write_plan if path.suffix == ".plan" else write_wpl) for path in paths]
+    if mission.fence is not None and args.format != "plan":
+        wpl = next(p for p in paths if p.suffix == ".waypoints")
+        fence_path = wpl.with_suffix(".fence.waypoints")
+        writes.append((fence_path, lambda path, m: write_fence_wpl(path, m.fence)))
+    for path, write in writes:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            (write_plan if path.suffix == ".plan" else write_wpl)(path, mission)
+            write(path, mission)
         except OSError as exc:
             raise DcsError(f"{path}: cannot write ({exc.strerror})") from None
-    files = [str(p) for p in paths]
+    files = [str(p) for p, _ in writes]
     text = f"{len(mission)} mission items ({len(mission.sensing_seq)} sensing waypoints)\n"
+    if mission.fence is not None:
+        text += mission.fence.describe() + "\n"
     text += "".join(f"wrote {f}\n" for f in files)
-    emit(args, {"items": len(mission), "sensing": mission.sensing_seq, "files": files}, text)
+    data = {
+        "items": len(mission),
+        "sensing": mission.sensing_seq,
+        "fence": None if mission.fence is None else mission.fence.vertex_count,
+        "files": files,
+    }
+    emit(args, data, text)
     return 0
 
 
@@ -116,10 +155,14 @@ def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressF
         baud=args.baud,
     )
     with conn:
-        result = MissionClient(conn, attempts=args.attempts).upload(
-            mission.items, home_item=mission.has_home_item, progress=progress
-        )
-    return result.to_dict()
+        client = MissionClient(conn, attempts=args.attempts)
+        fence = None
+        if mission.fence is not None:
+            fence = client.upload(
+                mission.fence.items(), mission_type=FENCE_TYPE, progress=progress
+            ).to_dict()
+        result = client.upload(mission.items, home_item=mission.has_home_item, progress=progress)
+    return {**result.to_dict(), "fence": fence}
 
 
 def upload_mavsdk(mission: Any, args: argparse.Namespace, progress: ProgressFn) -> dict:
@@ -142,22 +185,20 @@ def upload_mavsdk(mission: Any, args: argparse.Namespace, progress: ProgressFn) 
             heartbeat_interval=0.0,  # MAVSDK sends its own (and speaks first)
         )
         with conn, MavsdkLink(conn=conn.open(), target=target, timeout=args.timeout) as link:
-            result = link.upload(
-                mission.items,
-                home_item=mission.has_home_item,
-                attempts=args.attempts,
-                progress=progress,
-            )
-    else:
-        link = MavsdkLink(args.connect, target=target, timeout=args.timeout, baud=args.baud)
-        with link:
-            result = link.upload(
-                mission.items,
-                home_item=mission.has_home_item,
-                attempts=args.attempts,
-                progress=progress,
-            )
-    return result.to_dict()
+            return _mavsdk_upload(link, mission, args, progress)
+    link = MavsdkLink(args.connect, target=target, timeout=args.timeout, baud=args.baud)
+    with link:
+        return _mavsdk_upload(link, mission, args, progress)
+
+
+def _mavsdk_upload(link: Any, mission: Any, args: argparse.Namespace, progress) -> dict:
+    fence = None
+    if mission.fence is not None:
+        fence = link.upload_fence(mission.fence.items(), attempts=args.attempts).to_dict()
+    result = link.upload(
+        mission.items, home_item=mission.has_home_item, attempts=args.attempts, progress=progress
+    )
+    return {**result.to_dict(), "fence": fence}
 
 
 #: ``--via`` backends: name -> function(mission, args, progress) -> summary dict.
@@ -168,9 +209,7 @@ UPLOADERS: dict[str, Callable[[Any, argparse.Namespace, ProgressFn], dict]] = {
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    from dcs_gcs.mission import plan_to_mission
-
-    mission = plan_to_mission(load_plan(args.plan))
+    mission = checked_mission(load_plan(args.plan), args.no_fence)
     with ProgressBar() as bar:
         summary = UPLOADERS[args.via](mission, args, bar)
     summary = {"via": args.via, **summary}
@@ -179,5 +218,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
         f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, "
         + ("verified by download" if summary["verified"] else "not verified")
     )
+    fence = summary.get("fence")
+    if fence:
+        text += f"\nuploaded the geofence: {fence['items']} items in {fence['seconds']:.3f} s, " + (
+            "verified by download" if fence["verified"] else "not verified"
+        )
     emit(args, summary, text)
     return 0

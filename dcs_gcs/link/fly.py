@@ -12,6 +12,14 @@ the plan is measured in plan-aligned time: the vehicle second at which the plan'
 time was flown (``start_time``: when a mission's start item was reached, or when offboard
 following began) is flow time ``t0``.
 
+Before anything is sent, the plan's mission is built for the vehicle that answered (a
+copter's HEARTBEAT type gets the NAV_TAKEOFF) and checked against the plan's geofence
+(:func:`dcs_gcs.mission.fence.prepare_mission`: a mission whose legs cross a keep-out, the
+land or the domain's edge raises :class:`~dcs_gcs.mission.fence.FenceViolation`). Then
+``confirm(summary)``, if given, is asked (False: :class:`~dcs_gcs.errors.Cancelled`,
+nothing sent); then the fence is uploaded and verified (unless ``fence=False`` or
+``mission.fence = false``), in both modes.
+
 Next to the log, ``LOG.json`` records the flight (mode, backend, ``start_time``, result)
 for ``dcs-gcs reconstruct``; :func:`flight_start` finds the start in a log without it.
 
@@ -27,6 +35,7 @@ import json
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,6 +99,8 @@ class FlightResult:
     offset_mean: float | None = None
     offset_max: float | None = None
     states: list[str] = field(default_factory=list)
+    fence: dict[str, Any] | None = None
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -109,6 +120,8 @@ class FlightResult:
             "track": 0 if self.track is None else len(self.track),
             "offset_mean": self.offset_mean,
             "offset_max": self.offset_max,
+            "fence": self.fence,
+            "warnings": list(self.warnings),
         }
 
 
@@ -147,22 +160,79 @@ class _MissionWatch:
             self.state = int(getattr(msg, "mission_state", 0) or 0)
 
 
-def _fly_mission(
-    conn, control, clock, plan, result, *, arm, attempts, progress, stop, heartbeat_timeout
-):
-    from dcs_gcs.mission import plan_to_mission
+#: MAV_TYPEs flown as copters (a mission begins with NAV_TAKEOFF).
+COPTER_TYPES = frozenset(
+    {
+        mavlink.MAV_TYPE_QUADROTOR,
+        mavlink.MAV_TYPE_HEXAROTOR,
+        mavlink.MAV_TYPE_OCTOROTOR,
+        mavlink.MAV_TYPE_TRICOPTER,
+        mavlink.MAV_TYPE_COAXIAL,
+        mavlink.MAV_TYPE_HELICOPTER,
+        mavlink.MAV_TYPE_DODECAROTOR,
+    }
+)
+_VEHICLE_KINDS = {
+    mavlink.MAV_TYPE_SURFACE_BOAT: "boat",
+    mavlink.MAV_TYPE_GROUND_ROVER: "rover",
+    mavlink.MAV_TYPE_SUBMARINE: "sub",
+}
 
-    mission = plan_to_mission(plan)
+
+def vehicle_kind(heartbeat: Any) -> str | None:
+    """``"copter"``, ``"boat"``, ``"rover"`` or ``"sub"`` from a HEARTBEAT's type (None if
+    it is none of these: the spec's ``mission.vehicle`` decides)."""
+    if heartbeat is None:
+        return None
+    if heartbeat.type in COPTER_TYPES:
+        return "copter"
+    return _VEHICLE_KINDS.get(heartbeat.type)
+
+
+def _upload_fence(conn, control, fence, attempts, progress) -> dict[str, Any]:
+    """Upload and verify the fence items (pymavlink's client or MAVSDK's geofence)."""
+    items = fence.items()
+    stage = _stage(progress, "fence")
+    if control.name == "mavsdk":
+        up = control.upload_fence(items, attempts=attempts)
+    else:
+        up = MissionClient(conn, attempts=attempts).upload(
+            items, mission_type=mavlink.MAV_MISSION_TYPE_FENCE, progress=stage
+        )
+    return {"polygons": len(fence), **up.to_dict(), "summary": fence.describe()}
+
+
+def confirm_text(mission: Any, plan: Plan, conn: MavConnection, mode: str, arm: bool) -> str:
+    """What ``fly`` is about to do, for the operator to confirm."""
+    hb = conn.last_heartbeat
+    ap = "ArduPilot" if hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else "PX4"
+    kind = vehicle_kind(hb) or "vehicle"
+    t_sys, t_comp = conn.target
+    seconds = float(plan.spec.geo.to_seconds(plan.trajectory.duration))
+    what = (
+        f"upload {len(mission)} mission items and run the mission"
+        if mode == "mission"
+        else "stream the trajectory as offboard setpoints"
+    )
+    fence = (
+        f"; replace the vehicle's geofence ({mission.fence.describe()})"
+        if mission.fence is not None
+        else "; no geofence upload"
+    )
+    armed = " (armed already)" if is_armed(hb) else (": ARM it" if arm else " (not armed)")
+    return (
+        f"{ap} {kind} {t_sys}:{t_comp} at {conn.url}{armed}; {what} "
+        f"({seconds:.0f} s planned){fence}; left in HOLD at the end"
+    )
+
+
+def _fly_mission(
+    conn, control, clock, plan, result, mission, *, arm, attempts, progress, stop,
+    heartbeat_timeout,
+):  # fmt: skip
     items = mission.items
     result.items = len(items)
-    hb = conn.last_heartbeat
-    ardupilot = hb.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
-    if ardupilot != mission.has_home_item:
-        raise LinkError(
-            f"the plan's mission is for {mission.autopilot} but the vehicle is "
-            f"{'ArduPilot' if ardupilot else 'PX4'} (set mission.autopilot in the spec)"
-        )
-    watch = _MissionWatch(conn, 1 if mission.has_home_item else 0)
+    watch = _MissionWatch(conn, mission.start_seq)
     conn.add_listener(watch)  # from the start, so that it knows the vehicle's latest stamp
     try:
         stage = _stage(progress, "upload")
@@ -248,6 +318,8 @@ def fly(
     heartbeat_timeout: float = HEARTBEAT_TIMEOUT,
     attempts: int = 3,
     baud: int | None = None,
+    fence: bool | None = None,
+    confirm: Callable[[str, list[str]], bool] | None = None,
 ) -> FlightResult:
     """Fly ``plan`` on the vehicle at ``url`` (see the module docstring).
 
@@ -255,7 +327,9 @@ def fly(
     ``.tlog`` path (None: no log); ``arm`` the vehicle if needed; ``stop_event`` set by an
     operator to stop (HOLD; the result's ``aborted`` says so); ``timeout`` seconds to wait
     for the vehicle; ``rate`` offboard setpoints per vehicle second; ``attempts`` of the
-    upload after transient failures.
+    upload after transient failures; ``fence`` upload the geofence (None:
+    ``mission.fence``); ``confirm(summary, warnings) -> bool`` asked before anything is
+    sent to the vehicle.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -295,7 +369,14 @@ def fly(
         conn.wait_heartbeat(timeout)
         if not clock.wait_ready(timeout):
             raise VehicleLost(f"{conn.url}: the vehicle sends no time-stamped telemetry")
+        mission = _checked_mission(plan, conn.last_heartbeat, fence, result)
+        if confirm is not None and not confirm(
+            confirm_text(mission, plan, conn, mode, arm), list(result.warnings)
+        ):
+            raise Cancelled("not confirmed: nothing was sent to the vehicle")
         try:
+            if mission.fence is not None:
+                result.fence = _upload_fence(conn, control, mission.fence, attempts, progress)
             if mode == "mission":
                 _fly_mission(
                     conn,
@@ -303,6 +384,7 @@ def fly(
                     clock,
                     plan,
                     result,
+                    mission,
                     arm=arm,
                     attempts=attempts,
                     progress=progress,
@@ -360,6 +442,21 @@ def fly(
     return result
 
 
+def _checked_mission(plan: Plan, heartbeat: Any, fence: bool | None, result: FlightResult):
+    """The mission for this vehicle, checked against the fence (FenceViolation)."""
+    from dcs_gcs.mission.fence import prepare_mission
+
+    mission, warnings = prepare_mission(plan, vehicle=vehicle_kind(heartbeat), fence=fence)
+    result.warnings.extend(warnings)
+    ardupilot = heartbeat.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    if ardupilot != mission.has_home_item:
+        raise LinkError(
+            f"the plan's mission is for {mission.autopilot} but the vehicle is "
+            f"{'ArduPilot' if ardupilot else 'PX4'} (set mission.autopilot in the spec)"
+        )
+    return mission
+
+
 def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
     data = {
         "mode": result.mode,
@@ -397,9 +494,14 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
     stamp = None  # the vehicle's latest time_boot_ms, seconds
     held = None  # (x, y, own stamp, vehicle stamp) of the setpoint at the start point
     start_seq = None
+    takeoff = None  # seq of an uploaded NAV_TAKEOFF: the start item follows it
     for _, msg in read_tlog(log):
         vehicle = (msg.get_srcSystem(), msg.get_srcComponent()) == tuple(source)
         kind = msg.get_type()
+        if kind == "MISSION_ITEM_INT" and not vehicle:
+            if msg.mission_type == 0 and msg.command == mavlink.MAV_CMD_NAV_TAKEOFF:
+                takeoff = int(msg.seq)
+            continue
         if kind == "SET_POSITION_TARGET_LOCAL_NED" and not vehicle:
             if held is None or (msg.x, msg.y) == held[:2]:
                 held = (msg.x, msg.y, msg.time_boot_ms * 1e-3, stamp)
@@ -414,6 +516,8 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
             kind == "HEARTBEAT" and start_seq is None and is_armed(msg) and is_mode(msg, "mission")
         ):
             start_seq = 1 if msg.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 0
+            if takeoff is not None:
+                start_seq = takeoff + 1
         elif kind == "MISSION_ITEM_REACHED" and msg.seq == start_seq and held is None:
             return stamp
     return None

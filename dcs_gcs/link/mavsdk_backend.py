@@ -372,6 +372,32 @@ class MavsdkLink:
         compare_missions(items, down.items, home_item=home_item)
         return UploadResult(len(items), time.perf_counter() - t0, 0, True, up, down)
 
+    def upload_fence(self, items: list[MissionItem], *, attempts: int = 1) -> UploadResult:
+        """Upload geofence items with MissionRaw's geofence transfer (MAV_MISSION_TYPE_FENCE)
+        and verify them by downloading them back."""
+        from mavsdk.plugins.mission_raw import MissionRawError
+
+        fence_type = items[0].mission_type if items else 1
+
+        def once(operation: str):
+            since = self._begin()
+            t = time.perf_counter()
+            try:
+                if operation == "upload":
+                    self.mission.upload_geofence([to_mavsdk(it) for it in items])
+                    got = list(items)
+                else:
+                    got = [from_mavsdk(r) for r in self.mission.download_geofence()]
+            except MissionRawError as exc:
+                raise self._fail(exc, operation, since, len(items)) from None
+            return TransferResult(operation, fence_type, got, time.perf_counter() - t)
+
+        t0 = time.perf_counter()
+        up = self._attempts(lambda: once("upload"), attempts)
+        down = self._attempts(lambda: once("download"), attempts)
+        compare_missions(items, down.items)
+        return UploadResult(len(items), time.perf_counter() - t0, 0, True, up, down)
+
     def download(self, *, attempts: int = 1) -> TransferResult:
         """The vehicle's mission (``.items``)."""
         return self._attempts(self._download_once, attempts)

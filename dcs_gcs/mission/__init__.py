@@ -4,13 +4,16 @@
   :func:`plan_to_mission`, :func:`items_to_geodetic`, :func:`items_to_domain`,
   :func:`first_difference`.
 - :mod:`.qgc_plan`: :func:`write_plan` / :func:`read_plan` (QGC ``.plan`` JSON).
-- :mod:`.wpl`: :func:`write_wpl` / :func:`read_wpl` ("QGC WPL 110").
+- :mod:`.wpl`: :func:`write_wpl` / :func:`read_wpl` ("QGC WPL 110"), :func:`write_fence_wpl`.
+- :mod:`.fence`: :class:`Fence` (the geofence: domain, keep-outs, land), :func:`build_fence`,
+  :func:`check_mission` (:class:`FenceViolation` for a mission that crosses it).
 - :class:`MissionFileError` (a :class:`~dcs_gcs.errors.SpecError`) for malformed files.
 
 No network code here: the link lives in :mod:`dcs_gcs.link`.
 """
 
 from dcs_gcs.mission.errors import MissionFileError
+from dcs_gcs.mission.fence import Fence, FenceViolation, build_fence, check_mission
 from dcs_gcs.mission.items import (
     MISSION_TYPES,
     Mission,
@@ -21,19 +24,24 @@ from dcs_gcs.mission.items import (
     plan_to_mission,
 )
 from dcs_gcs.mission.qgc_plan import read_plan, write_plan
-from dcs_gcs.mission.wpl import read_wpl, write_wpl
+from dcs_gcs.mission.wpl import read_wpl, write_fence_wpl, write_wpl
 
 __all__ = [
     "MISSION_TYPES",
+    "Fence",
+    "FenceViolation",
     "Mission",
     "MissionFileError",
     "MissionItem",
+    "build_fence",
+    "check_mission",
     "first_difference",
     "items_to_domain",
     "items_to_geodetic",
     "plan_to_mission",
     "read_plan",
     "read_wpl",
+    "write_fence_wpl",
     "write_plan",
     "write_wpl",
 ]

@@ -6,6 +6,7 @@ of ``MISSION_ITEM_INT``-shaped items::
     [home]           ArduPilot only: item 0, NAV_WAYPOINT at the start, MAV_FRAME_GLOBAL
                      (ArduPilot's own frame for item 0, lat/lon * 1e7 in MISSION_ITEM_INT),
                      z = the geo origin's altitude (ArduPilot treats item 0 as home)
+    [takeoff]        copters only: NAV_TAKEOFF at the start to ``spec.mission.altitude``
     start            NAV_WAYPOINT at the trajectory's first node
     DO_CHANGE_SPEED  ground speed (m/s) of the next leg
     NAV_WAYPOINT     path items about ``spec.mission.spacing`` metres apart along the spline
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -188,7 +190,8 @@ class Mission:
     ``home`` is (lat, lon, alt AMSL) of the planned home (the plan's start); for
     ``autopilot == "ardupilot"`` ``items[0]`` is that home. ``sensing_seq`` are the seq
     numbers of the sensing waypoints; ``arrival`` (len(items),) the planned arrival flow
-    time of each NAV item (NaN for the others and for home).
+    time of each NAV item (NaN for the others, for home and for the take-off). ``fence``
+    (a :class:`dcs_gcs.mission.fence.Fence`) is uploaded and exported with the mission.
     """
 
     items: list[MissionItem]
@@ -196,6 +199,7 @@ class Mission:
     autopilot: str = "px4"
     sensing_seq: list[int] = field(default_factory=list)
     arrival: np.ndarray | None = None
+    fence: Any = None
 
     def __len__(self) -> int:
         return len(self.items)
@@ -203,6 +207,14 @@ class Mission:
     @property
     def has_home_item(self) -> bool:
         return self.autopilot == "ardupilot"
+
+    @property
+    def start_seq(self) -> int:
+        """Seq of the plan's start item: after ArduPilot's home item and a take-off."""
+        seq = 1 if self.has_home_item else 0
+        while seq < len(self.items) and self.items[seq].command == mavlink.MAV_CMD_NAV_TAKEOFF:
+            seq += 1
+        return seq
 
     @property
     def path_items(self) -> list[MissionItem]:
@@ -220,13 +232,20 @@ class Mission:
 
 
 # --------------------------------------------------------------------------- plan -> items
-def plan_to_mission(plan: Plan, *, speed_tolerance: float = 0.05, resolution: int = 64) -> Mission:
+def plan_to_mission(
+    plan: Plan,
+    *,
+    speed_tolerance: float = 0.05,
+    resolution: int = 64,
+    vehicle: str | None = None,
+) -> Mission:
     """Turn a plan into mission items (see the module docstring for the layout).
 
     ``speed_tolerance``: relative speed change below which no new DO_CHANGE_SPEED item is
     emitted (0 emits one before every leg); ``resolution``: samples per spline segment used
-    to measure arc length. Raises :class:`SpecError` for a plan whose trajectory does not
-    pass through its ordered waypoints.
+    to measure arc length; ``vehicle`` the kind of vehicle (default ``spec.mission.vehicle``;
+    ``"copter"`` gets a NAV_TAKEOFF). Raises :class:`SpecError` for a plan whose trajectory
+    does not pass through its ordered waypoints.
     """
     spec, traj = plan.spec, plan.trajectory
     geo, params = spec.geo, spec.mission
@@ -278,6 +297,19 @@ def plan_to_mission(plan: Plan, *, speed_tolerance: float = 0.05, resolution: in
                 x=home_x,
                 y=home_y,
                 z=float(geo.alt),
+            )
+        )
+        arrival.append(math.nan)
+    if (vehicle or params.vehicle) == "copter":
+        items.append(
+            MissionItem(
+                len(items),
+                mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                mavlink.MAV_CMD_NAV_TAKEOFF,
+                param4=math.nan,  # yaw: unchanged
+                x=_e7(lat[0]),
+                y=_e7(lon[0]),
+                z=float(params.altitude),
             )
         )
         arrival.append(math.nan)

@@ -8,7 +8,9 @@ MAV_AUTOPILOT (12 PX4, 3 ArduPilot). As in QGC, the ArduPilot home item (item 0)
 ``plannedHomePosition`` and not in ``items``; reading an ArduPilot plan puts it back as
 item 0. Frames are written as QGC writes them (``MAV_FRAME_GLOBAL_RELATIVE_ALT``) and read
 back as the ``*_INT`` frames the wire uses. Latitudes and longitudes are written as exact
-decimal values of the item's degrees * 1e7, so a round trip keeps every coordinate.
+decimal values of the item's degrees * 1e7, so a round trip keeps every coordinate. The
+mission's fence, if any, is the ``geoFence`` section (polygons with ``inclusion`` and
+``polygon`` [[lat, lon], ...]), read back into :attr:`Mission.fence`.
 
 Malformed files raise :class:`~dcs_gcs.mission.errors.MissionFileError` naming file, line
 and field, e.g. ``m.plan:41: mission.items[3].params[4]: expected a number, got "x"``.
@@ -27,6 +29,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.mission.errors import MissionFileError, read_text
+from dcs_gcs.mission.fence import read_qgc_fence
 from dcs_gcs.mission.items import ABSOLUTE_FRAMES, Mission, MissionItem, plain_xy
 
 FIRMWARE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
@@ -47,7 +50,11 @@ def write_plan(path: str | Path, mission: Mission, vehicle_type: int = 0) -> Pat
     speed = float(speeds[0]) if speeds else 5.0
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": (
+            mission.fence.to_qgc()
+            if mission.fence is not None
+            else {"circles": [], "polygons": [], "version": 2}
+        ),
         "groundStation": "dcs-gcs",
         "mission": {
             "cruiseSpeed": speed,
@@ -136,7 +143,11 @@ def read_plan(path: str | Path) -> Mission:
         items.append(reader.item(raw, f"mission.items[{k}]", mission.line, len(items)))
     if items:
         items[0].current = 1
-    return Mission(items, (lat, lon, alt), autopilot)
+    fence = None
+    if "geoFence" in root:
+        fence = read_qgc_fence(root["geoFence"], lambda f, problem: reader.fail(root, f, problem))
+        fence = fence if len(fence) else None
+    return Mission(items, (lat, lon, alt), autopilot, fence=fence)
 
 
 class _Node(dict):

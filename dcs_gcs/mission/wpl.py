@@ -12,12 +12,16 @@ Latitude and longitude are written with 8 decimals (exact for degrees * 1e7; pym
 the float frames (``MAV_FRAME_GLOBAL_RELATIVE_ALT``) and read back as the ``*_INT`` frames.
 Malformed lines raise :class:`~dcs_gcs.mission.errors.MissionFileError` naming file, line and
 field.
+
+:func:`write_fence_wpl` writes a fence's items in the same format without a home line, as
+MAVProxy's ``fence load FILE`` reads them.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -58,6 +62,14 @@ def write_wpl(path: str | Path, mission: Mission) -> Path:
             z=alt,
         )
         lines = [_line(0, home)] + [_line(k + 1, it) for k, it in enumerate(mission.items)]
+    path = Path(path)
+    path.write_text("\n".join([HEADER, *lines]) + "\n", encoding="utf-8")
+    return path
+
+
+def write_fence_wpl(path: str | Path, fence: Any) -> Path:
+    """Write the items of a :class:`dcs_gcs.mission.fence.Fence` (index from 0, no home)."""
+    lines = [_line(k, it) for k, it in enumerate(fence.items())]
     path = Path(path)
     path.write_text("\n".join([HEADER, *lines]) + "\n", encoding="utf-8")
     return path

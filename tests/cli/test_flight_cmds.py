@@ -54,7 +54,9 @@ def flown(vehicle, tmp_path_factory):
     """``dcs-gcs fly DIR/plan.json --mode offboard --json`` once: (dir, report)."""
     folder = tmp_path_factory.mktemp("flight")
     make_plan(points=SHORT, spacing=10.0).save(folder / "plan.json")
-    code = main(["fly", str(folder / "plan.json"), "--connect", vehicle, "--mode", "offboard"])
+    code = main(
+        ["fly", str(folder / "plan.json"), "--connect", vehicle, "--mode", "offboard", "--yes"]
+    )
     assert code == 0
     return folder
 
@@ -62,12 +64,14 @@ def flown(vehicle, tmp_path_factory):
 def test_fly_records_and_reports(flown, vehicle, capsys):
     log = flown / "flight.tlog"  # the default log next to the plan
     assert log.stat().st_size > 10_000 and sidecar_path(log).is_file()
-    code, out, _ = run(
-        capsys, "fly", flown, "--connect", vehicle, "--log", flown / "m.tlog", "--json"
+    code, out, err = run(
+        capsys, "fly", flown, "--connect", vehicle, "--log", flown / "m.tlog", "--json", "-y"
     )
     assert code == 0
     report = json.loads(out)
     assert report["mode"] == "mission" and report["upload"]["verified"]
+    assert report["fence"]["verified"] and report["fence"]["items"] == 4  # the domain
+    assert "; replace the vehicle's geofence (fence: 1 inclusion" in err  # what --yes skipped
     assert report["reached"] == report["items"] and report["samples"] > 100
     assert report["log"] == str(flown / "m.tlog")
 
@@ -119,9 +123,70 @@ def silent_url():
 )
 def test_fly_errors_are_one_line(capsys, tmp_path, silent_url, extra, code, message):
     make_plan(points=SHORT, spacing=10.0).save(tmp_path / "plan.json")
-    got, _, err = run(capsys, "fly", tmp_path, "--connect", silent_url, *extra)
+    got, _, err = run(capsys, "fly", tmp_path, "--connect", silent_url, "--yes", *extra)
     assert got == code
     assert err.startswith("dcs-gcs fly: error: ") and message in err and err.count("\n") == 1
+
+
+def test_fly_without_a_terminal_and_without_yes_refuses_at_once(capsys, tmp_path, silent_url):
+    make_plan(points=SHORT, spacing=10.0).save(tmp_path / "plan.json")
+    got, out, err = run(capsys, "fly", tmp_path, "--connect", silent_url)  # stdin: not a tty
+    assert got == 2 and out == "" and err.count("\n") == 1
+    assert "fly arms and moves the vehicle: run it on a terminal to confirm, or pass --yes" in err
+    assert not (tmp_path / "flight.tlog").exists()  # refused before the link was opened
+
+
+def test_mission_confirm_false_in_the_spec_is_a_yes(capsys, tmp_path, silent_url):
+    plan = make_plan(points=SHORT, spacing=10.0)
+    plan.spec.mission.confirm = False
+    plan.save(tmp_path / "plan.json")
+    got, _, err = run(capsys, "fly", tmp_path, "--connect", silent_url, "--timeout", "0.3")
+    assert got == 3 and "no heartbeat" in err  # got as far as the link
+
+
+CONFIRM_ON_A_TERMINAL = r"""
+import os, pty, sys
+from dcs_gcs.cli import main
+argv = sys.argv[1:]
+pid, fd = pty.fork()
+if pid == 0:
+    sys.exit(main(argv))
+out = b""
+while b"[y/N]" not in out:
+    out += os.read(fd, 4096)
+os.write(fd, b"n\n")
+while True:
+    try:
+        chunk = os.read(fd, 4096)
+    except OSError:
+        break
+    if not chunk:
+        break
+    out += chunk
+_, status = os.waitpid(pid, 0)
+sys.stdout.write(out.decode(errors="replace"))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
+def test_fly_on_a_terminal_asks_and_a_no_sends_nothing(vehicle, tmp_path):
+    make_plan(points=SHORT, spacing=10.0).save(tmp_path / "plan.json")
+    argv = ["fly", str(tmp_path), "--connect", vehicle, "--log", str(tmp_path / "no.tlog")]
+    proc = subprocess.run(
+        [sys.executable, "-c", CONFIRM_ON_A_TERMINAL, *argv],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 130, proc.stdout + proc.stderr
+    screen = proc.stdout
+    assert "PX4 boat 1:1 at " in screen and "upload 12 mission items and run" in screen
+    assert "replace the vehicle's geofence" in screen and "Go ahead? [y/N]" in screen
+    assert "not confirmed: nothing was sent to the vehicle" in screen
+    from dcs_gcs.link.tlog import read_tlog
+
+    sent = {m.get_type() for _, m in read_tlog(tmp_path / "no.tlog") if m.get_srcSystem() != 1}
+    assert "MISSION_COUNT" not in sent and "COMMAND_LONG" not in sent
 
 
 def test_reconstruct_errors_are_one_line(capsys, tmp_path, flown):
@@ -168,7 +233,8 @@ def test_a_hanging_cleanup_is_cut_short(tmp_path, signals):
     try:
         assert proc.stdout.readline().strip() == "ready"
         proc.send_signal(signal.SIGINT)
-        assert proc.stdout.readline().strip() == "cleaning up"
+        line = proc.stdout.readline().strip()
+        assert line == "cleaning up", proc.stderr.read()
         if signals == 2:
             proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=20)

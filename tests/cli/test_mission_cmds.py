@@ -44,7 +44,11 @@ def test_export_both_formats(capsys, plan_dir):
     report = json.loads(out)
     mission = plan_to_mission(plan)
     assert report["items"] == len(mission) and report["sensing"] == mission.sensing_seq
-    assert report["files"] == [str(folder / "mission.plan"), str(folder / "mission.waypoints")]
+    assert report["files"] == [
+        str(folder / "mission.plan"),
+        str(folder / "mission.waypoints"),
+        str(folder / "mission.fence.waypoints"),
+    ]
     for back in (
         read_plan(folder / "mission.plan"),
         read_wpl(folder / "mission.waypoints", "ardupilot"),
@@ -53,6 +57,9 @@ def test_export_both_formats(capsys, plan_dir):
         assert all(
             first_difference(a, b) is None for a, b in zip(mission.items, back.items, strict=True)
         )
+    fence = read_plan(folder / "mission.plan").fence
+    assert [p.name for p in fence.polygons] == ["inclusion 1"]  # the domain, no keep-outs
+    assert report["fence"] == 4
 
 
 def test_export_one_format_to_a_named_file(capsys, plan_dir, tmp_path):
