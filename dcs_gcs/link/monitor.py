@@ -7,6 +7,12 @@ pymavlink, armed flag), the position (GLOBAL_POSITION_INT, in WGS84 and, through
 quality: messages per second from the vehicle over a sliding window and packet loss
 counted from the gaps in the MAVLink sequence numbers of each of its components.
 :class:`MonitorThread` feeds a monitor from a live :class:`~dcs_gcs.link.connection.MavConnection`.
+
+What an operator watches is there too: ground speed and heading (GLOBAL_POSITION_INT),
+battery (SYS_STATUS, BATTERY_STATUS), GPS fix (GPS_RAW_INT), geofence (SYS_STATUS's
+MAV_SYS_STATUS_GEOFENCE bits, FENCE_STATUS), the latest STATUSTEXT, and, once the mission
+is known (:meth:`LinkMonitor.set_mission`), the distance to the current item and the time
+to reach it at the speed the vehicle closes on it now.
 """
 
 from __future__ import annotations
@@ -18,11 +24,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from dcs_gcs.geo import GeoFrame
 from dcs_gcs.link.pump import MessagePump
 
 #: Sequence gaps at least this large are taken as reordered or repeated packets, not loss.
 _REORDER_GAP = 128
+#: Closing speeds (m/s) below which no time to the mission item is given.
+ETA_MIN_SPEED = 0.1
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,22 @@ class VehicleStatus:
     rate: float
     received: int
     lost: int
+    ground_speed: float | None = None  #: m/s over ground
+    heading: float | None = None  #: degrees from north, the vehicle's yaw
+    battery_remaining: float | None = None  #: fraction, None if not reported
+    battery_voltage: float | None = None  #: V
+    battery_current: float | None = None  #: A
+    battery_time_remaining: float | None = None  #: s, the vehicle's estimate
+    battery_state: str | None = None  #: OK, LOW, CRITICAL, EMERGENCY, ... (BATTERY_STATUS)
+    gps_fix: str | None = None  #: NO_FIX, 2D_FIX, 3D_FIX, RTK_FIXED, ...
+    gps_satellites: int | None = None
+    fence_present: bool = False
+    fence_enabled: bool = False
+    fence_breached: bool = False  #: breached now (unhealthy in SYS_STATUS, or FENCE_STATUS)
+    fence_breaches: int | None = None  #: since the vehicle's boot (FENCE_STATUS)
+    distance_to_item: float | None = None  #: m, straight line to the current mission item
+    eta_to_item: float | None = None  #: s, distance over the speed closing on it (None: not)
+    statustext: str | None = None  #: the latest STATUSTEXT, with its severity
 
     @property
     def loss(self) -> float:
@@ -95,6 +121,8 @@ class LinkMonitor:
         self._heartbeat_time = -float("inf")
         self._position: Any = None
         self._mission: Any = None
+        self._latest: dict[str, Any] = {}
+        self._items: dict[int, tuple[float, float]] = {}
         self.received = 0
         self.lost = 0
 
@@ -121,6 +149,14 @@ class LinkMonitor:
                     self._position = msg
                 elif kind == "MISSION_CURRENT":
                     self._mission = msg
+                elif kind in _WATCHED:
+                    self._latest[kind] = msg
+
+    def set_mission(self, items: list[Any]) -> None:
+        """The mission the vehicle flies (:class:`~dcs_gcs.mission.items.MissionItem`s), for
+        the distance and time to the current item."""
+        with self._lock:
+            self._items = {it.seq: (it.lat, it.lon) for it in items if it.has_position}
 
     def status(self, now: float | None = None) -> VehicleStatus:
         """The vehicle's status as of ``now``."""
@@ -137,6 +173,7 @@ class LinkMonitor:
             hb, pos, mission = self._heartbeat, self._position, self._mission
             age = now - self._heartbeat_time
             received, lost = self.received, self.lost
+            latest, items = dict(self._latest), dict(self._items)
         mode, armed, state = "-", False, None
         if hb is not None:
             mode = mavutil.mode_string_v10(hb)
@@ -154,7 +191,9 @@ class LinkMonitor:
             entry = mavutil.mavlink.enums["MISSION_STATE"].get(getattr(mission, "mission_state", 0))
             if entry is not None and getattr(mission, "mission_state", 0):
                 state_name = entry.name.removeprefix("MISSION_STATE_")
+        extra = _operator_view(latest, pos, seq, items, self.geo)
         return VehicleStatus(
+            **extra,
             alive=hb is not None and age <= self.heartbeat_timeout,
             heartbeat_age=age if hb is not None else float("inf"),
             mode=mode,
@@ -172,6 +211,76 @@ class LinkMonitor:
             received=received,
             lost=lost,
         )
+
+
+#: Messages kept (latest of each) for the operator's view.
+_WATCHED = frozenset({"SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "FENCE_STATUS", "STATUSTEXT"})
+
+
+def _enum_name(enum: str, value: int, prefix: str) -> str | None:
+    from pymavlink import mavutil
+
+    entry = mavutil.mavlink.enums[enum].get(value)
+    return None if entry is None else entry.name.removeprefix(prefix)
+
+
+def _operator_view(latest: dict[str, Any], pos: Any, seq, items, geo: GeoFrame) -> dict:
+    """The VehicleStatus fields of battery, GPS, fence, speed and the way to the item."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink
+    out: dict[str, Any] = {}
+    sys_status = latest.get("SYS_STATUS")
+    if sys_status is not None:
+        if sys_status.battery_remaining >= 0:
+            out["battery_remaining"] = sys_status.battery_remaining / 100
+        if sys_status.voltage_battery != 65535:
+            out["battery_voltage"] = sys_status.voltage_battery / 1000
+        if sys_status.current_battery >= 0:
+            out["battery_current"] = sys_status.current_battery / 100
+        bit = m.MAV_SYS_STATUS_GEOFENCE
+        out["fence_present"] = bool(sys_status.onboard_control_sensors_present & bit)
+        out["fence_enabled"] = bool(sys_status.onboard_control_sensors_enabled & bit)
+        healthy = bool(sys_status.onboard_control_sensors_health & bit)
+        out["fence_breached"] = out["fence_present"] and out["fence_enabled"] and not healthy
+    battery = latest.get("BATTERY_STATUS")
+    if battery is not None:
+        if battery.time_remaining > 0:
+            out["battery_time_remaining"] = float(battery.time_remaining)
+        state = _enum_name("MAV_BATTERY_CHARGE_STATE", battery.charge_state, "MAV_BATTERY_")
+        out["battery_state"] = None if state is None else state.removeprefix("CHARGE_STATE_")
+    gps = latest.get("GPS_RAW_INT")
+    if gps is not None:
+        out["gps_fix"] = _enum_name("GPS_FIX_TYPE", gps.fix_type, "GPS_FIX_TYPE_")
+        if gps.satellites_visible != 255:
+            out["gps_satellites"] = int(gps.satellites_visible)
+    fence = latest.get("FENCE_STATUS")
+    if fence is not None:
+        out["fence_breaches"] = int(fence.breach_count)
+        out["fence_breached"] = out.get("fence_breached", False) or bool(fence.breach_status)
+    text = latest.get("STATUSTEXT")
+    if text is not None:
+        severity = _enum_name("MAV_SEVERITY", text.severity, "MAV_SEVERITY_") or "?"
+        out["statustext"] = f"{severity}: {text.text}"
+    if pos is not None:
+        vn, ve = pos.vx / 100, pos.vy / 100
+        out["ground_speed"] = float(np.hypot(vn, ve))
+        if pos.hdg != 65535:
+            out["heading"] = pos.hdg / 100
+        target = items.get(seq)
+        if target is not None:
+            north, east, _ = geo.geodetic_to_ned(
+                np.array([pos.lat * 1e-7, target[0]]),
+                np.array([pos.lon * 1e-7, target[1]]),
+                geo.alt,
+            )
+            dn, de = float(north[1] - north[0]), float(east[1] - east[0])
+            dist = float(np.hypot(dn, de))
+            out["distance_to_item"] = dist
+            closing = (vn * dn + ve * de) / dist if dist > 1e-6 else 0.0
+            if closing > ETA_MIN_SPEED:
+                out["eta_to_item"] = dist / closing
+    return out
 
 
 class MonitorThread(MessagePump):

@@ -84,3 +84,72 @@ def test_other_systems_and_reordering_are_not_loss():
     mon.add(other.packet(hb), now=0.0)  # another component has its own sequence
     mon.add(first, now=0.0)  # a repeated packet: gap 255, not 255 lost
     assert mon.received == 3 and mon.lost == 0
+
+
+def test_operator_view_from_the_sitl_battery_gps_fence_and_time_to_the_item():
+    """The built-in vehicle's real telemetry through the monitor (lockstep, real UDP)."""
+    from dcs_gcs.flow import DoubleGyre
+    from dcs_gcs.mission import build_fence, plan_to_mission
+    from sitl.mission_server import Item
+    from sitl.vehicle import SitlConfig, Vehicle
+    from tests.mission.conftest import make_plan
+    from tests.sitl.helpers import Bench, Gcs
+
+    def wire(it):
+        return Item(
+            it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1, it.param2,
+            it.param3, it.param4, int(it.x), int(it.y), float(it.z), it.mission_type,
+        )  # fmt: skip
+
+    plan = make_plan()
+    mission = plan_to_mission(plan)
+    fence = build_fence(plan.spec, DoubleGyre())
+    gcs = Gcs()
+    config = SitlConfig(
+        connect=f"udpout:127.0.0.1:{gcs.port}", lockstep=True, seed=0, params={"SIM_BAT_CAP": 5.0}
+    )
+    vehicle = Vehicle(config)
+    gcs.target = ("127.0.0.1", vehicle.local_address[1])
+    bench = Bench(vehicle, gcs)
+    mon = LinkMonitor(plan.spec.geo, heartbeat_timeout=1e9)
+    mon.set_mission(mission.items)
+
+    def feed() -> float:
+        gcs.poll()
+        now = vehicle.sim_time
+        for msg in gcs.inbox:
+            mon.add(msg, now=now)
+        gcs.inbox = []
+        return now
+
+    try:
+        assert bench.upload([wire(it) for it in fence.items()], 1) == M.MAV_MISSION_ACCEPTED
+        assert bench.upload([wire(it) for it in mission.items]) == M.MAV_MISSION_ACCEPTED
+        assert bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        assert bench.command(M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+        for _ in range(20):
+            bench.run(1.0)
+            now = feed()
+        s = mon.status(now)
+        assert s.armed and s.mission_state == "ACTIVE"
+        assert 0.8 < s.battery_remaining < 1.0 and 16.0 < s.battery_voltage < 16.8
+        assert s.battery_current > 5.0 / 16.8 and s.battery_state == "OK"  # above the idle
+        assert 60 < s.battery_time_remaining < 5 * 3600 / 5.0  # 5 Wh, more than the 5 W idle
+        assert (s.gps_fix, s.gps_satellites) == ("3D_FIX", 12)
+        assert s.fence_present and s.fence_enabled and not s.fence_breached
+        assert s.fence_breaches == 0
+        assert 0.5 < s.ground_speed < 10 and 0 <= s.heading < 360
+        assert s.distance_to_item > 0 and s.eta_to_item is not None
+        target, eta, start = s.mission_seq, s.eta_to_item, now
+        radius = plan.spec.mission.acceptance_radius
+        for _ in range(round(60 / vehicle.clock.dt)):  # until that item is reached
+            vehicle.step()
+            gcs.poll()
+            if any(m.seq == target for m in gcs.take("MISSION_ITEM_REACHED")):
+                break
+        took = vehicle.sim_time - start
+        # reached at the acceptance radius, a little before the centre the ETA is for
+        assert abs(took - (eta - radius / s.ground_speed)) < 1.0, (took, eta)
+    finally:
+        vehicle.stop()
+        gcs.close()
