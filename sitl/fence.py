@@ -53,10 +53,10 @@ class Region:
 
     @property
     def label(self) -> str:
-        what = "circle" if self.circle else "polygon"
-        if self.first == self.last:
-            return f"{self.kind} {what} (item {self.first})"
-        return f"{self.kind} {what} (items {self.first}-{self.last})"
+        """Short (STATUSTEXT holds 50 characters): "exclusion items 4-7"."""
+        if self.circle:
+            return f"{self.kind} circle item {self.first}"
+        return f"{self.kind} items {self.first}-{self.last}"
 
 
 class FenceError(ValueError):

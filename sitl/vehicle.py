@@ -503,7 +503,7 @@ class Vehicle:
             blocked = self.rtl_crossings()
             if blocked:
                 self.statustext(
-                    M.MAV_SEVERITY_CRITICAL, f"RTL denied: way home crosses {blocked[0].label}"
+                    M.MAV_SEVERITY_CRITICAL, f"RTL denied: {blocked[0].label} in the way"
                 )
                 return M.MAV_RESULT_DENIED
         px4 = self.modes.autopilot == "px4"
@@ -714,7 +714,8 @@ class Vehicle:
         """Do a failsafe ``action`` (0 none, 1 warn, 2 hold, 3 RTL) because of ``reason``.
 
         Disarmed, only the warning is sent. HOLD holds at ``hold_at`` (default: here). An
-        RTL whose straight way home crosses the fence holds instead.
+        RTL whose straight way home crosses the fence holds instead (and says so). Texts are
+        kept within STATUSTEXT's 50 characters.
         """
         action = int(action)
         if action == ACTION_NONE:
@@ -728,7 +729,7 @@ class Vehicle:
                 self.statustext(M.MAV_SEVERITY_CRITICAL, f"{reason}: RTL")
                 self._set_mode(self.modes.for_behaviour(Behaviour.RTL))
                 return
-            reason = f"{reason}: way home crosses {blocked[0].label}"
+            self.statustext(M.MAV_SEVERITY_CRITICAL, f"RTL blocked: {blocked[0].label} in the way")
         self.statustext(M.MAV_SEVERITY_CRITICAL, f"{reason}: Hold")
         self._set_mode(self.modes.for_behaviour(Behaviour.HOLD))
         point = self.model.position if hold_at is None else hold_at
@@ -782,14 +783,14 @@ class Vehicle:
         self._gcs_heard = self._link_now()
         if self._link_lost:
             self._link_lost = False
-            self.statustext(M.MAV_SEVERITY_INFO, "Ground station connection regained")
+            self.statustext(M.MAV_SEVERITY_INFO, "GCS link regained")
 
     def _watch_link(self) -> None:
         if self._gcs_heard is None or self._link_lost or not self.armed:
             return
         if self._link_now() - self._gcs_heard > self.params["SIM_DLL_T"]:
             self._link_lost = True
-            self.failsafe(self.params["SIM_DLL_ACT"], "Ground station connection lost")
+            self.failsafe(self.params["SIM_DLL_ACT"], "GCS link lost")
 
     # guidance ----------------------------------------------------------------------
     def _guidance(self, now: float) -> Setpoint | None:

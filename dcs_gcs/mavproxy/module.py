@@ -24,7 +24,13 @@ from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
 from dcs_gcs.mavproxy import work
 from dcs_gcs.mavproxy.flight import FlightError, MissionProgress, StartSequence, start_steps
 from dcs_gcs.mavproxy.jobs import Event, Job, one_line
-from dcs_gcs.mavproxy.upload import RESTART_DELAY, UploadError, UploadWatch, hand_to_wp
+from dcs_gcs.mavproxy.upload import (
+    RESTART_DELAY,
+    UploadError,
+    UploadWatch,
+    hand_to_module,
+    hand_to_wp,
+)
 
 #: The module's name: what ``module load`` / ``module unload`` take.
 NAME = "dcs_gcs.mavproxy"
@@ -68,6 +74,9 @@ class DcsModule(mp_module.MPModule):
             "save": SubCommand(self.cmd_save, "PLAN.json", "save the plan"),
             "load": SubCommand(self.cmd_load, "PLAN.json", "load a saved plan"),
             "upload": SubCommand(self.cmd_upload, "", "upload the mission (wp module)"),
+            "fence": SubCommand(
+                self.cmd_fence, "", "upload the plan's geofence (fence module; fence list)"
+            ),
             "fly": SubCommand(self.cmd_fly, "", "arm, mission mode, start the mission"),
             "record": SubCommand(
                 self.cmd_record, "on [TIME_ORIGIN_S] | off", "record WIND_COV flow samples"
@@ -297,6 +306,25 @@ class DcsModule(mp_module.MPModule):
         self.upload_watch = UploadWatch(count, time.monotonic(), mavutil.mavlink, source)
         self.uploading = self.mission
         self.say_line(f"dcs upload: sending {count} mission items through the wp module")
+
+    def cmd_fence(self, args: list[str]) -> None:
+        """The plan's geofence (domain, keep-outs, land) to MAVProxy's fence module, after
+        the mission is checked against it; the fence module reports the upload."""
+        from dcs_gcs.mission.fence import prepare_mission
+
+        self._nargs(args, "fence", 0, 0)
+        self.need_plan()
+        self.need_vehicle()
+        fence_module = self.module("fence")
+        if fence_module is None:
+            raise DcsError("MAVProxy's fence module is not loaded (module load fence)")
+        if not self.master.mavlink20():
+            raise LinkError("the link is MAVLink 1; fences need MAVLink 2 (--mav20)")
+        mission, warnings = prepare_mission(self.plan, fence=True)
+        for text in warnings:
+            self.say_line(f"dcs fence: warning: {text}")
+        count = hand_to_module(fence_module, mission.fence.items(), mavutil.mavlink)
+        self.say_line(f"dcs fence: sending {count} fence items ({mission.fence.describe()})")
 
     def _upload_news(self, msg: Any, now: float) -> None:
         try:

@@ -86,15 +86,21 @@ def hand_to_wp(wp: Any, mission: Mission, mavlink: Any) -> int:
 
     Returns the number of items. ``wp`` is MAVProxy's wp module instance.
     """
-    loader = wp.wploader
-    target = (wp.target_system, wp.target_component)
-    items = wp_items(mission, mavlink, target, wp.has_location)
+    return hand_to_module(wp, mission.items, mavlink)
+
+
+def hand_to_module(module: Any, items: list[MissionItem], mavlink: Any) -> int:
+    """Replace the items of a MAVProxy mission-item module (``wp``, or ``fence`` with fence
+    items) and start its upload; returns the number of items."""
+    loader = module.wploader
+    target = (module.target_system, module.target_component)
+    items = [_message(it, mavlink, target, bool(module.has_location(it.command))) for it in items]
     loader.clear()
     loader.target_system, loader.target_component = target
     for msg in items:
         loader.add(msg)
     loader.expected_count = loader.count()
-    wp.send_all_waypoints()
+    module.send_all_waypoints()
     return loader.count()
 
 

@@ -173,7 +173,8 @@ class Fence:
     # ------------------------------------------------------------------ geometry
     def crossings(self, a: tuple[float, float], b: tuple[float, float], geo: GeoFrame):
         """``(polygon, metres)`` for each polygon the straight path from lat/lon ``a`` to
-        ``b`` violates: the length inside an exclusion or outside the inclusion."""
+        ``b`` violates: how deep it goes into an exclusion, or its length outside the
+        inclusion."""
         (na, nb), (ea, eb), _ = geo.geodetic_to_ned(
             np.array([a[0], b[0]]), np.array([a[1], b[1]]), geo.alt
         )
@@ -186,7 +187,7 @@ class Fence:
                 if outside > 1e-6:
                     out.append((poly, float(outside)))
             elif shapely.relate_pattern(line, shape, "T********"):
-                out.append((poly, float(shapely.intersection(line, shape).length)))
+                out.append((poly, _depth(shapely.intersection(line, shape), shape)))
         return out
 
     def clearance(self, a: tuple[float, float], b: tuple[float, float], geo: GeoFrame):
@@ -202,6 +203,13 @@ class Fence:
                 if best is None or d < best[1]:
                     best = (poly, d)
         return best
+
+
+def _depth(inside: Any, shape: Any) -> float:
+    """How far the part ``inside`` of a path reaches into ``shape`` (metres, sampled every
+    10 cm along it)."""
+    points = shapely.get_coordinates(shapely.segmentize(inside, 0.1))
+    return float(shapely.distance(shapely.points(points), shape.exterior).max(initial=0.0))
 
 
 def read_qgc_fence(doc: Any, fail) -> Fence:
@@ -338,10 +346,12 @@ def check_mission(mission: Any, fence: Fence, geo: GeoFrame, acceptance_radius: 
     for a, b in itertools.pairwise(points):
         pa, pb = (a.lat, a.lon), (b.lat, b.lon)
         for poly, metres in fence.crossings(pa, pb, geo):
-            where = "leaves" if poly.inclusion else "crosses"
-            problems.append(
-                f"the leg from item {a.seq} to {b.seq} {where} {poly.name} ({metres:.1f} m)"
+            what = (
+                f"leaves {poly.name} for {metres:.2f} m"
+                if poly.inclusion
+                else (f"enters {poly.name} by {metres:.2f} m")
             )
+            problems.append(f"the leg from item {a.seq} to {b.seq} {what}")
         near = fence.clearance(pa, pb, geo)
         if near is not None and near[1] < acceptance_radius:
             best = closest.get(near[0].name)

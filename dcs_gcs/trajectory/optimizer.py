@@ -75,7 +75,13 @@ from dcs_gcs.flow import FlowField
 from dcs_gcs.plan import Trajectory
 from dcs_gcs.trajectory import evaluate
 from dcs_gcs.trajectory.evaluate import LOBATTO_S, LOBATTO_W
-from dcs_gcs.trajectory.regions import SHARPNESS, clearance, masked_boxes, smooth_clearance
+from dcs_gcs.trajectory.regions import (
+    SHARPNESS,
+    clearance,
+    masked_boxes,
+    sealed_to_edges,
+    smooth_clearance,
+)
 from dcs_gcs.trajectory.symbolic import SymbolicFlow
 
 #: Most solves per request (the first plus margin refinements).
@@ -222,7 +228,7 @@ class TrajectoryOptimizer:
         self.sigma = float(sigma)
         self.bounds = flow.bounds
         user = np.asarray(keep_out, dtype=float).reshape(-1, 4)
-        self.boxes = np.vstack([user, masked_boxes(flow)])
+        self.boxes = sealed_to_edges(np.vstack([user, masked_boxes(flow)]), flow.bounds)
         self.symbolic = SymbolicFlow(flow)
         self.S = m + 1
         self.N = self.S * nodes

@@ -55,6 +55,23 @@ def masked_boxes(flow: FlowField) -> np.ndarray:
     return np.asarray(boxes, dtype=float).reshape(-1, 4)
 
 
+def sealed_to_edges(boxes: np.ndarray, bounds, tol: float = 1e-9) -> np.ndarray:
+    """Boxes that reach the domain's edge extended well beyond it, so that no path runs in
+    the zero-width gap between such a box and the edge (the domain constraint holds only to
+    the solver's tolerance: a path along ``y = ymin`` under a box from ``ymin`` up would
+    otherwise count as clear of it while the vehicle flies inside it)."""
+    out = np.array(boxes, dtype=float).reshape(-1, 4)
+    if not len(out):
+        return out
+    pad = max(bounds.width, bounds.height)
+    eps = tol * pad
+    out[out[:, 0] <= bounds.xmin + eps, 0] = bounds.xmin - pad
+    out[out[:, 1] >= bounds.xmax - eps, 1] = bounds.xmax + pad
+    out[out[:, 2] <= bounds.ymin + eps, 2] = bounds.ymin - pad
+    out[out[:, 3] >= bounds.ymax - eps, 3] = bounds.ymax + pad
+    return out
+
+
 def clearance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Clearance ``(...,)`` of points ``(..., 2)`` from the nearest box (+inf with no boxes)."""
     points = np.asarray(points, dtype=float)

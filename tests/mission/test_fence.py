@@ -130,7 +130,7 @@ def test_a_mission_through_a_keep_out_is_refused_naming_the_legs():
     with pytest.raises(FenceViolation) as err:
         check_mission(mission, fence, plan.spec.geo, 2.0)
     text = str(err.value)
-    assert "crosses keep-out 1" in text and "nothing was uploaded" in text
+    assert "enters keep-out 1 by " in text and "nothing was uploaded" in text
     assert err.value.exit_code == 4
 
 

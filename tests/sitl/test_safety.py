@@ -96,7 +96,7 @@ def test_a_mission_through_an_exclusion_breaches_and_holds_outside_it(bench):
         if bench.vehicle.fence_state.breached:
             break
     assert bench.vehicle.fence_state.breached, "the vehicle never reached the box"
-    assert any("Geofence breach: exclusion polygon (items 4-7)" in t for t in texts(bench))
+    assert "Geofence breach: exclusion items 4-7: Hold" in texts(bench)
     assert bench.vehicle.mode.name == "HOLD"
     fence = bench.expect("FENCE_STATUS", where=lambda m: m.breach_status == 1)
     assert fence.breach_count == 1 and fence.breach_type == M.FENCE_BREACH_BOUNDARY
@@ -152,7 +152,7 @@ def test_rtl_is_denied_when_the_way_home_crosses_an_exclusion(bench_factory):
     assert b.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
     b.gcs.clear()
     assert b.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_DENIED
-    assert any("RTL denied: way home crosses exclusion polygon" in t for t in texts(b))
+    assert "RTL denied: exclusion items 4-7 in the way" in texts(b)
     assert b.vehicle.mode.name == "HOLD"
     b.gcs.send(M.MAVLink_set_mode_message(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_RTL))
     b.run(0.5)
@@ -169,7 +169,8 @@ def test_a_failsafe_rtl_across_an_exclusion_holds_instead(bench_factory):
     b.gcs.clear()
     b.run(3.0)
     said = texts(b)
-    assert any("Ground station connection lost: way home crosses" in t for t in said), said
+    assert "RTL blocked: exclusion items 4-7 in the way" in said
+    assert "GCS link lost: Hold" in said
     assert b.vehicle.mode.name == "HOLD"
 
 
@@ -181,10 +182,10 @@ def test_lost_ground_station_link_triggers_rtl_and_regained_is_reported(bench_fa
     assert PX4_RTL not in modes(b, 50)  # 1 s of silence: not yet
     seen = modes(b, 2 * 50)
     assert PX4_RTL in seen and b.vehicle.mode.name == "RTL"
-    assert any(t == "Ground station connection lost: RTL" for t in texts(b))
+    assert "GCS link lost: RTL" in texts(b)
     b.gcs.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
     b.run(0.2)
-    assert "Ground station connection regained" in texts(b)
+    assert "GCS link regained" in texts(b)
     assert b.vehicle.mode.name == "RTL"  # not switched back
 
 
