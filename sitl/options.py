@@ -66,18 +66,19 @@ def vehicle_arguments(
     speedup: float = 1.0,
     seed: int = 0,
     flow_options: Mapping[str, Any] | None = None,
+    vehicle: str = "boat",
 ) -> list[str]:
     """``dcs-sitl`` options (without ``--connect``): the flow (with ``--flow-option KEY=JSON``
     for each of a flow file's ``flow_options``: depth, time window, ...), geography,
-    autopilot, start point and flow time, clock, seed and ``--param NAME=VALUE`` for each of
-    ``params``."""
+    autopilot, vehicle, start point and flow time, clock, seed and ``--param NAME=VALUE`` for
+    each of ``params``."""
     options = [
         arg
         for key, value in (flow_options or {}).items()
         for arg in ("--flow-option", f"{key}={json.dumps(_plain(value))}")
     ]
     argv = [
-        *("--flow", flow_source, *options, "--autopilot", autopilot),
+        *("--flow", flow_source, *options, "--autopilot", autopilot, "--vehicle", vehicle),
         *("--lat", repr(geo.lat), "--lon", repr(geo.lon), "--alt", repr(geo.alt)),
         *("--length-scale", repr(geo.length_scale), "--time-scale", repr(geo.time_scale)),
         *("--start", repr(float(start[0])), repr(float(start[1]))),

@@ -36,8 +36,8 @@ def sitl_arguments(
 ) -> tuple[list[str], dict[str, float]]:
     """``dcs-sitl`` options (without ``--connect``) and the parameters among them.
 
-    The spec gives the flow (a file's options passed on), geography, autopilot, start,
-    start time and the vehicle's limits, fitted to the flow where unset
+    The spec gives the flow (a file's options passed on), geography, autopilot, vehicle kind,
+    start, start time and the vehicle's limits, fitted to the flow where unset
     (:func:`vehicle_limits`: the plan is made to fit the vehicle, not the other way
     round). With a plan, the vehicle starts where the trajectory does and measures the flow
     with Gaussian noise of ``noise`` times the flow's RMS speed (``flow`` is loaded from
@@ -57,6 +57,7 @@ def sitl_arguments(
         spec.flow.source,
         spec.geo,
         autopilot=spec.mission.autopilot,
+        vehicle=spec.mission.vehicle,
         start=start,
         t0=t0,
         params=params,
