@@ -25,11 +25,14 @@ for ``dcs-gcs reconstruct``; :func:`flight_start` finds the start in a log witho
 
 A vehicle that stops answering raises :class:`~dcs_gcs.link.offboard.VehicleLost` (a
 :class:`~dcs_gcs.errors.LinkError` naming the link and the vehicle) after HOLD was tried;
-the log is closed and kept either way.
+one that leaves its mission mode by itself (a failsafe: geofence, battery, link loss)
+raises :class:`MissionInterrupted` with the mode and its latest STATUSTEXTs; the log is
+closed and kept either way.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import math
@@ -45,7 +48,7 @@ import numpy as np
 from dcs_gcs.errors import Cancelled, LinkError
 from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.link.commands import PymavlinkControl, is_armed, is_mode
-from dcs_gcs.link.connection import MavConnection, mavlink, parse_target
+from dcs_gcs.link.connection import MavConnection, mavlink, mavutil, parse_target
 from dcs_gcs.link.mission_client import MissionClient
 from dcs_gcs.link.offboard import (
     DEFAULT_RATE,
@@ -132,8 +135,14 @@ def sidecar_path(log: str | Path) -> Path:
 
 
 # --------------------------------------------------------------------------- mission mode
+class MissionInterrupted(LinkError):
+    """The vehicle left the mission by itself (a failsafe: fence, battery, link loss)."""
+
+
 class _MissionWatch:
-    """MISSION_CURRENT and MISSION_ITEM_REACHED of the vehicle, from the reader thread."""
+    """MISSION_CURRENT, MISSION_ITEM_REACHED, the mode and STATUSTEXT of the vehicle, from
+    the reader thread. ``left``: the mode a HEARTBEAT reported after the vehicle had been
+    seen in its mission mode since the start (None while it stays in it)."""
 
     def __init__(self, conn: MavConnection, start_seq: int):
         self.conn = conn
@@ -144,11 +153,21 @@ class _MissionWatch:
         self.started = False
         self.at_start: float | None = None  # vehicle seconds when the start item was reached
         self.stamp: float | None = None
+        self.in_mission = False
+        self.left: str | None = None
+        self.texts: collections.deque[str] = collections.deque(maxlen=5)
 
     def __call__(self, msg: Any) -> None:
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.conn.target:
             return
         kind = msg.get_type()
+        if kind == "STATUSTEXT":
+            self.texts.append(str(msg.text))
+        elif kind == "HEARTBEAT" and self.started:
+            if is_mode(msg, "mission"):
+                self.in_mission = True
+            elif self.in_mission and self.left is None:
+                self.left = mavutil.mode_string_v10(msg)
         if hasattr(msg, "time_boot_ms"):
             self.stamp = msg.time_boot_ms * 1e-3
         if kind == "MISSION_ITEM_REACHED" and self.started:
@@ -270,6 +289,12 @@ def _fly_mission(
                 report(stage, len(items), len(items), "mission complete")
                 break
             report(stage, result.reached, len(items), f"item {watch.current}")
+            if watch.left is not None:
+                said = f": {'; '.join(watch.texts)}" if watch.texts else ""
+                raise MissionInterrupted(
+                    f"the vehicle left the mission at item {watch.current} of {len(items)} "
+                    f"and is in {watch.left}{said}"
+                )
             if clock.now() > deadline:
                 raise LinkError(
                     f"mission not finished {deadline - started:.0f} s (vehicle time) after "

@@ -338,14 +338,19 @@ def _inset(pieces: list[Any], tol: float, land: Any) -> list[Any]:
 # --------------------------------------------------------------------------- checking
 def check_mission(mission: Any, fence: Fence, geo: GeoFrame, acceptance_radius: float) -> list[str]:
     """Raise :class:`FenceViolation` if a leg between consecutive positional items of
-    ``mission`` crosses an exclusion or leaves the inclusion; returns warnings for legs that
-    pass within ``acceptance_radius`` metres of an exclusion."""
+    ``mission`` goes into an exclusion (by more than
+    :data:`~dcs_gcs.mission.items.CHORD_TOLERANCE`, 1 cm) or leaves the inclusion; returns
+    warnings for legs that pass within ``acceptance_radius`` metres of an exclusion."""
+    from dcs_gcs.mission.items import CHORD_TOLERANCE
+
     points = mission.path_items
     problems, warnings = [], []
     closest: dict[str, tuple[float, int, int]] = {}
     for a, b in itertools.pairwise(points):
         pa, pb = (a.lat, a.lon), (b.lat, b.lon)
         for poly, metres in fence.crossings(pa, pb, geo):
+            if not poly.inclusion and metres <= CHORD_TOLERANCE:
+                continue  # a rounding error where the path touches the box
             what = (
                 f"leaves {poly.name} for {metres:.2f} m"
                 if poly.inclusion
@@ -366,9 +371,9 @@ def check_mission(mission: Any, fence: Fence, geo: GeoFrame, acceptance_radius: 
             + ": nothing was uploaded"
         )
     for name, (metres, sa, sb) in closest.items():
-        if math.isfinite(metres) and metres > 0:
+        if math.isfinite(metres):
             warnings.append(
-                f"the leg from item {sa} to {sb} passes {metres:.1f} m from {name}, within the "
+                f"the leg from item {sa} to {sb} passes {metres:.2f} m from {name}, within the "
                 f"acceptance radius {acceptance_radius:g} m: the vehicle's tracking may breach it"
             )
     return warnings
@@ -377,20 +382,20 @@ def check_mission(mission: Any, fence: Fence, geo: GeoFrame, acceptance_radius: 
 # --------------------------------------------------------------------------- a plan's
 def plan_fence(plan: Any, flow: Any = None) -> Fence:
     """The fence of ``plan``'s spec over its flow (loaded from the spec if not given)."""
-    spec = plan.spec
-    if flow is None:
-        from dcs_gcs.errors import DcsError
-        from dcs_gcs.flow import load_flow
+    return build_fence(plan.spec, _plan_flow(plan) if flow is None else flow)
 
-        try:
-            flow = load_flow(spec.flow.source, **spec.flow.double_gyre_params())
-        except DcsError as exc:
-            exc.args = (
-                f"the geofence needs the plan's flow: {exc} (mission.fence = false, or "
-                "--no-fence, to fly without a fence)",
-            )
-            raise
-    return build_fence(spec, flow)
+
+def _plan_flow(plan: Any) -> Any:
+    """The plan's flow, or its error with a hint (the fence and its checks need it)."""
+    from dcs_gcs.errors import DcsError
+    from dcs_gcs.flow import load_flow
+
+    spec = plan.spec
+    try:
+        return load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+    except DcsError as exc:
+        exc.args = (f"the geofence and the mission's check need the plan's flow: {exc}",)
+        raise
 
 
 def prepare_mission(
@@ -405,9 +410,13 @@ def prepare_mission(
     little of the land).
     """
     from dcs_gcs.mission.items import plan_to_mission
+    from dcs_gcs.trajectory.regions import masked_boxes
 
-    mission = plan_to_mission(plan, vehicle=vehicle)
     spec = plan.spec
+    if flow is None:
+        flow = _plan_flow(plan)
+    boxes = np.vstack([np.asarray(spec.planner.keep_out).reshape(-1, 4), masked_boxes(flow)])
+    mission = plan_to_mission(plan, vehicle=vehicle, avoid=boxes)
     geofence = plan_fence(plan, flow)
     warnings = check_mission(mission, geofence, spec.geo, spec.mission.acceptance_radius)
     if geofence.land is not None and geofence.land.warning:

@@ -29,6 +29,7 @@ conversions go through :class:`dcs_gcs.geo.GeoFrame`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -39,6 +40,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from dcs_gcs.errors import SpecError
 from dcs_gcs.geo import GeoFrame
 from dcs_gcs.plan import Plan
+
+#: Metres a straight leg between items may go into a box to avoid (far below GPS precision:
+#: a spline that touches a box has legs a rounding error inside it).
+CHORD_TOLERANCE = 0.01
+#: Most times one leg is split to keep clear of the boxes (each split shrinks the cut ~4x).
+CHORD_SPLITS = 8
 
 MISSION_TYPES = {
     "mission": mavlink.MAV_MISSION_TYPE_MISSION,
@@ -238,14 +245,18 @@ def plan_to_mission(
     speed_tolerance: float = 0.05,
     resolution: int = 64,
     vehicle: str | None = None,
+    avoid: np.ndarray | None = None,
 ) -> Mission:
     """Turn a plan into mission items (see the module docstring for the layout).
 
     ``speed_tolerance``: relative speed change below which no new DO_CHANGE_SPEED item is
     emitted (0 emits one before every leg); ``resolution``: samples per spline segment used
     to measure arc length; ``vehicle`` the kind of vehicle (default ``spec.mission.vehicle``;
-    ``"copter"`` gets a NAV_TAKEOFF). Raises :class:`SpecError` for a plan whose trajectory
-    does not pass through its ordered waypoints.
+    ``"copter"`` gets a NAV_TAKEOFF); ``avoid`` boxes ``(K, 4)`` (domain units; default the
+    spec's keep-outs) the straight legs between items must stay out of: where the spline
+    hugs a box, a leg that cuts its corner is split at the spline's midpoint until it enters
+    by at most :data:`CHORD_TOLERANCE` metres. Raises :class:`SpecError` for a plan whose
+    trajectory does not pass through its ordered waypoints.
     """
     spec, traj = plan.spec, plan.trajectory
     geo, params = spec.geo, spec.mission
@@ -276,6 +287,8 @@ def plan_to_mission(
         times.extend(taus)
         kinds.extend(["path"] * (len(pts) - 1))
         kinds.append("sensing" if leg + 1 < nodes.size - 1 else "goal")
+    boxes = np.asarray(spec.planner.keep_out if avoid is None else avoid, dtype=float)
+    points, times, kinds = _clear_of(traj, points, times, kinds, boxes.reshape(-1, 4), geo)
     xy = np.array(points)
     lat, lon = geo.domain_to_geodetic(xy[:, 0], xy[:, 1], params.altitude)
     north, east = geo.domain_to_ned(xy[:, 0], xy[:, 1])
@@ -359,6 +372,52 @@ def _densify(traj, a: int, b: int, end: np.ndarray, geo: GeoFrame, spacing: floa
     pts = list(traj.at(taus)[0])
     pts[-1] = np.asarray(end, dtype=float)
     return pts, [float(t) for t in taus]
+
+
+def _chord_depth(a: np.ndarray, b: np.ndarray, boxes: np.ndarray) -> float:
+    """How far (domain units) the straight chord from ``a`` to ``b`` goes into ``boxes``:
+    the largest, along the chord, of the depth ``min(x - xmin, xmax - x, y - ymin, ymax - y)``,
+    exactly (a concave piecewise-linear function of the position along the chord: its
+    maximum is at an end or where two of the four distances are equal)."""
+    d = b - a
+    # the four distances at s in [0, 1]: c0 + c1 * s, shape (K, 4)
+    c0 = np.column_stack(
+        [a[0] - boxes[:, 0], boxes[:, 1] - a[0], a[1] - boxes[:, 2], boxes[:, 3] - a[1]]
+    )
+    c1 = np.array([d[0], -d[0], d[1], -d[1]])[None, :].repeat(len(boxes), axis=0)
+    cand = [np.zeros(len(boxes)), np.ones(len(boxes))]
+    for i, j in itertools.combinations(range(4), 2):
+        slope = c1[:, i] - c1[:, j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cand.append(np.clip(np.where(slope != 0, (c0[:, j] - c0[:, i]) / slope, 0.0), 0, 1))
+    s = np.stack(cand, axis=1)  # (K, C)
+    depth = (c0[:, None, :] + c1[:, None, :] * s[:, :, None]).min(axis=2)
+    return float(max(depth.max(), 0.0))
+
+
+def _clear_of(traj, points, times, kinds, boxes: np.ndarray, geo: GeoFrame):
+    """Split chords that cut into ``boxes`` by more than half :data:`CHORD_TOLERANCE` at the
+    spline's midpoint time (at most :data:`CHORD_SPLITS` times each)."""
+    if not len(boxes):
+        return points, times, kinds
+    limit = 0.5 * CHORD_TOLERANCE / geo.length_scale
+    out_p, out_t, out_k = [points[0]], [times[0]], [kinds[0]]
+    for k in range(1, len(points)):
+        pending = [(points[k], times[k], kinds[k], 0)]
+        while pending:
+            b, tb, kb, depth = pending[-1]
+            a, ta = out_p[-1], out_t[-1]
+            if depth >= CHORD_SPLITS or _chord_depth(np.asarray(a), np.asarray(b), boxes) <= limit:
+                out_p.append(b)
+                out_t.append(tb)
+                out_k.append(kb)
+                pending.pop()
+                continue
+            tm = 0.5 * (ta + tb)
+            mid = traj.at(tm)[0]
+            pending[-1] = (b, tb, kb, depth + 1)
+            pending.append((mid, tm, "path", depth + 1))
+    return out_p, out_t, out_k
 
 
 def _speed_item(seq: int, speed: float) -> MissionItem:

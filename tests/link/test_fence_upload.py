@@ -124,3 +124,17 @@ def test_a_mission_across_a_keep_out_is_refused_and_forced_through_meets_the_fen
                         break
         assert "Geofence breach: exclusion items 4-7: Hold" in texts, texts
         assert mode == 0x03040000
+
+
+def test_fly_stops_with_the_reason_when_a_low_battery_sends_the_vehicle_home(sitl, plan_factory):
+    from dcs_gcs.link.fly import MissionInterrupted, fly
+
+    # 1 Wh at 16 %: LOW (15 %) after about 0.01 Wh, a few seconds into the mission
+    url, _ = sitl("--param", "SIM_MAX_SPD=10", "--param", "SIM_BAT_CAP=1", "--param",
+                  "SIM_BAT_START=0.16")  # fmt: skip
+    with pytest.raises(MissionInterrupted) as err:
+        fly(plan_factory(), url, timeout=10.0)
+    text = str(err.value)
+    assert "the vehicle left the mission at item" in text and "is in RTL" in text
+    assert "Low battery: 15% left: RTL" in text
+    assert err.value.exit_code == 3
