@@ -201,6 +201,19 @@ def test_keep_out_box_is_never_entered(gyre):
     assert res.clearance > 0
 
 
+def test_a_keep_out_reaching_the_domain_edge_leaves_no_gap_along_it(gyre):
+    from dcs_gcs.trajectory.regions import sealed_to_edges
+
+    box = [0.9, 1.1, 0.0, 0.4]  # from the bottom edge up: the way is over it, not under it
+    sealed = sealed_to_edges(np.array([box, [0.2, 0.3, 0.4, 0.5]]), gyre.bounds)
+    assert sealed[0, 2] < -1.0 and sealed[0, 3] == 0.4 and list(sealed[1]) == [0.2, 0.3, 0.4, 0.5]
+    opt = TrajectoryOptimizer(gyre, 0, nodes=12, keep_out=[box])
+    res = opt.solve(np.vstack([[0.5, 0.05], [1.5, 0.05]]), weights=(1.0, 0.0, 1.0))
+    _, pos, _ = dense(res.trajectory, 400)
+    under = (pos[:, 0] > box[0]) & (pos[:, 0] < box[1])
+    assert pos[under, 1].min() >= box[3] - 1e-6  # it goes over the box
+
+
 @pytest.mark.parametrize(
     ("point", "match"),
     [
