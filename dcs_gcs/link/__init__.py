@@ -52,7 +52,8 @@ Public API (import from the submodules; this package imports nothing itself):
     ``MavsdkLink(url | conn=MavConnection, *, target=(1, 1), timeout=5.0)``: the same
     controls as ``PymavlinkControl`` plus ``upload(items, *, verify=True, home_item=False,
     attempts=1, progress=None) -> UploadResult``, ``download()``, ``clear()``,
-    ``mission_progress()``, ``mission_finished()``, ``close()``. Errors: the mission
+    ``mission_progress()``, ``mission_finished()``, ``upload_fence(items, *, attempts=1)
+    -> UploadResult`` (MissionRaw's geofence transfer), ``close()``. Errors: the mission
     client's named errors, ``MavsdkUnsupported`` (signing, components other than 1).
 :mod:`dcs_gcs.link.offboard`
     ``OffboardStreamer(conn, plan, control=None, *, rate=20.0, prestream=1.0, arm=True,
@@ -62,13 +63,20 @@ Public API (import from the submodules; this package imports nothing itself):
 :mod:`dcs_gcs.link.fly`
     ``fly(plan, url, mode="mission" | "offboard", via="pymavlink" | "mavsdk", log=None,
     arm=True, progress=None, stop_event=None, *, target, signing_key, timeout, rate,
-    heartbeat_timeout, attempts, baud) -> FlightResult``; ``flight_start(log)``;
+    heartbeat_timeout, attempts, baud, fence=None, confirm=None) -> FlightResult`` (the
+    mission checked against the plan's geofence, ``confirm(summary, warnings) -> bool``
+    asked before anything is sent, the fence uploaded first); ``MissionInterrupted`` (the
+    vehicle left its mission by itself); ``vehicle_kind(heartbeat)``; ``flight_start(log)``;
     ``sidecar_path(log)`` (``LOG.json``).
 :mod:`dcs_gcs.link.flight_log`
     ``read_flight(log, plan, *, t0=None, time_origin=0.0 | "start", source=(1, 1)) ->
     FlightLog`` (``samples``, plan-aligned ``track``, the sensor's ``noise``, ``t0``,
     ``time_origin``), which :func:`dcs_gcs.analysis.review_flight` takes; unreadable or
     sample-less logs are :class:`dcs_gcs.errors.DcsError` (2).
+:mod:`dcs_gcs.link.monitor`
+    ``LinkMonitor(geo, ...)``: ``add(msg)``, ``set_mission(items)``, ``status() ->
+    VehicleStatus`` (mode, armed, position, link quality, ground speed, heading, battery,
+    GPS, geofence, latest STATUSTEXT, distance and time to the current item).
 
 Every other error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
 """
