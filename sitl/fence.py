@@ -146,6 +146,10 @@ class Fence:
         self.groups: dict[int, list[Region]] = {}
         for r in self.inclusions:
             self.groups.setdefault(r.group, []).append(r)
+        # one vectorised shapely call per step, not one per region
+        self._exclusion_shapes = np.array([r.shape for r in self.exclusions], dtype=object)
+        self._inclusion_shapes = np.array([r.shape for r in self.inclusions], dtype=object)
+        self._inclusion_groups = np.array([r.group for r in self.inclusions])
 
     @classmethod
     def from_items(cls, items, to_ned: Callable[[float, float], tuple[float, float]]) -> Fence:
@@ -157,9 +161,10 @@ class Fence:
     def breach(self, point: np.ndarray) -> Region | None:
         """The region ``point`` (north, east, ...) violates, or None."""
         n, e = float(point[0]), float(point[1])
-        for r in self.exclusions:
-            if shapely.contains_xy(r.shape, n, e):
-                return r
+        if len(self._exclusion_shapes):
+            inside = shapely.contains_xy(self._exclusion_shapes, n, e)
+            if inside.any():
+                return self.exclusions[int(np.argmax(inside))]
         return self._left_inclusion(n, e)
 
     def _left_inclusion(self, n: float, e: float) -> Region | None:
@@ -167,10 +172,11 @@ class Fence:
         the first inclusion it is outside of."""
         if not self.groups:
             return None
-        for group in self.groups.values():
-            if all(shapely.contains_xy(r.shape, n, e) for r in group):
+        inside = shapely.contains_xy(self._inclusion_shapes, n, e)
+        for gid in self.groups:
+            if inside[self._inclusion_groups == gid].all():
                 return None
-        return next(r for r in self.inclusions if not shapely.contains_xy(r.shape, n, e))
+        return self.inclusions[int(np.argmin(inside))]
 
     def crossings(self, a: np.ndarray, b: np.ndarray) -> list[Region]:
         """Regions the straight path from ``a`` to ``b`` violates: exclusions it passes
