@@ -6,6 +6,7 @@ from dcs_gcs.flow.base import Bounds, FlowField, Grid
 from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import MIN_SNAPSHOTS, GriddedFlow
 from dcs_gcs.flow.io import BUILTIN_FLOWS, load_flow, load_netcdf, load_npz, save_npz
+from dcs_gcs.flow.masks import masked_boxes
 from dcs_gcs.flow.measurements import FlowSamples, Track
 from dcs_gcs.flow.multi_gyre import MultiGyre
 from dcs_gcs.flow.snapshots import Snapshots, sample
@@ -25,6 +26,7 @@ __all__ = [
     "load_flow",
     "load_netcdf",
     "load_npz",
+    "masked_boxes",
     "sample",
     "save_npz",
 ]

@@ -273,7 +273,7 @@ def _box_polygon(inclusion: bool, box, geo: GeoFrame, name: str) -> FencePolygon
 def land_polygons(flow: Any, budget: int, geo: GeoFrame) -> tuple[list[Any], LandSummary | None]:
     """Hole-free shapely polygons (domain units) inside the flow's masked cells with at most
     ``budget`` vertices in all, and their :class:`LandSummary` (None without land)."""
-    from dcs_gcs.trajectory.regions import masked_boxes
+    from dcs_gcs.flow import masked_boxes
 
     boxes = masked_boxes(flow)
     if not len(boxes):
@@ -409,8 +409,8 @@ def prepare_mission(
     cross it). Returns the mission and warnings (near misses, a land fence that covers
     little of the land).
     """
+    from dcs_gcs.flow import masked_boxes
     from dcs_gcs.mission.items import plan_to_mission
-    from dcs_gcs.trajectory.regions import masked_boxes
 
     spec = plan.spec
     if flow is None:

@@ -15,44 +15,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from dcs_gcs.flow import FlowField
+from dcs_gcs.flow import masked_boxes
+
+__all__ = ["SHARPNESS", "clearance", "masked_boxes", "sealed_to_edges", "smooth_clearance"]
 
 #: Sharpness of the smooth clearance, per unit of the domain's larger side.
 SHARPNESS = 400.0
-
-
-def masked_boxes(flow: FlowField) -> np.ndarray:
-    """Rectangles ``(K, 4)`` covering the invalid cells of a gridded flow (none otherwise)."""
-    valid = getattr(flow, "valid", None)
-    if valid is None or valid.all():
-        return np.zeros((0, 4))
-    x, y = np.asarray(flow.x, dtype=float), np.asarray(flow.y, dtype=float)
-    ex = np.concatenate([[x[0]], (x[1:] + x[:-1]) / 2, [x[-1]]])
-    ey = np.concatenate([[y[0]], (y[1:] + y[:-1]) / 2, [y[-1]]])
-    boxes: list[list[float]] = []
-    open_runs: dict[tuple[int, int], int] = {}  # (ix0, ix1) -> index into boxes
-    for iy in range(valid.shape[0]):
-        runs, ix = [], 0
-        row = ~valid[iy]
-        while ix < row.size:
-            if row[ix]:
-                start = ix
-                while ix < row.size and row[ix]:
-                    ix += 1
-                runs.append((start, ix))
-            else:
-                ix += 1
-        still_open = {}
-        for run in runs:
-            if run in open_runs:
-                k = open_runs[run]
-                boxes[k][3] = ey[iy + 1]
-            else:
-                k = len(boxes)
-                boxes.append([ex[run[0]], ex[run[1]], ey[iy], ey[iy + 1]])
-            still_open[run] = k
-        open_runs = still_open
-    return np.asarray(boxes, dtype=float).reshape(-1, 4)
 
 
 def sealed_to_edges(boxes: np.ndarray, bounds, tol: float = 1e-9) -> np.ndarray:

@@ -109,7 +109,7 @@ def test_land_becomes_exclusions_inside_the_mask_within_the_vertex_budget():
 
 
 def _boxes(flow):
-    from dcs_gcs.trajectory.regions import masked_boxes
+    from dcs_gcs.flow import masked_boxes
 
     return masked_boxes(flow)
 
