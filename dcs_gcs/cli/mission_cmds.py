@@ -24,8 +24,6 @@ from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn
 
-FENCE_TYPE = 1  #: MAV_MISSION_TYPE_FENCE (pymavlink is imported by the commands only)
-
 FORMATS = {"plan": ".plan", "wpl": ".waypoints"}
 
 
@@ -145,6 +143,7 @@ def upload_pymavlink(mission: Any, args: argparse.Namespace, progress: ProgressF
     """Upload with the pymavlink mission client and verify by download."""
     from dcs_gcs.link.connection import connect, parse_target
     from dcs_gcs.link.mission_client import MissionClient
+    from dcs_gcs.mission.fence import FENCE_TYPE
 
     conn = connect(
         args.connect,

@@ -375,15 +375,19 @@ class VehicleView(Vertical):
 
     @work(thread=True, group="upload")
     def _upload(self, conn: Any, plan: Any) -> None:
+        from dcs_gcs.link.fly import vehicle_kind
         from dcs_gcs.link.mission_client import MissionClient
-        from dcs_gcs.mission import plan_to_mission
+        from dcs_gcs.mission.fence import FENCE_TYPE, prepare_mission
 
         def progress(done: int, total: int, label: str) -> None:
             self.post_message(self.UploadProgress(done, total, label))
 
-        try:
-            mission = plan_to_mission(plan)
-            result = MissionClient(conn).upload(
+        try:  # checked against the geofence (refused if it crosses it), the fence first
+            mission, _ = prepare_mission(plan, vehicle=vehicle_kind(conn.last_heartbeat))
+            client = MissionClient(conn)
+            if mission.fence is not None:
+                client.upload(mission.fence.items(), mission_type=FENCE_TYPE, progress=progress)
+            result = client.upload(
                 mission.items, home_item=mission.has_home_item, progress=progress
             )
         except DcsError as exc:
