@@ -22,7 +22,7 @@ from textual.widgets import Input, Label, Select, Static
 
 from dcs_gcs.errors import SpecError
 from dcs_gcs.flow.options import AXES, DEPTH_METHODS, LOADS, STAGGERS
-from dcs_gcs.spec import AUTOPILOTS, METHODS, ORDERINGS, SPEED_LIMITS, MissionSpec
+from dcs_gcs.spec import AUTOPILOTS, METHODS, ORDERINGS, SPEED_LIMITS, VEHICLES, MissionSpec
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,11 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("mission", "hold_time", "hold s"),
     Field("mission", "spacing", "spacing"),
     Field("mission", "autopilot", "autopilot", AUTOPILOTS),
+    Field("mission", "vehicle", "vehicle", VEHICLES),
+    Field("mission", "confirm", "confirm"),
+    Field("mission", "fence", "fence"),
+    Field("mission", "fence_margin", "fence m"),
+    Field("mission", "fence_vertices", "fence vtx"),
     Field("flow", "A", "gyre A"),
     Field("flow", "epsilon", "gyre eps"),
     Field("flow", "omega", "gyre omega"),
