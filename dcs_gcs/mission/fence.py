@@ -388,11 +388,9 @@ def plan_fence(plan: Any, flow: Any = None) -> Fence:
 def _plan_flow(plan: Any) -> Any:
     """The plan's flow, or its error with a hint (the fence and its checks need it)."""
     from dcs_gcs.errors import DcsError
-    from dcs_gcs.flow import load_flow
 
-    spec = plan.spec
     try:
-        return load_flow(spec.flow.source, **spec.flow.double_gyre_params())
+        return plan.spec.flow.open()
     except DcsError as exc:
         exc.args = (f"the geofence and the mission's check need the plan's flow: {exc}",)
         raise
