@@ -15,6 +15,8 @@ from textual.widgets import Input, Label, Sparkline, Static
 
 from dcs_gcs.tui.widgets.field_map import FieldMap
 
+#: Smallest energy fraction a spectrum bar shows; below it the SVD resolves nothing.
+SPECTRUM_FLOOR = 1e-12
 #: POD modes shown in the spectrum (the CLI's `modes` command reports the same energies).
 SPECTRUM_MODES = 10
 
@@ -214,7 +216,9 @@ class FlowView(Vertical):
         self.data = data = event.data
         pod, snaps = data.pod, data.snapshots
         per_mode = np.diff(np.concatenate([[0.0], pod.energy_[:SPECTRUM_MODES]]))
-        logs = np.log10(np.clip(per_mode, 1e-16, None)) + 16
+        # Energies below SPECTRUM_FLOOR are rounding (differences of the cumulative energy
+        # in double precision): drawn as empty, so that rounding does not shade the bars.
+        logs = np.log10(np.clip(per_mode, SPECTRUM_FLOOR, None) / SPECTRUM_FLOOR)
         self.query_one("#flow-spectrum", Sparkline).data = list(logs)
         lines = [f"{k + 1:>2}: {100 * e:.4f} %" for k, e in enumerate(pod.energy_[:4])]
         lines.append(f"99 %: {pod.modes_for(0.99)} modes")
