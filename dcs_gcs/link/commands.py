@@ -22,8 +22,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from pymavlink import mavutil
+
 from dcs_gcs.errors import LinkError
-from dcs_gcs.link.connection import MavConnection, mavlink, mavutil
+from dcs_gcs.link.connection import MavConnection, mavlink
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: position and velocity used, acceleration, yaw
 #: and yaw rate ignored (the bits are *ignore* flags).

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import os
 import re
 import select
 import threading
@@ -32,15 +31,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.errors import LinkError
-from dcs_gcs.link.tlog import TlogWriter
-
-os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported: MAVLink 2 framing
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-if mavutil.mavlink is not mavlink:  # mavutil was imported before, with MAVLink 1 or a dialect
-    mavutil.set_dialect("common")  # keep pymavlink's tools (mavwp, ...) consistent with us
+from dcs_gcs.errors import LinkError
+from dcs_gcs.link.tlog import TlogWriter
+
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 DEFAULT_BAUD = 57600
@@ -152,6 +148,27 @@ def parse_signing_key(key: str | bytes) -> bytes:
     return raw
 
 
+def mavlink2_connection(
+    url: ConnectionUrl, *, source_system: int, source_component: int
+) -> mavutil.mavfile:
+    """A pymavlink link (``mavutil.mavfile``) that speaks MAVLink 2 with the ``common``
+    dialect whatever pymavlink's process-wide dialect is: its encoder/decoder is its own,
+    so neither the ``MAVLINK20`` environment variable nor ``mavutil.set_dialect`` is touched.
+    Raises OSError or ValueError when the link cannot be opened."""
+    m = mavutil.mavlink_connection(
+        url.pymavlink(),
+        baud=url.baud,
+        source_system=source_system,
+        source_component=source_component,
+        autoreconnect=False,
+    )
+    m.mav = mavlink.MAVLink(m, srcSystem=source_system, srcComponent=source_component)
+    m.mav.robust_parsing = True
+    m.WIRE_PROTOCOL_VERSION = mavlink.WIRE_PROTOCOL_VERSION
+    m.first_byte = False  # no switch of the process-wide dialect on the first packet
+    return m
+
+
 # --------------------------------------------------------------------------- subscriptions
 class Subscription:
     """A queue of incoming messages that match a filter; use as a context manager.
@@ -237,19 +254,11 @@ class MavConnection:
         if self._m is not None:
             return self
         try:
-            m = mavutil.mavlink_connection(
-                self.url.pymavlink(),
-                baud=self.url.baud,
-                source_system=self.source_system,
-                source_component=self.source_component,
-                dialect="common",
-                autoreconnect=False,
+            m = mavlink2_connection(
+                self.url, source_system=self.source_system, source_component=self.source_component
             )
         except (OSError, ValueError) as exc:
             raise ConnectionFailed(f"{self.url}: cannot open ({exc})") from None
-        if m.WIRE_PROTOCOL_VERSION != "2.0":
-            m.close()
-            raise ConnectionFailed(f"{self.url}: pymavlink is not using MAVLink 2")
         self._m = m
         encoder = m.mav
         encoder.send = self._locked_send  # every sender goes through the lock

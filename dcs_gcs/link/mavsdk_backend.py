@@ -39,7 +39,6 @@ from dcs_gcs.errors import Cancelled, LinkError
 from dcs_gcs.link.commands import CommandDenied, CommandError, CommandTimeout, Setpoint
 from dcs_gcs.link.connection import ConnectionUrl, MavConnection, NoHeartbeat, parse_target
 from dcs_gcs.link.mission_client import (
-    _UNSCALED_FRAMES,
     AckTimeout,
     MissingRequests,
     MissionError,
@@ -48,11 +47,11 @@ from dcs_gcs.link.mission_client import (
     RequestRangeError,
     TransferResult,
     UploadResult,
-    _wire_xy,
     compare_missions,
     result_name,
 )
 from dcs_gcs.mission.items import MissionItem
+from dcs_gcs.mission.wire import from_wire, to_wire
 from dcs_gcs.progress import ProgressFn, report
 
 log = logging.getLogger("dcs_gcs.mavsdk")
@@ -137,44 +136,12 @@ def to_mavsdk(item: MissionItem) -> Any:
     """A ``mavsdk.plugins.mission_raw.MissionItem`` (MISSION_ITEM_INT fields) for ``item``."""
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
-    x, y = _wire_xy(item)
-    return RawItem(
-        item.seq,
-        item.frame,
-        item.command,
-        item.current,
-        item.autocontinue,
-        float(item.param1),
-        float(item.param2),
-        float(item.param3),
-        float(item.param4),
-        x,
-        y,
-        float(item.z),
-        item.mission_type,
-    )
+    return RawItem(*to_wire(item))
 
 
 def from_mavsdk(raw: Any) -> MissionItem:
     """The :class:`MissionItem` of a MAVSDK raw mission item."""
-    item = MissionItem(
-        raw.seq,
-        raw.frame,
-        raw.command,
-        current=raw.current,
-        autocontinue=raw.autocontinue,
-        param1=raw.param1,
-        param2=raw.param2,
-        param3=raw.param3,
-        param4=raw.param4,
-        z=raw.z,
-        mission_type=raw.mission_type,
-    )
-    if raw.frame in _UNSCALED_FRAMES:
-        item.x, item.y = raw.x, raw.y
-    else:
-        item.x, item.y = raw.x / 1e4, raw.y / 1e4
-    return item
+    return from_wire(raw)
 
 
 _log_installed = False

@@ -52,7 +52,8 @@ from typing import Any
 
 from dcs_gcs.errors import Cancelled, LinkError
 from dcs_gcs.link.connection import MavConnection, mavlink
-from dcs_gcs.mission.items import COMPARED_FIELDS, GLOBAL_FRAMES, MissionItem, first_difference
+from dcs_gcs.mission.items import COMPARED_FIELDS, MissionItem, first_difference
+from dcs_gcs.mission.wire import from_message, to_legacy, to_wire
 from dcs_gcs.progress import ProgressFn, report
 
 DEFAULT_TIMEOUT = 1.5
@@ -73,8 +74,6 @@ _PROTOCOL_MESSAGES = (
     "MISSION_ITEM",
     "MISSION_CURRENT",
 )
-# frames whose MISSION_ITEM_INT x/y are not scaled (global: deg * 1e7; mission: raw params)
-_UNSCALED_FRAMES = GLOBAL_FRAMES | {mavlink.MAV_FRAME_MISSION}
 
 
 # --------------------------------------------------------------------------- errors
@@ -328,35 +327,9 @@ class _Upload(_Machine):
     def serve(self, seq: int, legacy: bool) -> None:
         item = self.items[seq]
         if legacy:
-            x, y = (item.lat, item.lon) if item.is_global else (float(item.x), float(item.y))
-            self.send(
-                "mission_item_encode",
-                seq,
-                item.file_frame(),
-                item.command,
-                item.current,
-                item.autocontinue,
-                *item.params,
-                x,
-                y,
-                item.z,
-                self.mission_type,
-            )
+            self.send("mission_item_encode", *to_legacy(item, self.mission_type))
         else:
-            x, y = _wire_xy(item)
-            self.send(
-                "mission_item_int_encode",
-                seq,
-                item.frame,
-                item.command,
-                item.current,
-                item.autocontinue,
-                *item.params,
-                x,
-                y,
-                item.z,
-                self.mission_type,
-            )
+            self.send("mission_item_int_encode", *to_wire(item, self.mission_type))
         self.last_sent = seq
         self.last_legacy = legacy
 
@@ -453,7 +426,7 @@ class _Download(_Machine):
         if msg.seq != len(self.items):
             self.result.reserved += 1  # a duplicate or stale item: the request stands
             return
-        self.items.append(_item_from_message(msg))
+        self.items.append(from_message(msg))
         report(self.progress, len(self.items), self.count, f"download item {msg.seq}")
         if len(self.items) == self.count:
             self.finish()
@@ -681,39 +654,6 @@ def _addressed_to(msg: Any, own: tuple[int, int]) -> bool:
     t_sys = getattr(msg, "target_system", 0)
     t_comp = getattr(msg, "target_component", 0)
     return t_sys in (0, own[0]) and t_comp in (0, own[1])
-
-
-def _wire_xy(item: MissionItem) -> tuple[int, int]:
-    """MISSION_ITEM_INT x/y: global as deg * 1e7, local metres * 1e4 (per the message spec)."""
-    if item.frame in _UNSCALED_FRAMES:
-        return round(float(item.x)), round(float(item.y))
-    return round(float(item.x) * 1e4), round(float(item.y) * 1e4)
-
-
-def _item_from_message(msg: Any) -> MissionItem:
-    """A MISSION_ITEM_INT (or legacy MISSION_ITEM) as a :class:`MissionItem`."""
-    legacy = msg.get_type() == "MISSION_ITEM"
-    frame = MissionItem.wire_frame(msg.frame) if legacy else msg.frame
-    item = MissionItem(
-        msg.seq,
-        frame,
-        msg.command,
-        current=msg.current,
-        autocontinue=msg.autocontinue,
-        param1=msg.param1,
-        param2=msg.param2,
-        param3=msg.param3,
-        param4=msg.param4,
-        z=msg.z,
-        mission_type=getattr(msg, "mission_type", 0),
-    )
-    if legacy and item.is_global:
-        item.x, item.y = round(msg.x * 1e7), round(msg.y * 1e7)
-    elif legacy or frame in _UNSCALED_FRAMES:
-        item.x, item.y = msg.x, msg.y
-    else:
-        item.x, item.y = msg.x / 1e4, msg.y / 1e4
-    return item
 
 
 def _span(seqs: list[int]) -> str:

@@ -161,6 +161,7 @@ class LinkMonitor:
     def status(self, now: float | None = None) -> VehicleStatus:
         """The vehicle's status as of ``now``."""
         from pymavlink import mavutil
+        from pymavlink.dialects.v20 import common as mavlink
 
         now = self.clock() if now is None else now
         with self._lock:
@@ -177,7 +178,7 @@ class LinkMonitor:
         mode, armed, state = "-", False, None
         if hb is not None:
             mode = mavutil.mode_string_v10(hb)
-            armed = bool(hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             state = int(hb.system_status)
         lat = lon = alt = x = y = None
         if pos is not None:
@@ -188,7 +189,7 @@ class LinkMonitor:
         if mission is not None:
             seq = int(mission.seq)
             total = int(getattr(mission, "total", 0) or 0) or None
-            entry = mavutil.mavlink.enums["MISSION_STATE"].get(getattr(mission, "mission_state", 0))
+            entry = mavlink.enums["MISSION_STATE"].get(getattr(mission, "mission_state", 0))
             if entry is not None and getattr(mission, "mission_state", 0):
                 state_name = entry.name.removeprefix("MISSION_STATE_")
         extra = _operator_view(latest, pos, seq, items, self.geo)

@@ -20,6 +20,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 _STAMP = struct.Struct(">Q")
 _MARKER_V1, _MARKER_V2 = 0xFE, 0xFD
 _SIGNATURE_LEN = 13
@@ -105,8 +107,6 @@ def read_tlog(path: str | Path) -> Iterator[tuple[float, Any]]:
     log truncated by a killed process ends that way); records with a bad checksum are
     skipped.
     """
-    from dcs_gcs.link.connection import mavlink  # MAVLink 2 "common" dialect
-
     data = Path(path).read_bytes()
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True

@@ -3,6 +3,8 @@
 - :mod:`.items`: :class:`MissionItem` (a MISSION_ITEM_INT), :class:`Mission`,
   :func:`plan_to_mission`, :func:`items_to_geodetic`, :func:`items_to_domain`,
   :func:`first_difference`.
+- :mod:`.wire`: :func:`~.wire.to_wire` / :func:`~.wire.from_wire` (MISSION_ITEM_INT and
+  MAVSDK's raw item), :func:`~.wire.to_legacy` / :func:`~.wire.from_message` (MISSION_ITEM).
 - :mod:`.qgc_plan`: :func:`write_plan` / :func:`read_plan` (QGC ``.plan`` JSON).
 - :mod:`.wpl`: :func:`write_wpl` / :func:`read_wpl` ("QGC WPL 110"), :func:`write_fence_wpl`.
 - :mod:`.fence`: :class:`Fence` (the geofence: domain, keep-outs, land), :func:`build_fence`,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from dcs_gcs.link.connection import mavlink, mavutil  # MAVLink 2, pymavlink kept consistent
+from dcs_gcs.link.connection import ConnectionUrl, mavlink, mavlink2_connection
 from sitl.launcher import SitlProcess, free_udp_port
 
 HERE = Path(__file__).parent
@@ -129,11 +129,10 @@ class ScriptedPeer:
         component: int = 1,
         signing_key: bytes | None = None,
     ):
-        self.conn = mavutil.mavlink_connection(
-            "udpin:127.0.0.1:0",  # the system picks a free port: no race with other tests
+        self.conn = mavlink2_connection(
+            ConnectionUrl("udpin", "127.0.0.1", 0),  # the system picks a free port: no race
             source_system=system,
             source_component=component,
-            dialect="common",
         )
         self.port = self.conn.port.getsockname()[1]
         self.url = f"udpout:127.0.0.1:{self.port}"

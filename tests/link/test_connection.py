@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import time
 
 import pytest
@@ -209,3 +212,28 @@ def test_signing_matching_key_talks_wrong_key_is_rejected(scripted_peer):
         assert wrong.rejected > 0
     finally:
         wrong.close()
+
+
+def test_import_sets_no_dialect_and_links_speak_mavlink_2(tmp_path):
+    """Importing the link touches neither pymavlink's process-wide dialect nor the
+    environment, the telemetry log imports on its own (no cycle), and a link opened while
+    pymavlink is set to MAVLink 1 still speaks MAVLink 2."""
+    code = (
+        "import os, sys\n"
+        "from pymavlink import mavutil\n"
+        "before = mavutil.mavlink\n"
+        "import dcs_gcs.link.tlog\n"
+        "assert 'dcs_gcs.link.connection' not in sys.modules\n"
+        "from dcs_gcs.link.connection import MavConnection\n"
+        "import dcs_gcs.link.mission_client, dcs_gcs.link.mavsdk_backend\n"
+        "assert mavutil.mavlink is before and 'MAVLINK20' not in os.environ\n"
+        "assert before.WIRE_PROTOCOL_VERSION == '1.0'\n"
+        "with MavConnection('udpin:127.0.0.1:0') as conn:\n"
+        "    assert conn.mav.heartbeat_encode(6, 8, 0, 0, 4).pack(conn.mav)[0] == 0xFD\n"
+        "assert mavutil.mavlink is before and 'MAVLINK20' not in os.environ\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MAVLINK20", "MAVLINK_DIALECT")}
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr

@@ -10,10 +10,11 @@ import time
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from dcs_gcs.errors import LinkError
 from dcs_gcs.link.commands import is_mode
-from dcs_gcs.link.connection import NoHeartbeat, mavutil
+from dcs_gcs.link.connection import NoHeartbeat
 from dcs_gcs.link.fly import flight_start, fly, sidecar_path
 from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
 from dcs_gcs.link.offboard import VehicleLost
