@@ -8,12 +8,17 @@ Fault injection: each datagram in either direction is dropped with probability `
 delayed by ``latency`` simulation seconds (one way). Signing: with a 32-byte key the link signs
 everything it sends and delivers only correctly signed messages; unsigned and wrongly signed
 ones are dropped and counted in :attr:`LinkStats.rejected_unsigned` /
-:attr:`LinkStats.rejected_bad_signature`.
+:attr:`LinkStats.rejected_bad_signature`, and change nothing else: the signature is checked
+before the stream's timestamp is looked at (pymavlink's ``check_signature`` records the
+timestamp of any packet first, so one forged packet with a future timestamp would lock its
+stream out for good), and a ``udpin`` link adds a peer only for a packet it accepts.
 """
 
 from __future__ import annotations
 
+import hashlib
 import heapq
+import hmac
 import itertools
 import socket
 import time
@@ -36,7 +41,7 @@ class LinkConfigError(ValueError):
 class LinkStats:
     """Packet counters of one link."""
 
-    received: int = 0  #: datagrams read from the socket
+    received: int = 0  #: datagrams delivered with at least one accepted message
     sent: int = 0  #: datagrams written to the socket
     dropped_in: int = 0  #: incoming datagrams dropped by loss injection
     dropped_out: int = 0  #: outgoing datagrams dropped by loss injection
@@ -73,6 +78,19 @@ def parse_signing_key(text: str) -> bytes:
     if len(key) != 32:
         raise LinkConfigError(f"signing key must be 32 bytes (64 hex digits), got {len(key)}")
     return key
+
+
+class _Codec(mavlink.MAVLink):
+    """pymavlink's MAVLink 2 codec whose signature check looks at the stream's timestamp
+    only once the signature is known to be right, so a packet that fails it changes no state
+    (pymavlink itself records the timestamp first)."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        signed_part, signature = bytes(msgbuf[:-6]), bytes(msgbuf[-6:])
+        expected = hashlib.sha256(self.signing.secret_key + signed_part).digest()[:6]
+        if not hmac.compare_digest(expected, signature):
+            return False
+        return super().check_signature(msgbuf, srcSystem, srcComponent)
 
 
 class Link:
@@ -118,7 +136,7 @@ class Link:
             self._sock.close()
             raise LinkConfigError(f"{url!r}: cannot open UDP socket ({exc})") from None
         self._sock.setblocking(False)
-        self.mav = mavlink.MAVLink(self, srcSystem=sysid, srcComponent=compid)
+        self.mav = _Codec(self, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.signing = signing_key is not None
         if signing_key is not None:
@@ -130,7 +148,7 @@ class Link:
             self._seen_badsig = 0
         self._copies = 1
         self._order = itertools.count()
-        self._inbox: list[tuple[float, int, bytes]] = []
+        self._inbox: list[tuple[float, int, bytes, tuple[str, int]]] = []
         self._outbox: list[tuple[float, int, bytes]] = []
         self._now = 0.0
 
@@ -214,16 +232,19 @@ class Link:
             except OSError:
                 # ICMP errors from an earlier send surface here on some systems.
                 continue
-            self.stats.received += 1
-            if self._target is None:
-                self._peers.pop(addr, None)
-                self._peers[addr] = time.monotonic()
-                while len(self._peers) > MAX_PEERS:
-                    self._peers.pop(next(iter(self._peers)))
             if self.loss and self._rng.random() < self.loss:
                 self.stats.dropped_in += 1
                 continue
-            heapq.heappush(self._inbox, (self._now + self.latency, next(self._order), data))
+            due = self._now + self.latency
+            heapq.heappush(self._inbox, (due, next(self._order), data, addr))
+
+    def _heard(self, addr: tuple[str, int]) -> None:
+        """Answer ``addr`` from now on (``udpin``): it sent a message we accept."""
+        if self._target is None:
+            self._peers.pop(addr, None)
+            self._peers[addr] = time.monotonic()
+            while len(self._peers) > MAX_PEERS:
+                self._peers.pop(next(iter(self._peers)))
 
     def receive(self, now: float) -> list:
         """Messages due at simulation time ``now`` (correctly signed ones, if signing)."""
@@ -231,13 +252,18 @@ class Link:
         self._read_socket()
         out = []
         while self._inbox and self._inbox[0][0] <= now:
-            _, _, data = heapq.heappop(self._inbox)
+            _, _, data, addr = heapq.heappop(self._inbox)
+            accepted = 0
             for msg in self.mav.parse_buffer(data) or ():
                 if msg.get_type() == "BAD_DATA":
                     if not (self.signing and "signature" in str(getattr(msg, "reason", ""))):
                         self.stats.parse_errors += 1
                     continue
                 out.append(msg)
+                accepted += 1
+            if accepted:
+                self.stats.received += 1
+                self._heard(addr)
         return out
 
     def next_due(self) -> float | None:

@@ -205,6 +205,8 @@ class Vehicle:
         self.hold_speed: float | None = None
         self._land_point: np.ndarray | None = None
         self._warned: set[str] = set()
+        self._rejections_told = 0  # signing rejections reported by STATUSTEXT so far
+        self._next_rejection_report = 0.0
         self._after_ack: list = []
         self._unix_start_usec = int(time.time() * 1e6)
         self._stop = threading.Event()
@@ -377,7 +379,22 @@ class Vehicle:
     def _service(self, now: float) -> None:
         for msg in self.link.receive(now):
             self._dispatch(msg, now)
+        self._report_rejections(now)
         self.link.flush(now)
+
+    def _report_rejections(self, now: float) -> None:
+        """A STATUSTEXT with the signing rejection counts when they grew (at most one a
+        simulated second), so a ground station learns why it is not being heard."""
+        s = self.link.stats
+        total = s.rejected_unsigned + s.rejected_bad_signature
+        if total > self._rejections_told and now >= self._next_rejection_report:
+            self._rejections_told = total
+            self._next_rejection_report = now + 1.0
+            self.statustext(
+                M.MAV_SEVERITY_WARNING,
+                f"Rejected {s.rejected_unsigned} unsigned, "
+                f"{s.rejected_bad_signature} wrongly signed msgs",
+            )
 
     def _dispatch(self, msg, now: float) -> None:
         target = getattr(msg, "target_system", 0)

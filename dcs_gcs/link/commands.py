@@ -182,9 +182,10 @@ class PymavlinkControl:
                             result_name(ack.result),
                         )
                     return
+        problem = self.conn.signing_problem()
         raise CommandTimeout(
             f"vehicle {t_sys}:{t_comp} did not acknowledge {name} "
-            f"({tries} tries, {timeout:g} s each)",
+            f"({tries} tries, {timeout:g} s each)" + (f": {problem}" if problem else ""),
             name,
         )
 

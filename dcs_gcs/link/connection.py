@@ -15,13 +15,20 @@ hands it to the :class:`Subscription` queues that want it; the same thread sends
 HEARTBEAT every second. Sending is thread-safe (``conn.send(msg)`` or
 ``conn.mav.<message>_send(...)``), and every outgoing packet is recorded too. With a
 signing key, outgoing messages are signed and unsigned or wrongly signed incoming ones are
-dropped (counted in :attr:`MavConnection.rejected`).
+dropped (counted in :attr:`MavConnection.rejected`) without changing any state: the
+signature is checked before the stream's timestamp is looked at (pymavlink records the
+timestamp of every signed packet before it checks the signature, so one forged packet with
+a future timestamp would shut the vehicle out), and a listening UDP link answers only
+addresses it has accepted a message from. When signing keeps the link from working, the
+errors say so (:class:`SigningMismatch`, :meth:`MavConnection.signing_problem`).
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
+import hashlib
+import hmac
 import re
 import select
 import threading
@@ -57,6 +64,11 @@ class NoHeartbeat(LinkError):
 
 class SigningKeyError(LinkError):
     """A signing key that is not 32 bytes of hex."""
+
+
+class SigningMismatch(NoHeartbeat):
+    """No heartbeat passed the signature check: the vehicle signs with another key, or does
+    not sign while this link requires it."""
 
 
 # --------------------------------------------------------------------------- URLs
@@ -148,6 +160,18 @@ def parse_signing_key(key: str | bytes) -> bytes:
     return raw
 
 
+class _StrictSigning(mavlink.MAVLink):
+    """pymavlink's MAVLink 2 codec, its signature check made to verify the signature before
+    it touches the stream's timestamp: a packet that fails changes no state."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = self.signing.secret_key
+        tag = hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6]
+        return hmac.compare_digest(tag, bytes(msgbuf[-6:])) and super().check_signature(
+            msgbuf, srcSystem, srcComponent
+        )
+
+
 def mavlink2_connection(
     url: ConnectionUrl, *, source_system: int, source_component: int
 ) -> mavutil.mavfile:
@@ -162,7 +186,7 @@ def mavlink2_connection(
         source_component=source_component,
         autoreconnect=False,
     )
-    m.mav = mavlink.MAVLink(m, srcSystem=source_system, srcComponent=source_component)
+    m.mav = _StrictSigning(m, srcSystem=source_system, srcComponent=source_component)
     m.mav.robust_parsing = True
     m.WIRE_PROTOCOL_VERSION = mavlink.WIRE_PROTOCOL_VERSION
     m.first_byte = False  # no switch of the process-wide dialect on the first packet
@@ -247,6 +271,10 @@ class MavConnection:
         self.received = 0
         self.sent = 0
         self.rejected = 0
+        self.rejected_unsigned = 0
+        self.rejected_bad_signature = 0
+        self._target_rejected = {False: 0, True: 0}  # the target's rejected packets by signed
+        self._target_accepted = 0  # messages from the target that passed the checks
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> MavConnection:
@@ -412,12 +440,41 @@ class MavConnection:
             while self.last_heartbeat is None:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise NoHeartbeat(
+                    text = (
                         f"{self.url}: no heartbeat from system {self.target[0]} component "
                         f"{self.target[1]} within {timeout:g} s"
                     )
+                    problem = self.signing_problem()
+                    if problem:
+                        raise SigningMismatch(f"{text}: {problem}")
+                    raise NoHeartbeat(text)
                 self._heartbeat.wait(left)
             return self.last_heartbeat
+
+    def signing_problem(self) -> str | None:
+        """What signing does to this link, if it keeps the vehicle and us apart: the
+        vehicle's messages fail our check (another key, or unsigned), or it signs while we
+        do not (it may then ignore what we send). None when nothing points to signing."""
+        unsigned, bad = self._target_rejected[False], self._target_rejected[True]
+        if self._target_accepted:
+            unsigned = bad = 0  # the vehicle gets through: the rejected ones were not its own
+        if bad:
+            return (
+                f"{bad} signed messages from the vehicle failed the signature check: "
+                "it signs with another key"
+            )
+        if unsigned:
+            return (
+                f"{unsigned} unsigned messages from the vehicle were rejected: this link "
+                "signs, the vehicle does not"
+            )
+        hb = self.last_heartbeat
+        if self._signing_key is None and hb is not None and _signed(hb.get_msgbuf()):
+            return (
+                "the vehicle signs its messages and this link does not: it may ignore "
+                "unsigned ones (give its signing key)"
+            )
+        return None
 
     def heartbeat_age(self) -> float:
         """Seconds since the target's last HEARTBEAT (inf if none yet)."""
@@ -451,28 +508,48 @@ class MavConnection:
             while not self._stop.is_set():
                 try:
                     with self._lock:
-                        msg = m.recv_msg()
+                        msgs = self._read(m)
                 except (OSError, ValueError):
-                    msg = None
-                if msg is None:
+                    msgs = None
+                if msgs is None:
                     break
-                got += 1
-                self._dispatch(msg)
+                got += len(msgs)
+                for msg in msgs:
+                    self._dispatch(msg)
             if not got:
                 time.sleep(0.01)  # readable yet nothing parsed (e.g. a closed TCP peer)
+
+    @staticmethod
+    def _read(m: Any) -> list | None:
+        """The messages of the next datagram (UDP) or the next message, None when nothing
+        more is waiting. A listening UDP link replies to every address it has heard from:
+        an address is added only once a message from it passed the checks (pymavlink adds
+        every sender, so a forged packet would redirect our replies)."""
+        if not (isinstance(m, mavutil.mavudp) and m.udp_server):
+            msg = m.recv_msg()
+            return None if msg is None else [msg]
+        try:
+            data, addr = m.port.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return None
+        msgs = m.mav.parse_buffer(data) or []
+        if any(msg.get_type() != "BAD_DATA" for msg in msgs):
+            m.clients.add(addr)
+            m.clients_last_alive[addr] = time.time()
+            m.last_address = addr
+        return msgs
 
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":
             if "signature" in str(getattr(msg, "reason", "")).lower():
-                self.rejected += 1
+                self._rejected(bytes(msg.data))
             return
         self.received += 1
         if self.tlog is not None:
             self.tlog.write(msg.get_msgbuf())
-        if (
-            msg.get_type() == "HEARTBEAT"
-            and (msg.get_srcSystem(), msg.get_srcComponent()) == self.target
-        ):
+        from_target = (msg.get_srcSystem(), msg.get_srcComponent()) == self.target
+        self._target_accepted += from_target
+        if from_target and msg.get_type() == "HEARTBEAT":
             with self._heartbeat:
                 self.last_heartbeat = msg
                 self.last_heartbeat_time = time.monotonic()
@@ -483,6 +560,28 @@ class MavConnection:
             subs = list(self._subs)
         for sub in subs:
             sub._offer(msg)
+
+    def _rejected(self, packet: bytes) -> None:
+        """Count a packet that failed the signature check, by kind and by sender."""
+        signed = _signed(packet)
+        if packet[:1] == b"\xfd" and len(packet) > 6:
+            source = (packet[5], packet[6])
+        elif packet[:1] == b"\xfe" and len(packet) > 4:
+            source = (packet[3], packet[4])
+        else:
+            source = None
+        self.rejected += 1
+        if signed:
+            self.rejected_bad_signature += 1
+        else:
+            self.rejected_unsigned += 1
+        if source == self.target:
+            self._target_rejected[signed] += 1
+
+
+def _signed(packet: bytes | bytearray) -> bool:
+    """Whether a packet carries a signature (MAVLink 2, incompat flag 0x01), checked or not."""
+    return len(packet) > 2 and packet[0] == 0xFD and bool(packet[2] & mavlink.MAVLINK_IFLAG_SIGNED)
 
 
 def connect(

@@ -238,12 +238,11 @@ class _Machine:
     def timed_out(self) -> None:
         resend, error, awaited = self.on_timeout[self.state]
         if self.attempts >= self.client.retries:
-            raise error(
-                f"{self.operation}: no {awaited} after {self.attempts} retries "
-                f"({self.state.value})",
-                self.state.value,
-                self.attempts,
+            text = (
+                f"{self.operation}: no {awaited} after {self.attempts} retries ({self.state.value})"
             )
+            problem = self.conn.signing_problem()
+            raise error(text + (f": {problem}" if problem else ""), self.state.value, self.attempts)
         self.attempts += 1
         self.result.retries += 1
         resend()

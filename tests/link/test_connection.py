@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import socket
 import subprocess
 import sys
@@ -17,11 +18,13 @@ from dcs_gcs.link.connection import (
     MavConnection,
     NoHeartbeat,
     SigningKeyError,
+    SigningMismatch,
     connect,
     mavlink,
     parse_signing_key,
     parse_target,
 )
+from tests.sitl.helpers import FAR_FUTURE, Gcs, forged, signing_now
 
 KEY = bytes(range(32))
 
@@ -237,3 +240,55 @@ def test_import_sets_no_dialect_and_links_speak_mavlink_2(tmp_path):
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0, done.stderr
+
+
+WRONG_KEY = bytes(32 * [7])
+
+
+@pytest.mark.parametrize("ahead", [None, 100.0], ids=["2^48-2", "now+100s"])
+def test_a_forged_packet_changes_nothing_on_our_side(ahead):
+    """A packet claiming the vehicle's ids, wrongly signed with a future timestamp, is
+    counted and changes nothing: the vehicle's next signed heartbeats still get through,
+    and a listening link does not start answering the forger."""
+    vehicle = Gcs(sysid=1, compid=1, signing_key=KEY)  # a signing peer on its own socket
+    forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    forger.bind(("127.0.0.1", 0))
+    forger.setblocking(False)
+    try:
+        with MavConnection("udpin:127.0.0.1:0", signing_key=KEY, heartbeat_interval=0.05) as conn:
+            vehicle.target = ("127.0.0.1", conn.local_port)
+            hb = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+            vehicle.send(hb)
+            conn.wait_heartbeat(5.0)
+            stamp = FAR_FUTURE if ahead is None else signing_now(ahead)
+            forger.sendto(forged(hb, WRONG_KEY, stamp, source=(1, 1)), vehicle.target)
+            with conn.subscribe(["HEARTBEAT"]) as sub:
+                deadline = time.monotonic() + 5.0
+                while conn.rejected == 0 and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                vehicle.send(hb)  # later than the forged one, signed with the real key
+                assert sub.get(5.0) is not None
+            assert (conn.rejected, conn.rejected_bad_signature) == (1, 1)
+            assert conn.signing_problem() is None  # the vehicle itself gets through
+            deadline = time.monotonic() + 5.0
+            heard = []
+            while len(heard) < 3 and time.monotonic() < deadline:  # our own heartbeats
+                select.select([vehicle.sock], [], [], 0.1)
+                heard += vehicle.take("HEARTBEAT")
+            assert len(heard) >= 3
+        with pytest.raises(BlockingIOError):
+            forger.recvfrom(65535)
+    finally:
+        forger.close()
+        vehicle.close()
+
+
+def test_signing_failures_are_named(scripted_peer):
+    signing = scripted_peer(signing_key=KEY)
+    with pytest.raises(SigningMismatch, match="signs with another key"):
+        connect(signing.url, signing_key=bytes(32), timeout=0.6)
+    plain = scripted_peer()
+    with pytest.raises(SigningMismatch, match="unsigned messages from the vehicle"):
+        connect(plain.url, signing_key=KEY, timeout=0.6)
+    with connect(signing.url, timeout=5.0) as conn:  # we hear it, it may not hear us
+        assert "the vehicle signs its messages and this link does not" in conn.signing_problem()

@@ -6,11 +6,12 @@ time bounds with the vehicle keeping its previous mission."""
 
 from __future__ import annotations
 
+import socket
 import time
 
 import pytest
 
-from dcs_gcs.link.connection import MavConnection, NoHeartbeat, mavlink
+from dcs_gcs.link.connection import MavConnection, SigningMismatch, mavlink
 from dcs_gcs.link.mission_client import (
     AckTimeout,
     ItemMismatch,
@@ -23,6 +24,7 @@ from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.mission.items import MissionItem
 from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
+from tests.sitl.helpers import FAR_FUTURE, forged, signing_now
 
 SPEEDUP = 10.0  # protocol timeouts on the SITL's clock (link_clock="sim"): 10x faster than spec
 TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
@@ -152,11 +154,39 @@ def test_signing(sitl, plan_factory):
         assert conn.last_heartbeat.get_signed()
         assert client(conn).upload(few).verified
     vehicle.gcs_key = "5a" * 32  # a wrong key: the vehicle's signed messages are rejected
-    with pytest.raises(NoHeartbeat):
+    with pytest.raises(SigningMismatch, match="signs with another key"):
         vehicle.connect(timeout=0.5)
     vehicle.gcs_key = None  # no key: we hear the vehicle, it ignores our unsigned messages
-    with vehicle.connect() as conn, pytest.raises(AckTimeout):
+    with vehicle.connect() as conn, pytest.raises(AckTimeout, match="vehicle signs"):
+        t0 = time.monotonic()
         client(conn).download()
+    assert time.monotonic() - t0 < (RETRIES + 1) * TIMEOUT + SLACK  # the spec's bound
+
+
+@pytest.mark.parametrize("ahead", [None, 100.0], ids=["2^48-2", "now+100s"])
+def test_a_forged_packet_does_not_jam_signed_uploads(sitl, plan_factory, ahead):
+    """The attack: a HEARTBEAT claiming our ids on link 0, signed with a wrong key and a
+    future timestamp. The vehicle reports it and keeps taking our signed uploads."""
+    few = items(plan_factory, 10)
+    vehicle = sitl(signing_key=KEY, gcs_key=KEY)
+    stamp = FAR_FUTURE if ahead is None else signing_now(ahead)
+    packet = forged(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), bytes(32 * [7]), stamp)
+    with vehicle.connect() as conn, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as forger:
+        mc = client(conn)
+        assert mc.upload(few).verified
+        with conn.subscribe(["STATUSTEXT"]) as sub:
+            forger.sendto(packet, ("127.0.0.1", vehicle.process.local_port))
+            text = None
+            deadline = time.monotonic() + 10.0
+            while text is None and time.monotonic() < deadline:
+                msg = sub.get(deadline - time.monotonic())
+                if msg is not None and "wrongly signed" in msg.text:
+                    text = msg.text
+        assert text == "Rejected 0 unsigned, 1 wrongly signed msgs"
+        result = mc.upload([it.with_seq(k) for k, it in enumerate(reversed(few))])
+        assert result.verified and result.retries == 0
+    vehicle.stop()
+    assert any("bad-signature 1;" in line for line in vehicle.process.stderr_tail)
 
 
 def _lossy_runs(sitl, plan_factory, runs: int) -> list:

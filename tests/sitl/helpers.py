@@ -130,6 +130,34 @@ class Bench:
         return self.expect("MISSION_ACK").type
 
 
+#: Signing timestamps: 10 us units since 2015-01-01.
+SIGNING_EPOCH = 1420070400
+#: The largest signing timestamp but one (48 bits): a forged "future" packet.
+FAR_FUTURE = 2**48 - 2
+
+
+def signing_now(offset: float = 0.0) -> int:
+    """The signing timestamp of now + ``offset`` seconds."""
+    return int((time.time() + offset - SIGNING_EPOCH) * 1e5)
+
+
+def forged(
+    msg,
+    key: bytes,
+    timestamp: int,
+    source: tuple[int, int] = (255, 190),
+    link_id: int = 0,
+) -> bytes:
+    """``msg`` packed as a signed packet from ``source`` on ``link_id`` with ``timestamp``
+    and ``key`` (a forger's key: wrong unless it is the real one)."""
+    mav = mavlink.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = timestamp
+    return bytes(msg.pack(mav))
+
+
 def item(
     seq: int,
     command: int = mavlink.MAV_CMD_NAV_WAYPOINT,

@@ -1,10 +1,16 @@
 """The UDP link: addresses, signing, loss and latency injection."""
 
+import dataclasses
+import select
+import socket
+import time
+
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.link import Link, LinkConfigError, parse_signing_key, parse_url
 from sitl.vehicle import SitlConfig, SitlError, Vehicle
+from tests.sitl.helpers import FAR_FUTURE, Gcs, forged, item, signing_now
 
 M = mavlink
 KEY = bytes(range(32))
@@ -69,6 +75,64 @@ def test_signing_rejects_and_counts_unsigned_commands(bench_factory):
     assert not wrong.vehicle.armed
 
 
+WRONG_KEY = bytes(32 * [7])
+INBOUND = ("received", "dropped_in", "parse_errors", "rejected_unsigned")
+
+
+@pytest.mark.parametrize("ahead", [None, 100.0], ids=["2^48-2", "now+100s"])
+def test_a_forged_future_timestamp_changes_nothing(bench_factory, ahead):
+    """A HEARTBEAT claiming the GCS's ids on link 0, signed with a wrong key and stamped in
+    the future, is counted and reported and leaves the GCS's stream as it was."""
+    b = bench_factory(signing_key=KEY, gcs_key=KEY)
+    v = b.vehicle
+    assert b.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED  # a stream
+    streams = dict(v.link.mav.signing.stream_timestamps)
+    before = dataclasses.asdict(v.link.stats)
+    stamp = FAR_FUTURE if ahead is None else signing_now(ahead)
+    b.gcs.write(forged(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), WRONG_KEY, stamp))
+    text = b.expect("STATUSTEXT", where=lambda m: "wrongly signed" in m.text)
+    assert text.text == "Rejected 0 unsigned, 1 wrongly signed msgs"
+    after = dataclasses.asdict(v.link.stats)
+    assert after["rejected_bad_signature"] == before["rejected_bad_signature"] + 1
+    assert {k: after[k] for k in INBOUND} == {k: before[k] for k in INBOUND}
+    assert v.link.mav.signing.stream_timestamps == streams
+    assert b.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+    assert b.upload([item(0, xy=(0.2, 0.2)), item(1, xy=(0.3, 0.2))]) == M.MAV_MISSION_ACCEPTED
+
+
+def test_udpin_answers_no_forger():
+    """A listening link adds a peer only for a packet that passes the signature check."""
+    listen = Link("udpin:127.0.0.1:0", 1, 1, signing_key=KEY)
+    gcs = Gcs(signing_key=KEY)
+    forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        forger.bind(("127.0.0.1", 0))
+        forger.setblocking(False)
+        hb = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+        forger.sendto(forged(hb, WRONG_KEY, FAR_FUTURE), listen.local_address)
+        gcs.target = listen.local_address
+        gcs.send(hb)
+        got = []
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:  # both are on the loopback already
+            got = listen.receive(0.0)
+        assert [m.get_srcSystem() for m in got] == [255]
+        assert listen.stats.rejected_bad_signature == 1
+        listen.send(M.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3), 0.0)
+        deadline = time.monotonic() + 5.0
+        heard = []
+        while not heard and time.monotonic() < deadline:
+            select.select([gcs.sock], [], [], 0.1)
+            heard = gcs.take("HEARTBEAT")
+        assert heard  # the signed peer is answered, the forger is not:
+        with pytest.raises(BlockingIOError):
+            forger.recvfrom(65535)
+    finally:
+        forger.close()
+        gcs.close()
+        listen.close()
+
+
 def test_loss_drops_both_directions_at_the_configured_rate(bench_factory):
     b = bench_factory(loss=0.2, seed=11)
     for _ in range(10):
@@ -76,7 +140,7 @@ def test_loss_drops_both_directions_at_the_configured_rate(bench_factory):
             b.gcs.send(M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
         b.run(2.0)
     s = b.vehicle.link.stats
-    assert s.received == 500
+    assert s.received + s.dropped_in == 500  # every datagram delivered or lost
     assert s.dropped_in == pytest.approx(100, abs=30)
     sent_total = s.sent + s.dropped_out
     assert s.dropped_out / sent_total == pytest.approx(0.2, abs=0.03)
