@@ -1,25 +1,32 @@
-"""Benchmark: a 100-item mission upload plus its download check, on loopback.
+"""Benchmark: a 100-item mission upload plus its download check, on lossy and slow links.
 
-Run ``python bench/bench_upload.py [--runs N] [--items N]``. For every vehicle in
-:data:`VEHICLES` (the built-in SITL and MAVSDK's MissionRawServer acting as a vehicle) and
-every upload backend in :data:`BACKENDS`, it prints the median / min / max wall time of
-upload + download-compare over ``--runs`` runs, and the ratio of the median to the target
-(0.2 s) and to the first backend (the baseline, measured in the same process).
+Run ``python bench/bench_upload.py [--runs N] [--items N] [--link LOSS:LATENCY_MS ...]
+[--vehicle NAME ...] [--backend NAME ...]``. Every vehicle of :data:`VEHICLES` (the built-in
+SITL and MAVSDK's MissionRawServer acting as a vehicle) is reached through a
+:class:`sitl.relay.LossyRelay` that drops each datagram with probability LOSS and delays it
+by LATENCY_MS (one way, wall time); the default links are a clean one, 5 % and 20 % loss,
+and 200 ms latency. For every vehicle, link and upload backend of :data:`BACKENDS` it runs
+``--runs`` uploads + download-compares back to back on one connection and prints how many
+succeeded (verified by download), the median / min / max wall time of the successful ones,
+the items the ground station sent more than once (pymavlink backend; MAVSDK does not tell),
+and the ratio of the median to the target (:data:`TARGETS`) and to the first backend on the
+same vehicle and link (the baseline, measured in the same process).
 
 Backends: ``pymavlink`` (the mission client), ``mavsdk`` (MAVSDK's MissionRaw on its own
-link) and ``mavsdk-raw`` (MAVSDK through a shared pymavlink link, as ``fly`` uses it).
-To add a backend, add one function ``(url, items, home_item) -> seconds`` to ``BACKENDS``;
-to add a vehicle, one context manager ``() -> URL for the ground station`` to ``VEHICLES``.
+link, in its child process) and ``mavsdk-raw`` (MAVSDK through a shared pymavlink link, as
+``fly`` uses it). To add a backend, add a class with ``open(url)``, ``__call__(items) ->
+(seconds, resent)`` and ``close()`` to ``BACKENDS``; to add a vehicle, a context manager
+``() -> (host, port) the vehicle listens on`` to ``VEHICLES``.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import socket
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -27,7 +34,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGET_SECONDS = 0.2
+sys.path.insert(0, str(ROOT))
+#: Median seconds aimed at, per loss (issue 15): 2 s at 5 %, 10 s at 20 %.
+TARGETS = {0.0: 1.0, 0.05: 2.0, 0.2: 10.0}
+DEFAULT_LINKS = ("0:0", "0.05:0", "0.2:0", "0:200")
 
 
 def mission_items(n: int):
@@ -58,16 +68,18 @@ def mission_items(n: int):
 
 # --------------------------------------------------------------------------- vehicles
 @contextlib.contextmanager
-def mavsdk_server() -> Iterator[str]:
-    """MAVSDK 4 as a vehicle (MissionRawServer, tests/link/mavsdk_vehicle.py), a child process."""
-    from dcs_gcs.link.connection import ConnectionUrl
+def mavsdk_server() -> Iterator[tuple[str, int]]:
+    """MAVSDK 4 as a vehicle (MissionRawServer, tests/link/mavsdk_vehicle.py), a child process
+    listening on a free port; its reports are read (and dropped) so its pipe never fills."""
+    from sitl.launcher import free_udp_port
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    url = ConnectionUrl("udpin", "127.0.0.1", port)
+    port = free_udp_port()
     proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "tests" / "link" / "mavsdk_vehicle.py"), url.mavsdk()],
+        [
+            sys.executable,
+            str(ROOT / "tests" / "link" / "mavsdk_vehicle.py"),
+            f"udpin://127.0.0.1:{port}",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -75,57 +87,51 @@ def mavsdk_server() -> Iterator[str]:
     try:
         if proc.stdout.readline().strip() != "ready":
             raise RuntimeError("MAVSDK vehicle did not start")
-        yield f"udpout:127.0.0.1:{port}"
+        threading.Thread(target=proc.stdout.read, daemon=True).start()
+        yield ("127.0.0.1", port)
     finally:
         proc.kill()
         proc.wait(timeout=5)
 
 
 @contextlib.contextmanager
-def sitl_vehicle() -> Iterator[str]:
-    """The built-in SITL (``python -m sitl``) in a child process, the GCS listening."""
-    from sitl.launcher import SitlProcess, free_udp_port
+def sitl_vehicle() -> Iterator[tuple[str, int]]:
+    """The built-in SITL (``python -m sitl``) in a child process, listening on a free port."""
+    from sitl.launcher import SitlProcess
 
-    port = free_udp_port()
-    with SitlProcess(["--connect", f"udpout:127.0.0.1:{port}"]):
-        yield f"udpin:127.0.0.1:{port}"
+    with SitlProcess(["--connect", "udpin:127.0.0.1:0"]) as proc:
+        yield ("127.0.0.1", proc.local_port)
 
 
-VEHICLES: dict[str, Callable[[], contextlib.AbstractContextManager[str]]] = {
+VEHICLES: dict[str, Callable[[], contextlib.AbstractContextManager[tuple[str, int]]]] = {
     "sitl": sitl_vehicle,
     "mavsdk-server": mavsdk_server,
 }
 
 
 # --------------------------------------------------------------------------- backends
-class _PymavlinkBackend:
-    """The pymavlink mission client; the connection is opened once per vehicle."""
+class PymavlinkBackend:
+    """The pymavlink mission client on one connection (as ``dcs-gcs upload``: 3 attempts)."""
 
-    def __init__(self) -> None:
-        self.conn = None
-        self.url = None
-
-    def __call__(self, url: str, items, home_item: bool) -> float:
+    def open(self, url: str) -> None:
         from dcs_gcs.link.connection import connect
         from dcs_gcs.link.mission_client import MissionClient
 
-        if self.url != url:
-            if self.conn is not None:
-                self.conn.close()
-            self.conn, self.url = connect(url, timeout=15.0), url
+        self.conn = connect(url, timeout=15.0)
+        self.client = MissionClient(self.conn, attempts=3)
+
+    def __call__(self, items) -> tuple[float, int | None]:
         t0 = time.perf_counter()
-        result = MissionClient(self.conn).upload(items, home_item=home_item)
+        result = self.client.upload(items)
         seconds = time.perf_counter() - t0
         assert result.verified and result.items == len(items)
-        return seconds
+        return seconds, result.upload.reserved + result.upload.retries
 
     def close(self) -> None:
-        if self.conn is not None:
-            self.conn.close()
-            self.conn = self.url = None
+        self.conn.close()
 
 
-class _MavsdkBackend:
+class MavsdkBackend:
     """MAVSDK's MissionRaw (``dcs_gcs.link.mavsdk_backend``), upload + download-compare.
 
     ``shared=False``: MAVSDK opens the link itself (``dcs-gcs upload --via mavsdk``);
@@ -135,75 +141,109 @@ class _MavsdkBackend:
 
     def __init__(self, shared: bool = False) -> None:
         self.shared = shared
-        self.conn = self.link = self.url = None
+        self.conn = None
 
-    def __call__(self, url: str, items, home_item: bool) -> float:
+    def open(self, url: str) -> None:
         from dcs_gcs.link.connection import MavConnection
         from dcs_gcs.link.mavsdk_backend import MavsdkLink
 
-        if self.url != url:
-            self.close()
-            if self.shared:
-                self.conn = MavConnection(url, heartbeat_interval=0.0).open()
-                self.link = MavsdkLink(conn=self.conn, timeout=15.0)
-            else:
-                self.link = MavsdkLink(url, timeout=15.0)
-            self.url = url
+        if self.shared:
+            self.conn = MavConnection(url, heartbeat_interval=0.0).open()
+            self.link = MavsdkLink(conn=self.conn, timeout=15.0)
+        else:
+            self.link = MavsdkLink(url, timeout=15.0)
+
+    def __call__(self, items) -> tuple[float, int | None]:
         t0 = time.perf_counter()
-        result = self.link.upload(items, home_item=home_item)
+        result = self.link.upload(items, attempts=3)
         seconds = time.perf_counter() - t0
         assert result.verified and result.items == len(items)
-        return seconds
+        return seconds, None
 
     def close(self) -> None:
-        if self.link is not None:
-            self.link.close()
+        self.link.close()
         if self.conn is not None:
             self.conn.close()
-        self.conn = self.link = self.url = None
+            self.conn = None
 
 
-BACKENDS: dict[str, Callable[[str, list, bool], float]] = {
-    "pymavlink": _PymavlinkBackend(),
-    "mavsdk": _MavsdkBackend(),
-    "mavsdk-raw": _MavsdkBackend(shared=True),
+BACKENDS: dict[str, Callable[[], object]] = {
+    "pymavlink": PymavlinkBackend,
+    "mavsdk": MavsdkBackend,
+    "mavsdk-raw": lambda: MavsdkBackend(shared=True),
 }
+
+
+def parse_link(text: str) -> tuple[float, float]:
+    """``LOSS:LATENCY_MS`` -> (loss, latency seconds)."""
+    loss, _, latency = text.partition(":")
+    return float(loss), float(latency or 0.0) / 1000.0
+
+
+def measure(vname: str, bname: str, link: tuple[float, float], items, runs: int) -> dict:
+    """``runs`` uploads with one backend to one vehicle over one relayed link."""
+    from sitl.relay import LossyRelay
+
+    loss, latency = link
+    times, resent, failures = [], [], []
+    with VEHICLES[vname]() as address, LossyRelay(address, loss=loss, latency=latency) as relay:
+        backend = BACKENDS[bname]()
+        backend.open(f"udpout:127.0.0.1:{relay.port}")
+        try:
+            for _ in range(runs):
+                try:
+                    seconds, extra = backend(items)
+                except Exception as exc:  # a failed run is counted and named, not fatal
+                    failures.append(f"{type(exc).__name__}: {exc}")
+                    continue
+                times.append(seconds)
+                if extra is not None:
+                    resent.append(extra)
+        finally:
+            backend.close()
+    return {"times": times, "resent": resent, "failures": failures}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--runs", type=int, default=30)
     parser.add_argument("--items", type=int, default=100)
+    parser.add_argument("--link", action="append", metavar="LOSS:LATENCY_MS")
     parser.add_argument("--vehicle", choices=sorted(VEHICLES), action="append")
+    parser.add_argument("--backend", choices=list(BACKENDS), action="append")
     args = parser.parse_args()
     items = mission_items(args.items)
-    print(f"{args.items}-item upload + download check on loopback, {args.runs} runs each")
+    print(f"{args.items}-item upload + download check through a lossy relay, {args.runs} runs")
     print(
-        f"{'vehicle':<14} {'backend':<11} {'median s':>9} {'min s':>8} {'max s':>8}"
-        f" {'/target':>8} {'/baseline':>9}"
+        f"{'vehicle':<14} {'backend':<11} {'loss':>5} {'lat ms':>6} {'ok':>6} {'median s':>9}"
+        f" {'min s':>7} {'max s':>7} {'resent':>7} {'/target':>8} {'/baseline':>9}",
+        flush=True,
     )
     for vname in args.vehicle or list(VEHICLES):
-        try:
-            context = VEHICLES[vname]()
-            url = context.__enter__()
-        except Exception as exc:  # a vehicle that cannot start is reported, not fatal
-            print(f"{vname:<14} unavailable: {exc}")
-            continue
-        try:
+        for link in map(parse_link, args.link or DEFAULT_LINKS):
             baseline = None
-            for bname, backend in BACKENDS.items():
-                backend(url, items, False)  # warm-up (connection, first heartbeat)
-                times = [backend(url, items, False) for _ in range(args.runs)]
-                med = statistics.median(times)
-                baseline = baseline or med
+            for bname in args.backend or list(BACKENDS):
+                try:
+                    got = measure(vname, bname, link, items, args.runs)
+                except Exception as exc:  # a vehicle or backend that cannot start
+                    print(f"{vname:<14} {bname:<11} unavailable: {exc}", flush=True)
+                    continue
+                times, resent = got["times"], got["resent"]
+                med = statistics.median(times) if times else float("nan")
+                baseline = baseline or (med if times else None)
+                target = TARGETS.get(link[0]) if link[1] == 0 else None
+                extra = f"{statistics.median(resent):7.0f}" if resent else f"{'-':>7}"
                 print(
-                    f"{vname:<14} {bname:<11} {med:9.4f} {min(times):8.4f} {max(times):8.4f}"
-                    f" {med / TARGET_SECONDS:8.2f} {med / baseline:9.2f}"
+                    f"{vname:<14} {bname:<11} {link[0]:5.2f} {link[1] * 1e3:6.0f}"
+                    f" {len(times):>3}/{args.runs:<2} {med:9.3f}"
+                    f" {min(times, default=float('nan')):7.3f} {max(times, default=float('nan')):7.3f}"
+                    f" {extra} {med / target if target else float('nan'):8.2f}"
+                    f" {med / baseline if baseline else float('nan'):9.2f}",
+                    flush=True,
                 )
-                if hasattr(backend, "close"):
-                    backend.close()
-        finally:
-            context.__exit__(None, None, None)
+                for failure in sorted(set(got["failures"])):
+                    count = got["failures"].count(failure)
+                    print(f"    {count} x {failure}", flush=True)
 
 
 if __name__ == "__main__":

@@ -4,9 +4,13 @@ One transfer runs at a time, for any of the mission, fence and rally types. Item
 MISSION_ITEM_INT (legacy MISSION_ITEM / MISSION_REQUEST from a client are served too, but the
 vehicle itself only ever requests with MISSION_REQUEST_INT). Timeouts follow the protocol
 spec and run on the clock the caller passes as ``now`` (the vehicle's link clock: wall time
-when free-running, simulation time in lockstep): 250 ms waiting for an item, 1500 ms
-otherwise, 5 retries, then the transfer is cancelled (MISSION_ACK
-``MAV_MISSION_OPERATION_CANCELLED`` on upload). Out-of-sequence requests are served again,
+when free-running, simulation time in lockstep): 1500 ms waiting for a request or an ACK,
+5 retries, then the transfer is cancelled (MISSION_ACK ``MAV_MISSION_OPERATION_CANCELLED`` on
+upload). Waiting for an item it has requested, the vehicle asks again after 250 ms until it
+has timed a few requests, then after :data:`ROUND_TRIPS` smoothed round trips (at least
+:data:`MIN_ITEM_TIMEOUT`): on a fast link a lost item costs tens of milliseconds, and on a
+slow one (a radio, 400 ms round trip) no item is requested twice for want of patience.
+Only requests answered at the first try are timed. Out-of-sequence requests are served again,
 not errors. An upload replaces the stored plan only when every item has arrived and been
 accepted; any error leaves it unchanged.
 
@@ -28,7 +32,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.fence import check_fence_items
 
-ITEM_TIMEOUT = 0.25  #: seconds to wait for an item before requesting it again
+ITEM_TIMEOUT = 0.25  #: seconds to wait for an item before requesting it again (unmeasured)
+MIN_ITEM_TIMEOUT = 0.05  #: the shortest such wait once the round trip is measured
+ROUND_TRIPS = 3.0  #: the wait in smoothed round trips
 DEFAULT_TIMEOUT = 1.5  #: seconds to wait for any other reply
 MAX_RETRIES = 5
 MAX_ITEMS = 2000  #: per mission type; more is MAV_MISSION_NO_SPACE
@@ -317,6 +323,9 @@ class MissionServer:
         self._tx: _Upload | _Download | None = None
         self._finished: _Finished | None = None
         self._first_attempt = True  # for the *-first-response faults
+        self._srtt: float | None = None  # smoothed request -> item time (link clock)
+        self._asked: tuple[int, float] | None = None  # a first request awaiting its item
+        self._stretch = 1.0  # the first wait for the next item, in item waits (backoff)
 
     @property
     def fault(self) -> str | None:
@@ -327,6 +336,23 @@ class MissionServer:
         if name is not None and name not in FAULTS:
             raise ValueError(f"unknown mission fault {name!r} (expected one of {FAULTS})")
         self._fault = name
+
+    def item_wait(self, first: bool = False) -> float:
+        """Seconds to wait for a requested item before asking again. ``first``: after its
+        first request, stretched (doubled) for each item since the last timed one that had
+        to be asked for again, so that a round trip longer than the wait still gets timed."""
+        wait = (
+            ITEM_TIMEOUT if self._srtt is None else max(MIN_ITEM_TIMEOUT, ROUND_TRIPS * self._srtt)
+        )
+        return wait * (self._stretch if first else 1.0)
+
+    def _timed(self, seq: int, now: float) -> None:
+        """An item arrived: time its request if it was asked for once."""
+        if self._asked is not None and self._asked[0] == seq:
+            sample = now - self._asked[1]
+            self._srtt = sample if self._srtt is None else 0.75 * self._srtt + 0.25 * sample
+            self._stretch = 1.0
+        self._asked = None
 
     @property
     def busy(self) -> bool:
@@ -368,7 +394,9 @@ class MissionServer:
                 self._ack(tx.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, tx.mission_type)
                 self._tx = None
                 return
-            tx.deadline = now + ITEM_TIMEOUT
+            if self._asked is not None:  # the first request of this item went unanswered
+                self._stretch = min(2.0 * self._stretch, 8.0)
+            tx.deadline = now + self.item_wait()
             self._request(tx)
         else:
             if tx.retries > MAX_RETRIES:
@@ -398,13 +426,15 @@ class MissionServer:
         if msg.count > MAX_ITEMS:
             self._ack(partner, mavlink.MAV_MISSION_NO_SPACE, mission_type)
             return
-        tx = _Upload(mission_type, int(msg.count), partner, [], now + ITEM_TIMEOUT)
+        tx = _Upload(mission_type, int(msg.count), partner, [], now + self.item_wait(True))
         self._tx = tx
-        self._request(tx)
+        self._request(tx, now)
 
-    def _request(self, tx: _Upload) -> None:
-        """Request the next item, subject to the write faults."""
+    def _request(self, tx: _Upload, first: float | None = None) -> None:
+        """Request the next item, subject to the write faults; ``first``: the time of its
+        first request (None: asked again, not to be timed)."""
         seq = tx.next_seq
+        self._asked = None if first is None else (seq, first)
         fault = self._fault
         if fault == "write-request1-no-response" and seq == 1:
             return
@@ -425,9 +455,10 @@ class MissionServer:
             return
         if item.mission_type != tx.mission_type or item.seq != tx.next_seq:
             # A duplicate or an item of another type: ask again for the one wanted.
-            tx.deadline = now + ITEM_TIMEOUT
+            tx.deadline = now + self.item_wait()
             self._request(tx)
             return
+        self._timed(item.seq, now)
         is_home = (
             self.home_item is not None
             and item.seq == 0
@@ -440,13 +471,13 @@ class MissionServer:
             return
         tx.items.append(item)
         tx.retries = 0
-        tx.deadline = now + ITEM_TIMEOUT
+        tx.deadline = now + self.item_wait(True)
         if tx.next_seq < tx.count:
             if self._fault == "write-final-ack-missing-requests" and tx.next_seq == 3:
                 self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, tx.mission_type)
                 self._tx = None
                 return
-            self._request(tx)
+            self._request(tx, now)
             return
         self._tx = None
         result = check_plan(tx.items, tx.mission_type)

@@ -42,6 +42,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.errors import LinkError
+from dcs_gcs.link.roundtrip import RoundTrip
 from dcs_gcs.link.tlog import TlogWriter
 
 GCS_SYSTEM_ID = 255
@@ -268,6 +269,7 @@ class MavConnection:
         self._heartbeat = threading.Condition()
         self.last_heartbeat: Any | None = None
         self.last_heartbeat_time = 0.0
+        self.round_trip = RoundTrip()  # measured by the protocols that run on this link
         self.received = 0
         self.sent = 0
         self.rejected = 0

@@ -17,15 +17,32 @@ WaitCurrent    MISSION_CURRENT after MISSION_SET_CURRENT       MISSION_SET_CURRE
 Done / Failed  (final)
 =============  ==============================================  ==============================
 
-Timeouts are ``timeout`` (default 1.5 s) and ``item_timeout`` (0.25 s, while waiting for an
-item); a wait is retried ``retries`` (5) times, then the transfer is cancelled (MISSION_ACK
-MAV_MISSION_OPERATION_CANCELLED) and an error raised. The retry count resets whenever the
-transfer makes progress. Repeated and out-of-order MISSION_REQUEST_INT are re-served (the
-legacy MISSION_REQUEST is answered with a MISSION_ITEM), but a vehicle that keeps
-re-requesting served items without ever asking for a new one (more than 2 x (retries + 1)
-times) is a stalled exchange. Stale items (a seq not requested) and a stale ACCEPTED ack
-before any request (from an earlier transfer) are ignored. With ``attempts > 1`` a transfer
-that failed transiently is started again (see :class:`MissionClient`).
+Timeouts adapt to the link. The spec's waits (``timeout`` 1.5 s, ``item_timeout`` 0.25 s
+while waiting for an item, ``retries`` 5) bound how long a wait lasts: a wait fails once
+``retries`` resends went unanswered *and* ``(retries + 1) x max(spec wait, RTO)`` seconds
+have passed, so a silent vehicle is reported within the spec's bound (9 s for MISSION_COUNT).
+Within that time the request is resent after the link's retransmission timeout (the
+:class:`~dcs_gcs.link.roundtrip.RoundTrip` of the connection, measured on every exchange
+answered at the first try: ``srtt + 4 rttvar``, doubled per resend up to the larger of the
+spec's wait and the RTO). A loss on a fast link thus costs a few round trips, not 250 ms or
+1.5 s, and a slow link (a radio, 400 ms round trip) waits long enough that nothing is sent
+twice for want of patience. Before anything is measured the spec's waits are used.
+
+Repeated and out-of-order MISSION_REQUEST_INT are re-served (the legacy MISSION_REQUEST is
+answered with a MISSION_ITEM), except, on a link whose round trip exceeds 50 ms, a repeat
+that arrives less than 3/4 of a smoothed round trip after the item was sent: the vehicle
+asked again before our item could have reached it (an impatient vehicle on a slow link,
+e.g. 250 ms against a 400 ms round trip), and answering would only echo (counted as
+``crossed``). A vehicle that keeps re-requesting served items without ever asking for a
+new one (more than 2 x (retries + 1) times) is a stalled exchange. Stale items (a seq not
+requested) and a stale ACCEPTED ack before any request (from an earlier transfer) are
+ignored. A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by
+the vehicle) is started again up to ``attempts`` times in all; silence from the start is
+reported at once. When the final MISSION_ACK of an upload never comes, the mission is
+downloaded and compared: if the vehicle holds it, the upload succeeded (``final_ack`` is
+False); else it is started again. When the upload was accepted but the download that checks
+it fails, the result says so (``verified`` False, ``verify_error``) instead of failing: the
+vehicle did store the new mission.
 
 Errors (all :class:`MissionError`, a :class:`~dcs_gcs.errors.LinkError`, exit code 3):
 
@@ -52,6 +69,7 @@ from typing import Any
 
 from dcs_gcs.errors import Cancelled, LinkError
 from dcs_gcs.link.connection import MavConnection, mavlink
+from dcs_gcs.link.roundtrip import MIN_TIMEOUT, RoundTrip
 from dcs_gcs.mission.items import COMPARED_FIELDS, MissionItem, first_difference
 from dcs_gcs.mission.wire import from_message, to_legacy, to_wire
 from dcs_gcs.progress import ProgressFn, report
@@ -59,6 +77,8 @@ from dcs_gcs.progress import ProgressFn, report
 DEFAULT_TIMEOUT = 1.5
 ITEM_TIMEOUT = 0.25
 MAX_RETRIES = 5
+#: A repeated item request this fraction of a round trip after the item went out crossed it.
+CROSSING = 0.75
 
 MISSION_TYPE_NAMES = {
     mavlink.MAV_MISSION_TYPE_MISSION: "mission",
@@ -156,9 +176,10 @@ class TransferResult:
     """Outcome of one protocol operation.
 
     ``retries`` counts timeouts that led to a resend; ``reserved`` repeated requests that
-    were re-served (upload) or duplicate items ignored (download); ``restarts`` transfers
-    started again after a transient failure; ``states`` the states of the last attempt, in
-    order, with the seconds since its start at which each was entered.
+    were re-served (upload) or duplicate items ignored (download); ``crossed`` repeated
+    requests not served because they crossed our item on the way (upload); ``restarts``
+    transfers started again after a transient failure; ``states`` the states of the last
+    attempt, in order, with the seconds since its start at which each was entered.
     """
 
     operation: str
@@ -167,13 +188,26 @@ class TransferResult:
     seconds: float = 0.0
     retries: int = 0
     reserved: int = 0
+    crossed: int = 0
     restarts: int = 0
     states: list[tuple[str, float]] = field(default_factory=list)
+
+    def add_counts(self, other: TransferResult) -> None:
+        """Add the resend counters of a failed attempt."""
+        self.retries += other.retries
+        self.reserved += other.reserved
+        self.crossed += other.crossed
 
 
 @dataclass
 class UploadResult:
-    """Outcome of :meth:`MissionClient.upload`: the upload and the download that checked it."""
+    """Outcome of :meth:`MissionClient.upload`: the upload and the download that checked it.
+
+    ``verified``: the downloaded mission equals the uploaded one. ``verify_error``: why it
+    was not checked although the vehicle accepted the upload (the download failed).
+    ``final_ack``: False when the vehicle's final MISSION_ACK never came and the download
+    showed that it holds the mission anyway.
+    """
 
     items: int
     seconds: float
@@ -181,10 +215,17 @@ class UploadResult:
     verified: bool
     upload: TransferResult
     verify: TransferResult | None = None
+    verify_error: str | None = None
+    final_ack: bool = True
 
     @property
     def restarts(self) -> int:
         return self.upload.restarts + (self.verify.restarts if self.verify else 0)
+
+    @property
+    def resent(self) -> int:
+        """Messages sent again: resends after a timeout, and re-served item requests."""
+        return self.retries + self.upload.reserved
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -192,10 +233,13 @@ class UploadResult:
             "seconds": self.seconds,
             "retries": self.retries,
             "verified": self.verified,
+            "verify_error": self.verify_error,
+            "final_ack": self.final_ack,
             "restarts": self.restarts,
             "upload_seconds": self.upload.seconds,
             "verify_seconds": self.verify.seconds if self.verify else None,
             "reserved": self.upload.reserved,
+            "resent": self.resent,
         }
 
 
@@ -213,47 +257,61 @@ class _Machine:
     def __init__(self, client: MissionClient, mission_type: int, progress: ProgressFn | None):
         self.client = client
         self.conn = client.conn
+        self.rtt: RoundTrip = client.conn.round_trip
         self.mission_type = mission_type
         self.progress = progress
         self.state = MissionState.IDLE
         self.deadline = math.inf
-        self.attempts = 0
+        self.wait = client.timeout  # the spec's wait of the current state
+        self.resends = 0  # of the current wait
+        self.give_up = math.inf  # the current wait's bound (monotonic seconds)
+        self.asked_at: float | None = None  # when the awaited reply was asked for, unresent
         self.result = TransferResult(self.operation, mission_type)
         self.t0 = time.perf_counter()
         self.handlers: dict[MissionState, dict[str, Callable[[Any], None]]] = {}
         self.on_timeout: dict[MissionState, tuple[Callable[[], None], type, str]] = {}
 
     # transitions
-    def enter(self, state: MissionState, timeout: float | None = None) -> None:
-        """Move to ``state``; a new wait of ``timeout`` seconds starts with fresh retries."""
+    def enter(self, state: MissionState, wait: float | None = None) -> None:
+        """Move to ``state``; ``wait`` (the spec's timeout) starts a new wait for a reply to
+        what was just sent, with fresh retries."""
         if state is not self.state:
             self.state = state
             self.result.states.append((state.value, time.perf_counter() - self.t0))
-        if timeout is not None:
-            self.attempts = 0
-            self.deadline = time.monotonic() + timeout
+        if wait is not None:
+            now = time.monotonic()
+            rto = self.rtt.rto
+            self.wait, self.resends, self.asked_at = wait, 0, now
+            self.deadline = now + self.rtt.timeout(wait)
+            self.give_up = now + (self.client.retries + 1) * max(
+                wait, 0.0 if math.isnan(rto) else rto
+            )
         if state is MissionState.DONE:
             self.deadline = math.inf
 
+    def answered(self) -> None:
+        """The awaited reply came: a round-trip sample, unless the request was resent (its
+        reply could be to either copy)."""
+        if self.asked_at is not None:
+            self.rtt.add(time.monotonic() - self.asked_at)
+            self.asked_at = None
+
     def timed_out(self) -> None:
         resend, error, awaited = self.on_timeout[self.state]
-        if self.attempts >= self.client.retries:
+        now = time.monotonic()
+        if self.resends >= self.client.retries and now >= self.give_up:
             text = (
-                f"{self.operation}: no {awaited} after {self.attempts} retries ({self.state.value})"
+                f"{self.operation}: no {awaited} after {self.resends} retries ({self.state.value})"
             )
             problem = self.conn.signing_problem()
-            raise error(text + (f": {problem}" if problem else ""), self.state.value, self.attempts)
-        self.attempts += 1
+            raise error(text + (f": {problem}" if problem else ""), self.state.value, self.resends)
+        self.resends += 1
         self.result.retries += 1
+        self.asked_at = None
         resend()
-        self.deadline = time.monotonic() + self.current_timeout()
-
-    def current_timeout(self) -> float:
-        return (
-            self.client.item_timeout
-            if self.state is MissionState.DOWNLOADING
-            else self.client.timeout
-        )
+        self.deadline = now + self.rtt.timeout(self.wait, self.resends)
+        if self.resends >= self.client.retries and self.give_up > now:
+            self.deadline = min(self.deadline, self.give_up)
 
     def check_type(self, msg: Any) -> None:
         kind = getattr(msg, "mission_type", mavlink.MAV_MISSION_TYPE_MISSION)
@@ -263,7 +321,7 @@ class _Machine:
                 f"{MISSION_TYPE_NAMES.get(kind, kind)}, expected "
                 f"{MISSION_TYPE_NAMES.get(self.mission_type, self.mission_type)}",
                 self.state.value,
-                self.attempts,
+                self.resends,
             )
 
     def error_ack(self, msg: Any) -> None:
@@ -273,7 +331,7 @@ class _Machine:
             f"{self.operation}: vehicle {verb} it with {name} ({self.state.value})",
             name,
             self.state.value,
-            self.attempts,
+            self.resends,
         )
 
     # sending helpers
@@ -299,6 +357,7 @@ class _Upload(_Machine):
         self.last_sent = -1
         self.last_legacy = False
         self.stalled = 0  # repeated requests since the last new one
+        self.sent_at: dict[int, float] = {}  # monotonic time each item was last sent
         self.result.items = items
         serve = {"MISSION_REQUEST_INT": self.on_request, "MISSION_REQUEST": self.on_request}
         acks = {"MISSION_ACK": self.on_ack}
@@ -331,6 +390,19 @@ class _Upload(_Machine):
             self.send("mission_item_int_encode", *to_wire(item, self.mission_type))
         self.last_sent = seq
         self.last_legacy = legacy
+        self.sent_at[seq] = time.monotonic()
+
+    def crossed(self, seq: int) -> bool:
+        """Whether a repeated request for ``seq`` left the vehicle before our item could
+        have reached it: it came less than 3/4 of a smoothed round trip (the vehicle's
+        own processing is in the round trip too) after we sent the item. Only on links
+        slower than :data:`~dcs_gcs.link.roundtrip.MIN_TIMEOUT`: on a fast one a vehicle's
+        timeout is far longer than the round trip, and scheduling noise would decide."""
+        sent = self.sent_at.get(seq)
+        srtt = self.rtt.srtt
+        if sent is None or not srtt >= MIN_TIMEOUT:
+            return False
+        return time.monotonic() - sent < CROSSING * srtt
 
     def on_request(self, msg: Any) -> None:
         self.check_type(msg)
@@ -339,13 +411,13 @@ class _Upload(_Machine):
             raise RequestRangeError(
                 f"upload: vehicle requested item {seq} of a {len(self.items)}-item mission",
                 self.state.value,
-                self.attempts,
+                self.resends,
             )
         new = seq not in self.requested
         if new:
             self.stalled = 0
+            self.answered()
         else:
-            self.result.reserved += 1
             self.stalled += 1
             if self.stalled > 2 * (self.client.retries + 1):
                 raise MaxRetryExceeded(
@@ -353,8 +425,13 @@ class _Upload(_Machine):
                     f"progress (last: item {seq}, {len(self.requested)} of {len(self.items)} "
                     "requested)",
                     self.state.value,
-                    self.attempts,
+                    self.resends,
                 )
+            if self.crossed(seq):
+                self.result.crossed += 1
+                return
+            self.result.reserved += 1
+            self.asked_at = None  # the next request may answer either copy: no sample
         self.requested.add(seq)
         self.serve(seq, legacy=msg.get_type() == "MISSION_REQUEST")
         done = len(self.requested) == len(self.items)
@@ -375,8 +452,9 @@ class _Upload(_Machine):
                 f"upload: vehicle accepted without requesting items {_span(missing)}",
                 missing,
                 self.state.value,
-                self.attempts,
+                self.resends,
             )
+        self.answered()
         self.enter(MissionState.DONE)
 
 
@@ -413,6 +491,7 @@ class _Download(_Machine):
 
     def on_count(self, msg: Any) -> None:
         self.check_type(msg)
+        self.answered()
         self.count = msg.count
         if self.count == 0:
             self.finish()
@@ -425,6 +504,7 @@ class _Download(_Machine):
         if msg.seq != len(self.items):
             self.result.reserved += 1  # a duplicate or stale item: the request stands
             return
+        self.answered()
         self.items.append(from_message(msg))
         report(self.progress, len(self.items), self.count, f"download item {msg.seq}")
         if len(self.items) == self.count:
@@ -465,6 +545,7 @@ class _Clear(_Machine):
         self.check_type(msg)
         if msg.type != mavlink.MAV_MISSION_ACCEPTED:
             self.error_ack(msg)
+        self.answered()
         self.enter(MissionState.DONE)
 
 
@@ -495,13 +576,13 @@ class _SetCurrent(_Machine):
 class MissionClient:
     """Mission protocol operations over an open :class:`MavConnection`.
 
-    ``timeout`` and ``item_timeout`` are the protocol's waits in seconds, ``retries`` the
-    resends of one wait before giving up (defaults from the spec: 1.5 s, 0.25 s, 5).
-    ``attempts``: an upload or download that fails transiently (:class:`AckTimeout`,
-    :class:`MaxRetryExceeded`, or the vehicle cancelling it) is started again from the
-    beginning up to ``attempts`` times in all (default 1: the bare protocol). On a lossy link
-    both sides' 5 retries still lose a long transfer now and then (at 20 % loss about 1 in 3
-    for 100 items and their download); restarting makes that rare.
+    ``timeout`` and ``item_timeout`` are the protocol's waits in seconds and ``retries`` the
+    resends of one wait (defaults from the spec: 1.5 s, 0.25 s, 5); they bound each wait,
+    and the resends within it follow the link's round trip (see the module docstring).
+    ``attempts``: an upload or download that fails after the vehicle had answered
+    (:class:`AckTimeout` or :class:`MaxRetryExceeded` mid-way, or the vehicle cancelling
+    it) is started again from the beginning up to ``attempts`` times in all (default 1:
+    the bare protocol).
     """
 
     def __init__(
@@ -534,19 +615,65 @@ class MissionClient:
 
         ``home_item``: item 0 is an ArduPilot home, whose position the vehicle replaces with
         its own, so its x/y/z are not compared. Raises :class:`ItemMismatch` naming the first
-        differing seq and field.
+        differing seq and field. A lost final MISSION_ACK is settled by the download (see
+        the module docstring); a download that fails after an accepted upload leaves the
+        result unverified with ``verify_error``.
         """
         for k, it in enumerate(items):
             if it.seq != k:
                 raise ValueError(f"item {k} has seq {it.seq}; items must be numbered 0..n-1")
         t0 = time.perf_counter()
-        up = self._transfer(lambda: _Upload(self, items, mission_type, progress))
+        counts = TransferResult("upload", mission_type)
+        for attempt in range(self.attempts):
+            machine = _Upload(self, items, mission_type, progress)
+            try:
+                up = self._run(machine)
+            except AckTimeout as exc:
+                if verify and exc.state == MissionState.WAIT_FINAL_ACK.value:
+                    held = self._holds(items, mission_type, home_item, progress)
+                    if held is not None:  # every item went over; only the ACK was lost
+                        machine.result.restarts = attempt
+                        return self._result(items, t0, counts, machine.result, held, False)
+                counts.add_counts(machine.result)
+                if attempt + 1 >= self.attempts or not _transient(exc):
+                    raise
+                continue
+            except MissionError as exc:
+                counts.add_counts(machine.result)
+                if attempt + 1 >= self.attempts or not _transient(exc):
+                    raise
+                continue
+            up.restarts = attempt
+            break
         if not verify:
-            return UploadResult(len(items), time.perf_counter() - t0, up.retries, False, up)
-        down = self.download(mission_type=mission_type, progress=progress)
+            return self._result(items, t0, counts, up, None, True)
+        try:
+            down = self.download(mission_type=mission_type, progress=progress)
+        except MissionError as exc:  # the vehicle accepted it: say why it is not checked
+            result = self._result(items, t0, counts, up, None, True)
+            result.verify_error = str(exc)
+            return result
         compare_missions(items, down.items, home_item=home_item)
+        return self._result(items, t0, counts, up, down, True)
+
+    def _holds(self, items, mission_type, home_item, progress) -> TransferResult | None:
+        """The download if the vehicle holds ``items``, else None (download failed, or it
+        holds something else)."""
+        try:
+            down = self.download(mission_type=mission_type, progress=progress)
+            compare_missions(items, down.items, home_item=home_item)
+        except MissionError:
+            return None
+        return down
+
+    @staticmethod
+    def _result(items, t0, counts, up, down, final_ack) -> UploadResult:
+        up.add_counts(counts)
+        retries = up.retries + (down.retries if down else 0)
+        seconds = time.perf_counter() - t0
+        up.seconds = seconds - (down.seconds if down else 0.0)
         return UploadResult(
-            len(items), time.perf_counter() - t0, up.retries + down.retries, True, up, down
+            len(items), seconds, retries, down is not None, up, down, final_ack=final_ack
         )
 
     def download(
@@ -569,19 +696,18 @@ class MissionClient:
     def _transfer(self, make: Callable[[], _Machine]) -> TransferResult:
         """Run a transfer, starting it again after transient failures (see ``attempts``)."""
         t0 = time.perf_counter()
-        retries = reserved = 0
+        counts = None
         for attempt in range(self.attempts):
             machine = make()
+            counts = counts or TransferResult(machine.operation, machine.mission_type)
             try:
                 result = self._run(machine)
             except MissionError as exc:
-                retries += machine.result.retries
-                reserved += machine.result.reserved
+                counts.add_counts(machine.result)
                 if attempt + 1 >= self.attempts or not _transient(exc):
                     raise
                 continue
-            result.retries += retries
-            result.reserved += reserved
+            result.add_counts(counts)
             result.restarts = attempt
             result.seconds = time.perf_counter() - t0
             return result
@@ -642,10 +768,16 @@ def compare_missions(
             )
 
 
+#: The first wait of a transfer: a vehicle silent through all of it is not answering.
+_FIRST_WAITS = (MissionState.WAIT_REQUEST.value, MissionState.WAIT_COUNT.value)
+
+
 def _transient(exc: MissionError) -> bool:
-    """Failures a fresh transfer may not meet again: timeouts and the vehicle giving up."""
+    """Failures a fresh transfer may not meet again: a transfer lost mid-way, or the vehicle
+    giving up. Silence from the start is no loss (the resends follow the round trip): it is
+    reported at once, within the spec's bound."""
     if isinstance(exc, AckTimeout | MaxRetryExceeded):
-        return True
+        return exc.state not in _FIRST_WAITS
     return isinstance(exc, MissionRejected) and exc.result == "MAV_MISSION_OPERATION_CANCELLED"
 
 

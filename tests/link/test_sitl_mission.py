@@ -127,7 +127,7 @@ def test_upload_and_download_compare(sitl, plan_factory):
     vehicle = sitl()
     with vehicle.connect() as conn:
         result = client(conn).upload(mission.items)
-        assert result.verified and result.retries == 0
+        assert result.verified
         again = client(conn).download()
     assert len(again.items) == len(mission.items)
     for a, b in zip(mission.items, again.items, strict=True):
@@ -184,7 +184,7 @@ def test_a_forged_packet_does_not_jam_signed_uploads(sitl, plan_factory, ahead):
                     text = msg.text
         assert text == "Rejected 0 unsigned, 1 wrongly signed msgs"
         result = mc.upload([it.with_seq(k) for k, it in enumerate(reversed(few))])
-        assert result.verified and result.retries == 0
+        assert result.verified
     vehicle.stop()
     assert any("bad-signature 1;" in line for line in vehicle.process.stderr_tail)
 
@@ -219,36 +219,39 @@ def test_upload_under_20_percent_loss_10_of_10(sitl, plan_factory):
 A = 3  # items of the previous mission (a size the fault lets through, where one exists)
 B = 6  # items of the new mission the fault breaks
 
-# fault -> (error, state it fails in, time bound in seconds, previous mission size or None)
+# fault -> (error, state it fails in, time bound, previous mission size or None). A bound
+# (WAITS, spec) is one wait's patience: retries + 1 times the spec's wait or the link's RTO.
+WAITS = RETRIES + 1
 WRITE_FAULTS = {
-    "write-mission-count-no-response": (AckTimeout, "WaitRequest", (RETRIES + 1) * TIMEOUT, 0),
-    "write-request1-no-response": (MissionRejected, "SendingItems", (RETRIES + 1) * TIMEOUT, 1),
+    "write-mission-count-no-response": (AckTimeout, "WaitRequest", (WAITS, TIMEOUT), 0),
+    "write-request1-no-response": (MissionRejected, "SendingItems", WAITS * TIMEOUT, 1),
     "write-request0-incorrect-sequence": (MaxRetryExceeded, "SendingItems", TIMEOUT, 0),
     "write-request1-incorrect-sequence": (MaxRetryExceeded, "SendingItems", TIMEOUT, 1),
     "write-request0-error-ack": (MissionRejected, "WaitRequest", TIMEOUT, 0),
     "write-request1-error-ack": (MissionRejected, "SendingItems", TIMEOUT, 1),
     "write-final-ack-error-ack": (MissionRejected, "WaitFinalAck", TIMEOUT, 0),
     "write-final-ack-missing-requests": (MissingRequests, "SendingItems", TIMEOUT, A),
-    "write-final-ack-no-response": (AckTimeout, "WaitFinalAck", (RETRIES + 1) * TIMEOUT, 0),
+    "write-final-ack-no-response": (AckTimeout, "WaitFinalAck", (WAITS, TIMEOUT), 0),
 }
 READ_FAULTS = {
-    "read-request-list-no-response": (AckTimeout, "WaitCount", (RETRIES + 1) * TIMEOUT),
-    "read-request0-no-response": (MaxRetryExceeded, "Downloading", (RETRIES + 1) * ITEM_TIMEOUT),
-    "read-request1-no-response": (MaxRetryExceeded, "Downloading", (RETRIES + 1) * ITEM_TIMEOUT),
-    "read-request0-incorrect-sequence": (
-        MaxRetryExceeded,
-        "Downloading",
-        (RETRIES + 1) * ITEM_TIMEOUT,
-    ),
-    "read-request1-incorrect-sequence": (
-        MaxRetryExceeded,
-        "Downloading",
-        (RETRIES + 1) * ITEM_TIMEOUT,
-    ),
+    "read-request-list-no-response": (AckTimeout, "WaitCount", (WAITS, TIMEOUT)),
+    "read-request0-no-response": (MaxRetryExceeded, "Downloading", (WAITS, ITEM_TIMEOUT)),
+    "read-request1-no-response": (MaxRetryExceeded, "Downloading", (WAITS, ITEM_TIMEOUT)),
+    "read-request0-incorrect-sequence": (MaxRetryExceeded, "Downloading", (WAITS, ITEM_TIMEOUT)),
+    "read-request1-incorrect-sequence": (MaxRetryExceeded, "Downloading", (WAITS, ITEM_TIMEOUT)),
     "read-request0-error-ack": (MissionRejected, "Downloading", TIMEOUT),
     "read-request1-error-ack": (MissionRejected, "Downloading", TIMEOUT),
 }
 SLACK = 0.5  # seconds of scheduling slack on a loaded machine
+
+
+def seconds(bound, conn: MavConnection) -> float:
+    """A bound in seconds: a number as it is, (waits, spec) as the patience of the wait that
+    failed (the link's RTO is the one it started with: the failed wait measured nothing)."""
+    if isinstance(bound, tuple):
+        waits, spec = bound
+        return waits * max(spec, conn.round_trip.rto)
+    return bound
 
 
 @pytest.mark.parametrize("fault", sorted(WRITE_FAULTS))
@@ -264,6 +267,7 @@ def test_write_fault_named_error_and_previous_mission_kept(vehicle_thread, plan_
         with pytest.raises(error) as err:
             mc.upload(mission, verify=False)
         elapsed = time.monotonic() - t0
+        bound = seconds(bound, conn)
         kept = client(conn).download().items
     assert err.value.state == state
     assert elapsed < bound + SLACK
@@ -290,8 +294,10 @@ def test_read_fault_named_error_within_bounds(vehicle_thread, plan_factory, faul
         with pytest.raises(error) as err:
             mc.download()
         elapsed = time.monotonic() - t0
+        timed = isinstance(bound, tuple)
+        bound = seconds(bound, conn)
     assert err.value.state == state and elapsed < bound + SLACK
-    assert elapsed >= (bound if error is not MissionRejected else 0.0)
+    assert elapsed >= (bound if timed else 0.0)
 
 
 @pytest.mark.parametrize(

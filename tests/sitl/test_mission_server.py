@@ -220,6 +220,25 @@ def test_vehicle_rerequests_then_cancels_after_retries(bench):
     assert not bench.vehicle.mission.busy and bench.vehicle.mission.plans[0] == []
 
 
+def test_item_wait_follows_the_round_trip(bench_factory):
+    """Once it has timed its requests, the vehicle asks again for an item only after three
+    smoothed round trips: on a 400 ms round trip (200 ms each way) it asks for no item twice
+    for want of patience, except before its first measurement (the spec's 250 ms)."""
+    b = bench_factory(latency_ms=200.0)
+    items = _items(8)
+    b.gcs.send(M.MAVLink_mission_count_message(1, 1, len(items), 0))
+    answered: list[int] = []
+    for _ in range(len(items)):  # a ground station that answers each request once
+        req = b.expect("MISSION_REQUEST_INT", max_steps=400, where=lambda m: m.seq not in answered)
+        answered.append(req.seq)
+        b.gcs.send(items[req.seq].to_msg((1, 1)))
+    assert b.expect("MISSION_ACK", max_steps=400).type == M.MAV_MISSION_ACCEPTED
+    assert answered == list(range(len(items)))
+    assert {r.seq for r in b.gcs.take("MISSION_REQUEST_INT")} <= {0}  # before it had timed one
+    assert b.vehicle.mission.item_wait() == pytest.approx(3 * 0.4, abs=0.15)
+    assert b.vehicle.mission.plans[0] == items
+
+
 def test_duplicates_and_out_of_order_are_recovered(bench):
     items = _items(3)
     bench.gcs.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
