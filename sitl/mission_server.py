@@ -33,7 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.fence import check_fence_items
 
 ITEM_TIMEOUT = 0.25  #: seconds to wait for an item before requesting it again (unmeasured)
-MIN_ITEM_TIMEOUT = 0.05  #: the shortest such wait once the round trip is measured
+MIN_ITEM_TIMEOUT = 0.03  #: the shortest such wait once the round trip is measured
 ROUND_TRIPS = 3.0  #: the wait in smoothed round trips
 DEFAULT_TIMEOUT = 1.5  #: seconds to wait for any other reply
 MAX_RETRIES = 5

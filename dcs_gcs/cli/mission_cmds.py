@@ -69,12 +69,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     u.set_defaults(func=cmd_upload)
 
 
+def plan_file(path: str) -> Path:
+    """The plan file ``path`` names: itself, or ``path/plan.json`` for a directory."""
+    p = Path(path)
+    return p / "plan.json" if p.is_dir() else p
+
+
 def load_plan(path: str):
     """A plan from ``DIR/plan.json`` or ``DIR``."""
     from dcs_gcs.plan import Plan
 
-    p = Path(path)
-    return Plan.load(p / "plan.json" if p.is_dir() else p)
+    return Plan.load(plan_file(path))
 
 
 # --------------------------------------------------------------------------- export
@@ -96,11 +101,12 @@ def export_paths(plan_path: str, output: str | None, fmt: str) -> list[Path]:
     return [Path(f"{stem}{FORMATS[k]}") for k in kinds]
 
 
-def checked_mission(plan: Any, no_fence: bool) -> Any:
-    """The plan's mission checked against its fence; warnings go to stderr."""
+def checked_mission(plan: Any, no_fence: bool, path: Path) -> Any:
+    """The plan's mission checked against its fence and MAVLink's limits (errors name
+    ``path``, the plan file); warnings go to stderr."""
     from dcs_gcs.mission.fence import prepare_mission
 
-    mission, warnings = prepare_mission(plan, fence=False if no_fence else None)
+    mission, warnings = prepare_mission(plan, fence=False if no_fence else None, where=str(path))
     for text in warnings:
         print(f"dcs-gcs: warning: {text}", file=sys.stderr)
     return mission
@@ -110,7 +116,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from dcs_gcs.mission import write_fence_wpl, write_plan, write_wpl
 
     plan = load_plan(args.plan)
-    mission = checked_mission(plan, args.no_fence)
+    mission = checked_mission(plan, args.no_fence, plan_file(args.plan))  # before writing
     paths = export_paths(args.plan, args.output, args.format)
     writes = [(path, write_plan if path.suffix == ".plan" else write_wpl) for path in paths]
     if mission.fence is not None and args.format != "plan":
@@ -208,14 +214,27 @@ UPLOADERS: dict[str, Callable[[Any, argparse.Namespace, ProgressFn], dict]] = {
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
-    mission = checked_mission(load_plan(args.plan), args.no_fence)
+    plan = load_plan(args.plan)
+    mission = checked_mission(plan, args.no_fence, plan_file(args.plan))  # before sending
     with ProgressBar() as bar:
         summary = UPLOADERS[args.via](mission, args, bar)
     summary = {"via": args.via, **summary}
+    if summary["verified"]:
+        check = "verified by download"
+        if summary.get("final_ack") is False:
+            check += " (the vehicle's final MISSION_ACK was lost; it holds the mission)"
+    else:
+        check = "not verified"
+    if summary.get("verify_error"):
+        check = "accepted by the vehicle, not verified"
+        print(
+            f"dcs-gcs upload: warning: the vehicle accepted the mission, but the download "
+            f"that checks it failed: {summary['verify_error']}",
+            file=sys.stderr,
+        )
     text = (
         f"uploaded {summary['items']} items via {args.via} in {summary['seconds']:.3f} s, "
-        f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, "
-        + ("verified by download" if summary["verified"] else "not verified")
+        f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, {check}"
     )
     fence = summary.get("fence")
     if fence:

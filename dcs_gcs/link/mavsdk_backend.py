@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import itertools
 import logging
 import threading
 import time
@@ -50,6 +51,7 @@ from dcs_gcs.link.mission_client import (
     compare_missions,
     result_name,
 )
+from dcs_gcs.link.roundtrip import MIN_TIMEOUT
 from dcs_gcs.mission.items import MissionItem
 from dcs_gcs.mission.wire import from_wire, to_wire
 from dcs_gcs.progress import ProgressFn, report
@@ -62,8 +64,17 @@ _recent: collections.deque[str] = collections.deque(maxlen=8)
 
 #: Mission messages of the vehicle watched on a shared link.
 _WATCHED = frozenset({"MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST"})
-#: Extra wall seconds allowed for an upload beyond MAVSDK's own protocol timeouts.
-UPLOAD_TIMEOUT = 30.0
+#: Seconds an upload may go without news (a request, or MAVSDK's result) before it is given
+#: up: MAVSDK's own timeouts end a stalled transfer long before (5 x its timeout).
+STALL_TIMEOUT = 30.0
+#: MAVSDK's own timeout (s), used for commands and until a round trip is measured.
+MAVSDK_TIMEOUT = 0.5
+#: MAVSDK's timeout during mission transfers, in measured round trips (at least MIN_TIMEOUT).
+ROUND_TRIPS = 3.0
+#: Downloads that check an accepted upload are started again up to this many times at least:
+#: MAVSDK gives an item up after 5 requests, which at 20 % loss each way ends about 45 % of
+#: 100-item downloads; the vehicle has just shown it answers, so asking again is worth it.
+CHECK_ATTEMPTS = 10
 
 
 class MavsdkUnsupported(LinkError):
@@ -112,7 +123,7 @@ def _mission_error(
 
 def _transient(exc: MissionError) -> bool:
     if isinstance(exc, AckTimeout):
-        return True
+        return exc.state != "MAVSDK silent"  # silence from the start is reported at once
     if isinstance(exc, MissionRejected):
         return exc.result == "MAV_MISSION_OPERATION_CANCELLED"
     return type(exc) is MissionError and ("PROTOCOL_ERROR" in str(exc) or "BUSY" in str(exc))
@@ -216,6 +227,7 @@ class MavsdkLink:
         self._raw_lock = threading.Lock()  # passing bytes in vs. destroying MAVSDK
         self._vehicle_ack: str | None = None
         self._requested: set[int] = set()
+        self.round_trip: float | None = None  # seconds, from the last upload's requests
         self._open(float(timeout))
 
     # ------------------------------------------------------------------ lifecycle
@@ -316,6 +328,33 @@ class MavsdkLink:
         self.close()
 
     # ------------------------------------------------------------------ missions
+    def _set_timeout(self, seconds: float) -> None:
+        """MAVSDK's timeout for what is started next (the C library's
+        ``mavsdk_set_timeout_s``: mavsdk 4.1's Python binding has no wrapper for it)."""
+        import ctypes
+
+        setter = self._mavsdk._lib.mavsdk_set_timeout_s
+        setter.argtypes = [ctypes.c_void_p, ctypes.c_double]
+        setter.restype = None
+        with self._raw_lock:
+            if self._mavsdk is not None:
+                setter(self._mavsdk._handle, float(seconds))
+
+    @contextlib.contextmanager
+    def _transfer_timeout(self, driven_by_us: bool):
+        """MAVSDK's timeout for one transfer from the measured round trip, and back to its
+        default for commands afterwards. A download (``driven_by_us``: MAVSDK requests
+        each item) then neither waits 0.5 s for a loss on a fast link nor asks twice on a
+        slow one. An upload is driven by the vehicle's requests, and MAVSDK counts each of
+        its own timeouts as a retry, so there it is never below the default."""
+        if self.round_trip is not None:
+            wait = ROUND_TRIPS * self.round_trip
+            self._set_timeout(max(MIN_TIMEOUT if driven_by_us else MAVSDK_TIMEOUT, wait))
+        try:
+            yield
+        finally:
+            self._set_timeout(MAVSDK_TIMEOUT)
+
     def upload(
         self,
         items: list[MissionItem],
@@ -327,17 +366,53 @@ class MavsdkLink:
     ) -> UploadResult:
         """Upload ``items`` with MissionRaw and, with ``verify``, download and compare them
         (:func:`~dcs_gcs.link.mission_client.compare_missions`). ``attempts``: start again
-        after a timeout, a cancel or a protocol error, up to this many times in all."""
+        after a timeout, a cancel or a protocol error, up to this many times in all; an
+        upload that failed after every item was requested (MAVSDK lost the final ACK, or
+        timed out) is first settled by downloading the mission: if the vehicle holds it,
+        the upload succeeded (``final_ack`` False). The downloads that check are started
+        again up to ``max(attempts, CHECK_ATTEMPTS)`` times; if the upload was accepted but
+        they all fail, the result says so (``verify_error``)."""
         for k, it in enumerate(items):
             if it.seq != k:
                 raise ValueError(f"item {k} has seq {it.seq}; items must be numbered 0..n-1")
         t0 = time.perf_counter()
-        up = self._attempts(lambda: self._upload_once(items, progress), attempts)
+        up = None
+        for attempt in range(attempts):
+            try:
+                up = self._upload_once(items, progress)
+                up.restarts = attempt
+                break
+            except MissionError as exc:
+                if verify and _transient(exc) and not isinstance(exc, MissingRequests):
+                    held = self._holds(items, home_item, max(attempts, CHECK_ATTEMPTS))
+                    if held is not None:
+                        upload = TransferResult("upload", 0, list(items), restarts=attempt)
+                        upload.seconds = time.perf_counter() - t0 - held.seconds
+                        return UploadResult(
+                            len(items), time.perf_counter() - t0, 0, True, upload, held,
+                            final_ack=False,
+                        )  # fmt: skip
+                if attempt + 1 >= attempts or not _transient(exc):
+                    raise
         if not verify:
             return UploadResult(len(items), time.perf_counter() - t0, 0, False, up)
-        down = self._attempts(self._download_once, attempts)
+        try:
+            down = self.download(attempts=max(attempts, CHECK_ATTEMPTS))
+        except MissionError as exc:  # the vehicle accepted it: say why it is not checked
+            result = UploadResult(len(items), time.perf_counter() - t0, 0, False, up)
+            result.verify_error = str(exc)
+            return result
         compare_missions(items, down.items, home_item=home_item)
         return UploadResult(len(items), time.perf_counter() - t0, 0, True, up, down)
+
+    def _holds(self, items, home_item: bool, attempts: int) -> TransferResult | None:
+        """The download if the vehicle holds ``items``, else None."""
+        try:
+            down = self.download(attempts=attempts)
+            compare_missions(items, down.items, home_item=home_item)
+        except MissionError:
+            return None
+        return down
 
     def upload_fence(self, items: list[MissionItem], *, attempts: int = 1) -> UploadResult:
         """Upload geofence items with MissionRaw's geofence transfer (MAV_MISSION_TYPE_FENCE)
@@ -398,38 +473,65 @@ class MavsdkLink:
         t0 = time.perf_counter()
         since = self._begin()
         n = len(items)
-        done = threading.Event()
+        news = threading.Condition()
         outcome: list[Any] = []
-        reported = [0]
+        heard: list[float] = []  # when MAVSDK began and each new request arrived
+        reported = [0, -1.0]  # items reported, MAVSDK's last progress fraction
 
         def on_result(result, data, _user=None) -> None:
-            if result == MissionRawResult.NEXT:
-                k = min(n, round(data.progress * n))
-                if k > reported[0]:
-                    reported[0] = k
-                    outcome.append(("progress", k))
-                return
-            outcome.append(("done", result))
-            done.set()
+            with news:
+                if result == MissionRawResult.NEXT:
+                    if data.progress > reported[1]:  # a request for the next item
+                        reported[1] = data.progress
+                        heard.append(time.monotonic())
+                    k = min(n, round(data.progress * n))
+                    if k > reported[0]:
+                        reported[0] = k
+                        outcome.append(("progress", k))
+                else:
+                    outcome.append(("done", result))
+                news.notify_all()
 
         plan = MissionPlan([to_mavsdk(it) for it in items])
-        self.mission.upload_mission_with_progress_async(plan, on_result)
-        deadline = time.monotonic() + UPLOAD_TIMEOUT + 0.05 * n
         shown = 0
-        try:
-            while not done.wait(0.05):
-                shown = self._show(outcome, shown, n, progress)
-                if time.monotonic() > deadline:
-                    raise AckTimeout(f"upload via MAVSDK: no result after {n} items", "MAVSDK")
-        except (Cancelled, KeyboardInterrupt, AckTimeout):
-            with contextlib.suppress(MissionRawError):
-                self.mission.cancel_mission_upload()
-            raise
-        self._show(outcome, shown, n, progress)
+        with self._transfer_timeout(driven_by_us=False):
+            self.mission.upload_mission_with_progress_async(plan, on_result)
+            last_news = time.monotonic()
+            try:
+                while True:
+                    with news:
+                        news.wait(0.05)
+                        count = len(outcome)
+                        finished = any(kind == "done" for kind, _ in outcome)
+                    if count > shown:
+                        last_news = time.monotonic()
+                    shown = self._show(outcome, shown, n, progress)
+                    if finished:
+                        break
+                    if time.monotonic() - last_news > STALL_TIMEOUT:
+                        raise AckTimeout(
+                            f"upload via MAVSDK: no news for {STALL_TIMEOUT:g} s", "MAVSDK"
+                        )
+            except (Cancelled, KeyboardInterrupt, AckTimeout):
+                with contextlib.suppress(MissionRawError):
+                    self.mission.cancel_mission_upload()
+                raise
+        self._learn_round_trip(heard)
         result = next(r for kind, r in outcome if kind == "done")
         if result != MissionRawResult.SUCCESS:
-            raise self._fail(MissionRawError(result, "upload_mission()"), "upload", since, n)
+            error = self._fail(MissionRawError(result, "upload_mission()"), "upload", since, n)
+            if isinstance(error, AckTimeout) and reported[1] <= 0:  # not one request came
+                error.state = "MAVSDK silent"
+            raise error
         return TransferResult("upload", 0, list(items), time.perf_counter() - t0)
+
+    def _learn_round_trip(self, heard: list[float]) -> None:
+        """The round trip from the times MAVSDK reported progress (at the start, then as
+        each new request arrived, one round trip after the count or the item before went
+        out): the median gap, which a loss now and then does not move."""
+        gaps = sorted(b - a for a, b in itertools.pairwise(heard))
+        if len(gaps) >= 3:
+            self.round_trip = gaps[len(gaps) // 2]
 
     @staticmethod
     def _show(outcome: list, shown: int, n: int, progress: ProgressFn | None) -> int:
@@ -445,7 +547,8 @@ class MavsdkLink:
         t0 = time.perf_counter()
         since = self._begin()
         try:
-            raw = self.mission.download_mission()
+            with self._transfer_timeout(driven_by_us=True):
+                raw = self.mission.download_mission()
         except MissionRawError as exc:
             raise self._fail(exc, "download", since) from None
         items = [from_mavsdk(r) for r in raw]

@@ -397,11 +397,17 @@ def _plan_flow(plan: Any) -> Any:
 
 
 def prepare_mission(
-    plan: Any, *, vehicle: str | None = None, fence: bool | None = None, flow: Any = None
+    plan: Any,
+    *,
+    vehicle: str | None = None,
+    fence: bool | None = None,
+    flow: Any = None,
+    where: str = "plan",
 ) -> tuple[Any, list[str]]:
     """The plan's mission for a flight or an export, checked against its fence.
 
-    ``vehicle`` as :func:`~dcs_gcs.mission.items.plan_to_mission`; ``fence`` whether to
+    ``vehicle`` and ``where`` (the plan's name in errors) as
+    :func:`~dcs_gcs.mission.items.plan_to_mission`; ``fence`` whether to
     attach the fence to the mission (default ``spec.mission.fence``). The legs are checked
     against the fence either way (:func:`check_mission`: :class:`FenceViolation` if they
     cross it). Returns the mission and warnings (near misses, a land fence that covers
@@ -414,7 +420,7 @@ def prepare_mission(
     if flow is None:
         flow = _plan_flow(plan)
     boxes = np.vstack([np.asarray(spec.planner.keep_out).reshape(-1, 4), masked_boxes(flow)])
-    mission = plan_to_mission(plan, vehicle=vehicle, avoid=boxes)
+    mission = plan_to_mission(plan, vehicle=vehicle, avoid=boxes, where=where)
     geofence = plan_fence(plan, flow)
     warnings = check_mission(mission, geofence, spec.geo, spec.mission.acceptance_radius)
     if geofence.land is not None and geofence.land.warning:

@@ -25,6 +25,10 @@ Timing: between two consecutive NAV items the vehicle flies the straight chord; 
 set for a leg is ``chord / planned time`` of that leg, so a vehicle that holds the commanded
 ground speed arrives at every item at the planned time (hold times add to that). All
 conversions go through :class:`dcs_gcs.geo.GeoFrame`.
+
+Limits, checked before any item is made (so before anything is written or sent): a mission
+has at most :data:`MAX_MISSION_ITEMS` items (MISSION_COUNT is 16 bits), and
+``mission.spacing`` is at least :data:`MIN_SPACING` metres.
 """
 
 from __future__ import annotations
@@ -46,6 +50,11 @@ from dcs_gcs.plan import Plan
 CHORD_TOLERANCE = 0.01
 #: Most times one leg is split to keep clear of the boxes (each split shrinks the cut ~4x).
 CHORD_SPLITS = 8
+#: The most items a mission may have: MISSION_COUNT and the item seq are uint16.
+MAX_MISSION_ITEMS = 65535
+#: The smallest ``mission.spacing`` (m): closer path items lie within a GNSS fix's noise
+#: (metres; centimetres with RTK) and a few MAVLink position steps (1e-7 deg, about 1 cm).
+MIN_SPACING = 0.5
 
 MISSION_TYPES = {
     "mission": mavlink.MAV_MISSION_TYPE_MISSION,
@@ -246,6 +255,7 @@ def plan_to_mission(
     resolution: int = 64,
     vehicle: str | None = None,
     avoid: np.ndarray | None = None,
+    where: str = "plan",
 ) -> Mission:
     """Turn a plan into mission items (see the module docstring for the layout).
 
@@ -255,34 +265,47 @@ def plan_to_mission(
     ``"copter"`` gets a NAV_TAKEOFF); ``avoid`` boxes ``(K, 4)`` (domain units; default the
     spec's keep-outs) the straight legs between items must stay out of: where the spline
     hugs a box, a leg that cuts its corner is split at the spline's midpoint until it enters
-    by at most :data:`CHORD_TOLERANCE` metres. Raises :class:`SpecError` for a plan whose
-    trajectory does not pass through its ordered waypoints.
+    by at most :data:`CHORD_TOLERANCE` metres; ``where``: the plan's name in error messages
+    (its file). Raises :class:`SpecError` for a plan whose trajectory does not pass through
+    its ordered waypoints, for a ``mission.spacing`` below :data:`MIN_SPACING`, and for a
+    mission of more than :data:`MAX_MISSION_ITEMS` items (before making them).
     """
     spec, traj = plan.spec, plan.trajectory
     geo, params = spec.geo, spec.mission
+    if not params.spacing >= MIN_SPACING:
+        raise SpecError(
+            f"{where}: mission.spacing = {params.spacing:g} m is below {MIN_SPACING:g} m "
+            "(path items closer than that lie within a GNSS fix's noise)"
+        )
     nodes = np.asarray(traj.waypoint_nodes, dtype=int)
     sensing = plan.ordered_waypoints
     if nodes.size != sensing.shape[0] + 2:
         raise SpecError(
-            f"plan: trajectory has {nodes.size} waypoint nodes, expected "
+            f"{where}: trajectory has {nodes.size} waypoint nodes, expected "
             f"{sensing.shape[0] + 2} (start, {sensing.shape[0]} waypoints, goal)"
         )
     if np.any(np.diff(nodes) <= 0) or nodes[0] != 0 or nodes[-1] != traj.t.size - 1:
-        raise SpecError(f"plan: trajectory waypoint_nodes {nodes.tolist()} are not increasing")
+        raise SpecError(f"{where}: trajectory waypoint_nodes {nodes.tolist()} are not increasing")
     off = np.abs(traj.xy[nodes[1:-1]] - sensing).max(initial=0.0)
     if off > 1e-6:
-        raise SpecError(f"plan: trajectory misses its waypoints by {off:.3g} domain units")
+        raise SpecError(f"{where}: trajectory misses its waypoints by {off:.3g} domain units")
 
     # Targets: the exact node positions (sensing waypoints from the plan itself).
     anchors = traj.xy[nodes].copy()
     anchors[1:-1] = sensing
 
+    legs = [
+        _arc(traj, nodes[leg], nodes[leg + 1], geo, resolution, where)
+        for leg in range(nodes.size - 1)
+    ]
+    counts = [_count(s, params.spacing) for _, s in legs]
+    _check_size(1 + sum(counts), params, where)  # NAV items alone, before making any
+
     points: list[np.ndarray] = [anchors[0]]
     times: list[float] = [float(traj.t[nodes[0]])]
     kinds: list[str] = ["start"]
-    for leg in range(nodes.size - 1):
-        a, b = nodes[leg], nodes[leg + 1]
-        pts, taus = _densify(traj, a, b, anchors[leg + 1], geo, params.spacing, resolution)
+    for leg, ((tau, s), count) in enumerate(zip(legs, counts, strict=True)):
+        pts, taus = _densify(traj, tau, s, count, anchors[leg + 1])
         points.extend(pts)
         times.extend(taus)
         kinds.extend(["path"] * (len(pts) - 1))
@@ -352,18 +375,43 @@ def plan_to_mission(
             )
         )
         arrival.append(times[i])
+    _check_size(len(items), params, where)  # with the speed items
     items[0].current = 1
     return Mission(items, home, params.autopilot, sensing_seq, np.array(arrival))
 
 
-def _densify(traj, a: int, b: int, end: np.ndarray, geo: GeoFrame, spacing: float, res: int):
-    """Points (after node ``a``, up to and including node ``b``) about ``spacing`` m apart."""
-    t_a, t_b = float(traj.t[a]), float(traj.t[b])
-    tau = np.linspace(t_a, t_b, res * (b - a) + 1)
+def _check_size(count: int, params, where: str) -> None:
+    if count > MAX_MISSION_ITEMS:
+        needed = params.spacing * count / MAX_MISSION_ITEMS
+        raise SpecError(
+            f"{where}: mission.spacing = {params.spacing:g} m gives {count} mission items, "
+            f"more than MAVLink's {MAX_MISSION_ITEMS} (use mission.spacing >= {needed:.3g} m)"
+        )
+
+
+def _arc(
+    traj, a: int, b: int, geo: GeoFrame, res: int, where: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flow times (after node ``a`` through node ``b``, ``res`` per spline segment) and the
+    arc length in metres along the leg at each."""
+    tau = np.linspace(float(traj.t[a]), float(traj.t[b]), res * (b - a) + 1)
     pos, _ = traj.at(tau)
     north, east = geo.domain_to_ned(pos[:, 0], pos[:, 1])
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(north), np.diff(east)))])
-    count = max(1, round(s[-1] / spacing))
+    if not np.isfinite(s[-1]):
+        raise SpecError(f"{where}: trajectory between nodes {a} and {b} is not finite")
+    return tau, s
+
+
+def _count(s: np.ndarray, spacing: float) -> int:
+    """Items for a leg of arc lengths ``s`` about ``spacing`` metres apart (at least one)."""
+    return max(1, round(s[-1] / spacing))
+
+
+def _densify(traj, tau: np.ndarray, s: np.ndarray, count: int, end: np.ndarray):
+    """``count`` points along a leg (sampled at flow times ``tau`` with arc lengths ``s``)
+    at equal arc-length steps, the last one ``end`` at the leg's end."""
+    t_b = float(tau[-1])
     if s[-1] > 0:
         taus = np.interp(s[-1] * np.arange(1, count + 1) / count, s, tau)
     else:

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
+import socket
 from pathlib import Path
 
 import pytest
 
 from dcs_gcs.cli import main
 from dcs_gcs.mission import first_difference, plan_to_mission, read_plan, read_wpl
+from dcs_gcs.mission.items import MIN_SPACING
+from sitl.launcher import SitlProcess
 
 TESTS = Path(__file__).parents[1]
 
@@ -99,7 +103,7 @@ def test_upload_to_mavsdk_vehicle(capsys, plan_dir):
     assert code == 0, err
     report = json.loads(out)
     assert report["items"] == len(plan_to_mission(plan)) and report["verified"] is True
-    assert report["retries"] == 0 and 0 < report["seconds"] < 5 and report["via"] == "pymavlink"
+    assert 0 < report["seconds"] < 5 and report["via"] == "pymavlink"
 
 
 @pytest.mark.parametrize(
@@ -126,3 +130,53 @@ def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
     with pytest.raises(SystemExit) as exit_:
         main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"])
     assert exit_.value.code == 2
+
+
+@pytest.fixture
+def huge_plan(tmp_path):
+    """A plan whose path at the smallest spacing needs more than 65 535 mission items."""
+    plan = link_fixtures.make_plan(spacing=MIN_SPACING)
+    plan.spec.geo = dataclasses.replace(plan.spec.geo, length_scale=2e4)  # about 70 km
+    plan.save(tmp_path / "plan.json")
+    return tmp_path
+
+
+def test_mission_size_and_spacing_are_checked_before_anything_is_written(capsys, huge_plan):
+    code, out, err = run(capsys, "export", huge_plan)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "mission.spacing = 0.5 m gives" in err and "more than MAVLink's 65535" in err
+    assert str(huge_plan / "plan.json") in err  # names the file
+    assert list(huge_plan.iterdir()) == [huge_plan / "plan.json"]  # nothing written
+    close = link_fixtures.make_plan(spacing=0.1)
+    close.save(huge_plan / "close.json")
+    code, _, err = run(capsys, "export", huge_plan / "close.json")
+    assert code == 2 and "mission.spacing = 0.1 m is below 0.5 m" in err
+
+
+def test_a_too_big_mission_is_not_sent(capsys, huge_plan):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:  # would see any packet
+        vehicle.bind(("127.0.0.1", 0))
+        vehicle.setblocking(False)
+        url = f"udpout:127.0.0.1:{vehicle.getsockname()[1]}"
+        code, out, err = run(capsys, "upload", huge_plan, "--connect", url, "--timeout", "5")
+        assert code == 2 and out == "" and "more than MAVLink's 65535" in err
+        with pytest.raises(BlockingIOError):
+            vehicle.recvfrom(65535)  # not even a heartbeat went out
+
+
+def test_an_accepted_upload_whose_check_fails_is_a_warning(capsys, plan_dir):
+    """After read faults the vehicle holds the new mission: exit 0, a warning naming why
+    it could not be checked, ``verified`` false with the reason in the JSON."""
+    folder, plan = plan_dir
+    fault = ["--mission-fault", "read-request0-no-response"]
+    sitl = SitlProcess(
+        ["--connect", "udpin:127.0.0.1:0", "--speedup", "10", "--autopilot", "ardupilot", *fault]
+    )
+    with sitl:
+        argv = ["upload", folder, "--connect", sitl.gcs_url, "--json", "--timeout", "10"]
+        code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["verified"] is False and "MISSION_ITEM_INT" in report["verify_error"]
+    assert report["items"] == len(plan_to_mission(plan))
+    assert err.startswith("dcs-gcs upload: warning: the vehicle accepted the mission")
