@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import statistics
 import subprocess
 import sys
@@ -67,6 +68,10 @@ def mission_items(n: int):
 
 
 # --------------------------------------------------------------------------- vehicles
+#: MAVSDK's timeout in the MissionRawServer vehicle (None: its default, 0.5 s).
+SERVER_TIMEOUT: list[float | None] = [None]
+
+
 @contextlib.contextmanager
 def mavsdk_server() -> Iterator[tuple[str, int]]:
     """MAVSDK 4 as a vehicle (MissionRawServer, tests/link/mavsdk_vehicle.py), a child process
@@ -74,11 +79,13 @@ def mavsdk_server() -> Iterator[tuple[str, int]]:
     from sitl.launcher import free_udp_port
 
     port = free_udp_port()
+    timeout = [] if SERVER_TIMEOUT[0] is None else [str(SERVER_TIMEOUT[0])]
     proc = subprocess.Popen(
         [
             sys.executable,
             str(ROOT / "tests" / "link" / "mavsdk_vehicle.py"),
             f"udpin://127.0.0.1:{port}",
+            *timeout,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -124,8 +131,8 @@ class PymavlinkBackend:
         t0 = time.perf_counter()
         result = self.client.upload(items)
         seconds = time.perf_counter() - t0
-        assert result.verified and result.items == len(items)
-        return seconds, result.upload.reserved + result.upload.retries
+        assert result.verified and result.items == len(items), result.verify_error
+        return seconds, result.resent
 
     def close(self) -> None:
         self.conn.close()
@@ -157,7 +164,7 @@ class MavsdkBackend:
         t0 = time.perf_counter()
         result = self.link.upload(items, attempts=3)
         seconds = time.perf_counter() - t0
-        assert result.verified and result.items == len(items)
+        assert result.verified and result.items == len(items), result.verify_error
         return seconds, None
 
     def close(self) -> None:
@@ -211,9 +218,20 @@ def main() -> None:
     parser.add_argument("--link", action="append", metavar="LOSS:LATENCY_MS")
     parser.add_argument("--vehicle", choices=sorted(VEHICLES), action="append")
     parser.add_argument("--backend", choices=list(BACKENDS), action="append")
+    parser.add_argument(
+        "--server-timeout",
+        type=float,
+        metavar="S",
+        help="MAVSDK's timeout in the MissionRawServer vehicle (its re-request wait; 0.5)",
+    )
     args = parser.parse_args()
+    SERVER_TIMEOUT[0] = args.server_timeout
     items = mission_items(args.items)
-    print(f"{args.items}-item upload + download check through a lossy relay, {args.runs} runs")
+    server = "default" if args.server_timeout is None else f"{args.server_timeout:g} s"
+    print(
+        f"{args.items}-item upload + download check through a lossy relay, {args.runs} runs"
+        f" (MissionRawServer timeout: {server})"
+    )
     print(
         f"{'vehicle':<14} {'backend':<11} {'loss':>5} {'lat ms':>6} {'ok':>6} {'median s':>9}"
         f" {'min s':>7} {'max s':>7} {'resent':>7} {'/target':>8} {'/baseline':>9}",
@@ -229,16 +247,16 @@ def main() -> None:
                     print(f"{vname:<14} {bname:<11} unavailable: {exc}", flush=True)
                     continue
                 times, resent = got["times"], got["resent"]
-                med = statistics.median(times) if times else float("nan")
+                med = statistics.median(times) if times else math.nan
                 baseline = baseline or (med if times else None)
                 target = TARGETS.get(link[0]) if link[1] == 0 else None
                 extra = f"{statistics.median(resent):7.0f}" if resent else f"{'-':>7}"
+                low, high = min(times, default=math.nan), max(times, default=math.nan)
                 print(
                     f"{vname:<14} {bname:<11} {link[0]:5.2f} {link[1] * 1e3:6.0f}"
-                    f" {len(times):>3}/{args.runs:<2} {med:9.3f}"
-                    f" {min(times, default=float('nan')):7.3f} {max(times, default=float('nan')):7.3f}"
-                    f" {extra} {med / target if target else float('nan'):8.2f}"
-                    f" {med / baseline if baseline else float('nan'):9.2f}",
+                    f" {len(times):>3}/{args.runs:<2} {med:9.3f} {low:7.3f} {high:7.3f}"
+                    f" {extra} {med / target if target else math.nan:8.2f}"
+                    f" {med / baseline if baseline else math.nan:9.2f}",
                     flush=True,
                 )
                 for failure in sorted(set(got["failures"])):

@@ -26,7 +26,10 @@ Within that time the request is resent after the link's retransmission timeout (
 answered at the first try: ``srtt + 4 rttvar``, doubled per resend up to the larger of the
 spec's wait and the RTO). A loss on a fast link thus costs a few round trips, not 250 ms or
 1.5 s, and a slow link (a radio, 400 ms round trip) waits long enough that nothing is sent
-twice for want of patience. Before anything is measured the spec's waits are used.
+twice for want of patience. Before anything is measured the spec's waits are used. While
+the vehicle requests the items (SendingItems) the last item is sent again once after the
+RTO (our item may be lost; the SITL and ArduPilot then ask at once) and after that only at
+the spec's wait: the vehicle's own re-requests drive the upload.
 
 Repeated and out-of-order MISSION_REQUEST_INT are re-served (the legacy MISSION_REQUEST is
 answered with a MISSION_ITEM), except, on a link whose round trip exceeds 50 ms, a repeat
@@ -38,11 +41,12 @@ new one (more than 2 x (retries + 1) times) is a stalled exchange. Stale items (
 requested) and a stale ACCEPTED ack before any request (from an earlier transfer) are
 ignored. A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by
 the vehicle) is started again up to ``attempts`` times in all; silence from the start is
-reported at once. When the final MISSION_ACK of an upload never comes, the mission is
-downloaded and compared: if the vehicle holds it, the upload succeeded (``final_ack`` is
-False); else it is started again. When the upload was accepted but the download that checks
-it fails, the result says so (``verified`` False, ``verify_error``) instead of failing: the
-vehicle did store the new mission.
+reported at once. When the final MISSION_ACK of an upload never comes (waited for as for
+an item, since the download settles it), the mission is downloaded and compared: if the
+vehicle holds it, the upload succeeded (``final_ack`` is False); else it is started again.
+When the upload was accepted but the download that checks it fails, the result says so
+(``verified`` False, ``verify_error``) instead of failing: the vehicle did store the new
+mission.
 
 Errors (all :class:`MissionError`, a :class:`~dcs_gcs.errors.LinkError`, exit code 3):
 
@@ -253,6 +257,10 @@ class _Machine:
 
     operation = ""
     cancellable = False  # send MISSION_ACK CANCELLED when the machine gives up
+    #: States in which the vehicle drives the exchange (it requests the items): one resend
+    #: after the RTO, the rest at the spec's wait. Some vehicles restart their own re-request
+    #: timer on every item they get (MAVSDK's server), so resending often would delay them.
+    vehicle_driven: frozenset[MissionState] = frozenset()
 
     def __init__(self, client: MissionClient, mission_type: int, progress: ProgressFn | None):
         self.client = client
@@ -309,7 +317,10 @@ class _Machine:
         self.result.retries += 1
         self.asked_at = None
         resend()
-        self.deadline = now + self.rtt.timeout(self.wait, self.resends)
+        if self.state in self.vehicle_driven:  # one nudge soon, then the vehicle's turn
+            self.deadline = now + max(self.wait, self.rtt.timeout(self.wait))
+        else:
+            self.deadline = now + self.rtt.timeout(self.wait, self.resends)
         if self.resends >= self.client.retries and self.give_up > now:
             self.deadline = min(self.deadline, self.give_up)
 
@@ -349,10 +360,13 @@ class _Machine:
 class _Upload(_Machine):
     operation = "upload"
     cancellable = True
+    vehicle_driven = frozenset({MissionState.SENDING_ITEMS})
 
-    def __init__(self, client, items: list[MissionItem], mission_type, progress):
+    def __init__(self, client, items: list[MissionItem], mission_type, progress, settle=False):
         super().__init__(client, mission_type, progress)
         self.items = items
+        # the download settles a lost final ACK: no need to wait the default's bound for it
+        self.ack_wait = client.item_timeout if settle else client.timeout
         self.requested: set[int] = set()
         self.last_sent = -1
         self.last_legacy = False
@@ -436,7 +450,8 @@ class _Upload(_Machine):
         self.serve(seq, legacy=msg.get_type() == "MISSION_REQUEST")
         done = len(self.requested) == len(self.items)
         state = MissionState.WAIT_FINAL_ACK if done else MissionState.SENDING_ITEMS
-        self.enter(state, self.client.timeout if new else None)
+        wait = self.ack_wait if done else self.client.timeout
+        self.enter(state, wait if new else None)
         if new:
             report(self.progress, len(self.requested), len(self.items), f"upload item {seq}")
 
@@ -625,7 +640,7 @@ class MissionClient:
         t0 = time.perf_counter()
         counts = TransferResult("upload", mission_type)
         for attempt in range(self.attempts):
-            machine = _Upload(self, items, mission_type, progress)
+            machine = _Upload(self, items, mission_type, progress, settle=verify)
             try:
                 up = self._run(machine)
             except AckTimeout as exc:
