@@ -71,6 +71,8 @@ STALL_TIMEOUT = 30.0
 MAVSDK_TIMEOUT = 0.5
 #: MAVSDK's timeout during mission transfers, in measured round trips (at least MIN_TIMEOUT).
 ROUND_TRIPS = 3.0
+#: MAVSDK's timeout during an upload, in multiples of its default (see ``_transfer_timeout``).
+UPLOAD_PATIENCE = 2.0
 #: Downloads that check an accepted upload are started again up to this many times at least:
 #: MAVSDK gives an item up after 5 requests, which at 20 % loss each way ends about 45 % of
 #: 100-item downloads; the vehicle has just shown it answers, so asking again is worth it.
@@ -346,10 +348,15 @@ class MavsdkLink:
         default for commands afterwards. A download (``driven_by_us``: MAVSDK requests
         each item) then neither waits 0.5 s for a loss on a fast link nor asks twice on a
         slow one. An upload is driven by the vehicle's requests, and MAVSDK counts each of
-        its own timeouts as a retry, so there it is never below the default."""
-        if self.round_trip is not None:
-            wait = ROUND_TRIPS * self.round_trip
-            self._set_timeout(max(MIN_TIMEOUT if driven_by_us else MAVSDK_TIMEOUT, wait))
+        its own timeouts as a retry and gives up after 5: there it is twice the default, so
+        that MAVSDK outwaits a vehicle that asks again every 0.5 s (MAVSDK's server) and a
+        transfer the vehicle still runs after a failed attempt (measured: with the default,
+        1 in 30 uploads to MAVSDK's server at 5 % loss failed three attempts in a row)."""
+        wait = ROUND_TRIPS * (self.round_trip or 0.0)
+        if driven_by_us and self.round_trip is not None:
+            self._set_timeout(max(MIN_TIMEOUT, wait))
+        elif not driven_by_us:
+            self._set_timeout(max(UPLOAD_PATIENCE * MAVSDK_TIMEOUT, wait))
         try:
             yield
         finally:

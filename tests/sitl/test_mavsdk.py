@@ -195,6 +195,7 @@ def test_offboard_velocity_moves_the_vehicle_and_stop_returns_to_hold():
     run(scenario())
 
 
+@pytest.mark.slow  # 35 s; its pymavlink twin and the 30-run checks are slow too
 def test_loss_ten_percent_mavsdk_uploads_50_items_ten_times_out_of_ten():
     async def scenario():
         port = free_udp_port()
