@@ -45,17 +45,19 @@ def test_both_ways_never_early():
 
 
 def test_loss_drops_about_the_given_share():
+    relay_args = {"loss": 0.3, "seed": 5}
     with (
         _socket() as vehicle,
         _socket() as gcs,
-        LossyRelay(vehicle.getsockname(), loss=0.3, seed=5) as relay,
+        LossyRelay(vehicle.getsockname(), **relay_args) as relay,
     ):
-        for k in range(400):
-            gcs.sendto(b"%d" % k, ("127.0.0.1", relay.port))
         got = []
-        deadline = time.monotonic() + 10.0
-        while relay.dropped + len(got) < 400 and time.monotonic() < deadline:
-            got += _receive(vehicle, 1, 0.1)
+        for batch in range(10):  # in batches: 400 at once would overflow the socket buffers
+            for k in range(40):
+                gcs.sendto(b"%d" % (40 * batch + k), ("127.0.0.1", relay.port))
+            deadline = time.monotonic() + 5.0
+            while relay.dropped + len(got) < 40 * (batch + 1) and time.monotonic() < deadline:
+                got += _receive(vehicle, 1, 0.1)
     assert relay.dropped + len(got) == 400
     assert len(got) == pytest.approx(280, abs=40)
 
