@@ -111,3 +111,14 @@ def emit(args: argparse.Namespace, data: dict[str, Any], text: str) -> None:
     else:
         sys.stdout.write(text.rstrip("\n") + "\n")
     sys.stdout.flush()
+
+
+def verification(upload: dict[str, Any]) -> str:
+    """How an upload summary (``UploadResult.to_dict()``) was checked, in words."""
+    if upload.get("verify_error"):
+        return f"accepted by the vehicle, not verified ({upload['verify_error']})"
+    if not upload["verified"]:
+        return "not verified"
+    if upload.get("final_ack") is False:
+        return "verified by download (the final MISSION_ACK was lost; the vehicle holds it)"
+    return "verified by download"

@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, verification
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 from sitl.options import SENSOR_NOISE
@@ -242,7 +242,7 @@ def _flight_text(r: Any) -> str:
         u = r.upload
         lines.append(
             f"  upload: {u['items']} items in {u['seconds']:.3f} s, {u['retries']} retries, "
-            + ("verified" if u["verified"] else "not verified")
+            + verification(u)
         )
         lines.append(f"  mission: {r.reached} of {r.items} items reached")
     if r.offboard:
@@ -441,7 +441,7 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
         u = flight.upload
         lines.append(
             f"upload via {flight.via}: {u['items']} items in {u['seconds'] * 1000:.0f} ms, "
-            f"{u['retries']} retries, " + ("verified" if u["verified"] else "not verified")
+            f"{u['retries']} retries, " + verification(u)
         )
     span = ""
     if flight.start_time is not None and flight.end_time is not None:

@@ -20,7 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, verification
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn
 
@@ -219,14 +219,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
     with ProgressBar() as bar:
         summary = UPLOADERS[args.via](mission, args, bar)
     summary = {"via": args.via, **summary}
-    if summary["verified"]:
-        check = "verified by download"
-        if summary.get("final_ack") is False:
-            check += " (the vehicle's final MISSION_ACK was lost; it holds the mission)"
-    else:
-        check = "not verified"
     if summary.get("verify_error"):
-        check = "accepted by the vehicle, not verified"
         print(
             f"dcs-gcs upload: warning: the vehicle accepted the mission, but the download "
             f"that checks it failed: {summary['verify_error']}",
@@ -234,7 +227,8 @@ def cmd_upload(args: argparse.Namespace) -> int:
         )
     text = (
         f"uploaded {summary['items']} items via {args.via} in {summary['seconds']:.3f} s, "
-        f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, {check}"
+        f"{summary['retries']} retries, {summary.get('restarts', 0)} restarts, "
+        + verification(summary)
     )
     fence = summary.get("fence")
     if fence:
