@@ -148,12 +148,13 @@ def test_vehicle_faults_end_in_named_errors(faulty_vehicle, plan_factory, fault,
 
 
 def test_silent_vehicle_is_an_ack_timeout(faulty_vehicle, plan_factory):
+    """Within the spec's bound (6 x 1.5 s), once: a restart cannot help a silent vehicle."""
     items = plan_to_mission(plan_factory(spacing=20.0)).items
     with MavsdkLink(faulty_vehicle("write-mission-count-no-response"), timeout=10.0) as link:
         t0 = time.monotonic()
         with pytest.raises(AckTimeout, match="TIMEOUT"):
-            link.upload(items)
-        assert time.monotonic() - t0 < 6.0
+            link.upload(items, attempts=3)
+        assert time.monotonic() - t0 < 9.5
 
 
 def test_what_mavsdk_cannot_do():
@@ -187,3 +188,17 @@ def test_mission_progress_and_arming(sitl, plan_factory):
         current = [p[0] for p in seen if p is not None]
         assert current == sorted(current) and current[-1] >= len(mission.items) - 2
         link.hold()
+
+
+def test_lost_final_ack_and_failed_check(faulty_vehicle, plan_factory):
+    """MAVSDK times out waiting for a final ACK that never comes: the download shows the
+    vehicle holds the mission. A vehicle that cannot serve the check: accepted, unverified."""
+    items = plan_to_mission(plan_factory(spacing=20.0)).items
+    with MavsdkLink(faulty_vehicle("write-final-ack-no-response"), timeout=10.0) as link:
+        result = link.upload(items, attempts=3)
+    assert result.verified and not result.final_ack
+    assert [i.x for i in result.verify.items] == [i.x for i in items]
+    with MavsdkLink(faulty_vehicle("read-request0-no-response"), timeout=10.0) as link:
+        result = link.upload(items, attempts=3)
+    assert not result.verified and "TIMEOUT" in result.verify_error
+    assert result.to_dict()["verify_error"] == result.verify_error

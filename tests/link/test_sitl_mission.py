@@ -300,6 +300,27 @@ def test_read_fault_named_error_within_bounds(vehicle_thread, plan_factory, faul
     assert elapsed >= (bound if timed else 0.0)
 
 
+def test_a_lost_final_ack_is_settled_by_the_download(vehicle_thread, plan_factory):
+    mission = items(plan_factory, B)
+    with vehicle_thread(mission_fault="write-final-ack-no-response") as conn:
+        result = client(conn).upload(mission)
+    assert result.verified and not result.final_ack and result.to_dict()["final_ack"] is False
+    assert [i.x for i in result.verify.items] == [i.x for i in mission]
+
+
+def test_silence_is_reported_once_not_after_every_attempt(vehicle_thread, plan_factory):
+    """A vehicle that never answers MISSION_COUNT is reported within one wait's bound even
+    with restarts allowed (a restart cannot help a vehicle that does not answer)."""
+    conn = vehicle_thread(mission_fault="write-mission-count-no-response")
+    with conn:
+        t0 = time.monotonic()
+        with pytest.raises(AckTimeout) as err:
+            client(conn, attempts=3).upload(items(plan_factory, B))
+        elapsed = time.monotonic() - t0
+        bound = seconds((WAITS, TIMEOUT), conn)
+    assert err.value.state == "WaitRequest" and bound <= elapsed < bound + SLACK
+
+
 @pytest.mark.parametrize(
     "fault, operation",
     [
