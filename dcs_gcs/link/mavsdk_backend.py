@@ -44,6 +44,7 @@ from dcs_gcs.link.mission_client import (
     MissingRequests,
     MissionError,
     MissionRejected,
+    MissionState,
     MissionTypeMismatch,
     RequestRangeError,
     TransferResult,
@@ -125,7 +126,8 @@ def _mission_error(
 
 def _transient(exc: MissionError) -> bool:
     if isinstance(exc, AckTimeout):
-        return exc.state != "MAVSDK silent"  # silence from the start is reported at once
+        # silence from the start (no request ever came) is reported at once
+        return exc.state != MissionState.WAIT_REQUEST.value
     if isinstance(exc, MissionRejected):
         return exc.result == "MAV_MISSION_OPERATION_CANCELLED"
     return type(exc) is MissionError and ("PROTOCOL_ERROR" in str(exc) or "BUSY" in str(exc))
@@ -528,7 +530,7 @@ class MavsdkLink:
         if result != MissionRawResult.SUCCESS:
             error = self._fail(MissionRawError(result, "upload_mission()"), "upload", since, n)
             if isinstance(error, AckTimeout) and reported[1] <= 0:  # not one request came
-                error.state = "MAVSDK silent"
+                error.state = MissionState.WAIT_REQUEST.value
             raise error
         return TransferResult("upload", 0, list(items), time.perf_counter() - t0)
 
