@@ -13,16 +13,24 @@ Public API (import from the submodules; this package imports nothing itself):
     pymavlink encoder: ``conn.mav.<msg>_encode(...)``, ``conn.mav.<msg>_send(...)``, both
     thread-safe and recorded), ``subscribe(types, *, from_target=True) -> Subscription``
     (``get(timeout)``, ``close()``), ``recv_match(types, timeout, condition=None)``,
-    ``heartbeat_age()``, ``last_heartbeat``, counters ``received`` / ``sent`` / ``rejected``,
-    ``send_raw(packet)`` (an already packed packet, recorded), ``add_listener(fn)`` /
-    ``remove_listener(fn)`` (every incoming message, on the reader thread);
-    ``connect(url, *, timeout=5.0, **kwargs)`` opens and waits for the heartbeat.
-    Errors: ``ConnectionUrlError``, ``ConnectionFailed``, ``NoHeartbeat``, ``SigningKeyError``.
+    ``heartbeat_age()``, ``last_heartbeat``, counters ``received`` / ``sent`` / ``rejected``
+    (``rejected_unsigned``, ``rejected_bad_signature``), ``signing_problem()`` (why signing
+    keeps the vehicle and us apart, or None), ``round_trip`` (the link's
+    :class:`~dcs_gcs.link.roundtrip.RoundTrip`), ``send_raw(packet)`` (an already packed
+    packet, recorded), ``add_listener(fn)`` / ``remove_listener(fn)`` (every incoming
+    message, on the reader thread); ``connect(url, *, timeout=5.0, **kwargs)`` opens and
+    waits for the heartbeat; ``mavlink2_connection(url, *, source_system,
+    source_component)``, a pymavlink link speaking MAVLink 2 whatever pymavlink's dialect.
+    Errors: ``ConnectionUrlError``, ``ConnectionFailed``, ``NoHeartbeat`` (``SigningMismatch``
+    when signing is why), ``SigningKeyError``.
+:mod:`dcs_gcs.link.roundtrip`
+    ``RoundTrip()`` with ``add(seconds)``, ``srtt``, ``rto``, ``timeout(default, resends=0)``.
 :mod:`dcs_gcs.link.mission_client`
     ``MissionClient(conn, *, timeout=1.5, item_timeout=0.25, retries=5, attempts=1)`` with
     ``upload(items, *, mission_type=0, verify=True, home_item=False, progress=None) ->
-    UploadResult`` (``items``, ``seconds``, ``retries``, ``restarts``, ``verified``,
-    ``upload`` / ``verify`` :class:`TransferResult`, ``to_dict()``), ``download(*,
+    UploadResult`` (``items``, ``seconds``, ``retries``, ``restarts``, ``resent``,
+    ``verified``, ``verify_error``, ``final_ack``, ``upload`` / ``verify``
+    :class:`TransferResult`, ``to_dict()``), ``download(*,
     mission_type=0, progress=None) -> TransferResult`` (``.items``), ``clear(*,
     mission_type=0)``, ``set_current(seq)``; ``compare_missions(sent, got, home_item=False)``;
     ``MissionState`` (the states of the machine). Errors: ``MissionError`` and its subclasses
