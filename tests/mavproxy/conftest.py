@@ -34,7 +34,7 @@ class MavProxy:
         if not MAVPROXY.exists():
             pytest.skip(f"MAVProxy is not installed ({MAVPROXY} missing)")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        env.pop("MAVLINK20", None)  # as a user starts it (dcs_gcs.link sets it in this process)
+        env.pop("MAVLINK20", None)  # as a user starts it (pymavlink sets it once it saw MAVLink 2)
         self.proc = subprocess.Popen(
             [sys.executable, str(MAVPROXY), "--no-state", *args],
             stdin=subprocess.PIPE,
