@@ -10,9 +10,10 @@ upload). Waiting for an item it has requested, the vehicle asks again after 250 
 has timed a few requests, then after :data:`ROUND_TRIPS` smoothed round trips (at least
 :data:`MIN_ITEM_TIMEOUT`): on a fast link a lost item costs tens of milliseconds, and on a
 slow one (a radio, 400 ms round trip) no item is requested twice for want of patience.
-Only requests answered at the first try are timed. Out-of-sequence requests are served again,
-not errors. An upload replaces the stored plan only when every item has arrived and been
-accepted; any error leaves it unchanged.
+Only requests answered at the first try are timed. The upload is cancelled once an item
+was asked for 5 times again and :data:`UPLOAD_PATIENCE` (1.5 s) passed without progress.
+Out-of-sequence requests are served again, not errors. An upload replaces the stored plan
+only when every item has arrived and been accepted; any error leaves it unchanged.
 
 The final MISSION_ACK of an upload is sent again for a repeated final item (the spec's
 recovery). MAVSDK never repeats its final item: it waits and fails when that ACK is lost
@@ -37,6 +38,10 @@ MIN_ITEM_TIMEOUT = 0.03  #: the shortest such wait once the round trip is measur
 ROUND_TRIPS = 3.0  #: the wait in smoothed round trips
 DEFAULT_TIMEOUT = 1.5  #: seconds to wait for any other reply
 MAX_RETRIES = 5
+#: An upload is cancelled after MAX_RETRIES requests for an item *and* this many seconds
+#: without progress (the spec's 6 x 250 ms item bound): with a measured, shorter wait the
+#: vehicle asks more often within it, rather than giving up sooner on a lossy link.
+UPLOAD_PATIENCE = (MAX_RETRIES + 1) * ITEM_TIMEOUT
 MAX_ITEMS = 2000  #: per mission type; more is MAV_MISSION_NO_SPACE
 
 MISSION_TYPES = (
@@ -265,6 +270,7 @@ class _Upload:
     items: list[Item]
     deadline: float
     retries: int = 0
+    moved: float = 0.0  #: link-clock time of the last progress (the count, an item)
 
     @property
     def next_seq(self) -> int:
@@ -390,7 +396,7 @@ class MissionServer:
             return
         tx.retries += 1
         if isinstance(tx, _Upload):
-            if tx.retries > MAX_RETRIES:
+            if tx.retries > MAX_RETRIES and now - tx.moved >= UPLOAD_PATIENCE:
                 self._ack(tx.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, tx.mission_type)
                 self._tx = None
                 return
@@ -426,7 +432,7 @@ class MissionServer:
         if msg.count > MAX_ITEMS:
             self._ack(partner, mavlink.MAV_MISSION_NO_SPACE, mission_type)
             return
-        tx = _Upload(mission_type, int(msg.count), partner, [], now + self.item_wait(True))
+        tx = _Upload(mission_type, int(msg.count), partner, [], now + self.item_wait(True), 0, now)
         self._tx = tx
         self._request(tx, now)
 
@@ -471,6 +477,7 @@ class MissionServer:
             return
         tx.items.append(item)
         tx.retries = 0
+        tx.moved = now
         tx.deadline = now + self.item_wait(True)
         if tx.next_seq < tx.count:
             if self._fault == "write-final-ack-missing-requests" and tx.next_seq == 3:

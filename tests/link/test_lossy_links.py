@@ -97,6 +97,7 @@ def test_200_ms_latency_sends_no_item_twice(relayed_sitl, plan_factory, backend)
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # 30 uploads of 100 items: 2-5 min
 @pytest.mark.parametrize("backend", list(BACKENDS))
 def test_20_percent_loss_30_of_30(relayed_sitl, plan_factory, backend):
     results = uploads(relayed_sitl(loss=0.2, seed=11), backend, mission(plan_factory, 100), 30)
@@ -104,6 +105,7 @@ def test_20_percent_loss_30_of_30(relayed_sitl, plan_factory, backend):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # 30 uploads of 10 items, each 22 round trips of 0.4 s: 5 min
 @pytest.mark.parametrize("backend", list(BACKENDS))
 def test_200_ms_latency_30_of_30(relayed_sitl, plan_factory, backend):
     results = uploads(relayed_sitl(latency=0.2), backend, mission(plan_factory, 10), 30)

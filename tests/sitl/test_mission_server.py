@@ -7,7 +7,14 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.geo import GeoFrame
-from sitl.mission_server import FAULTS, ITEM_TIMEOUT, MAX_RETRIES, Item, MissionServer
+from sitl.mission_server import (
+    FAULTS,
+    ITEM_TIMEOUT,
+    MAX_RETRIES,
+    UPLOAD_PATIENCE,
+    Item,
+    MissionServer,
+)
 
 M = mavlink
 FENCE, RALLY = M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY
@@ -237,6 +244,23 @@ def test_item_wait_follows_the_round_trip(bench_factory):
     assert {r.seq for r in b.gcs.take("MISSION_REQUEST_INT")} <= {0}  # before it had timed one
     assert b.vehicle.mission.item_wait() == pytest.approx(3 * 0.4, abs=0.15)
     assert b.vehicle.mission.plans[0] == items
+
+
+def test_a_measured_wait_asks_more_often_within_the_same_bound(bench):
+    """After a timed upload the vehicle asks again every few round trips, and still cancels
+    only after the spec's 1.5 s without progress (not after 5 short waits)."""
+    assert _upload(bench, _items(3)).type == M.MAV_MISSION_ACCEPTED
+    wait = bench.vehicle.mission.item_wait()
+    assert wait < ITEM_TIMEOUT
+    bench.gcs.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
+    assert bench.expect("MISSION_REQUEST_INT").seq == 0
+    started = bench.vehicle.clock.now
+    ack = bench.expect("MISSION_ACK", max_steps=round(3.0 / bench.vehicle.clock.dt))
+    assert ack.type == M.MAV_MISSION_OPERATION_CANCELLED
+    assert bench.vehicle.clock.now - started >= UPLOAD_PATIENCE
+    again = bench.gcs.take("MISSION_REQUEST_INT")
+    assert len(again) > MAX_RETRIES and {r.seq for r in again} == {0}
+    assert bench.vehicle.mission.plans[0] == _items(3)  # the previous plan is kept
 
 
 def test_duplicates_and_out_of_order_are_recovered(bench):
