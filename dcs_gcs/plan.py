@@ -2,9 +2,9 @@
 
 A :class:`Trajectory` is a C1 cubic Hermite spline through time nodes: node ``i`` has time
 ``t[i]`` (flow time), position ``xy[i]`` and ground velocity ``velocity[i]`` (domain units),
-and between nodes position is the cubic Hermite interpolant of those values. That
-interpolant *is* the trajectory: costs, constraints and the vehicle's setpoints all refer
-to it.
+and between nodes position is the cubic Hermite interpolant of those values (the basis of
+:mod:`dcs_gcs.hermite`). That interpolant *is* the trajectory: costs, constraints and the
+vehicle's setpoints all refer to it.
 
 Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
 ``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
@@ -24,6 +24,7 @@ import numpy as np
 
 from dcs_gcs import __version__
 from dcs_gcs.errors import SpecError
+from dcs_gcs.hermite import hermite
 from dcs_gcs.spec import MissionSpec
 
 SCHEMA_VERSION = 2
@@ -70,19 +71,8 @@ class Trajectory:
         s = ((t - self.t[k]) / h[..., 0])[..., None]
         p0, p1 = self.xy[k], self.xy[k + 1]
         m0, m1 = self.velocity[k] * h, self.velocity[k + 1] * h
-        s2, s3 = s * s, s * s * s
-        pos = (
-            (2 * s3 - 3 * s2 + 1) * p0
-            + (s3 - 2 * s2 + s) * m0
-            + (-2 * s3 + 3 * s2) * p1
-            + (s3 - s2) * m1
-        )
-        vel = (
-            (6 * s2 - 6 * s) * p0
-            + (3 * s2 - 4 * s + 1) * m0
-            + (-6 * s2 + 6 * s) * p1
-            + (3 * s2 - 2 * s) * m1
-        ) / h
+        pos = hermite(s, p0, m0, p1, m1)
+        vel = hermite(s, p0, m0, p1, m1, order=1) / h
         return pos, vel
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

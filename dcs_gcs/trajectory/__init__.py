@@ -6,11 +6,8 @@ from dcs_gcs.trajectory.evaluate import (
     quadrature_samples,
     speed_excess,
 )
-from dcs_gcs.trajectory.optimizer import (
-    ErrorModel,
-    TrajectoryOptimizer,
-    TrajectoryResult,
-)
+from dcs_gcs.trajectory.nlp import ErrorModel
+from dcs_gcs.trajectory.optimizer import TrajectoryOptimizer, TrajectoryResult
 from dcs_gcs.trajectory.regions import clearance, masked_boxes
 
 __all__ = [

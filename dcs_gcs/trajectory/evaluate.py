@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from dcs_gcs.flow import FlowField
+from dcs_gcs.hermite import hermite
 from dcs_gcs.plan import Trajectory
 
 #: Gauss-Lobatto nodes and weights on [0, 1] (5 points, exact for degree-7 polynomials).
@@ -96,4 +97,4 @@ def accelerations(traj: Trajectory, samples: int = 64) -> np.ndarray:
     h = np.diff(traj.t)[:, None, None]
     p0, p1 = traj.xy[:-1, None], traj.xy[1:, None]
     m0, m1 = traj.velocity[:-1, None] * h, traj.velocity[1:, None] * h
-    return ((12 * s - 6) * (p0 - p1) + (6 * s - 4) * m0 + (6 * s - 2) * m1) / h**2
+    return hermite(s, p0, m0, p1, m1, order=2) / h**2
