@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import Bounds, Grid
+from dcs_gcs.flow.interpolant import GridSpline, fill_invalid
 from dcs_gcs.flow.snapshots import is_lazy as _is_dask
 
 if TYPE_CHECKING:
@@ -50,10 +52,12 @@ class GriddedFlow:
     last ``FRAME_CACHE_BYTES`` of them).
 
     Axes that decrease are flipped. Cells that are NaN in any snapshot (land, missing data)
-    are marked invalid in :attr:`valid` and read as zero velocity when interpolating.
-    Interpolation is trilinear in ``(t, y, x)``; points outside the domain take the value
-    at the nearest boundary, and times outside the data are wrapped when ``period`` is
-    given and clamped otherwise.
+    are marked invalid in :attr:`valid`. Interpolation is the C2 cubic spline of
+    :mod:`dcs_gcs.flow.interpolant` in ``(t, y, x)`` (invalid cells extended harmonically
+    from the valid ones, not read as zero); a lazy flow, which cannot be fitted as a whole,
+    is interpolated trilinearly (the same code, degree 1) in the snapshots read, filled the
+    same way. Points outside the domain take the value at the nearest boundary, and times
+    outside the data are wrapped when ``period`` is given and clamped otherwise.
 
     ``frame`` is the geography of a file with coordinates (its domain is then in metres and
     seconds, ``units = "m"``); ``origin`` (lat, lon) instead gives a tangent-plane frame in
@@ -158,6 +162,12 @@ class GriddedFlow:
         """What the loader did, as readable lines (empty for flows built directly)."""
         return list(self.info.get("summary", []))
 
+    @cached_property
+    def spline(self) -> GridSpline:
+        """The interpolant of ``u, v``, fitted on first use (:mod:`dcs_gcs.flow.interpolant`)."""
+        data = np.stack([fill_invalid(c, self.valid) for c in (self.u, self.v)], axis=-1)
+        return GridSpline.fit((self.t, self.y, self.x), data)
+
     def grid(self) -> Grid:
         return Grid(self.x, self.y, self.t)
 
@@ -178,28 +188,44 @@ class GriddedFlow:
         x, y, t = np.broadcast_arrays(
             np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(t, dtype=float)
         )
+        (uv,) = self._evaluate(x.ravel(), y.ravel(), t.ravel(), 0)
+        return uv[:, 0].reshape(x.shape), uv[:, 1].reshape(x.shape)
+
+    def velocity_derivatives(self, x, y, t, order: int = 2) -> list[np.ndarray]:
+        """The velocity at points ``x, y, t`` ``(P,)`` and its derivatives with respect to
+        ``(x, y, t)`` (zero across a clamped boundary): ``[uv (P, 2)]``, with ``order >= 1``
+        the Jacobian ``(P, 2, 3)``, with ``order == 2`` the Hessians ``(P, 2, 3, 3)``."""
+        x, y, t = (np.asarray(a, dtype=float).ravel() for a in (x, y, t))
+        out = self._evaluate(x, y, t, order)
+        flip = [2, 1, 0]  # (t, y, x) -> (x, y, t)
+        if order >= 1:
+            out[1] = out[1][:, :, flip]
+        if order >= 2:
+            out[2] = out[2][:, :, flip][:, :, :, flip]
+        return out
+
+    def _evaluate(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, order: int) -> list:
+        """The interpolant at points ``(P,)``, times wrapped by the period (derivatives in
+        ``(t, y, x)`` order): the cubic spline, or for a lazy flow the trilinear one of the
+        snapshots read for these times."""
         if self.period is not None:
             t = self.t[0] + np.mod(t - self.t[0], self.period)
-        it, wt = _cell(self.t, t)
-        iy, wy = _cell(self.y, y)
-        ix, wx = _cell(self.x, x)
+        points = np.stack([t, y, x], axis=-1)
         if self.lazy:
-            u_data, v_data, it = self._snapshots(it)
-        else:
-            u_data, v_data = self.u, self.v
-        out = []
-        for data in (u_data, v_data):
-            total = np.zeros(x.shape)
-            for dt, ft in ((0, 1 - wt), (1, wt)):
-                for dy, fy in ((0, 1 - wy), (1, wy)):
-                    for dx, fx in ((0, 1 - wx), (1, wx)):
-                        corner = data[it + dt, iy + dy, ix + dx]
-                        total += ft * fy * fx * np.nan_to_num(corner, nan=0.0)
-            out.append(total)
-        return out[0], out[1]
+            return self._lazy_spline(t)(points, order)
+        return self.spline(points, order)
+
+    def _lazy_spline(self, t: np.ndarray) -> GridSpline:
+        """A lazy flow's interpolant around the times ``t`` (already wrapped): the trilinear
+        spline (degree 1 in every axis) of the snapshots that bracket them, read as needed."""
+        it = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
+        u, v, _ = self._snapshots(it)
+        need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
+        return GridSpline.linear((self.t[need], self.y, self.x), np.stack([u, v], axis=-1))
 
     def _snapshots(self, it: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stacks of the snapshots ``it`` and ``it + 1`` reads, and ``it`` as their index."""
+        """Stacks of the snapshots ``it`` and ``it + 1`` reads (invalid cells filled from
+        the valid ones), and ``it`` as their index."""
         import dask
 
         need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
@@ -208,7 +234,10 @@ class GriddedFlow:
             if missing:
                 us, vs = dask.compute(self.u[missing], self.v[missing])
                 for j, k in enumerate(missing):
-                    self._frames[k] = (np.asarray(us[j]), np.asarray(vs[j]))
+                    self._frames[k] = (
+                        fill_invalid(np.asarray(us[j]), self.valid),
+                        fill_invalid(np.asarray(vs[j]), self.valid),
+                    )
             frames = [self._frames[int(k)] for k in need]
             for k in need:
                 self._frames.move_to_end(int(k))

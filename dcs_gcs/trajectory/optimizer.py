@@ -34,6 +34,7 @@ from dcs_gcs.flow import FlowField
 from dcs_gcs.plan import Trajectory
 from dcs_gcs.trajectory import evaluate
 from dcs_gcs.trajectory.layout import Layout, Margins
+from dcs_gcs.trajectory.monitor import Budget, Monitor
 from dcs_gcs.trajectory.nlp import BuiltNLP, ErrorModel, Limits, NLPBuilder
 from dcs_gcs.trajectory.regions import clearance, masked_boxes, sealed_to_edges
 from dcs_gcs.trajectory.symbolic import SymbolicFlow
@@ -164,7 +165,10 @@ class TrajectoryOptimizer:
         u, v = flow.velocity(gx[None], gy[None], tt)
         self.flow_speed = float(np.nanmax(np.hypot(u, v)))
         limits = Limits(self.v_max, self.a_max, speed_limit, self.bounds, self.boxes)
-        self.builder = NLPBuilder(self.layout, limits, SymbolicFlow(flow), error_model, self.sigma)
+        self.monitor = Monitor()
+        self.builder = NLPBuilder(
+            self.layout, limits, SymbolicFlow(flow), error_model, self.sigma, self.monitor
+        )
         self._solvers: dict[tuple[bool, bool], BuiltNLP] = {}
 
     @property
@@ -294,6 +298,7 @@ class TrajectoryOptimizer:
         leg_times: np.ndarray | None = None,
         warm: TrajectoryResult | None = None,
         labels: Sequence[str] | None = None,
+        budget: Budget | None = None,
     ) -> TrajectoryResult:
         """Optimise the trajectory through ``points`` ``(m + 2, 2)`` (start, waypoints, goal).
 
@@ -311,7 +316,19 @@ class TrajectoryOptimizer:
         ``a_max`` (checked densely), else it is slowed down uniformly until it does and the
         full problem starts from there. Otherwise the full problem starts from the guess,
         slowed down to the limit.
+
+        ``budget`` caps the time and IPOPT iterations of these solves (shared with other
+        solves of the same budget) and receives their progress: a spent budget raises
+        :class:`~dcs_gcs.trajectory.monitor.SolveLimitReached`. An interrupt
+        (:mod:`dcs_gcs.interrupt`) ends the solve and raises ``KeyboardInterrupt``.
         """
+        self.monitor.budget = budget
+        try:
+            return self._solve(points, t0, weights, leg_times, warm, labels)
+        finally:
+            self.monitor.budget = None
+
+    def _solve(self, points, t0, weights, leg_times, warm, labels) -> TrajectoryResult:
         started = time.perf_counter()
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         if points.shape[0] != self.m + 2:
@@ -382,6 +399,7 @@ class TrajectoryOptimizer:
                 lbg=nlp.lbg,
                 ubg=nlp.ubg,
             )
+            self.monitor.check()
             stats = nlp.solver.stats()
             iterations += int(stats.get("iter_count", 0))
             status = str(stats.get("return_status", ""))
