@@ -156,7 +156,9 @@ class OrderingResult:
     """One waypoint ordering the planner solved: costs and solver outcome.
 
     ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``;
-    ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null).
+    ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null);
+    ``skipped`` the reason when a cap (``planner.max_seconds_per_order``,
+    ``planner.max_iterations``) ended its solves (``success`` is then False).
     """
 
     order: list[int]
@@ -168,6 +170,7 @@ class OrderingResult:
     success: bool
     iterations: int = 0
     seconds: float = 0.0
+    skipped: str | None = None
 
     def __post_init__(self) -> None:
         for key in COST_KEYS:

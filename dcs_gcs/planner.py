@@ -19,11 +19,15 @@ Steps (the paper's Algorithm 1, with its gaps filled):
    the vehicle's ``v_max`` and ``a_max``, at rest at the ends with ``rest_at_ends``):
    first without ``E`` from straight legs timed by the leg estimate, then, when ``a2 > 0``,
    with ``E`` warm-started from that solution. The trajectory of least ``J`` wins.
+   An ordering whose solves reach ``planner.max_seconds_per_order`` or
+   ``planner.max_iterations`` is skipped (the plan names it and why); progress is reported
+   at every IPOPT iteration (the ordering's iterations and elapsed time).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -37,7 +41,16 @@ from dcs_gcs.plan import Costs, OrderingResult, Plan
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.sensing import select_waypoints
 from dcs_gcs.spec import MissionSpec
-from dcs_gcs.trajectory import TrajectoryOptimizer, TrajectoryResult, masked_boxes
+from dcs_gcs.trajectory import (
+    Budget,
+    SolveLimitReached,
+    TrajectoryOptimizer,
+    TrajectoryResult,
+    masked_boxes,
+)
+
+#: IPOPT iterations at which the progress within an ordering shows half of its step.
+ITERATION_SCALE = 100
 
 
 def build_reference(spec: MissionSpec, flow: FlowField | None = None) -> Reference:
@@ -99,22 +112,38 @@ def select(spec: MissionSpec, ctx: Reference, seed: int | None = None, progress=
     )
 
 
+def order_budget(spec: MissionSpec, progress: Callable[[int, float], None] | None = None):
+    """The caps of one ordering's solves (``planner.max_seconds_per_order``,
+    ``planner.max_iterations``; 0: none), reporting ``progress(iterations, seconds)``."""
+    p = spec.planner
+    return Budget(p.max_seconds_per_order or None, p.max_iterations or None, progress)
+
+
 def solve_order(
     optimizer: TrajectoryOptimizer,
     spec: MissionSpec,
     waypoints: np.ndarray,
     order: list[int],
     leg_times: np.ndarray | None = None,
+    budget: Budget | None = None,
 ) -> TrajectoryResult:
-    """Optimise the trajectory through ``waypoints[order]`` (without, then with ``E``)."""
+    """Optimise the trajectory through ``waypoints[order]`` (without, then with ``E``).
+
+    ``budget`` (one for both solves, see :func:`order_budget`) caps them: a spent budget
+    raises :class:`~dcs_gcs.trajectory.SolveLimitReached`.
+    """
     t = spec.trajectory
     points = np.vstack([t.start, waypoints[order], t.goal])
     labels = ["start", *(f"selected waypoint {i + 1}" for i in order), "goal"]
     no_e = (t.weights[0], 0.0, t.weights[2])
-    first = optimizer.solve(points, t0=t.t0, weights=no_e, leg_times=leg_times, labels=labels)
+    first = optimizer.solve(
+        points, t0=t.t0, weights=no_e, leg_times=leg_times, labels=labels, budget=budget
+    )
     if t.weights[1] == 0:
         return first
-    second = optimizer.solve(points, t0=t.t0, weights=t.weights, warm=first, labels=labels)
+    second = optimizer.solve(
+        points, t0=t.t0, weights=t.weights, warm=first, labels=labels, budget=budget
+    )
     second.iterations += first.iterations
     second.rounds += first.rounds
     second.seconds += first.seconds
@@ -185,19 +214,34 @@ def plan_mission(
     optimizer = make_optimizer(spec, ctx, p.m)
     results: list[tuple[OrderingResult, TrajectoryResult | None]] = []
     solved: dict[tuple[int, ...], TrajectoryResult | None] = {}
+    skipped: dict[tuple[int, ...], tuple[str, int, float]] = {}  # reason, iterations, s
     failure: InfeasibleError | None = None
     for i, (order, source, leg_times) in enumerate(candidates):
-        report(progress, 3 + i, total, f"{source} {i + 1}/{len(candidates)}")
+        label = f"{source} {i + 1}/{len(candidates)}"
+        report(progress, 3 + i, total, label)
         key = tuple(order)
         if key not in solved:
+
+            def step(iterations: int, seconds: float, i=i, label=label) -> None:
+                # The bar moves within the ordering too, never reaching its end.
+                inner = iterations / (iterations + ITERATION_SCALE)
+                report(progress, 3 + i + inner, total, f"{label}: {iterations} it, {seconds:.1f} s")
+
+            budget = order_budget(spec, step)
             try:
-                solved[key] = solve_order(optimizer, spec, waypoints, order, leg_times)
+                solved[key] = solve_order(optimizer, spec, waypoints, order, leg_times, budget)
             except InfeasibleError as exc:
                 failure = failure or exc
                 solved[key] = None
+            except SolveLimitReached as exc:
+                skipped[key] = (str(exc), budget.used, budget.elapsed)
+                solved[key] = None
         res = solved[key]
         if res is None:
-            results.append((OrderingResult(order, source, *[None] * 4, False), None))
+            why, its, took = skipped.get(key, (None, 0, 0.0))
+            results.append(
+                (OrderingResult(order, source, *[None] * 4, False, its, took, why), None)
+            )
             continue
         results.append(
             (
@@ -218,6 +262,12 @@ def plan_mission(
     report(progress, total, total, "done")
     feasible = [(o, r) for o, r in results if r is not None and o.success]
     if not feasible:
+        if skipped and failure is None:
+            raise InfeasibleError(
+                f"no ordering finished within the caps ({len(skipped)} of {len(solved)} "
+                f"skipped, the first: {next(iter(skipped.values()))[0]}); raise "
+                "planner.max_seconds_per_order or planner.max_iterations (0: no cap)"
+            )
         raise failure or InfeasibleError(
             "no ordering gave a trajectory that keeps the speed limit and the keep-out areas"
         )
@@ -244,6 +294,7 @@ def plan_mission(
             "max_acceleration": best.acceleration,
             "min_clearance": best.clearance if np.isfinite(best.clearance) else None,
             "status": best.status,
+            "skipped": len(skipped),
             "ordering": ordering_summary([o for o, _ in results], best_o),
         },
         seconds=time.perf_counter() - started,

@@ -14,6 +14,7 @@ import os
 import queue as queue_module
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from multiprocessing import resource_tracker
 from typing import Any
@@ -25,6 +26,8 @@ from dcs_gcs.spec import MissionSpec
 
 #: Environment variables that set the BLAS / OpenMP thread count of a child.
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: Seconds between the child's progress messages within a step.
+PROGRESS_EVERY = 0.1
 
 
 @contextlib.contextmanager
@@ -109,6 +112,27 @@ def _stop(child: Any) -> None:
         child.join()
 
 
+class _ChildProgress:
+    """The child's progress callback: forwards a step at most every ``PROGRESS_EVERY``
+    seconds (progress comes at every IPOPT iteration) and whenever a new step starts, and
+    ends the planning (:class:`Cancelled`, raised inside the solve) once the parent is gone,
+    so that a killed caller leaves no planner behind."""
+
+    def __init__(self, messages: Any):
+        self.messages = messages
+        self.parent = os.getppid()
+        self._sent = (-1, 0.0)
+
+    def __call__(self, done: float, total: int, label: str) -> None:
+        if os.getppid() != self.parent:
+            raise Cancelled("the process that started the planner is gone")
+        now = time.monotonic()
+        step, sent = self._sent
+        if int(done) != step or now - sent >= PROGRESS_EVERY or done >= total:
+            self._sent = (int(done), now)
+            self.messages.put(("progress", (done, total, label)))
+
+
 def _child(spec: MissionSpec, messages: Any) -> None:
     """The child: plan, sending ("progress", (done, total, label)), then ("plan", plan) or
     ("error", DcsError)."""
@@ -118,7 +142,7 @@ def _child(spec: MissionSpec, messages: Any) -> None:
     for fd in (1, 2):  # IPOPT and numpy warnings must not draw over a terminal UI
         os.dup2(devnull, fd)
     try:
-        plan = plan_mission(spec, progress=lambda *step: messages.put(("progress", step)))
+        plan = plan_mission(spec, progress=_ChildProgress(messages))
     except DcsError as exc:
         messages.put(("error", exc))
     except Exception as exc:  # a solver failure, reported by name

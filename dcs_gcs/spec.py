@@ -6,7 +6,8 @@ A spec has five tables, every key optional (defaults below)::
                   omega; for NetCDF files: depth, depth_method, time, bbox, length_units,
                   time_units, velocity_units, velocity, velocity_axes, stagger, resolution,
                   load
-    [planner]     m, method, c1, c2, ordering, modes, noise, seed, keep_out
+    [planner]     m, method, c1, c2, ordering, modes, noise, seed, keep_out,
+                  max_seconds_per_order, max_iterations
     [trajectory]  start, goal, v_max, a_max, rest_at_ends, weights = [a1, a2, a3], t0,
                   speed_limit, nodes
     [geo]         lat, lon, alt, length_scale, time_scale, crs
@@ -70,6 +71,8 @@ def _at_least(low: int) -> dict[str, Rule]:
     return rule(f"an integer >= {low}", lambda v: v >= low)
 
 
+#: ``planner.c2``: the search alone supplies orderings with ``c2 = 0``.
+C2_RULE = "an integer >= 1 (or 0 with ordering = 'search')"
 _POSITIVE = rule("a number > 0", lambda v: v > 0)
 _NON_NEGATIVE = rule("a number >= 0", lambda v: v >= 0)
 _POINT = rule("[x, y]", lambda v: len(v) == 2)
@@ -148,13 +151,18 @@ class PlannerSpec:
     best orderings of the flow-aware search (see :mod:`dcs_gcs.ordering`); ``modes`` POD
     modes used (0: automatic, 2m); ``noise`` measurement sigma used in scoring and in the
     E term (0: E assumes 1 % of the flow's RMS velocity); ``keep_out`` rectangles
-    ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter.
+    ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter. ``c2 = 0`` (no shuffles)
+    needs ``ordering = "search"``.
+
+    ``max_seconds_per_order`` (wall seconds) and ``max_iterations`` (IPOPT iterations) cap
+    the solves of one ordering (0: no cap); an ordering that reaches a cap is skipped, with
+    the reason in the plan, and the plan is the best of the others.
     """
 
     m: int = field(default=5, metadata=_at_least(1))
     method: str = field(default="optimal", metadata=_one_of(METHODS))
     c1: int = field(default=20, metadata=_at_least(1))
-    c2: int = field(default=7, metadata=_at_least(1))
+    c2: int = field(default=7, metadata=rule(C2_RULE, lambda v: v >= 0))
     ordering: str = field(default="search", metadata=_one_of(ORDERINGS))
     candidates: int = field(default=3, metadata=_at_least(1))
     modes: int = field(default=0, metadata=_at_least(0))
@@ -167,6 +175,13 @@ class PlannerSpec:
             lambda b: len(b) == 4 and b[0] < b[1] and b[2] < b[3],
             each=True,
         ),
+    )
+    max_seconds_per_order: float = field(
+        default=60.0,
+        metadata=rule("a number >= 0 (0: no cap)", lambda v: math.isfinite(v) and v >= 0),
+    )
+    max_iterations: int = field(
+        default=1500, metadata=rule("an integer >= 0 (0: no cap)", lambda v: v >= 0)
     )
 
 
@@ -305,6 +320,9 @@ class MissionSpec:
                 _check(getattr(table, f.name), hints[f.name], f, f"{section}.{f.name}", where)
         from dcs_gcs.flow.io import BUILTIN_FLOWS
 
+        p = self.planner
+        if p.c2 == 0 and p.ordering != "search":  # no orderings at all
+            raise SpecError(f"{where}: planner.c2 must be {C2_RULE}, got 0")
         options = self.flow.file_options()
         if options and self.flow.source in BUILTIN_FLOWS:
             raise SpecError(

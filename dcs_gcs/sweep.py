@@ -39,7 +39,7 @@ from dcs_gcs.analysis import Reference, reference_flow
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.flow.defaults import fit_to_flow
 from dcs_gcs.ordering import random_orders
-from dcs_gcs.planner import build_reference, make_optimizer, select, solve_order
+from dcs_gcs.planner import build_reference, make_optimizer, order_budget, select, solve_order
 from dcs_gcs.planner_process import THREAD_VARS
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
@@ -213,7 +213,8 @@ def solve_set(spec: MissionSpec, task: Task) -> list[dict[str, Any]]:
         for k, order in task.orders:
             t = time.perf_counter()
             try:
-                res = solve_order(optimizers[task.m], spec_m, waypoints, list(order))
+                budget = order_budget(spec_m)  # a capped order is a failure row, its reason
+                res = solve_order(optimizers[task.m], spec_m, waypoints, list(order), budget=budget)
             except Exception as exc:
                 rows.append(_row(task, k, order, None, _reason(exc), time.perf_counter() - t))
             else:

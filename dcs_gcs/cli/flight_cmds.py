@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from dcs_gcs import interrupt
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
@@ -153,6 +154,7 @@ def interrupt_handling(
         if interrupted.is_set():
             end_now()
         interrupted.set()
+        interrupt.request()  # also ends an IPOPT solve, which swallows KeyboardInterrupt
         timer = threading.Timer(grace, end_now)
         timer.daemon = True
         timer.start()
@@ -362,7 +364,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
             spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
             _stage(1, total, f"planning on {spec.flow.source} (m={spec.planner.m})")
-            with ProgressBar() as bar:
+            with ProgressBar(lines=True) as bar:
                 reference = build_reference(spec)
                 plan = plan_mission(spec, progress=bar, context=reference)
         plan_path = out / "plan.json"

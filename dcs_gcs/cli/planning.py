@@ -22,6 +22,7 @@ from dcs_gcs.cli.common import (
     flow_summary,
 )
 from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.interrupt import signals_interrupt
 from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import METHODS
 
@@ -36,7 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     _add_spec_arguments(p)
     p.add_argument("-m", type=int, help="number of waypoints")
-    p.add_argument("--c2", type=int, help="random orderings tried (the paper's c2)")
+    p.add_argument(
+        "--c2", type=int, help="random orderings tried (the paper's c2; 0: the search's only)"
+    )
     p.add_argument("--ordering", choices=("search", "shuffle"), help="ordering strategy")
     p.add_argument("--candidates", type=int, help="orderings of the search solved by the NLP")
     p.add_argument("--no-figures", action="store_true", help="write plan.json only")
@@ -99,6 +102,19 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--t0", type=float, help="start time in the flow")
     p.add_argument("--nodes", type=int, help="node intervals per segment")
     p.add_argument(
+        "--max-seconds-per-order",
+        type=float,
+        metavar="S",
+        help="skip an ordering whose solves take longer (planner.max_seconds_per_order; 0: no cap)",
+    )
+    p.add_argument(
+        "--max-iterations",
+        type=int,
+        metavar="N",
+        help="skip an ordering whose solves take more IPOPT iterations "
+        "(planner.max_iterations; 0: no cap)",
+    )
+    p.add_argument(
         "--keep-out",
         type=float,
         nargs=4,
@@ -131,6 +147,8 @@ def build_spec(args: argparse.Namespace):
         (p, "candidates", getattr(args, "candidates", None)),
         (p, "seed", args.seed),
         (p, "noise", args.noise),
+        (p, "max_seconds_per_order", args.max_seconds_per_order),
+        (p, "max_iterations", args.max_iterations),
         (t, "v_max", args.vmax),
         (t, "speed_limit", args.speed_limit),
         (t, "a_max", args.a_max),
@@ -162,7 +180,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     spec = build_spec(args)
     out = make_directory(args.output)
-    with ProgressBar() as bar:
+    with signals_interrupt(), ProgressBar(lines=True) as bar:
         flow = reference_flow(spec)
         notes = fit_to_flow(spec, flow)  # said below; the plan's spec keeps them
         ctx = build_reference(spec, flow)
@@ -185,7 +203,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "J": c.J,
         "max_acceleration": plan.solver.get("max_acceleration"),
         "orderings_tried": [
-            {k: getattr(o, k) for k in ("order", "source", "D", "E", "F", "J", "success")}
+            {
+                k: getattr(o, k)
+                for k in ("order", "source", "D", "E", "F", "J", "success", "skipped")
+            }
             for o in plan.orderings
         ],
         "ordering": plan.solver.get("ordering"),
@@ -212,6 +233,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
         f"J = {c.text('J', '.4f')}",
     ]
+    lines += ordering_table(plan)
     if summary.get("search_gain") is not None:
         lines.append(
             f"search J {summary['best_search_J']:.4f} vs best shuffle "
@@ -227,6 +249,29 @@ def cmd_plan(args: argparse.Namespace) -> int:
     lines.append(f"{data['seconds']:.1f} s")
     emit(args, data, "\n".join(lines))
     return 0
+
+
+def ordering_table(plan) -> list[str]:
+    """The orderings tried, one line each: source, visiting order (1-based), J, IPOPT
+    iterations, seconds, and whether it won, failed or was skipped (and why)."""
+    rows = [f"{'#':>3} {'source':8} {'order':<16} {'J':>9} {'iter':>5} {'s':>6}  outcome"]
+    won = False
+    for i, o in enumerate(plan.orderings):
+        if o.skipped:
+            outcome = f"skipped: {o.skipped}"
+        elif not o.success:
+            outcome = "failed"
+        elif not won and list(o.order) == list(plan.order):
+            outcome, won = "chosen", True
+        else:
+            outcome = ""
+        order = "-".join(str(k + 1) for k in o.order)
+        j = f"{o.J:9.4f}" if o.success else f"{'-':>9}"
+        rows.append(
+            f"{i + 1:>3} {o.source:8} {order:<16} {j} {o.iterations:>5} {o.seconds:6.2f}  "
+            f"{outcome}".rstrip()
+        )
+    return rows
 
 
 def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
@@ -259,7 +304,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise DcsError(f"--{name} must be >= 1, got {getattr(args, name)}")
     out = make_directory(args.output)
     try:
-        with ProgressBar() as bar:
+        with signals_interrupt(), ProgressBar(lines=True) as bar:
             result = run_sweep(
                 spec,
                 range(args.m_min, args.m_max + 1),

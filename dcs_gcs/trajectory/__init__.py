@@ -6,12 +6,15 @@ from dcs_gcs.trajectory.evaluate import (
     quadrature_samples,
     speed_excess,
 )
+from dcs_gcs.trajectory.monitor import Budget, SolveLimitReached
 from dcs_gcs.trajectory.nlp import ErrorModel
 from dcs_gcs.trajectory.optimizer import TrajectoryOptimizer, TrajectoryResult
 from dcs_gcs.trajectory.regions import clearance, masked_boxes
 
 __all__ = [
+    "Budget",
     "ErrorModel",
+    "SolveLimitReached",
     "TrajectoryOptimizer",
     "TrajectoryResult",
     "accelerations",
