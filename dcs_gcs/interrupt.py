@@ -2,9 +2,10 @@
 
 Python runs a signal handler only between bytecodes, and CasADi catches the
 ``KeyboardInterrupt`` such a handler raises inside IPOPT's callbacks (it logs a warning and
-the solve goes on). So a signal is also *recorded*: :func:`requested` tells long-running
-native work (the trajectory NLP's iteration callback, :func:`check` after every solve) to
-stop, whoever consumed the exception.
+the solve goes on). So a signal is *recorded* (:func:`request`), and within
+:func:`deferred` (around a native solve) the handler raises nothing: the solver's iteration
+callback sees :func:`requested` and stops, and :func:`check` raises ``KeyboardInterrupt``
+once the solver has returned.
 
 Commands wrap their work in :func:`signals_interrupt`; SIGTERM then behaves like Ctrl-C
 (``KeyboardInterrupt``, exit code 130 in the CLI).
@@ -18,6 +19,7 @@ import threading
 from collections.abc import Iterator
 
 _requested = threading.Event()
+_deferred = [0]
 
 
 def request() -> None:
@@ -32,6 +34,25 @@ def requested() -> bool:
 
 def clear() -> None:
     _requested.clear()
+
+
+def interrupted(signum: int) -> None:
+    """What a signal handler does: record the interrupt and raise ``KeyboardInterrupt``,
+    unless within :func:`deferred`."""
+    request()
+    if not _deferred[0]:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+
+@contextlib.contextmanager
+def deferred() -> Iterator[None]:
+    """Within the block a signal is only recorded: for native code that would swallow the
+    exception (the caller polls :func:`requested` and calls :func:`check` afterwards)."""
+    _deferred[0] += 1
+    try:
+        yield
+    finally:
+        _deferred[0] -= 1
 
 
 def check() -> None:
@@ -49,8 +70,7 @@ def signals_interrupt() -> Iterator[None]:
         return
 
     def handler(signum, frame):
-        request()
-        raise KeyboardInterrupt(f"signal {signum}")
+        interrupted(signum)
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -59,3 +79,16 @@ def signals_interrupt() -> Iterator[None]:
         for sig, old in previous.items():
             signal.signal(sig, old)
         clear()
+
+
+@contextlib.contextmanager
+def sigint_blocked() -> Iterator[None]:
+    """Within the block SIGINT is blocked in this thread; processes started here inherit
+    the mask, so a terminal's Ctrl-C (sent to the whole process group) reaches only the
+    parent, which ends them (no traceback from each). A SIGINT that arrives meanwhile is
+    delivered when the block ends."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from dcs_gcs import __version__
+from dcs_gcs import __version__, interrupt
 from dcs_gcs.errors import DcsError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -48,6 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"dcs-gcs {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        if interrupt.requested():  # a native library turned the interrupt into its own error
+            print(f"dcs-gcs {args.command}: interrupted", file=sys.stderr)
+            return 130
+        raise
 
 
 if __name__ == "__main__":

@@ -154,11 +154,10 @@ def interrupt_handling(
         if interrupted.is_set():
             end_now()
         interrupted.set()
-        interrupt.request()  # also ends an IPOPT solve, which swallows KeyboardInterrupt
         timer = threading.Timer(grace, end_now)
         timer.daemon = True
         timer.start()
-        raise KeyboardInterrupt(f"signal {signum}")
+        interrupt.interrupted(signum)  # raises, or (inside an IPOPT solve) ends it
 
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from dcs_gcs import interrupt
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.flow import FlowField
 from dcs_gcs.plan import Trajectory
@@ -389,16 +390,17 @@ class TrajectoryOptimizer:
         while True:
             rounds += 1
             p = self.layout.pack_parameters(points, t0, weights, margins)
-            sol = nlp.solver(
-                x0=x,
-                lam_x0=lam_x,
-                lam_g0=lam_g[keep],
-                p=p,
-                lbx=lbx,
-                ubx=ubx,
-                lbg=nlp.lbg,
-                ubg=nlp.ubg,
-            )
+            with interrupt.deferred():  # a signal ends the solve at its next iteration
+                sol = nlp.solver(
+                    x0=x,
+                    lam_x0=lam_x,
+                    lam_g0=lam_g[keep],
+                    p=p,
+                    lbx=lbx,
+                    ubx=ubx,
+                    lbg=nlp.lbg,
+                    ubg=nlp.ubg,
+                )
             self.monitor.check()
             stats = nlp.solver.stats()
             iterations += int(stats.get("iter_count", 0))
