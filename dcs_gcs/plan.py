@@ -157,8 +157,10 @@ class OrderingResult:
 
     ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``;
     ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null);
-    ``skipped`` the reason when a cap (``planner.max_seconds_per_order``,
-    ``planner.max_iterations``) ended its solves (``success`` is then False).
+    ``iterations`` and ``seconds`` are what its solves took (IPOPT iterations as the cap
+    counts them, the initial point of each solve included); ``skipped`` the reason when a
+    cap (``planner.max_seconds_per_order``, ``planner.max_iterations``) ended its solves
+    (``success`` is then False).
     """
 
     order: list[int]

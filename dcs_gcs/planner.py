@@ -214,7 +214,8 @@ def plan_mission(
     optimizer = make_optimizer(spec, ctx, p.m)
     results: list[tuple[OrderingResult, TrajectoryResult | None]] = []
     solved: dict[tuple[int, ...], TrajectoryResult | None] = {}
-    skipped: dict[tuple[int, ...], tuple[str, int, float]] = {}  # reason, iterations, s
+    used: dict[tuple[int, ...], tuple[int, float]] = {}  # IPOPT iterations, seconds
+    skipped: dict[tuple[int, ...], str] = {}
     failure: InfeasibleError | None = None
     for i, (order, source, leg_times) in enumerate(candidates):
         label = f"{source} {i + 1}/{len(candidates)}"
@@ -228,44 +229,26 @@ def plan_mission(
                 report(progress, 3 + i + inner, total, f"{label}: {iterations} it, {seconds:.1f} s")
 
             budget = order_budget(spec, step)
+            solved[key] = None
             try:
                 solved[key] = solve_order(optimizer, spec, waypoints, order, leg_times, budget)
             except InfeasibleError as exc:
                 failure = failure or exc
-                solved[key] = None
             except SolveLimitReached as exc:
-                skipped[key] = (str(exc), budget.used, budget.elapsed)
-                solved[key] = None
+                skipped[key] = str(exc)
+            used[key] = (budget.used, budget.elapsed)
         res = solved[key]
-        if res is None:
-            why, its, took = skipped.get(key, (None, 0, 0.0))
-            results.append(
-                (OrderingResult(order, source, *[None] * 4, False, its, took, why), None)
-            )
-            continue
-        results.append(
-            (
-                OrderingResult(
-                    order,
-                    source,
-                    res.D,
-                    res.E,
-                    res.F,
-                    res.J,
-                    res.success,
-                    res.iterations,
-                    res.seconds,
-                ),
-                res,
-            )
-        )
+        costs = (res.D, res.E, res.F, res.J) if res is not None else (None,) * 4
+        ok = res is not None and res.success
+        entry = OrderingResult(order, source, *costs, ok, *used[key], skipped.get(key))
+        results.append((entry, res))
     report(progress, total, total, "done")
     feasible = [(o, r) for o, r in results if r is not None and o.success]
     if not feasible:
         if skipped and failure is None:
             raise InfeasibleError(
                 f"no ordering finished within the caps ({len(skipped)} of {len(solved)} "
-                f"skipped, the first: {next(iter(skipped.values()))[0]}); raise "
+                f"skipped, the first: {next(iter(skipped.values()))}); raise "
                 "planner.max_seconds_per_order or planner.max_iterations (0: no cap)"
             )
         raise failure or InfeasibleError(

@@ -4,11 +4,18 @@ infeasible requests are named, and the NLP is built once and re-solved."""
 import numpy as np
 import pytest
 
-from dcs_gcs.errors import InfeasibleError
+from dcs_gcs import interrupt
+from dcs_gcs.errors import Cancelled, InfeasibleError
 from dcs_gcs.flow import DoubleGyre, GriddedFlow, sample
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct import HarmonicModel
-from dcs_gcs.trajectory import TrajectoryOptimizer, energy, masked_boxes
+from dcs_gcs.trajectory import (
+    Budget,
+    SolveLimitReached,
+    TrajectoryOptimizer,
+    energy,
+    masked_boxes,
+)
 
 START, GOAL = np.array([0.1, 0.1]), np.array([1.9, 0.9])
 WAYPOINTS = np.array([[0.6, 0.8], [1.3, 0.2]])
@@ -312,3 +319,74 @@ def test_information_term_is_the_models_and_lowers_j(gyre, model, vehicle):
     if vehicle:
         np.testing.assert_array_equal(traj.velocity[[0, -1]], 0.0)
         assert dense_acceleration(traj).max() <= 2.0 + 1e-6
+
+
+@pytest.fixture(scope="module")
+def gridded_gyre(gyre):
+    """The double gyre sampled on a 50 x 25 grid every 0.05 (a gridded copy)."""
+    g = DoubleGyre(dt=0.05).grid()
+    u, v = gyre.velocity(g.x[None, None, :], g.y[None, :, None], g.t[:, None, None])
+    return GriddedFlow(g.x, g.y, g.t, u, v, period=gyre.period, source="gridded gyre")
+
+
+@pytest.mark.parametrize("vehicle", [{}, {"a_max": 2.0, "rest_at_ends": True}])
+def test_a_gridded_copy_of_the_gyre_gives_the_analytic_trajectory(gyre, gridded_gyre, vehicle):
+    points = np.vstack([START, WAYPOINTS, GOAL])
+    analytic = TrajectoryOptimizer(gyre, 2, nodes=6, **vehicle).solve(points)
+    opt = TrajectoryOptimizer(gridded_gyre, 2, nodes=6, **vehicle)
+    res = opt.solve(points)
+    assert res.success and pytest.approx(analytic.J, rel=0.01) == res.J
+    # The NLP's F is the energy in the flow's own interpolant (what the vehicle meets) ...
+    assert pytest.approx(energy(res.trajectory, gridded_gyre), rel=1e-9) == res.F
+    # ... and the speed limit holds in it between the nodes.
+    t, pos, vel = dense(res.trajectory)
+    u, v = gridded_gyre.velocity(pos[:, 0], pos[:, 1], t)
+    assert np.hypot(vel[:, 0] - u, vel[:, 1] - v).max() <= 0.7 + 1e-6
+
+
+def test_an_iteration_cap_ends_the_solve_with_its_reason(gyre):
+    opt = TrajectoryOptimizer(gyre, 2, nodes=6)
+    points = np.vstack([START, WAYPOINTS, GOAL])
+    seen = []
+    budget = Budget(iterations=5, progress=lambda it, s: seen.append((it, s)))
+    with pytest.raises(SolveLimitReached, match=r"^max_iterations = 5 reached after [\d.]+ s$"):
+        opt.solve(points, budget=budget)
+    assert [it for it, _ in seen] == [1, 2, 3, 4, 5]
+    assert [s for _, s in seen] == sorted(s for _, s in seen)  # elapsed time grows
+    assert opt.solve(points).success  # the optimiser is usable afterwards, uncapped
+
+
+def test_a_time_cap_ends_the_solve(gyre):
+    opt = TrajectoryOptimizer(gyre, 1, nodes=4)
+    with pytest.raises(SolveLimitReached, match=r"^max_seconds_per_order = 1e-09 s reached"):
+        opt.solve(np.vstack([START, [1.0, 0.6], GOAL]), budget=Budget(seconds=1e-9))
+
+
+def test_the_progress_callback_can_cancel_inside_a_solve(gyre):
+    opt = TrajectoryOptimizer(gyre, 1, nodes=4)
+
+    def progress(iterations, seconds):
+        if iterations == 3:
+            raise Cancelled("cancelled by the operator")
+
+    with pytest.raises(Cancelled):
+        opt.solve(np.vstack([START, [1.0, 0.6], GOAL]), budget=Budget(progress=progress))
+
+
+def test_a_recorded_interrupt_ends_the_solve(gyre):
+    """A signal during IPOPT is recorded (CasADi would swallow the exception): the solve
+    stops at its next iteration and raises KeyboardInterrupt."""
+    opt = TrajectoryOptimizer(gyre, 1, nodes=4)
+    seen = []
+
+    def progress(iterations, seconds):
+        seen.append(iterations)
+        if iterations == 2:
+            interrupt.request()
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            opt.solve(np.vstack([START, [1.0, 0.6], GOAL]), budget=Budget(progress=progress))
+    finally:
+        interrupt.clear()
+    assert seen == [1, 2]
