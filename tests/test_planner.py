@@ -1,11 +1,14 @@
 """Algorithm 1 end to end on a coarse double gyre (a shared context keeps it quick)."""
 
+import json
+import re
+
 import numpy as np
 import pytest
 
 from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import Cancelled, InfeasibleError
-from dcs_gcs.flow import DoubleGyre, sample
+from dcs_gcs.flow import DoubleGyre, GriddedFlow, load_flow, sample, save_npz
 from dcs_gcs.plan import Plan
 from dcs_gcs.planner import plan_mission
 from dcs_gcs.pod import POD
@@ -138,3 +141,56 @@ def test_a_mission_longer_than_the_record_is_refused_before_the_nlp(tmp_path):
     spec.trajectory.t0 = 90000.0
     with pytest.raises(InfeasibleError, match=r"trajectory\.t0 = 90000 is outside the flow record"):
         plan_mission(spec)
+
+
+def test_a_gridded_copy_of_the_gyre_plans_like_the_analytic_one(planned, tmp_path):
+    """The double gyre saved as a .npz file on its own grid: the same snapshots, so the
+    same waypoints; the NLP sees the file's spline, and J is within 1 %."""
+    analytic, _ = planned
+    path = tmp_path / "gyre.npz"
+    save_npz(path, DoubleGyre(dt=0.1))
+    flow = load_flow(path)
+    assert isinstance(flow, GriddedFlow)
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    model = HarmonicModel().fit(pod, snaps, period=flow.period)
+    ctx = Reference(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+    plan = plan_mission(small_spec(), context=ctx)
+    np.testing.assert_array_equal(plan.waypoints, analytic.waypoints)
+    assert plan.costs["J"] == pytest.approx(analytic.costs["J"], rel=0.01)
+    assert plan.solver["max_speed_excess"] <= 1e-6
+
+
+def test_an_ordering_over_the_iteration_cap_is_skipped_and_the_plan_goes_on(ctx, planned):
+    """The cap is set to what the longest ordering took uncapped (the iterations the cap
+    counts): exactly the orderings that need that many are skipped, with the reason, and
+    the plan is the best of the others."""
+    uncapped, _ = planned
+    counts = {tuple(o.order): o.iterations for o in uncapped.orderings}
+    cap = max(counts.values())
+    assert min(counts.values()) < cap  # the default set has orderings of unequal effort
+    plan = plan_mission(small_spec(max_iterations=cap), context=ctx)
+    for o in plan.orderings:
+        if counts[tuple(o.order)] >= cap:
+            assert not o.success and o.iterations == cap
+            assert re.fullmatch(rf"max_iterations = {cap} reached after [\d.]+ s", o.skipped)
+        else:
+            assert o.success and o.skipped is None and o.iterations == counts[tuple(o.order)]
+    finished = [o for o in uncapped.orderings if counts[tuple(o.order)] < cap]
+    best = min(finished, key=lambda o: o.J)
+    assert plan.order == best.order and plan.costs["J"] == pytest.approx(best.J)
+    assert plan.solver["skipped"] == len({k for k, c in counts.items() if c >= cap})
+    back = Plan.from_dict(json.loads(json.dumps(plan.to_dict())))
+    assert [o.skipped for o in back.orderings] == [o.skipped for o in plan.orderings]
+
+
+def test_no_ordering_within_the_caps_is_an_infeasible_plan(ctx):
+    with pytest.raises(InfeasibleError, match=r"no ordering finished within the caps \(2 of 2"):
+        plan_mission(small_spec(max_iterations=1, c2=0, candidates=2), context=ctx)
+
+
+def test_progress_moves_within_an_ordering(planned):
+    _, calls = planned
+    inside = [(d, label) for d, _, label in calls if " it, " in label]
+    assert inside and all(d != int(d) for d, _ in inside)  # between the orderings' steps
+    assert re.fullmatch(r"search 1/\d+: \d+ it, [\d.]+ s", inside[0][1])

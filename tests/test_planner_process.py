@@ -1,8 +1,13 @@
 """Algorithm 1 in a spawned child: the same plan, progress in the caller, cancel, errors."""
 
 import multiprocessing
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -58,3 +63,53 @@ def test_the_planners_errors_come_back_as_they_are():
     with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
         plan_in_process(spec)
     assert not multiprocessing.active_children()
+
+
+PARENT = """
+import multiprocessing, sys
+from dcs_gcs.planner_process import plan_in_process
+from dcs_gcs.spec import MissionSpec
+
+shown = []
+
+def progress(done, total, label):
+    if label.startswith("search") and not shown:
+        shown.append(1)
+        print("child", multiprocessing.active_children()[0].pid, flush=True)
+
+spec = MissionSpec()
+spec.planner.c2 = 60  # minutes of planning: it must end because its caller is gone
+plan_in_process(spec, progress=progress)
+print("finished", flush=True)
+"""
+
+
+def test_a_planner_whose_caller_is_killed_stops():
+    """The TUI killed (SIGKILL: no clean-up runs) must not leave its planner running."""
+    parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
+    child = None
+    try:
+        line = parent.stdout.readline()  # the child is solving an ordering now
+        assert line.startswith("child "), line
+        child = int(line.split()[1])
+        parent.kill()
+        parent.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while _alive(child) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(child)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+        if child is not None and _alive(child):
+            os.kill(child, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie waiting for its reaper counts as ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

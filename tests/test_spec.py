@@ -64,6 +64,12 @@ def test_partial_file_keeps_defaults(tmp_path):
         ('[flow]\nsource = "f.nc"\nload = "later"\n', "flow.load must be one of"),
         ("[flow]\ndepth = 10\n", "flow.depth applies to flow files only"),
         ('[geo]\ncrs = "+proj=nonsense"\n', "geo.crs is not a projection pyproj knows"),
+        ("[planner]\nc2 = 0\nordering = 'shuffle'\n", "planner.c2 must be an integer >= 1"),
+        ("[planner]\nc2 = -1\n", "planner.c2 must be an integer >= 1 (or 0 with ordering"),
+        ("[planner]\nmax_iterations = -5\n", "planner.max_iterations must be an integer >= 0"),
+        ("[planner]\nmax_iterations = 2.5\n", "planner.max_iterations: expected an integer"),
+        ("[planner]\nmax_seconds_per_order = nan\n", "planner.max_seconds_per_order must be"),
+        ("[planner]\nmax_seconds_per_order = -1\n", "planner.max_seconds_per_order must be"),
     ],
 )
 def test_bad_specs_name_file_and_key(tmp_path, text, fragment):
@@ -143,3 +149,10 @@ def test_flow_file_keys_round_trip(tmp_path):
     }
     spec.save(tmp_path / "again.toml")
     assert MissionSpec.load(tmp_path / "again.toml") == spec
+
+
+def test_search_only_and_the_caps(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text("[planner]\nc2 = 0\nmax_seconds_per_order = 20\nmax_iterations = 0\n")
+    p = MissionSpec.load(path).planner
+    assert (p.c2, p.ordering, p.max_seconds_per_order, p.max_iterations) == (0, "search", 20.0, 0)
