@@ -66,6 +66,7 @@ def plan_in_process(
     child = ctx.Process(target=_child, args=(spec, messages), name="dcs-planner", daemon=True)
     with single_threaded_children():
         child.start()
+    answered = False
     try:
         while True:
             if cancel is not None and cancel.is_set():
@@ -80,12 +81,13 @@ def plan_in_process(
                 continue
             if kind == "progress":
                 report(progress, *payload)
-            elif kind == "plan":
+                continue
+            answered = True
+            if kind == "plan":
                 return payload
-            else:
-                raise payload
+            raise payload
     finally:
-        _stop(child)
+        _stop(child, grace=1.0 if answered else 0.0)
         messages.close()
 
 
@@ -102,8 +104,10 @@ def _start_resource_tracker() -> None:
         sys.stderr = saved
 
 
-def _stop(child: Any) -> None:
-    child.join(1.0)  # it exits by itself after sending its result
+def _stop(child: Any, grace: float) -> None:
+    """End the child: it exits by itself within ``grace`` seconds after sending its answer;
+    otherwise (cancelled, failed) it is terminated, then killed."""
+    child.join(grace)
     if child.is_alive():
         child.terminate()
         child.join(2.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 
 from dcs_gcs.cli.common import FLOW_HELP, add_flow_options, flow_options
 
@@ -25,7 +26,20 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the app; SIGTERM (and SIGINT, which a terminal in raw mode sends only by
+    ``kill``) ends it like quitting, with exit code 130 (a planner child is stopped on the
+    way out)."""
     from dcs_gcs.tui.app import DcsApp
 
-    DcsApp(spec_path=args.spec, flow=args.flow, flow_options=flow_options(args)).run()
-    return 0
+    app = DcsApp(spec_path=args.spec, flow=args.flow, flow_options=flow_options(args))
+
+    def stop(signum, frame) -> None:
+        app.call_later(app.exit, return_code=130)
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        app.run()
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+    return app.return_code or 0

@@ -223,6 +223,9 @@ class PlanView(Vertical):
         )
         self._plan_worker(spec)
 
+    def on_unmount(self) -> None:
+        self._cancel.set()  # quitting (or SIGTERM) ends a planner child at once
+
     def action_cancel(self) -> None:
         if not self.planning:
             self.app.say("no planning in progress")
