@@ -16,7 +16,8 @@ from __future__ import annotations
 import contextlib
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import Any
 
 _requested = threading.Event()
 _deferred = [0]
@@ -62,22 +63,28 @@ def check() -> None:
 
 
 @contextlib.contextmanager
-def signals_interrupt() -> Iterator[None]:
-    """Within the block (main thread only), SIGINT and SIGTERM record an interrupt and raise
-    ``KeyboardInterrupt``; the previous handlers come back afterwards."""
+def handling(handler: Callable[[int, Any], None]) -> Iterator[None]:
+    """Within the block (main thread only: elsewhere nothing changes) ``handler`` handles
+    SIGINT and SIGTERM; the previous handlers come back afterwards."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def handler(signum, frame):
-        interrupted(signum)
-
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+
+
+@contextlib.contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """Within the block SIGINT and SIGTERM record an interrupt and raise
+    ``KeyboardInterrupt`` (see :func:`interrupted`)."""
+    try:
+        with handling(lambda signum, frame: interrupted(signum)):
+            yield
+    finally:
         clear()
 
 

@@ -1,6 +1,7 @@
 """Test-session settings shared by every test directory."""
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -24,3 +25,25 @@ def pid_alive():
     """``pid_alive(pid)``: whether a process of that id still exists (to check that what the
     code under test started, it also stopped)."""
     return _pid_alive
+
+
+def _processes(*, group: int | None = None, parent: int | None = None) -> list[int]:
+    """Live (not zombie) processes of process group ``group`` or children of ``parent``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            state, ppid, pgid = (entry / "stat").read_text().rsplit(")", 1)[1].split()[:3]
+        except (OSError, ValueError):
+            continue
+        if state != "Z" and (int(pgid) == group or int(ppid) == parent):
+            found.append(int(entry.name))
+    return found
+
+
+@pytest.fixture
+def processes():
+    """``processes(group=PGID)`` or ``processes(parent=PID)``: the live processes of a
+    process group or the children of a process (Linux /proc)."""
+    return _processes

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import math
 import os
-import signal
 import sys
 import threading
 import time
@@ -138,9 +137,6 @@ def interrupt_handling(
     runs (the vehicle put in HOLD, child processes stopped). Should the process still be
     running ``grace`` seconds after the first signal, or at a second signal, ``force()``
     runs (e.g. kill the child processes) and it exits with 130 at once."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
     interrupted = threading.Event()
 
     def end_now() -> None:
@@ -159,12 +155,8 @@ def interrupt_handling(
         timer.start()
         interrupt.interrupted(signum)  # raises, or (inside an IPOPT solve) ends it
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with interrupt.handling(handler):
         yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 # --------------------------------------------------------------------------- fly

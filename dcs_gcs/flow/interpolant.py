@@ -5,9 +5,9 @@ trajectory NLP (values and exact first and second derivatives), the planner's de
 feasibility check, the energy ``F``, the ordering search and the SITL vehicle. What the plan
 reports is therefore what the vehicle meets.
 
-- **Spline**: per axis the not-a-knot cubic interpolating spline (degree ``min(3, n - 1)``),
-  fitted by scipy (:func:`scipy.interpolate.make_interp_spline`), axis after axis; it passes
-  through every data value and reproduces fields that are cubic along each axis.
+- **Spline**: per axis the not-a-knot cubic interpolating spline (degree ``min(3, n - 1)``,
+  the knots of :func:`scipy.interpolate.make_interp_spline`), fitted axis after axis; it
+  passes through every data value and reproduces fields that are cubic along each axis.
 - **Land and missing cells** (invalid cells) are not read as zero: before fitting, their
   values are the harmonic extension of the valid cells of the same snapshot (the solution
   of the discrete Laplace equation on the invalid cells with the valid ones as boundary
@@ -32,7 +32,7 @@ from functools import cached_property
 
 import numpy as np
 from scipy import sparse
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import BSpline, make_interp_spline
 from scipy.sparse.linalg import splu
 
 #: Query points evaluated at once (memory: a few kB per point).
@@ -150,14 +150,19 @@ class GridSpline:
     @classmethod
     def fit(cls, axes: tuple[np.ndarray, np.ndarray, np.ndarray], values: np.ndarray) -> GridSpline:
         """The interpolating spline through ``values`` ``(nt, ny, nx, F)`` on increasing
-        ``axes = (t, y, x)``."""
+        ``axes = (t, y, x)``: per axis the not-a-knot knots of scipy's
+        ``make_interp_spline`` and one sparse LU of the collocation matrix for every
+        column (the same coefficients, several times faster on large grids)."""
         c = np.asarray(values, dtype=float)
         knots, degrees = [], []
         for axis, grid in enumerate(axes):
             k = min(3, grid.size - 1)
-            spline = make_interp_spline(grid, c, k=k, axis=axis)
-            c = np.moveaxis(spline.c, 0, axis)  # BSpline keeps the fitted axis first
-            knots.append(np.asarray(spline.t))
+            t = make_interp_spline(grid, np.zeros(grid.size), k=k).t
+            lu = splu(BSpline.design_matrix(grid, t, k).tocsc())
+            moved = np.moveaxis(c, axis, 0)
+            solved = lu.solve(np.asfortranarray(moved.reshape(grid.size, -1)))
+            c = np.moveaxis(solved.reshape(moved.shape), 0, axis)
+            knots.append(np.asarray(t))
             degrees.append(k)
         lo = np.array([a[0] for a in axes], dtype=float)
         hi = np.array([a[-1] for a in axes], dtype=float)

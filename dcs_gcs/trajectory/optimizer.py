@@ -160,11 +160,7 @@ class TrajectoryOptimizer:
         self.S, self.N = self.layout.S, self.layout.N
         period = flow.period or 10.0
         self.max_duration = float(max_duration or max(2 * period, 20.0))
-        grid = flow.grid()
-        gx, gy = np.meshgrid(grid.x, grid.y)
-        tt = np.linspace(grid.t[0], grid.t[-1], 25)[:, None, None]
-        u, v = flow.velocity(gx[None], gy[None], tt)
-        self.flow_speed = float(np.nanmax(np.hypot(u, v)))
+        self.flow_speed = _flow_speed(flow)
         limits = Limits(self.v_max, self.a_max, speed_limit, self.bounds, self.boxes)
         self.monitor = Monitor()
         self.builder = NLPBuilder(
@@ -533,6 +529,18 @@ class TrajectoryOptimizer:
             f"{labels[k]} ({points[k][0]:.4g}, {points[k][1]:.4g}) with {limits} "
             f"in this flow ({detail}; IPOPT: {status})"
         )
+
+
+def _flow_speed(flow: FlowField) -> float:
+    """The flow's largest speed: over a gridded flow's data, else on its grid at 25 times
+    (it bounds the variables and the shortest durations; it need not be tight)."""
+    u, v = getattr(flow, "u", None), getattr(flow, "v", None)
+    if u is None or v is None:
+        grid = flow.grid()
+        gx, gy = np.meshgrid(grid.x, grid.y)
+        tt = np.linspace(grid.t[0], grid.t[-1], 25)[:, None, None]
+        u, v = flow.velocity(gx[None], gy[None], tt)
+    return float(np.nanmax(np.hypot(u, v)))
 
 
 def _default_labels(count: int) -> list[str]:

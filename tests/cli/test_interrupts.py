@@ -63,24 +63,13 @@ def wait_for_line(proc: subprocess.Popen, pattern: str, timeout: float = 120) ->
     pytest.fail(f"no line matching {pattern!r} on stderr; got {''.join(seen)!r}")
 
 
-def group(pgid: int) -> list[int]:
-    """Live (non-zombie) processes of process group ``pgid``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            found.append(int(entry.name))
-    return found
-
-
-def finish(proc: subprocess.Popen, sig: signal.Signals, whole_group: bool) -> tuple[int, str]:
+def finish(proc: subprocess.Popen, sig: signal.Signals, whole_group: bool, processes):
     """Signal the command (Ctrl-C reaches a terminal's whole group), wait for its exit and
     for its group to empty; the exit code and the rest of stderr."""
+
+    def group(pgid: int) -> list[int]:
+        return processes(group=pgid)
+
     try:
         if whole_group:
             os.killpg(proc.pid, sig)
@@ -100,10 +89,10 @@ def finish(proc: subprocess.Popen, sig: signal.Signals, whole_group: bool) -> tu
 
 
 @pytest.mark.parametrize(("sig", "whole_group"), [(signal.SIGINT, True), (signal.SIGTERM, False)])
-def test_plan_ends_in_the_middle_of_a_solve(tmp_path, small, sig, whole_group):
+def test_plan_ends_in_the_middle_of_a_solve(tmp_path, small, sig, whole_group, processes):
     proc = start("plan", small, "-o", tmp_path / "out", "--no-figures")
     wait_for_line(proc, r"\] search 2/")  # the NLP is built; IPOPT is solving ordering 2
-    code, err = finish(proc, sig, whole_group)
+    code, err = finish(proc, sig, whole_group, processes)
     assert code == 130, err
     assert err.strip().endswith("dcs-gcs plan: interrupted")
     assert "done" not in err and "Traceback" not in err and "KeyboardInterrupt" not in err
@@ -111,23 +100,23 @@ def test_plan_ends_in_the_middle_of_a_solve(tmp_path, small, sig, whole_group):
 
 
 @pytest.mark.parametrize(("sig", "whole_group"), [(signal.SIGINT, True), (signal.SIGTERM, False)])
-def test_sweep_ends_and_stops_its_workers(tmp_path, small, sig, whole_group):
+def test_sweep_ends_and_stops_its_workers(tmp_path, small, sig, whole_group, processes):
     proc = start(
         "sweep", small, "--m-min", 1, "--m-max", 1, "--sets", 4, "--shuffles", 2,
         "--jobs", 2, "-o", tmp_path / "sweep",
     )  # fmt: skip
     wait_for_line(proc, r"^\[1/4\]")  # one task done, the workers are solving the next
-    assert len(group(proc.pid)) >= 3  # the command and its two workers
-    code, err = finish(proc, sig, whole_group)
+    assert len(processes(group=proc.pid)) >= 3  # the command and its two workers
+    code, err = finish(proc, sig, whole_group, processes)
     assert code == 130, err
     assert err.strip().endswith("dcs-gcs sweep: interrupted")
     assert "Traceback" not in err and not (tmp_path / "sweep" / "sweep.csv").exists()
 
 
-def test_demo_ends_while_planning(tmp_path, small):
+def test_demo_ends_while_planning(tmp_path, small, processes):
     proc = start("demo", "--spec", small, "-o", tmp_path / "demo")
     seen = wait_for_line(proc, r"\] search 2/")
-    code, err = finish(proc, signal.SIGINT, True)
+    code, err = finish(proc, signal.SIGINT, True, processes)
     assert code == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert "dcs-sitl started" not in "".join(seen) + err  # it never got to the vehicle

@@ -24,20 +24,6 @@ def test_tui_command_parses_its_options():
     assert args.spec is None and args.flow is None
 
 
-def _children(pid: int) -> list[int]:
-    """Live child processes of ``pid``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                found.append(int(entry.name))
-    return found
-
-
 def _read(fd: int, timeout: float) -> bytes:
     ready, _, _ = select.select([fd], [], [], timeout)
     if not ready:
@@ -55,7 +41,7 @@ def _wait_for(fd: int, text: bytes, timeout: float = 60) -> None:
         screen += _read(fd, 0.5)
 
 
-def test_sigterm_ends_the_tui_and_its_planner():
+def test_sigterm_ends_the_tui_and_its_planner(processes):
     """In a real terminal (a pty): plan (view 2, key p), and once the planner child runs,
     SIGTERM: the app exits with 130 and the child is gone."""
     script = shutil.which("dcs-gcs", path=str(Path(sys.executable).parent))
@@ -79,7 +65,7 @@ def test_sigterm_ends_the_tui_and_its_planner():
             _read(fd, 0.2)
             planner = [
                 c
-                for c in _children(pid)
+                for c in processes(parent=pid)
                 if b"resource_tracker" not in Path(f"/proc/{c}/cmdline").read_bytes()
             ]
         assert planner, "the planner child did not start"
