@@ -45,7 +45,7 @@ variables).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import casadi as ca
@@ -64,6 +64,8 @@ from dcs_gcs.trajectory.symbolic import MODEL_SIZE, LocalModels, SymbolicFlow
 SMOOTHING = 1e-3
 #: Keep-out check points per interval.
 CHECKS = 4
+#: Acceleration rows per interval (its two ends).
+ACCEL_ROWS = 2
 
 IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.sb": "yes",
@@ -202,6 +204,11 @@ class NLPBuilder:
         self.sigma = sigma
         self.build_seconds = 0.0
         self._base_nlp: dict[bool, _Base] = {}
+
+    def full_rows(self, rows: Rows) -> Rows:
+        """The row layout of the full problem (with the acceleration rows) of which
+        ``rows`` (maybe the relaxed problem's) is part."""
+        return replace(rows, accel=ACCEL_ROWS * self.layout.N if self.limits.a_max else 0)
 
     # ------------------------------------------------------------------ one interval
     def interval_function(self, accel: bool = True) -> ca.Function:

@@ -377,8 +377,7 @@ class TrajectoryOptimizer:
         nlp = self.nlp(with_error=weights[1] > 0, accel=accel)
         # Row multipliers are kept in the full problem's layout; the relaxed one lacks the
         # acceleration rows.
-        full = replace(nlp.rows, accel=2 * self.N if self.a_max is not None else 0)
-        keep = nlp.rows.within(full)
+        keep = nlp.rows.within(self.builder.full_rows(nlp.rows))
         x, lam_x, margins = start.x, start.lam_x, start.margins
         lam_g = np.zeros(keep.size) if start.lam_g is None else start.lam_g
         lbx, ubx = box
@@ -411,7 +410,7 @@ class TrajectoryOptimizer:
                     self._raise_infeasible(x_new, points, t0, labels, status)
                 # One restart from slower legs before giving up.
                 restarted = True
-                slow = 2 * self.initial_guess(points)[-self.S :]
+                slow = 2 * self.layout.variables(self.initial_guess(points)).T
                 x = np.clip(self.initial_guess(points, slow), lbx, ubx)
                 lam_x, lam_g = np.zeros(x.size), np.zeros(keep.size)
                 continue

@@ -58,9 +58,10 @@ class PlanView(Vertical):
     """Mission spec form, planning progress, the plan over the flow, orderings tried.
 
     The orderings table has one row per ordering the planner solved: ``*`` marks the one
-    chosen (least J), ``!`` one without a feasible trajectory; an order is written in the
-    waypoints' numbers on the map (their visiting order in the chosen plan), so the chosen
-    one reads ``1-2-3``.
+    chosen (least J), ``!`` one without a feasible trajectory, ``-`` one skipped by a cap
+    (``planner.max_seconds_per_order``, ``planner.max_iterations``; the log says why); an
+    order is written in the waypoints' numbers on the map (their visiting order in the
+    chosen plan), so the chosen one reads ``1-2-3``.
     """
 
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -284,7 +285,7 @@ class PlanView(Vertical):
         for i, o in enumerate(plan.orderings):
             chosen = not starred and o.success and list(o.order) == list(plan.order)
             starred = starred or chosen  # an order found by the search and a shuffle: once
-            mark = "*" if chosen else ("" if o.success else "!")
+            mark = "*" if chosen else ("" if o.success else "-" if o.skipped else "!")
             table.add_row(
                 mark + str(i + 1),
                 o.source,
@@ -296,10 +297,12 @@ class PlanView(Vertical):
         order = " ".join(
             f"{k + 1}:({x:.2f},{y:.2f})" for k, (x, y) in enumerate(plan.ordered_waypoints)
         )
+        skipped = [o.skipped for o in plan.orderings if o.skipped]
         self.app.say(
             f"plan: {len(plan.waypoints)} waypoints {order}; duration "
             f"{plan.trajectory.duration:.3f}, J {c.text('J')}; {len(plan.orderings)} orderings "
             f"tried in {plan.seconds:.1f} s"
+            + (f"; {len(skipped)} skipped (-): {skipped[0]}" if skipped else "")
         )
 
     # ------------------------------------------------------------------ export
