@@ -30,6 +30,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -125,32 +126,42 @@ def gridded_copy(nx: int, ny: int, nt: int) -> GriddedFlow:
     return GriddedFlow(x, y, t, u, v, period=gyre.period, source=f"{nx} x {ny} x {nt}")
 
 
-def gridded_flows() -> None:
+def gridded_flows(repeats: int = 2) -> None:
     print("\n3. the default plan (m = 5, c2 = 7 + search, E) on gridded copies of the gyre")
     spec = MissionSpec()
-    rows = []
-    for label, flow, target in (
-        ("double gyre (analytic)", None, None),
-        ("40 x 30 x 801 gridded", gridded_copy(40, 30, 801), 2.0),
-        ("100 x 100 x 500 gridded", gridded_copy(100, 100, 500), 3.0),
-    ):
-        start = time.perf_counter()
-        plan = plan_mission(spec, context=Context.build(spec, flow))
-        took = time.perf_counter() - start
-        longest = max(o.seconds for o in plan.orderings)
-        iterations = sum(o.iterations for o in plan.orderings)
-        rows.append((label, took, longest, iterations, plan, target))
-    base = rows[0][1]
-    print(f"  {'flow':24} {'plan s':>7} {'ratio':>6} {'target':>6} {'longest':>8} {'iter':>6}  J")
-    for label, took, longest, iterations, plan, target in rows:
+    flows = {
+        "double gyre (analytic)": (None, None),
+        "40 x 30 x 801 gridded": (gridded_copy(40, 30, 801), 2.0),
+        "100 x 100 x 500 gridded": (gridded_copy(100, 100, 500), 3.0),
+    }
+    best: dict[str, tuple[float, float, float, Any]] = {}
+    for _ in range(repeats):  # interleaved, so that a change of load hits every flow
+        for label, (flow, _) in flows.items():
+            if flow is not None:
+                flow.__dict__.pop("spline", None)  # fitted again, as in a new process
+            wall, cpu = time.perf_counter(), time.process_time()
+            plan = plan_mission(spec, context=Context.build(spec, flow))
+            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            longest = max(o.seconds for o in plan.orderings)
+            if label not in best or wall < best[label][0]:
+                best[label] = (wall, cpu, longest, plan)
+    base_wall, base_cpu = best["double gyre (analytic)"][:2]
+    print(
+        f"  {'flow':24} {'wall s':>7} {'ratio':>6} {'cpu s':>6} {'ratio':>6} {'target':>6} "
+        f"{'longest':>8}  J"
+    )
+    for label, (wall, cpu, longest, plan) in best.items():
+        target = flows[label][1]
         goal = f"{target:.0f}x" if target else "-"
         print(
-            f"  {label:24} {took:7.2f} {took / base:6.2f} {goal:>6} {longest:7.2f}s "
-            f"{iterations:6d}  {plan.costs['J']:.4f} ({len(plan.orderings)} orderings, "
-            f"{plan.solver['skipped']} skipped)"
+            f"  {label:24} {wall:7.2f} {wall / base_wall:6.2f} {cpu:6.2f} {cpu / base_cpu:6.2f} "
+            f"{goal:>6} {longest:7.2f}s  {plan.costs['J']:.4f} ({len(plan.orderings)} "
+            f"orderings, {plan.solver['skipped']} skipped, "
+            f"{sum(o.iterations for o in plan.orderings)} IPOPT iterations)"
         )
-    print("  (whole plan_mission: sampling, POD, harmonic model, waypoints, orderings; the")
-    print("  grids differ, so the waypoints and J differ; targets: ratio, longest <= 20 s)")
+    print(f"  (best wall time of {repeats} interleaved runs, its process CPU time; the whole")
+    print("  plan_mission: sampling, POD, harmonic model, waypoints, orderings, the spline fit;")
+    print("  the grids differ, so the waypoints and J differ; targets: the ratio, longest 20 s)")
 
 
 def interrupts(trials: int = 3) -> None:
