@@ -140,7 +140,7 @@ def gridded_flows(repeats: int = 2) -> None:
             if flow is not None:
                 flow.__dict__.pop("spline", None)  # fitted again, as in a new process
             wall, cpu = time.perf_counter(), time.process_time()
-            plan = plan_mission(spec, context=Context.build(spec, flow))
+            plan = plan_mission(spec, context=build_reference(spec, flow))
             wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
             longest = max(o.seconds for o in plan.orderings)
             if label not in best or wall < best[label][0]:

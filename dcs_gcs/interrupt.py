@@ -86,16 +86,3 @@ def signals_interrupt() -> Iterator[None]:
             yield
     finally:
         clear()
-
-
-@contextlib.contextmanager
-def sigint_blocked() -> Iterator[None]:
-    """Within the block SIGINT is blocked in this thread; processes started here inherit
-    the mask, so a terminal's Ctrl-C (sent to the whole process group) reaches only the
-    parent, which ends them (no traceback from each). A SIGINT that arrives meanwhile is
-    delivered when the block ends."""
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
