@@ -52,12 +52,12 @@ class GriddedFlow:
     last ``FRAME_CACHE_BYTES`` of them).
 
     Axes that decrease are flipped. Cells that are NaN in any snapshot (land, missing data)
-    are marked invalid in :attr:`valid`. Interpolation is the C2 cubic spline of
+    are marked invalid in :attr:`valid`. Interpolation is the cubic interpolant of
     :mod:`dcs_gcs.flow.interpolant` in ``(t, y, x)`` (invalid cells extended harmonically
-    from the valid ones, not read as zero); a lazy flow, which cannot be fitted as a whole,
-    is interpolated trilinearly (the same code, degree 1) in the snapshots read, filled the
-    same way. Points outside the domain take the value at the nearest boundary, and times
-    outside the data are wrapped when ``period`` is given and clamped otherwise.
+    from the valid ones, not read as zero); a lazy flow reads and fits the snapshots around
+    the times asked for and gives the same values. Points outside the domain take the value
+    at the nearest boundary, and times outside the data are wrapped when ``period`` is given
+    and clamped otherwise.
 
     ``frame`` is the geography of a file with coordinates (its domain is then in metres and
     seconds, ``units = "m"``); ``origin`` (lat, lon) instead gives a tangent-plane frame in
@@ -141,7 +141,7 @@ class GriddedFlow:
         self.epoch = epoch
         self.info: dict[str, Any] = dict(info or {})
         self.bounds = Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1]))
-        self._frames: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
 
     @property
@@ -206,47 +206,42 @@ class GriddedFlow:
 
     def _evaluate(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, order: int) -> list:
         """The interpolant at points ``(P,)``, times wrapped by the period (derivatives in
-        ``(t, y, x)`` order): the cubic spline, or for a lazy flow the trilinear one of the
-        snapshots read for these times."""
+        ``(t, y, x)`` order); a lazy flow reads the snapshots these times need."""
         if self.period is not None:
             t = self.t[0] + np.mod(t - self.t[0], self.period)
         points = np.stack([t, y, x], axis=-1)
-        if self.lazy:
-            return self._lazy_spline(t)(points, order)
-        return self.spline(points, order)
+        if not self.lazy:
+            return self.spline(points, order)
+        basis = self._basis
+        need = basis.snapshots_for(t)
+        return basis(points, order, self._coefficients(need), need)
 
-    def _lazy_spline(self, t: np.ndarray) -> GridSpline:
-        """A lazy flow's interpolant around the times ``t`` (already wrapped): the trilinear
-        spline (degree 1 in every axis) of the snapshots that bracket them, read as needed."""
-        it = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
-        u, v, _ = self._snapshots(it)
-        need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
-        return GridSpline.linear((self.t[need], self.y, self.x), np.stack([u, v], axis=-1))
+    @cached_property
+    def _basis(self) -> GridSpline:
+        return GridSpline.basis(self.t, self.y, self.x)
 
-    def _snapshots(self, it: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stacks of the snapshots ``it`` and ``it + 1`` reads (invalid cells filled from
-        the valid ones), and ``it`` as their index."""
+    def _coefficients(self, need: np.ndarray) -> np.ndarray:
+        """A lazy flow's snapshots ``need`` as spatial spline coefficients ``(K, cy, cx, 2)``
+        (invalid cells filled first), read and fitted once, the last ``FRAME_CACHE_BYTES``
+        of them kept."""
         import dask
 
-        need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
         with self._lock:
             missing = [int(k) for k in need if int(k) not in self._frames]
             if missing:
                 us, vs = dask.compute(self.u[missing], self.v[missing])
+                filled = np.stack(
+                    [fill_invalid(np.asarray(c), self.valid) for c in (us, vs)], axis=-1
+                )
                 for j, k in enumerate(missing):
-                    self._frames[k] = (
-                        fill_invalid(np.asarray(us[j]), self.valid),
-                        fill_invalid(np.asarray(vs[j]), self.valid),
-                    )
+                    self._frames[k] = self._basis.spatial(filled[j : j + 1])[0]
             frames = [self._frames[int(k)] for k in need]
             for k in need:
                 self._frames.move_to_end(int(k))
-            per_frame = 2 * self.y.size * self.x.size * 8
+            per_frame = frames[0].nbytes
             while len(self._frames) > max(need.size, FRAME_CACHE_BYTES // per_frame):
                 self._frames.popitem(last=False)
-        u = np.stack([f[0] for f in frames])
-        v = np.stack([f[1] for f in frames])
-        return u, v, np.searchsorted(need, it)
+        return np.stack(frames)
 
     def __repr__(self) -> str:
         return (

@@ -1,34 +1,39 @@
-"""The interpolant of gridded flow data: a C2 tensor-product cubic spline in ``(t, y, x)``.
+"""The interpolant of gridded flow data: cubic in space and in time, C2 in space, C1 in time.
 
 One interpolant serves every consumer of a :class:`~dcs_gcs.flow.GriddedFlow`: the
 trajectory NLP (values and exact first and second derivatives), the planner's dense
 feasibility check, the energy ``F``, the ordering search and the SITL vehicle. What the plan
 reports is therefore what the vehicle meets.
 
-- **Spline**: per axis the not-a-knot cubic interpolating spline (degree ``min(3, n - 1)``,
-  the knots of :func:`scipy.interpolate.make_interp_spline`), fitted axis after axis; it
-  passes through every data value and reproduces fields that are cubic along each axis.
+- **Space**: each snapshot is the not-a-knot cubic interpolating spline in ``y`` and ``x``
+  (degree ``min(3, n - 1)``, the knots of :func:`scipy.interpolate.make_interp_spline`,
+  one sparse LU per axis for every snapshot): C2, through every data value, exact for
+  fields that are cubic along each axis.
+- **Time**: between snapshots ``i`` and ``i + 1`` the cubic Hermite interpolant of the two,
+  with slopes from the three-point formula (exact for quadratics; one-sided at the record's
+  ends): C1, through every snapshot, and local, so it needs the four snapshots around a time
+  only. A lazily loaded flow (larger than memory) reads those and gets the very same
+  values as the flow in memory.
 - **Land and missing cells** (invalid cells) are not read as zero: before fitting, their
   values are the harmonic extension of the valid cells of the same snapshot (the solution
   of the discrete Laplace equation on the invalid cells with the valid ones as boundary
-  values), so the spline near a coast is made of water values only. (The path itself is
-  kept out of invalid cells by the planner's masked boxes.)
-- **Evaluation**: the de Boor basis of each axis and its derivatives at the query points,
-  contracted with the ``(k + 1)^3`` coefficients around each point (numpy, vectorised in
-  chunks of ``CHUNK`` points). Points outside the data are clamped to it; the derivative
-  along a clamped axis is zero.
+  values), so the interpolant near a coast is made of water values only. (The path itself
+  is kept out of invalid cells by the planner's masked boxes.)
+- **Evaluation**: the basis of each axis and its derivatives at the query points (per-span
+  polynomials), contracted with the ``4 x 4 x 4`` coefficients around each point (numpy,
+  vectorised in chunks of ``CHUNK`` points). Points outside the data are clamped to it; the
+  derivative along a clamped axis is zero.
 
 scipy's ``RegularGridInterpolator`` (trilinear, the previous interpolant) has kinks at every
 cell face, which stalled IPOPT and made the NLP's flow differ from the checked one; its
-``cubic`` method solves a spline system at every call. scipy's ``NdBSpline`` evaluates the
-same spline but returns one derivative order per call; the NLP needs values, gradients and
-Hessians at a few hundred points per IPOPT evaluation, hence the contraction here.
+``cubic`` method solves a spline system at every call. A spline in time as well (C2) would
+couple every snapshot of a long record and could not be evaluated from the few snapshots a
+lazy flow reads.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cached_property
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import sparse
@@ -101,16 +106,19 @@ def _basis_values(knots: np.ndarray, k: int, span: np.ndarray, x: np.ndarray) ->
 
 @dataclass(frozen=True)
 class _Axis:
-    """One axis of the spline: its knot spans and, per span, the nonzero basis functions as
-    polynomials of the local coordinate ``u = (x - start) / width`` in ``[0, 1]``."""
+    """One axis: its spans and, per span, the ``k + 1`` nonzero basis functions (coefficient
+    indices ``first .. first + k``) as polynomials of the local coordinate
+    ``u = (x - start) / width`` in ``[0, 1]``."""
 
     k: int
     starts: np.ndarray  # (spans,)
     widths: np.ndarray  # (spans,)
+    first: np.ndarray  # (spans,) index of the first coefficient of each span
     poly: np.ndarray  # (spans, k + 1 powers, k + 1 functions)
 
     @classmethod
-    def of(cls, knots: np.ndarray, k: int) -> _Axis:
+    def spline(cls, knots: np.ndarray, k: int) -> _Axis:
+        """The B-spline basis of degree ``k`` on ``knots``."""
         spans = np.arange(k, knots.size - k - 1)
         starts, widths = knots[spans], knots[spans + 1] - knots[spans]
         u = np.linspace(0.0, 1.0, k + 1)
@@ -118,103 +126,153 @@ class _Axis:
         values = _basis_values(knots, k, np.repeat(spans, k + 1), x)
         vander = np.vander(u, k + 1, increasing=True)  # (points, powers)
         poly = np.linalg.solve(vander, values.reshape(spans.size, k + 1, k + 1))
-        return cls(k, starts, widths, poly)
+        return cls(k, starts, widths, spans - k, poly)
+
+    @classmethod
+    def hermite(cls, t: np.ndarray) -> _Axis:
+        """Local cubic Hermite interpolation through values at ``t`` (``n >= 3``), slopes by
+        the three-point formula: on span ``i`` a combination of the values
+        ``first .. first + 3`` (three of them when ``n = 3``)."""
+        t = np.asarray(t, dtype=float)
+        n = t.size
+        width = min(4, n)
+        slopes = np.zeros((n, n))  # slope_i = slopes[i] @ values
+        for i in range(n):
+            start = min(max(i - 1, 0), n - 3)  # centred, one-sided at the ends
+            near = np.arange(start, start + 3)
+            vander = np.vander(t[near] - t[i], 3, increasing=True)
+            slopes[i, near] = np.linalg.inv(vander)[1]  # the derivative of the parabola
+        h00, h10 = np.array([1.0, 0, -3, 2]), np.array([0.0, 1, -2, 1])
+        h01, h11 = np.array([0.0, 0, 3, -2]), np.array([0.0, 0, -1, 1])
+        spans = n - 1
+        first = np.clip(np.arange(spans) - 1, 0, n - width)
+        poly = np.zeros((spans, 4, width))
+        for i in range(spans):
+            h = t[i + 1] - t[i]
+            cols = first[i] + np.arange(width)
+            weights = np.outer(h10, h * slopes[i, cols]) + np.outer(h11, h * slopes[i + 1, cols])
+            weights[:, i - first[i]] += h00
+            weights[:, i + 1 - first[i]] += h01
+            poly[i] = weights
+        return cls(width - 1, t[:-1], np.diff(t), first, poly)
+
+    def support(self, x: np.ndarray) -> np.ndarray:
+        """Span index ``(P,)`` of each ``x`` (clamped to the axis)."""
+        return np.clip(np.searchsorted(self.starts, x, side="right") - 1, 0, self.starts.size - 1)
 
     def __call__(self, x: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
         """First coefficient index ``(P,)`` of the nonzero functions at ``x`` and their
         derivatives of order ``0 .. order``: ``(P, order + 1, k + 1)``."""
-        j = np.clip(np.searchsorted(self.starts, x, side="right") - 1, 0, self.starts.size - 1)
+        j = self.support(x)
         w = self.widths[j][:, None]
         u = ((x - self.starts[j]) / w[:, 0])[:, None]
-        powers = np.zeros((x.size, order + 1, self.k + 1))
-        powers[:, 0] = u ** np.arange(self.k + 1)
+        degree = self.poly.shape[1] - 1
+        powers = np.zeros((x.size, order + 1, degree + 1))
+        powers[:, 0] = u ** np.arange(degree + 1)
         for d in range(1, order + 1):  # d/dx of u^e is e u^(e - 1) / w
-            powers[:, d, 1:] = powers[:, d - 1, :-1] * np.arange(1, self.k + 1) / w
-        return j, powers @ self.poly[j]
+            powers[:, d, 1:] = powers[:, d - 1, :-1] * np.arange(1, degree + 1) / w
+        return self.first[j], powers @ self.poly[j]
 
 
 @dataclass(frozen=True)
 class GridSpline:
-    """Tensor-product spline with ``F`` outputs on axes ``(t, y, x)``.
+    """The interpolant with ``F`` outputs on axes ``(t, y, x)`` (see the module docstring).
 
-    ``knots`` per axis ``(t, y, x)``, ``degrees`` per axis, ``coef`` ``(ct, cy, cx, F)``,
-    ``lo`` and ``hi`` the data's span per axis (queries are clamped to it).
+    ``axes`` the bases of ``t`` (local cubic Hermite), ``y`` and ``x`` (cubic splines);
+    ``coef`` ``(nt, cy, cx, F)``: per snapshot its spatial spline coefficients (None for a
+    lazy flow, whose snapshots come with each evaluation); ``lo`` and ``hi`` the data's span
+    per axis (queries are clamped to it).
     """
 
-    knots: tuple[np.ndarray, np.ndarray, np.ndarray]
-    degrees: tuple[int, int, int]
-    coef: np.ndarray
+    axes: tuple[_Axis, _Axis, _Axis]
+    coef: np.ndarray | None
     lo: np.ndarray
     hi: np.ndarray
+    _space: tuple = ()  # per spatial axis: (grid, knots, degree, LU of the collocation)
+
+    @classmethod
+    def basis(cls, t: np.ndarray, y: np.ndarray, x: np.ndarray) -> GridSpline:
+        """The interpolant's axes for increasing ``t``, ``y``, ``x``, without data."""
+        space, bases = [], []
+        for grid in (y, x):
+            k = min(3, grid.size - 1)
+            knots = make_interp_spline(grid, np.zeros(grid.size), k=k).t
+            space.append((grid, knots, k, splu(BSpline.design_matrix(grid, knots, k).tocsc())))
+            bases.append(_Axis.spline(knots, k))
+        lo = np.array([a[0] for a in (t, y, x)], dtype=float)
+        hi = np.array([a[-1] for a in (t, y, x)], dtype=float)
+        return cls((_Axis.hermite(t), *bases), None, lo, hi, tuple(space))
 
     @classmethod
     def fit(cls, axes: tuple[np.ndarray, np.ndarray, np.ndarray], values: np.ndarray) -> GridSpline:
-        """The interpolating spline through ``values`` ``(nt, ny, nx, F)`` on increasing
-        ``axes = (t, y, x)``: per axis the not-a-knot knots of scipy's
-        ``make_interp_spline`` and one sparse LU of the collocation matrix for every
-        column (the same coefficients, several times faster on large grids)."""
-        c = np.asarray(values, dtype=float)
-        knots, degrees = [], []
-        for axis, grid in enumerate(axes):
-            k = min(3, grid.size - 1)
-            t = make_interp_spline(grid, np.zeros(grid.size), k=k).t
-            lu = splu(BSpline.design_matrix(grid, t, k).tocsc())
+        """The interpolant of ``values`` ``(nt, ny, nx, F)`` on increasing ``axes`` ``(t,
+        y, x)``."""
+        empty = cls.basis(*axes)
+        return replace(empty, coef=empty.spatial(values))
+
+    def spatial(self, frames: np.ndarray) -> np.ndarray:
+        """Spatial spline coefficients ``(K, cy, cx, F)`` of snapshots ``(K, ny, nx, F)``:
+        axis by axis, one LU solve for every column (the same for one snapshot or all)."""
+        c = np.asarray(frames, dtype=float)
+        for axis, (grid, _, _, lu) in zip((1, 2), self._space, strict=True):
             moved = np.moveaxis(c, axis, 0)
             solved = lu.solve(np.asfortranarray(moved.reshape(grid.size, -1)))
             c = np.moveaxis(solved.reshape(moved.shape), 0, axis)
-            knots.append(np.asarray(t))
-            degrees.append(k)
-        lo = np.array([a[0] for a in axes], dtype=float)
-        hi = np.array([a[-1] for a in axes], dtype=float)
-        return cls(tuple(knots), tuple(degrees), np.ascontiguousarray(c), lo, hi)
+        return np.ascontiguousarray(c)
 
-    @classmethod
-    def linear(
-        cls, axes: tuple[np.ndarray, np.ndarray, np.ndarray], values: np.ndarray
-    ) -> GridSpline:
-        """The trilinear interpolant of ``values`` ``(nt, ny, nx, F)``: the spline of
-        degree 1 in every axis, whose coefficients are the values themselves."""
-        knots = tuple(np.concatenate([a[:1], a, a[-1:]]).astype(float) for a in axes)
-        lo = np.array([a[0] for a in axes], dtype=float)
-        hi = np.array([a[-1] for a in axes], dtype=float)
-        coef = np.ascontiguousarray(np.asarray(values, dtype=float))
-        return cls(knots, (1, 1, 1), coef, lo, hi)
+    def snapshots_for(self, t: np.ndarray) -> np.ndarray:
+        """The snapshots (indices, sorted) that the values at times ``t`` depend on."""
+        ax = self.axes[0]
+        first = ax.first[ax.support(np.clip(t, self.lo[0], self.hi[0]))]
+        return np.unique(first[:, None] + np.arange(ax.k + 1))
 
-    def __call__(self, points: np.ndarray, order: int = 0) -> list[np.ndarray]:
+    def __call__(
+        self,
+        points: np.ndarray,
+        order: int = 0,
+        coef: np.ndarray | None = None,
+        snapshots: np.ndarray | None = None,
+    ) -> list[np.ndarray]:
         """Values and derivatives at ``points`` ``(P, 3)`` in ``(t, y, x)`` order.
 
         Returns ``[values (P, F)]``, with ``order >= 1`` also the gradient ``(P, F, 3)``
         and with ``order == 2`` the Hessian ``(P, F, 3, 3)``, derivatives in ``(t, y, x)``
-        order. Along an axis where a point was clamped the derivatives are zero.
+        order. Along an axis where a point was clamped the derivatives are zero. Without
+        :attr:`coef`, ``coef`` holds the spatial coefficients of the snapshots
+        ``snapshots`` (at least :meth:`snapshots_for` the points' times).
         """
+        if coef is None:
+            coef, snapshots = self.coef, None
+        rows = None
+        if snapshots is not None:
+            rows = np.full(self.axes[0].starts.size + 1, -1)
+            rows[snapshots] = np.arange(len(snapshots))
         points = np.asarray(points, dtype=float).reshape(-1, 3)
-        parts = [self._chunk(points[i : i + CHUNK], order) for i in range(0, len(points), CHUNK)]
+        parts = [
+            self._chunk(points[i : i + CHUNK], order, coef, rows)
+            for i in range(0, len(points), CHUNK)
+        ]
         if not parts:
-            parts = [self._chunk(points, order)]
+            parts = [self._chunk(points, order, coef, rows)]
         return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
 
-    @cached_property
-    def _axes(self) -> tuple[_Axis, _Axis, _Axis]:
-        return tuple(_Axis.of(t, k) for t, k in zip(self.knots, self.degrees, strict=True))
-
-    @cached_property
-    def _coef(self) -> np.ndarray:
-        """The coefficients outputs first: ``(F, ct, cy, cx)``."""
-        return np.ascontiguousarray(np.moveaxis(self.coef, -1, 0))
-
-    def _chunk(self, points: np.ndarray, order: int) -> list[np.ndarray]:
+    def _chunk(
+        self, points: np.ndarray, order: int, coef: np.ndarray, rows: np.ndarray | None
+    ) -> list[np.ndarray]:
         q = np.clip(points, self.lo, self.hi)
         inside = (points >= self.lo) & (points <= self.hi)  # (P, 3): derivative along axis
         idx, bases = [], []
-        for axis, ax in enumerate(self._axes):
+        for axis, ax in enumerate(self.axes):
             first, b = ax(q[:, axis], order)
             idx.append(first[:, None] + np.arange(ax.k + 1))
             bases.append(b)  # (P, order + 1, k + 1)
         it, iy, ix = idx
-        P, (_, cy, cx, F) = len(q), self.coef.shape
-        a, b, c = (ax.k + 1 for ax in self._axes)
+        if rows is not None:
+            it = rows[it]
+        P, (_, cy, cx, F) = len(q), coef.shape
+        a, b, c = (ax.k + 1 for ax in self.axes)
         flat = (it[:, :, None, None] * cy + iy[:, None, :, None]) * cx + ix[:, None, None, :]
-        block = np.take(self.coef.reshape(-1, F), flat.reshape(P, -1), axis=0)  # (P, abc, F)
+        block = np.take(coef.reshape(-1, F), flat.reshape(P, -1), axis=0)  # (P, abc, F)
         # Contract x, then y, then t, with every derivative order up to ``order`` per axis:
         # r[p, f, dx, dy, dt].
         bt, by, bx = (np.swapaxes(basis, 1, 2) for basis in bases)  # (P, k + 1, order + 1)

@@ -1,9 +1,10 @@
-"""The gridded-flow interpolant: a C2 cubic spline whose values and derivatives are exact
-for cubic fields, agree with independent ones elsewhere, and fill land from the water."""
+"""The gridded-flow interpolant: cubic splines in space, local cubic Hermite in time; values
+and derivatives exact for fields cubic in space and quadratic in time, agreeing with scipy's
+splines at the snapshots, the same for a lazily loaded flow, land filled from the water."""
 
 import numpy as np
 import pytest
-from scipy.interpolate import NdBSpline
+from scipy.interpolate import NdBSpline, make_interp_spline
 
 from dcs_gcs.flow import DoubleGyre, GriddedFlow
 from dcs_gcs.flow.interpolant import GridSpline, fill_invalid
@@ -19,17 +20,17 @@ def _axes():
 
 
 def _cubic(t, y, x):
-    """A field of degree 3 along each axis."""
-    return x**3 - 2 * x * y**2 + t**2 * y + 0.5 * t**3 - x * t + 1.0
+    """A field cubic along x and y, quadratic along t."""
+    return x**3 - 2 * x * y**2 + t**2 * y + 0.5 * t**2 - x * t + 1.0
 
 
 def _cubic_derivatives(t, y, x):
     """Gradient ``(P, 3)`` and Hessian ``(P, 3, 3)`` of :func:`_cubic` in (t, y, x)."""
     one = np.ones_like(t)
-    grad = np.column_stack([2 * t * y + 1.5 * t**2 - x, -4 * x * y + t**2, 3 * x**2 - 2 * y**2 - t])
+    grad = np.column_stack([2 * t * y + t - x, -4 * x * y + t**2, 3 * x**2 - 2 * y**2 - t])
     hess = np.stack(
         [
-            np.column_stack([2 * y + 3 * t, 2 * t, -one]),
+            np.column_stack([2 * y + 1, 2 * t, -one]),
             np.column_stack([2 * t, -4 * x, -4 * y]),
             np.column_stack([-one, -4 * y, 6 * x]),
         ],
@@ -42,7 +43,7 @@ def _random_points(axes, n, rng):
     return np.column_stack([rng.uniform(a[0], a[-1], n) for a in axes])
 
 
-def test_cubic_fields_are_reproduced_with_their_derivatives():
+def test_fields_cubic_in_space_quadratic_in_time_are_exact_with_derivatives():
     axes = _axes()
     T, Y, X = np.meshgrid(*axes, indexing="ij")
     spline = GridSpline.fit(axes, _cubic(T, Y, X)[..., None])
@@ -54,25 +55,29 @@ def test_cubic_fields_are_reproduced_with_their_derivatives():
     np.testing.assert_allclose(hess[:, 0], h, atol=1e-6)
 
 
-def test_the_same_spline_as_scipys_for_any_data():
+def test_at_a_snapshot_the_spline_scipy_fits_to_it():
     axes = _axes()
     rng = np.random.default_rng(1)
     data = rng.standard_normal((*[a.size for a in axes], 2))
-    spline = GridSpline.fit(axes, data)
-    reference = NdBSpline(spline.knots, spline.coef, spline.degrees)
-    pts = _random_points(axes, 300, rng)
-    value, grad, hess = spline(pts, order=2)
-    np.testing.assert_allclose(value, reference(pts), atol=1e-12)
-    for a in range(3):
-        nu = np.eye(3, dtype=int)[a]
-        np.testing.assert_allclose(grad[..., a], reference(pts, nu=tuple(nu)), atol=1e-9)
-        for b in range(3):
-            nu2 = tuple(np.eye(3, dtype=int)[a] + np.eye(3, dtype=int)[b])
-            np.testing.assert_allclose(hess[..., a, b], reference(pts, nu=nu2), atol=1e-6)
-    # it interpolates the data
+    interp = GridSpline.fit(axes, data)
+    i = 4
+    t, y, x = axes
+    coef = make_interp_spline(x, make_interp_spline(y, data[i], axis=0).c, axis=1).c
+    reference = NdBSpline(
+        (make_interp_spline(y, y).t, make_interp_spline(x, x).t), np.moveaxis(coef, 0, 1), 3
+    )
+    pts = np.column_stack(
+        [np.full(100, t[i]), rng.uniform(y[0], y[-1], 100), rng.uniform(x[0], x[-1], 100)]
+    )
+    value, grad, hess = interp(pts, order=2)
+    np.testing.assert_allclose(value, reference(pts[:, 1:]), atol=1e-10)
+    np.testing.assert_allclose(grad[..., 1], reference(pts[:, 1:], nu=(1, 0)), atol=1e-8)
+    np.testing.assert_allclose(grad[..., 2], reference(pts[:, 1:], nu=(0, 1)), atol=1e-8)
+    np.testing.assert_allclose(hess[..., 1, 2], reference(pts[:, 1:], nu=(1, 1)), atol=1e-6)
+    # it interpolates every datum
     T, Y, X = np.meshgrid(*axes, indexing="ij")
     nodes = np.column_stack([T.ravel(), Y.ravel(), X.ravel()])
-    np.testing.assert_allclose(spline(nodes)[0], data.reshape(-1, 2), atol=1e-10)
+    np.testing.assert_allclose(interp(nodes)[0], data.reshape(-1, 2), atol=1e-10)
 
 
 def test_outside_the_data_the_boundary_value_and_no_slope_across_it():
@@ -92,7 +97,7 @@ def test_few_snapshots_lower_the_degree_in_time():
     axes = (np.array([0.0, 1.0, 3.0]), *_axes()[1:])  # 3 snapshots: quadratic in t
     T, Y, X = np.meshgrid(*axes, indexing="ij")
     spline = GridSpline.fit(axes, (T**2 * Y + X)[..., None])
-    assert spline.degrees == (2, 3, 3)
+    assert spline.axes[0].k == 2  # three snapshots per span
     pts = _random_points(axes, 50, np.random.default_rng(2))
     value, grad = spline(pts, order=1)
     np.testing.assert_allclose(value[:, 0], pts[:, 0] ** 2 * pts[:, 1] + pts[:, 2], atol=1e-10)
@@ -150,3 +155,22 @@ def test_derivatives_of_a_gridded_flow_are_those_of_its_velocity():
     later = flow.velocity_derivatives(x, y, t + gyre.period, order=2)
     for a, b in zip(later, (uv, jac, hess), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_a_lazy_flow_interpolates_as_the_same_flow_in_memory():
+    """A flow read lazily (dask) fits only the snapshots it reads, with the same result."""
+    da = pytest.importorskip("dask.array")
+    x, y, t = np.linspace(0, 2, 17), np.linspace(0, 1, 9), np.linspace(0, 6, 25)
+    T, Y, X = np.meshgrid(t, y, x, indexing="ij")
+    u, v = np.sin(X + T) * np.cos(Y), np.cos(2 * X - T) * Y
+    u[:, 3:5, 6:9] = np.nan  # an island
+    v[:, 3:5, 6:9] = np.nan
+    eager = GriddedFlow(x, y, t, u, v)
+    lazy = GriddedFlow(x, y, t, da.from_array(u, chunks=(5, 9, 17)), da.from_array(v, chunks=5))
+    assert lazy.lazy and not eager.lazy
+    rng = np.random.default_rng(5)
+    px, py, pt = rng.uniform(0, 2, 60), rng.uniform(0, 1, 60), rng.uniform(0, 6, 60)
+    for a, b in zip(
+        lazy.velocity_derivatives(px, py, pt), eager.velocity_derivatives(px, py, pt), strict=True
+    ):
+        np.testing.assert_allclose(a, b, atol=1e-12)
