@@ -252,8 +252,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def ordering_table(plan) -> list[str]:
-    """The orderings tried, one line each: source, visiting order (1-based), J, IPOPT
-    iterations, seconds, and whether it won, failed or was skipped (and why)."""
+    """The orderings tried, one line each: source, order (in the waypoints' visiting
+    numbers: the chosen one is 1-2-...), J, IPOPT iterations, seconds, and whether it won,
+    failed or was skipped (and why)."""
     rows = [f"{'#':>3} {'source':8} {'order':<16} {'J':>9} {'iter':>5} {'s':>6}  outcome"]
     won = False
     for i, o in enumerate(plan.orderings):
@@ -265,7 +266,7 @@ def ordering_table(plan) -> list[str]:
             outcome, won = "chosen", True
         else:
             outcome = ""
-        order = "-".join(str(k + 1) for k in o.order)
+        order = plan.order_text(o.order)
         j = f"{o.J:9.4f}" if o.success else f"{'-':>9}"
         rows.append(
             f"{i + 1:>3} {o.source:8} {order:<16} {j} {o.iterations:>5} {o.seconds:6.2f}  "
