@@ -49,12 +49,14 @@ def main() -> None:
         if s.trajectory.weights[1] > 0:
             opt.nlp(True)
         build = time.perf_counter() - start
-        solves, js = [], []
+        solves, js, cpu, iterations = [], [], time.process_time(), 0
         for order, lt in zip(orders, legs, strict=True):
             start = time.perf_counter()
             res = solve_order(opt, s, waypoints, order, lt)
             solves.append(time.perf_counter() - start)
             js.append(res.J)
+            iterations += res.iterations
+        cpu = time.process_time() - cpu
         # naive: a new NLP per ordering
         start = time.perf_counter()
         naive_js = []
@@ -62,25 +64,26 @@ def main() -> None:
             fresh = make_optimizer(s, ctx, spec.planner.m)
             naive_js.append(solve_order(fresh, s, waypoints, order, lt).J)
         naive = time.perf_counter() - start
-        rows.append((label, build, solves, naive, js, naive_js))
+        rows.append((label, build, solves, naive, js, naive_js, cpu, iterations))
 
     print(
         f"\n{'':8} {'build':>8} {'1st solve':>10} {'next 6':>8} {'7 orders':>9} "
-        f"{'naive 7':>8} {'ratio':>6}"
+        f"{'naive 7':>8} {'ratio':>6} {'cpu 7':>6} {'iter':>5}"
     )
-    for label, build, solves, naive, js, naive_js in rows:
+    for label, build, solves, naive, js, naive_js, cpu, iterations in rows:
         total = sum(solves)
         print(
             f"{label:8} {build:8.2f} {solves[0]:10.2f} {sum(solves[1:]):8.2f} {total:9.2f} "
-            f"{naive:8.2f} {naive / total:6.1f}"
+            f"{naive:8.2f} {naive / total:6.1f} {cpu:6.2f} {iterations:5d}"
         )
         assert np.allclose(js, naive_js, rtol=1e-6), "naive and parametric disagree"
     print("\nseconds; '7 orders' = the 7 solves on the NLP built once (build excluded; with E")
     print("each ordering is solved without E, then with E warm-started); 'naive 7' builds and")
-    print("solves a new NLP per ordering; ratio = naive / parametric (same J to 1e-6).")
-    for label, *_, js, _ in rows:
+    print("solves a new NLP per ordering; ratio = naive / parametric (same J to 1e-6); 'cpu 7'")
+    print("the process CPU time of the 7 orders, 'iter' their IPOPT iterations.")
+    for label, *_, js, _, _, _ in rows:
         print(f"{label}: J per ordering {np.round(js, 4).tolist()}")
-    first, second = rows
+    first, second = rows[0], rows[1]
     print(
         f"\ntargets on 2 cores: 7 orderings without E {sum(first[2]):.2f} s (< 2 s), "
         f"with E {sum(second[2]):.2f} s (< 15 s)"

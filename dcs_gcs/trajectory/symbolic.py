@@ -2,7 +2,7 @@
 
 - A flow whose ``velocity`` takes ``xp=casadi`` (the analytic double gyre and multi-gyre)
   is an SX expression.
-- A flow with ``velocity_derivatives`` (a :class:`~dcs_gcs.flow.GriddedFlow`: its C2 spline,
+- A flow with ``velocity_derivatives`` (a :class:`~dcs_gcs.flow.GriddedFlow`: its interpolant,
   :mod:`dcs_gcs.flow.interpolant`) enters through *local models*. At every IPOPT evaluation
   the flow's value, Jacobian and Hessian at the quadrature points of the current iterate are
   computed by the flow itself (:class:`LocalModels`, numpy), and the NLP's SX functions use
