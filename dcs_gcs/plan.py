@@ -2,9 +2,9 @@
 
 A :class:`Trajectory` is a C1 cubic Hermite spline through time nodes: node ``i`` has time
 ``t[i]`` (flow time), position ``xy[i]`` and ground velocity ``velocity[i]`` (domain units),
-and between nodes position is the cubic Hermite interpolant of those values. That
-interpolant *is* the trajectory: costs, constraints and the vehicle's setpoints all refer
-to it.
+and between nodes position is the cubic Hermite interpolant of those values (the basis of
+:mod:`dcs_gcs.hermite`). That interpolant *is* the trajectory: costs, constraints and the
+vehicle's setpoints all refer to it.
 
 Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
 ``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
@@ -24,6 +24,7 @@ import numpy as np
 
 from dcs_gcs import __version__
 from dcs_gcs.errors import SpecError
+from dcs_gcs.hermite import hermite
 from dcs_gcs.spec import MissionSpec
 
 SCHEMA_VERSION = 2
@@ -70,19 +71,8 @@ class Trajectory:
         s = ((t - self.t[k]) / h[..., 0])[..., None]
         p0, p1 = self.xy[k], self.xy[k + 1]
         m0, m1 = self.velocity[k] * h, self.velocity[k + 1] * h
-        s2, s3 = s * s, s * s * s
-        pos = (
-            (2 * s3 - 3 * s2 + 1) * p0
-            + (s3 - 2 * s2 + s) * m0
-            + (-2 * s3 + 3 * s2) * p1
-            + (s3 - s2) * m1
-        )
-        vel = (
-            (6 * s2 - 6 * s) * p0
-            + (3 * s2 - 4 * s + 1) * m0
-            + (-6 * s2 + 6 * s) * p1
-            + (3 * s2 - 2 * s) * m1
-        ) / h
+        pos = hermite(s, p0, m0, p1, m1)
+        vel = hermite(s, p0, m0, p1, m1, order=1) / h
         return pos, vel
 
     def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -166,7 +156,11 @@ class OrderingResult:
     """One waypoint ordering the planner solved: costs and solver outcome.
 
     ``order`` indexes :attr:`Plan.waypoints`; ``source`` is ``"search"`` or ``"shuffle"``;
-    ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null).
+    ``D``, ``E``, ``F``, ``J`` are ``None`` when no trajectory was found (saved as null);
+    ``iterations`` and ``seconds`` are what its solves took (IPOPT iterations as the cap
+    counts them, the initial point of each solve included); ``skipped`` the reason when a
+    cap (``planner.max_seconds_per_order``, ``planner.max_iterations``) ended its solves
+    (``success`` is then False).
     """
 
     order: list[int]
@@ -178,6 +172,7 @@ class OrderingResult:
     success: bool
     iterations: int = 0
     seconds: float = 0.0
+    skipped: str | None = None
 
     def __post_init__(self) -> None:
         for key in COST_KEYS:

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import math
 import os
-import signal
 import sys
 import threading
 import time
@@ -26,6 +25,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from dcs_gcs import interrupt
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, verification
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
@@ -137,9 +137,6 @@ def interrupt_handling(
     runs (the vehicle put in HOLD, child processes stopped). Should the process still be
     running ``grace`` seconds after the first signal, or at a second signal, ``force()``
     runs (e.g. kill the child processes) and it exits with 130 at once."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
     interrupted = threading.Event()
 
     def end_now() -> None:
@@ -156,14 +153,10 @@ def interrupt_handling(
         timer = threading.Timer(grace, end_now)
         timer.daemon = True
         timer.start()
-        raise KeyboardInterrupt(f"signal {signum}")
+        interrupt.interrupted(signum)  # raises, or (inside an IPOPT solve) ends it
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with interrupt.handling(handler):
         yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 # --------------------------------------------------------------------------- fly
@@ -362,7 +355,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
             spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
             _stage(1, total, f"planning on {spec.flow.source} (m={spec.planner.m})")
-            with ProgressBar() as bar:
+            with ProgressBar(lines=True) as bar:
                 reference = build_reference(spec)
                 plan = plan_mission(spec, progress=bar, context=reference)
         plan_path = out / "plan.json"

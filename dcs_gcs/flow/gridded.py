@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow.base import Bounds, Grid
+from dcs_gcs.flow.interpolant import GridSpline, fill_invalid
 from dcs_gcs.flow.snapshots import is_lazy as _is_dask
 
 if TYPE_CHECKING:
@@ -50,10 +52,12 @@ class GriddedFlow:
     last ``FRAME_CACHE_BYTES`` of them).
 
     Axes that decrease are flipped. Cells that are NaN in any snapshot (land, missing data)
-    are marked invalid in :attr:`valid` and read as zero velocity when interpolating.
-    Interpolation is trilinear in ``(t, y, x)``; points outside the domain take the value
-    at the nearest boundary, and times outside the data are wrapped when ``period`` is
-    given and clamped otherwise.
+    are marked invalid in :attr:`valid`. Interpolation is the cubic interpolant of
+    :mod:`dcs_gcs.flow.interpolant` in ``(t, y, x)`` (invalid cells extended harmonically
+    from the valid ones, not read as zero); a lazy flow reads and fits the snapshots around
+    the times asked for and gives the same values. Points outside the domain take the value
+    at the nearest boundary, and times outside the data are wrapped when ``period`` is given
+    and clamped otherwise.
 
     ``frame`` is the geography of a file with coordinates (its domain is then in metres and
     seconds, ``units = "m"``); ``origin`` (lat, lon) instead gives a tangent-plane frame in
@@ -137,7 +141,7 @@ class GriddedFlow:
         self.epoch = epoch
         self.info: dict[str, Any] = dict(info or {})
         self.bounds = Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1]))
-        self._frames: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
 
     @property
@@ -157,6 +161,12 @@ class GriddedFlow:
     def describe(self) -> list[str]:
         """What the loader did, as readable lines (empty for flows built directly)."""
         return list(self.info.get("summary", []))
+
+    @cached_property
+    def spline(self) -> GridSpline:
+        """The interpolant of ``u, v``, fitted on first use (:mod:`dcs_gcs.flow.interpolant`)."""
+        data = np.stack([fill_invalid(c, self.valid) for c in (self.u, self.v)], axis=-1)
+        return GridSpline.fit((self.t, self.y, self.x), data)
 
     def grid(self) -> Grid:
         return Grid(self.x, self.y, self.t)
@@ -178,46 +188,60 @@ class GriddedFlow:
         x, y, t = np.broadcast_arrays(
             np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(t, dtype=float)
         )
+        (uv,) = self._evaluate(x.ravel(), y.ravel(), t.ravel(), 0)
+        return uv[:, 0].reshape(x.shape), uv[:, 1].reshape(x.shape)
+
+    def velocity_derivatives(self, x, y, t, order: int = 2) -> list[np.ndarray]:
+        """The velocity at points ``x, y, t`` ``(P,)`` and its derivatives with respect to
+        ``(x, y, t)`` (zero across a clamped boundary): ``[uv (P, 2)]``, with ``order >= 1``
+        the Jacobian ``(P, 2, 3)``, with ``order == 2`` the Hessians ``(P, 2, 3, 3)``."""
+        x, y, t = (np.asarray(a, dtype=float).ravel() for a in (x, y, t))
+        out = self._evaluate(x, y, t, order)
+        flip = [2, 1, 0]  # (t, y, x) -> (x, y, t)
+        if order >= 1:
+            out[1] = out[1][:, :, flip]
+        if order >= 2:
+            out[2] = out[2][:, :, flip][:, :, :, flip]
+        return out
+
+    def _evaluate(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, order: int) -> list:
+        """The interpolant at points ``(P,)``, times wrapped by the period (derivatives in
+        ``(t, y, x)`` order); a lazy flow reads the snapshots these times need."""
         if self.period is not None:
             t = self.t[0] + np.mod(t - self.t[0], self.period)
-        it, wt = _cell(self.t, t)
-        iy, wy = _cell(self.y, y)
-        ix, wx = _cell(self.x, x)
-        if self.lazy:
-            u_data, v_data, it = self._snapshots(it)
-        else:
-            u_data, v_data = self.u, self.v
-        out = []
-        for data in (u_data, v_data):
-            total = np.zeros(x.shape)
-            for dt, ft in ((0, 1 - wt), (1, wt)):
-                for dy, fy in ((0, 1 - wy), (1, wy)):
-                    for dx, fx in ((0, 1 - wx), (1, wx)):
-                        corner = data[it + dt, iy + dy, ix + dx]
-                        total += ft * fy * fx * np.nan_to_num(corner, nan=0.0)
-            out.append(total)
-        return out[0], out[1]
+        points = np.stack([t, y, x], axis=-1)
+        if not self.lazy:
+            return self.spline(points, order)
+        basis = self._basis
+        need = basis.snapshots_for(t)
+        return basis(points, order, self._coefficients(need), need)
 
-    def _snapshots(self, it: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stacks of the snapshots ``it`` and ``it + 1`` reads, and ``it`` as their index."""
+    @cached_property
+    def _basis(self) -> GridSpline:
+        return GridSpline.basis(self.t, self.y, self.x)
+
+    def _coefficients(self, need: np.ndarray) -> np.ndarray:
+        """A lazy flow's snapshots ``need`` as spatial spline coefficients ``(K, cy, cx, 2)``
+        (invalid cells filled first), read and fitted once, the last ``FRAME_CACHE_BYTES``
+        of them kept."""
         import dask
 
-        need = np.unique(np.concatenate([it.ravel(), it.ravel() + 1]))
         with self._lock:
             missing = [int(k) for k in need if int(k) not in self._frames]
             if missing:
                 us, vs = dask.compute(self.u[missing], self.v[missing])
+                filled = np.stack(
+                    [fill_invalid(np.asarray(c), self.valid) for c in (us, vs)], axis=-1
+                )
                 for j, k in enumerate(missing):
-                    self._frames[k] = (np.asarray(us[j]), np.asarray(vs[j]))
+                    self._frames[k] = self._basis.spatial(filled[j : j + 1])[0]
             frames = [self._frames[int(k)] for k in need]
             for k in need:
                 self._frames.move_to_end(int(k))
-            per_frame = 2 * self.y.size * self.x.size * 8
+            per_frame = frames[0].nbytes
             while len(self._frames) > max(need.size, FRAME_CACHE_BYTES // per_frame):
                 self._frames.popitem(last=False)
-        u = np.stack([f[0] for f in frames])
-        v = np.stack([f[1] for f in frames])
-        return u, v, np.searchsorted(need, it)
+        return np.stack(frames)
 
     def __repr__(self) -> str:
         return (
