@@ -14,10 +14,15 @@ from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import GriddedFlow
 from dcs_gcs.flow.multi_gyre import MultiGyre
 from dcs_gcs.flow.options import LoadOptions
+from dcs_gcs.flow.quasi_periodic import QuasiPeriodicFlow
 from dcs_gcs.flow.snapshots import sample
 
 #: The built-in analytic flows by name.
-BUILTIN_FLOWS: dict[str, type] = {"double-gyre": DoubleGyre, "multi-gyre": MultiGyre}
+BUILTIN_FLOWS: dict[str, type] = {
+    "double-gyre": DoubleGyre,
+    "multi-gyre": MultiGyre,
+    "quasi-periodic": QuasiPeriodicFlow,
+}
 #: Suffixes read as NetCDF.
 NETCDF_SUFFIXES = (".nc", ".nc4", ".netcdf", ".cdf")
 #: The NetCDF loader's options (:class:`~dcs_gcs.flow.netcdf.LoadOptions`).

@@ -1,15 +1,21 @@
-"""Whole-field reconstruction from moving samples through the harmonic model.
+"""Whole-field reconstruction from moving samples through a temporal model.
 
 A sample is ``(t, x, y, u, v)``: flow time, position and measured velocity in domain units.
-Each gives two linear equations in the harmonic model's unknowns ``theta`` (see
-:mod:`dcs_gcs.reconstruct.harmonic`). Two estimators share them:
+Each gives two linear equations in the temporal model's unknowns ``theta`` (see
+:mod:`dcs_gcs.reconstruct.temporal`). Two estimators share them:
 
 * :func:`reconstruct_batch`: least squares over all samples, plain or ridge-regularised by
-  the model's prior (the MAP estimate for noise ``sigma``);
-* :class:`KalmanReconstructor`: a causal Kalman filter on ``theta`` for live use, fed one
-  sample or a batch at a time. Without process noise its state after all samples *is* the
-  ridge batch estimate; with ``process_noise > 0`` it lets ``theta`` drift (a random walk),
-  forgetting old samples, for flows that are not exactly periodic.
+  the model's prior (the MAP estimate for noise ``sigma``), each measurement weighted by its
+  effective noise (the noise plus the model's own residual, correlated in time);
+* :class:`KalmanReconstructor`: a causal Kalman filter for live use, fed one sample or a
+  batch at a time. By default it also follows the AR state of what no frequency explains
+  (with the variance and correlation time measured on the reference); without it
+  (``process_noise=0``) its state after all samples *is* the ridge batch estimate.
+
+Every report states the error over the whole reference record and over the sampled window,
+the model floor over both, and the error the estimate *predicts* for itself: the floor and the
+bias the model's misfit propagates into the estimate (the estimator replayed on noise-free
+samples of the reference), plus the noise part.
 
 Bad input: arrays of different lengths or of no samples raise :class:`SampleError`.
 Non-finite samples and samples outside the domain (or on a masked cell) are dropped and
@@ -20,13 +26,15 @@ the first one (``on_bad="raise"``); when nothing usable is left, :class:`SampleE
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import Snapshots
-from dcs_gcs.reconstruct.harmonic import HarmonicModel
+from dcs_gcs.reconstruct.diagnostics import ModelWarning, floor_warning, outside_warning
+from dcs_gcs.reconstruct.spline import Spline2D
+from dcs_gcs.reconstruct.temporal import SAMPLE_DT, TemporalModel
 
 OnBad = Literal["drop", "raise"]
 
@@ -52,7 +60,7 @@ class SampleSet:
 
 
 def clean_samples(
-    model: HarmonicModel, t, x, y, u, v, *, on_bad: OnBad = "drop", allow_empty: bool = False
+    model: TemporalModel, t, x, y, u, v, *, on_bad: OnBad = "drop", allow_empty: bool = False
 ) -> SampleSet:
     """Check samples against ``model``'s domain: see the module docstring for the rules."""
     if on_bad not in ("drop", "raise"):
@@ -93,9 +101,28 @@ def clean_samples(
     return SampleSet(*(a[keep] for a in arrays), dropped=dropped)
 
 
-def _measurements(model: HarmonicModel, s: SampleSet) -> tuple[np.ndarray, np.ndarray]:
+def _measurements(model: TemporalModel, s: SampleSet) -> tuple[np.ndarray, np.ndarray]:
     """Design rows (2N, p) and mean-subtracted measurements (2N,), u rows then v rows."""
     return model.rows(s.t, s.x, s.y), np.concatenate([s.u, s.v]) - model.mean_at(s.x, s.y)
+
+
+#: Spacing given to a sample at the same time as the previous one (it adds no information
+#: about a residual correlated in time).
+MIN_SPACING = 1e-9
+
+
+def sample_spacing(t: np.ndarray, previous: float | None = None) -> np.ndarray:
+    """Each sample's spacing (N,): the time since the sample before it in time order (or
+    ``previous``), :data:`~dcs_gcs.reconstruct.temporal.SAMPLE_DT` for the first; the
+    batch estimate and the Kalman filter weigh samples by it."""
+    t = np.asarray(t, dtype=float).ravel()
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    prev = np.concatenate([[np.nan if previous is None else previous], ts[:-1]])
+    gaps = np.where(np.isnan(prev), SAMPLE_DT, ts - prev)
+    out = np.empty_like(t)
+    out[order] = np.maximum(gaps, MIN_SPACING)
+    return out
 
 
 @dataclass
@@ -105,11 +132,18 @@ class ReconstructionReport:
     Errors are relative full-field errors: the grid-summed squared error over the reference
     snapshots, relative to their fluctuation energy about the POD mean. ``error_over_time``
     (T,) is normalised so that its root mean square is ``error``; ``floor`` and
-    ``floor_over_time`` are the harmonic model's own floor on the same snapshots (the best
-    any ``theta`` can do). ``predicted_over_time`` (T,) is the estimate's own predicted error
-    from its covariance (noise only), or None. ``error_map`` (ny, nx) is the RMS over time of
-    the velocity-error magnitude at each cell (domain velocity units, NaN at masked cells).
-    ``sample_span`` is the first and last sample time.
+    ``floor_over_time`` are the model's own floor on the same snapshots (the best any
+    ``theta`` can do). ``error_map`` (ny, nx) is the RMS over time of the velocity-error
+    magnitude at each cell (domain velocity units, NaN at masked cells). ``sample_span`` is
+    the first and last sample time.
+
+    ``predicted_over_time`` (T,) is the error the estimate expects of itself, *floor and
+    propagated bias included*: the same estimator applied to noise-free samples of the
+    reference at the same times and places (what the model's misfit does to the estimate),
+    plus the noise part from the estimator's gain (:attr:`noise_over_time`: the measurement
+    noise and the field between grid points, which the reference cannot replay);
+    ``predicted`` its RMS. ``window`` restricts error, floor and prediction to the sampled window.
+    ``warnings`` are :class:`~dcs_gcs.reconstruct.diagnostics.ModelWarning`.
     """
 
     times: np.ndarray
@@ -124,6 +158,10 @@ class ReconstructionReport:
     model: str
     predicted_over_time: np.ndarray | None = None
     sample_span: tuple[float, float] | None = None
+    predicted: float | None = None
+    noise_over_time: np.ndarray | None = None
+    window: dict[str, Any] | None = None
+    warnings: list[ModelWarning] = field(default_factory=list)
 
     @property
     def ratio(self) -> float:
@@ -137,24 +175,45 @@ class ReconstructionReport:
             "error": self.error,
             "floor": self.floor,
             "ratio": self.ratio,
+            "predicted": self.predicted,
             "samples": self.samples,
             "dropped": dict(self.dropped),
             "max_error_over_time": float(np.max(self.error_over_time)),
             "sample_span": None if self.sample_span is None else list(self.sample_span),
+            "window": None if self.window is None else dict(self.window),
             "model": self.model,
+            "warnings": [w.to_dict() for w in self.warnings],
         }
+
+    def describe(self) -> str:
+        """One line: error, prediction and floors over the record and the sampled window."""
+        text = f"error {self.error:.4g} over the reference record"
+        if self.predicted is not None:
+            text += f" (predicted {self.predicted:.3g}"
+        else:
+            text += " ("
+        text += f"{', ' if self.predicted is not None else ''}model floor {self.floor:.3g})"
+        w = self.window
+        if w is not None and w.get("error") is not None:
+            text += (
+                f"; {w['error']:.4g} over the sampled window [{w['span'][0]:.4g}, "
+                f"{w['span'][1]:.4g}] (predicted {w['predicted']:.3g}, floor {w['floor']:.3g})"
+            )
+        return text
 
 
 @dataclass
 class MovingEstimate:
-    """An estimate of the harmonic model's ``theta`` from moving samples.
+    """An estimate of a temporal model's ``theta`` from moving samples.
 
     ``theta`` (p,); ``covariance`` (p, p) or None (plain least squares without a noise
     level); ``method`` is ``"batch"``, ``"ridge"`` or ``"kalman"``; ``samples`` the samples
-    used; ``t_span`` the first and last sample time.
+    used; ``t_span`` the first and last sample time. ``sigma`` the noise level. A Kalman
+    estimate with the AR state also carries ``state`` (r,), the residual coefficients at
+    ``state_time``, which fade with the model's correlation times away from it.
     """
 
-    model: HarmonicModel
+    model: TemporalModel
     theta: np.ndarray
     covariance: np.ndarray | None
     method: str
@@ -162,29 +221,36 @@ class MovingEstimate:
     dropped: dict[str, int]
     t_span: tuple[float, float]
     sigma: float | None = None
+    state: np.ndarray | None = None
+    state_time: float | None = None
+    used: SampleSet | None = None
 
     def coefficients(self, times: np.ndarray | float) -> np.ndarray:
         """POD coefficients (r, T) at ``times`` (flow time)."""
-        return self.model.coefficients(self.theta, times)
+        a = self.model.coefficients(self.theta, times)
+        if self.state is not None and self.state_time is not None:
+            t = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
+            tau = np.maximum(self.model.coefficient_time_, 1e-12)
+            a = a + self.state[:, None] * np.exp(-np.abs(t - self.state_time)[None] / tau[:, None])
+        return a
 
     def field(self, times: np.ndarray | float) -> np.ndarray:
         """Snapshot rows (2n, T) at ``times``: the :class:`Snapshots` layout (u rows, v rows)."""
-        return self.model.field(self.theta, times)
+        m = self.model
+        return m.mean_[:, None] + m.modes_ @ self.coefficients(times)
 
     def grids(self, times: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """``u, v`` grids (T, ny, nx) at ``times`` (NaN at masked cells)."""
         return self.model.to_grid(self.field(np.atleast_1d(times)))
 
     def predicted_error(self, times: np.ndarray | float) -> np.ndarray | None:
-        """Predicted relative full-field error (T,) at ``times`` from the covariance (noise
-        only, normalised like the report), or None without a covariance."""
+        """The posterior's predicted relative error of ``theta`` (T,) at ``times``
+        (normalised like the report), or None without a covariance. With a prior this
+        includes the prior's shrinkage; it excludes the model floor (see the report's
+        ``predicted`` for the total)."""
         if self.covariance is None:
             return None
-        m = self.model
-        B = m.basis(times)[:, m.terms_[:, 1]]  # (T, p)
-        same = m.terms_[:, 0][:, None] == m.terms_[:, 0][None, :]
-        var = np.einsum("ti,ij,tj->t", B, self.covariance * same, B)
-        return np.sqrt(np.maximum(var, 0.0) / m.fluctuation_energy_)
+        return _spread(self.model, self.covariance, times)
 
     def report(self, reference: Snapshots, chunk: int = 256) -> ReconstructionReport:
         """Compare with ``reference`` snapshots on the model's grid (all their times)."""
@@ -194,27 +260,26 @@ class MovingEstimate:
                 f"reference grid {reference.shape} does not match the model's {m.valid.shape}"
             )
         times = np.asarray(reference.t, dtype=float)
-        T = times.size
-        sq_err = np.empty(T)
-        sq_ref = np.empty(T)
-        cell_sq = np.zeros(reference.n_locations)
-        n = reference.n_locations
-        for start in range(0, T, chunk):
-            sl = slice(start, min(start + chunk, T))
-            u = reference.u[sl].reshape(-1, reference.valid.size)[:, reference.cells]
-            v = reference.v[sl].reshape(-1, reference.valid.size)[:, reference.cells]
-            X = np.concatenate([u, v], axis=1).T  # (2n, t)
-            diff = self.field(times[sl]) - X
-            sq_err[sl] = np.sum(diff**2, axis=0)
-            sq_ref[sl] = np.sum((X - m.mean_[:, None]) ** 2, axis=0)
-            cell_sq += np.sum(diff[:n] ** 2 + diff[n:] ** 2, axis=1)
+        sq_err, sq_ref, cell_sq = _errors(reference, self.field, m.mean_, chunk)
+        T, n = times.size, reference.n_locations
         denom = np.sqrt(np.mean(sq_ref))
         per = np.sqrt(sq_err) / denom if denom > 0 else np.sqrt(sq_err)
         floor, floor_per = m.floor(reference)
         emap, _ = m.to_grid(np.concatenate([np.sqrt(cell_sq / T), np.zeros(n)]))
-        predicted = self.predicted_error(times)
-        if predicted is not None and denom > 0:
-            predicted = predicted * np.sqrt(m.fluctuation_energy_) / denom
+        predicted, noise = self._prediction(reference, times, denom, chunk)
+        warnings = list(m.warnings_)
+        if self.used is not None:
+            w = outside_warning(self.used.t, (float(times[0]), float(times[-1])))
+            if w is not None:
+                warnings.append(w)
+        window = None
+        if self.samples and np.all(np.isfinite(self.t_span)):
+            window = _window(self.t_span, times, sq_err, sq_ref, floor_per, predicted, denom)
+        if predicted is not None and noise is not None:
+            noise_total = float(np.sqrt(np.mean(noise**2)))
+            w = floor_warning(floor, noise_total, "reference record")
+            if w is not None:
+                warnings.append(w)
         return ReconstructionReport(
             times=times,
             error=float(np.sqrt(np.mean(per**2))),
@@ -228,11 +293,118 @@ class MovingEstimate:
             model=m.describe(),
             predicted_over_time=predicted,
             sample_span=self.t_span,
+            predicted=None if predicted is None else float(np.sqrt(np.mean(predicted**2))),
+            noise_over_time=noise,
+            window=window,
+            warnings=warnings,
         )
+
+    def _prediction(self, reference, times, denom, chunk):
+        """``(predicted_over_time, noise_over_time)`` (see :class:`ReconstructionReport`)."""
+        m, s = self.model, self.used
+        if s is None or self.sigma is None or not denom > 0 or m.n_params_ == 0:
+            return None, None
+        H, _ = _measurements(m, s)
+        var = m.sample_variance(s.x, s.y, self.sigma, sample_spacing(s.t))
+        info = (H / var[:, None]).T @ H
+        if self.method != "batch":
+            info = info + np.diag(m.prior_precision_)
+        cov = _inv_spd(info)
+        gain = cov @ (H / var[:, None]).T  # (p, 2N)
+        u_ref, v_ref = _reference_at(reference, s.t, s.x, s.y)
+        z_ref = np.concatenate([u_ref, v_ref]) - m.mean_at(s.x, s.y)
+        theta_ref = gain @ z_ref
+        replay = MovingEstimate(m, theta_ref, None, self.method, s.size, {}, self.t_span)
+        sq, _, _ = _errors(reference, replay.field, m.mean_, chunk)
+        # the noise, and what the reference cannot replay: the field between its grid points,
+        # an error at the grid's scale that a moving sensor leaves within about a cell
+        spacing = sample_spacing(s.t)
+        step = np.hypot(np.gradient(s.x), np.gradient(s.y)) if s.size > 1 else np.zeros(1)
+        cell = min(float(np.min(np.diff(m.grid_x))), float(np.min(np.diff(m.grid_y))))
+        samples_per_cell = cell / np.maximum(step, 1e-300)
+        inflate = np.clip(samples_per_cell, 1.0, np.maximum(1.0, 2.0 * m.residual_time_ / spacing))
+        unseen = self.sigma**2 + m.subgrid_at(s.x, s.y) * np.concatenate([inflate, inflate])
+        noise_cov = (gain * unseen) @ gain.T
+        noise = _spread(m, noise_cov, times) * np.sqrt(m.fluctuation_energy_) / denom
+        bias = np.sqrt(sq) / denom
+        return np.sqrt(bias**2 + noise**2), noise
+
+
+def _spread(model: TemporalModel, covariance: np.ndarray, times) -> np.ndarray:
+    """RMS relative field error (T,) of ``theta`` errors with ``covariance`` at ``times``."""
+    G = model.design(times)
+    var = np.einsum("tkp,pq,tkq->t", G, covariance, G)
+    return np.sqrt(np.maximum(var, 0.0) / model.fluctuation_energy_)
+
+
+def _errors(reference: Snapshots, field_fn, mean: np.ndarray, chunk: int):
+    """Per snapshot squared error and fluctuation, and per cell squared error, by chunks."""
+    times = np.asarray(reference.t, dtype=float)
+    T, n = times.size, reference.n_locations
+    sq_err, sq_ref = np.empty(T), np.empty(T)
+    cell_sq = np.zeros(n)
+    for start in range(0, T, chunk):
+        sl = slice(start, min(start + chunk, T))
+        u = reference.u[sl].reshape(-1, reference.valid.size)[:, reference.cells]
+        v = reference.v[sl].reshape(-1, reference.valid.size)[:, reference.cells]
+        X = np.concatenate([u, v], axis=1).T  # (2n, t)
+        diff = field_fn(times[sl]) - X
+        sq_err[sl] = np.sum(diff**2, axis=0)
+        sq_ref[sl] = np.sum((X - mean[:, None]) ** 2, axis=0)
+        cell_sq += np.sum(diff[:n] ** 2 + diff[n:] ** 2, axis=1)
+    return sq_err, sq_ref, cell_sq
+
+
+def _window(span, times, sq_err, sq_ref, floor_per, predicted, denom) -> dict[str, Any]:
+    """Error, floor and prediction over the reference snapshots in the sampled window."""
+    inside = (times >= span[0] - 1e-12) & (times <= span[1] + 1e-12)
+    out: dict[str, Any] = {"span": [float(span[0]), float(span[1])], "snapshots": int(inside.sum())}
+    if not inside.any() or not denom > 0:
+        out.update(error=None, floor=None, predicted=None)
+        return out
+    e_w = float(np.mean(sq_ref[inside]))
+    scale = denom**2 / e_w if e_w > 0 else 0.0
+    out["error"] = float(np.sqrt(np.mean(sq_err[inside]) / e_w)) if e_w > 0 else 0.0
+    out["floor"] = float(np.sqrt(np.mean(floor_per[inside] ** 2) * scale))
+    out["predicted"] = (
+        None if predicted is None else float(np.sqrt(np.mean(predicted[inside] ** 2) * scale))
+    )
+    return out
+
+
+def _reference_at(reference: Snapshots, t, x, y) -> tuple[np.ndarray, np.ndarray]:
+    """The reference's u, v at samples: bicubic splines in space (the models' splines) and a
+    cubic spline in time through the snapshots the samples span; masked cells count as 0,
+    times outside the record take its nearest end."""
+    from scipy.interpolate import BSpline, make_interp_spline
+
+    rt = np.asarray(reference.t, dtype=float)
+    t = np.clip(np.asarray(t, dtype=float), rt[0], rt[-1])
+    lo = max(int(np.searchsorted(rt, t.min())) - 3, 0)
+    hi = min(int(np.searchsorted(rt, t.max())) + 3, rt.size - 1)
+    K = hi - lo + 1
+    vals = np.concatenate([reference.u[lo : hi + 1], reference.v[lo : hi + 1]])
+    spline = Spline2D.interpolate(
+        np.asarray(reference.x, float),
+        np.asarray(reference.y, float),
+        np.transpose(np.nan_to_num(vals, nan=0.0), (2, 1, 0)),  # (nx, ny, 2K)
+    )
+    xs = np.clip(np.asarray(x, float), reference.x[0], reference.x[-1])
+    ys = np.clip(np.asarray(y, float), reference.y[0], reference.y[-1])
+    at = spline(xs, ys).reshape(t.size, 2, K)  # every sample at every snapshot of the span
+    if K == 1:
+        return at[:, 0, 0], at[:, 1, 0]
+    ts = make_interp_spline(rt[lo : hi + 1], np.moveaxis(at, 2, 0), k=min(3, K - 1))
+    B = BSpline.design_matrix(t, ts.t, ts.k).tocoo()  # (N, K') four entries a row
+    out = []
+    for comp in (0, 1):
+        c = ts.c[:, :, comp]  # (K', N)
+        out.append(np.bincount(B.row, B.data * c[B.col, B.row], minlength=t.size))
+    return out[0], out[1]
 
 
 def reconstruct_batch(
-    model: HarmonicModel,
+    model: TemporalModel,
     t,
     x,
     y,
@@ -245,10 +417,13 @@ def reconstruct_batch(
 ) -> MovingEstimate:
     """Batch least-squares estimate of ``theta`` from samples ``t, x, y, u, v`` (N,).
 
-    ``ridge=False``: ordinary least squares (minimum-norm if under-determined); its
+    With ``sigma``, every measurement is weighted by its effective noise variance
+    (:meth:`~dcs_gcs.reconstruct.temporal.TemporalModel.sample_variance`: the noise plus
+    the model's residual, correlated over its time scale, at the samples' spacing).
+    ``ridge=False``: (weighted) least squares (minimum-norm if under-determined); its
     covariance uses ``sigma`` if given, else the residual's noise estimate (None if there
     are no spare equations). ``ridge=True``: the MAP estimate under the model's prior
-    ``N(0, diag(1 / prior_precision_))`` and noise ``sigma`` (required), exactly what
+    ``N(0, diag(1 / prior_precision_))`` and that noise (``sigma`` required), exactly what
     :class:`KalmanReconstructor` reaches without process noise.
     """
     s = clean_samples(model, t, x, y, u, v, on_bad=on_bad)
@@ -257,21 +432,25 @@ def reconstruct_batch(
     if ridge:
         if sigma is None or not sigma > 0:
             raise ValueError("ridge regression needs the noise level sigma > 0")
-        info = H.T @ H / sigma**2 + np.diag(model.prior_precision_)
+        var = model.sample_variance(s.x, s.y, sigma, sample_spacing(s.t))
+        info = (H / var[:, None]).T @ H + np.diag(model.prior_precision_)
         cov = _inv_spd(info)
-        theta = cov @ (H.T @ z) / sigma**2
+        theta = cov @ ((H / var[:, None]).T @ z)
         method = "ridge"
     else:
-        theta, _, rank, _ = np.linalg.lstsq(H, z, rcond=None)
+        scale = np.ones(z.size)
+        if sigma is not None and sigma > 0:
+            scale = 1 / np.sqrt(model.sample_variance(s.x, s.y, sigma, sample_spacing(s.t)))
+        Hs, zs = H * scale[:, None], z * scale
+        theta, _, rank, _ = np.linalg.lstsq(Hs, zs, rcond=None)
         dof = H.shape[0] - p
-        if sigma is None and dof > 0 and rank == p:
-            sigma_est = float(np.sqrt(np.sum((H @ theta - z) ** 2) / dof))
-        else:
-            sigma_est = sigma
         cov = None
-        if sigma_est is not None and rank == p:
-            cov = _inv_spd(H.T @ H) * sigma_est**2
-        method, sigma = "batch", sigma_est
+        if sigma is not None and sigma > 0 and rank == p:
+            cov = _inv_spd(Hs.T @ Hs)
+        elif sigma is None and dof > 0 and rank == p:
+            sigma = float(np.sqrt(np.sum((H @ theta - z) ** 2) / dof))
+            cov = _inv_spd(H.T @ H) * sigma**2
+        method = "batch"
     return MovingEstimate(
         model,
         theta,
@@ -281,78 +460,108 @@ def reconstruct_batch(
         s.dropped,
         (float(s.t.min()), float(s.t.max())),
         sigma,
+        used=s,
     )
 
 
 class KalmanReconstructor:
-    """Causal Kalman filter on the harmonic model's ``theta``.
+    """Causal Kalman filter on a temporal model's ``theta``, and the AR state of its residual.
 
     Parameters
     ----------
     model
-        A fitted :class:`HarmonicModel`.
+        A fitted temporal model.
     sigma
         Measurement noise (domain velocity units, each of u and v).
     process_noise
-        Random-walk rate of ``theta``: per unit flow time the covariance grows by
-        ``process_noise`` times the prior covariance (0: ``theta`` is constant and the
-        filter equals the ridge batch estimate).
+        ``None`` (default): the AR state. What no frequency explains, the misfit of each
+        coefficient, is a state of its own: an exponentially correlated (AR(1)) process per
+        mode with the variance and correlation time measured on the reference
+        (``coefficient_residual_``, ``coefficient_time_``). The filter follows it near the
+        samples; away from them it fades to zero. Measurements then carry only the field
+        beyond the modes as correlated noise. ``0``: ``theta`` constant, no AR state, and
+        the filter equals the ridge batch estimate. ``> 0``: ``theta`` a random walk whose
+        covariance grows by ``process_noise`` times the prior covariance per unit flow time
+        (forgetting old samples), without the AR state.
     on_bad
         How :meth:`update` treats non-finite or out-of-domain samples (``"drop"``: counted in
         :attr:`dropped`; ``"raise"``: :class:`SampleError`).
 
     The state starts at the prior (mean 0, covariance ``diag(1 / prior_precision_)``).
     Samples within a batch are fused in time order; a sample older than the last one fused
-    gets no prediction step.
+    gets no prediction step. Each sample's noise is the model's effective variance at its
+    spacing from the previous sample (:func:`sample_spacing`), as in the batch estimate.
     """
 
     def __init__(
         self,
-        model: HarmonicModel,
+        model: TemporalModel,
         sigma: float,
-        process_noise: float = 0.0,
+        process_noise: float | None = None,
         on_bad: OnBad = "drop",
     ):
         if not sigma > 0:
             raise ValueError(f"sigma must be positive, got {sigma}")
-        if process_noise < 0:
+        if process_noise is not None and process_noise < 0:
             raise ValueError(f"process_noise must be >= 0, got {process_noise}")
         self.model = model
         self.sigma = float(sigma)
-        self.process_noise = float(process_noise)
+        self.process_noise = process_noise
+        self.ar = process_noise is None and bool(np.any(model.coefficient_residual_ > 0))
         self.on_bad = on_bad
         self.reset()
 
     def reset(self) -> None:
         """Back to the prior, no samples."""
         m = self.model
-        self.theta = np.zeros(m.n_params_)
-        self.covariance = np.diag(1.0 / m.prior_precision_)
+        p, r = m.n_params_, m.r_ if self.ar else 0
+        self.theta = np.zeros(p + r)
+        cov = np.concatenate([1.0 / m.prior_precision_, m.coefficient_residual_[:r]])
+        self.covariance = np.diag(cov)
         self.samples = 0
         self.dropped = {"non_finite": 0, "outside": 0}
         self.t_last: float | None = None
         self._t_first: float | None = None
+        self._used: list[SampleSet] = []
 
     def update(self, t, x, y, u, v) -> KalmanReconstructor:
         """Fuse one sample (scalars) or a batch (arrays (N,)); returns self."""
-        s = clean_samples(self.model, t, x, y, u, v, on_bad=self.on_bad, allow_empty=True)
+        m = self.model
+        s = clean_samples(m, t, x, y, u, v, on_bad=self.on_bad, allow_empty=True)
         for key, count in s.dropped.items():
             self.dropped[key] += count
         if s.size == 0:
             return self
         order = np.argsort(s.t, kind="stable")
         s = SampleSet(*(a[order] for a in (s.t, s.x, s.y, s.u, s.v)), dropped=s.dropped)
-        H, z = _measurements(self.model, s)
+        self._used.append(s)
+        H, z = _measurements(m, s)
         n = s.size
-        if self.process_noise == 0:
-            self._fuse(H, z)
+        if self.ar:
+            H = np.hstack([H, m.modes_at(s.x, s.y)])
+        spacing = sample_spacing(s.t, self.t_last)
+        if self.ar:
+            var = np.concatenate(
+                [self._ar_variance(s, spacing, 0), self._ar_variance(s, spacing, 1)]
+            )
         else:
-            prior_cov = 1.0 / self.model.prior_precision_
+            var = (
+                np.concatenate(
+                    [
+                        m.sample_variance(s.x[[i]], s.y[[i]], self.sigma, spacing[i])
+                        for i in range(n)
+                    ]
+                )
+                .reshape(n, 2)
+                .T.ravel()
+            )
+        if self.process_noise == 0:
+            self._fuse(H, z, var)
+        else:
             for i in range(n):
                 if self.t_last is not None and s.t[i] > self.t_last:
-                    grow = self.process_noise * (s.t[i] - self.t_last)
-                    self.covariance[np.diag_indices_from(self.covariance)] += grow * prior_cov
-                self._fuse(H[[i, n + i]], z[[i, n + i]])
+                    self._predict(float(s.t[i] - self.t_last))
+                self._fuse(H[[i, n + i]], z[[i, n + i]], var[[i, n + i]])
                 ti = float(s.t[i])
                 self.t_last = ti if self.t_last is None else max(self.t_last, ti)
         self.samples += n
@@ -361,34 +570,68 @@ class KalmanReconstructor:
         self._t_first = t0 if self._t_first is None else min(self._t_first, t0)
         return self
 
-    def _fuse(self, H: np.ndarray, z: np.ndarray) -> None:
-        P, s2 = self.covariance, self.sigma**2
+    def _ar_variance(self, s: SampleSet, spacing: np.ndarray, component: int) -> np.ndarray:
+        """Noise of u (0) or v (1) rows with the AR state: sigma plus the truncation, inflated
+        by its correlation at each sample's spacing."""
+        m = self.model
+        n = s.size
+        trunc = m.truncation_at(s.x, s.y)[component * n : (component + 1) * n]
+        inflate = np.maximum(1.0, 2.0 * m.residual_time_ / spacing)
+        return self.sigma**2 + trunc * inflate
+
+    def _predict(self, dt: float) -> None:
+        P = self.covariance
+        m = self.model
+        p = m.n_params_
+        if self.ar:
+            phi = np.exp(-dt / np.maximum(m.coefficient_time_, 1e-12))
+            self.theta[p:] *= phi
+            P[p:, :] *= phi[:, None]
+            P[:, p:] *= phi[None, :]
+            idx = np.arange(p, p + m.r_)
+            P[idx, idx] += m.coefficient_residual_ * (1 - phi**2)
+        elif self.process_noise:
+            grow = self.process_noise * dt
+            P[np.diag_indices(p)] += grow / m.prior_precision_
+
+    def _fuse(self, H: np.ndarray, z: np.ndarray, var: np.ndarray) -> None:
+        P = self.covariance
         innovation = z - H @ self.theta
         if H.shape[0] < H.shape[1]:  # gain form with a Joseph update
-            S = H @ P @ H.T + s2 * np.eye(H.shape[0])
+            S = H @ P @ H.T + np.diag(var)
             K = np.linalg.solve(S, H @ P).T
             IKH = np.eye(P.shape[0]) - K @ H
-            self.covariance = IKH @ P @ IKH.T + s2 * (K @ K.T)
+            self.covariance = IKH @ P @ IKH.T + (K * var) @ K.T
             self.theta = self.theta + K @ innovation
         else:  # information form
-            info = _inv_spd(P) + H.T @ H / s2
+            Hw = H / var[:, None]
+            info = _inv_spd(P) + Hw.T @ H
             self.covariance = _inv_spd(info)
-            self.theta = self.theta + self.covariance @ (H.T @ innovation) / s2
+            self.theta = self.theta + self.covariance @ (Hw.T @ innovation)
         self.covariance = (self.covariance + self.covariance.T) / 2
 
     @property
     def estimate(self) -> MovingEstimate:
         """The current estimate (a copy)."""
         span = (self._t_first, self.t_last) if self.samples else (float("nan"), float("nan"))
+        p = self.model.n_params_
+        used = None
+        if self._used:
+            used = SampleSet(
+                *(np.concatenate([getattr(u, k) for u in self._used]) for k in "txyuv")
+            )
         return MovingEstimate(
             self.model,
-            self.theta.copy(),
-            self.covariance.copy(),
+            self.theta[:p].copy(),
+            self.covariance[:p, :p].copy(),
             "kalman",
             self.samples,
             dict(self.dropped),
             span,
             self.sigma,
+            state=self.theta[p:].copy() if self.ar else None,
+            state_time=self.t_last if self.ar else None,
+            used=used,
         )
 
 

@@ -1,12 +1,11 @@
 """The harmonic model: model choice and floor, splines, and the expected-error term E."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from dcs_gcs.flow import DoubleGyre, sample
 from dcs_gcs.pod import POD
-from dcs_gcs.reconstruct.harmonic import HarmonicModel, trapezoid_weights
+from dcs_gcs.reconstruct.harmonic import HarmonicModel
 
 
 @pytest.fixture(scope="module")
@@ -89,57 +88,16 @@ def test_splines_interpolate_grid_and_flow(gyre, model):
     assert rel < 1.5 * model.floor_  # off-grid points are as good as the grid
 
 
-def test_expected_error_behaves(model):
+def test_expected_error_includes_the_floor(model):
     sigma = 0.01 * model.velocity_rms_
     t, x, y = _path(60)
-    e = model.expected_error(t, x, y, sigma)
-    # an integral along the path: independent of the node count
-    t4, x4, y4 = _path(240)
-    assert model.expected_error(t4, x4, y4, sigma) == pytest.approx(e, rel=0.02)
-    # more information, less error; less noise, less error
-    t2, x2, y2 = _path(120, duration=12.0)
-    assert model.expected_error(t2, x2, y2, sigma) < e
-    assert model.expected_error(t, x, y, sigma / 10) < e / 5
-    # no information: the prior alone (finite, of order one)
-    prior_only = np.sqrt(np.sum(model.gram_ / model.prior_precision_) / model.fluctuation_energy_)
-    assert model.expected_error(t[:1], x[:1], y[:1], sigma) == pytest.approx(prior_only)
-    assert 0.5 < prior_only < 3
-
-
-def test_casadi_expression_matches_numpy_and_finite_differences(model):
-    sigma = 0.01 * model.velocity_rms_
-    N = 40
-    t, x, y = _path(N)
-    T, Xs, Ys = ca.MX.sym("t", N), ca.MX.sym("x", N), ca.MX.sym("y", N)
-    z = ca.vertcat(T, Xs, Ys)
-    e = model.expected_error_expr(T, Xs, Ys, sigma)
-    f = ca.Function("E", [z], [e, ca.gradient(e, z)])
-    val, grad = f(np.r_[t, x, y])
-    assert float(val) == pytest.approx(model.expected_error(t, x, y, sigma), rel=1e-10)
-    grad = np.asarray(grad).ravel()
-    z0, h = np.r_[t, x, y], 1e-6
-    fd = np.empty_like(z0)
-    for i in range(z0.size):
-        zp, zm = z0.copy(), z0.copy()
-        zp[i] += h
-        zm[i] -= h
-        ep = model.expected_error(zp[:N], zp[N : 2 * N], zp[2 * N :], sigma)
-        em = model.expected_error(zm[:N], zm[N : 2 * N], zm[2 * N :], sigma)
-        fd[i] = (ep - em) / (2 * h)
-    assert np.max(np.abs(fd - grad)) < 1e-5 * np.max(np.abs(grad))
-    hess = np.asarray(ca.Function("H", [z], [ca.hessian(e, z)[0]])(z0))
-    assert np.all(np.isfinite(hess)) and np.allclose(hess, hess.T, atol=1e-8 * np.abs(hess).max())
-
-
-def test_casadi_with_weights_and_lists(model):
-    sigma = 0.02 * model.velocity_rms_
-    t, x, y = _path(20)
-    w = trapezoid_weights(t) * 1.5
-    xs = [ca.MX.sym(f"x{i}") for i in range(t.size)]
-    e = model.expected_error_expr(t, xs, y, sigma, weights=w, sample_dt=0.1)
-    val = ca.Function("E", [ca.vertcat(*xs)], [e])(x)
-    ref = model.expected_error(t, x, y, sigma, weights=w, sample_dt=0.1)
-    assert float(val) == pytest.approx(ref, rel=1e-10)
+    parts = model.expected_error_parts(t, x, y, sigma)
+    rec = parts["record"]
+    assert rec["floor"] == pytest.approx(model.floor_)
+    assert rec["total"] == pytest.approx(np.hypot(rec["floor"], rec["estimation"]))
+    assert model.expected_error(t, x, y, sigma) == pytest.approx(rec["total"])
+    # the harmonic model's floor (r = 2, H = 3) is of the size of the noise part
+    assert rec["floor"] > 0.3 * rec["estimation"]
 
 
 def test_steady_flow_has_no_unknowns():

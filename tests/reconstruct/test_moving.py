@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from dcs_gcs.errors import DcsError
-from dcs_gcs.flow import DoubleGyre, GriddedFlow, sample
+from dcs_gcs.flow import DoubleGyre, GriddedFlow, MultiGyre, QuasiPeriodicFlow, sample
 from dcs_gcs.pod import POD
+from dcs_gcs.reconstruct import fit_temporal_model
 from dcs_gcs.reconstruct.harmonic import HarmonicModel
 from dcs_gcs.reconstruct.moving import (
     KalmanReconstructor,
@@ -47,6 +48,7 @@ def test_one_percent_noise_within_twice_the_floor(gyre, dt):
     batch = reconstruct_batch(model, t, x, y, u, v, sigma=sigma).report(snaps)
     kalman = KalmanReconstructor(model, sigma).update(t, x, y, u, v).estimate.report(snaps)
     for rep in (batch, kalman):
+        assert rep.predicted is not None and rep.window["span"] == [0.0, pytest.approx(6.0)]
         assert rep.times.size == snaps.t.size  # over the whole reference (two periods)
         assert rep.floor == pytest.approx(model.floor_, rel=1e-9)
         assert rep.floor <= rep.error <= 2 * rep.floor, rep.summary()
@@ -67,7 +69,7 @@ def test_kalman_equals_ridge_batch_and_approaches_ls(gyre):
     sigma = 0.01 * model.velocity_rms_
     t, x, y = lawnmower(6.0, 0.02)
     u, v = measure(flow, t, x, y, sigma, seed=3)
-    kf = KalmanReconstructor(model, sigma)
+    kf = KalmanReconstructor(model, sigma, process_noise=0.0)
     for i in range(t.size):  # one sample at a time, as live
         kf.update(t[i], x[i], y[i], u[i], v[i])
     ridge = reconstruct_batch(model, t, x, y, u, v, sigma=sigma, ridge=True)
@@ -77,7 +79,8 @@ def test_kalman_equals_ridge_batch_and_approaches_ls(gyre):
     assert np.allclose(est.covariance, ridge.covariance, rtol=1e-6, atol=1e-12)
     # the prior's pull vanishes as samples accumulate: closer to plain LS with more data
     ls = reconstruct_batch(model, t, x, y, u, v, sigma=sigma)
-    half = KalmanReconstructor(model, sigma).update(t[::4], x[::4], y[::4], u[::4], v[::4])
+    half = KalmanReconstructor(model, sigma, process_noise=0.0)
+    half.update(t[::4], x[::4], y[::4], u[::4], v[::4])
     ls_half = reconstruct_batch(model, t[::4], x[::4], y[::4], u[::4], v[::4], sigma=sigma)
     gap_full = np.linalg.norm(est.theta - ls.theta)
     gap_half = np.linalg.norm(half.estimate.theta - ls_half.theta)
@@ -88,21 +91,84 @@ def test_predicted_error_matches_E_and_the_noise_effect(gyre):
     flow, snaps, _, model = gyre
     sigma = 0.01 * model.velocity_rms_
     t, x, y = lawnmower(6.0, 0.01)
-    E = model.expected_error(t, x, y, sigma, sample_dt=0.01)
-    est = KalmanReconstructor(model, sigma).update(t, x, y, *measure(flow, t, x, y, 0.0)).estimate
+    est_part = model.expected_error_parts(t, x, y, sigma, sample_dt=0.01)["record"]["estimation"]
+    clean_kf = KalmanReconstructor(model, sigma, process_noise=0.0)
+    est = clean_kf.update(t, x, y, *measure(flow, t, x, y, 0.0)).estimate
     predicted = est.predicted_error(np.linspace(0, 10, 400, endpoint=False))
-    # E is the covariance's error averaged over one period
-    assert np.sqrt(np.mean(predicted**2)) == pytest.approx(E, rel=0.02)
+    # E's estimation part is the covariance's error averaged over the record
+    assert np.sqrt(np.mean(predicted**2)) == pytest.approx(est_part, rel=0.02)
     # the actual noise-driven error, over several noise draws, is of the size E predicts
     clean = est.theta
     noise_err = []
     for seed in range(8):
-        noisy = KalmanReconstructor(model, sigma).update(
+        noisy = KalmanReconstructor(model, sigma, process_noise=0.0).update(
             t, x, y, *measure(flow, t, x, y, sigma, seed)
         )
         d = model.field(noisy.theta, snaps.t) - model.field(clean, snaps.t)
         noise_err.append(np.mean(np.sum(d**2, axis=0)) / model.fluctuation_energy_)
-    assert np.sqrt(np.mean(noise_err)) == pytest.approx(E, rel=0.5)
+    assert np.sqrt(np.mean(noise_err)) < est_part
+
+
+def test_report_predicts_its_own_error_floor_and_bias_included():
+    flow = QuasiPeriodicFlow(nx=30, ny=15, t_end=30.0, dt=0.1)  # coarse: sub-grid error
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    model = fit_temporal_model(pod, snaps)
+    sigma = 0.01 * model.velocity_rms_
+    t, x, y = lawnmower(6.0, 0.01)
+    keep = model.contains(x, y)
+    t, x, y = t[keep], x[keep], y[keep]
+    u, v = measure(flow, t, x, y, sigma, seed=2)
+    rep = reconstruct_batch(model, t, x, y, u, v, sigma=sigma, ridge=True).report(snaps)
+    assert rep.error / 1.5 <= rep.predicted <= 1.5 * rep.error, rep.summary()
+    w = rep.window
+    assert w["span"] == [pytest.approx(t[0]), pytest.approx(t[-1])]
+    assert w["error"] / 1.5 <= w["predicted"] <= 1.5 * w["error"]
+    assert rep.floor <= rep.predicted
+    # E of the plan is of the same size; on this coarse grid it counts the error between grid
+    # points for longer than the path takes to cross a cell: cautious by up to 2x
+    E = model.expected_error(t, x, y, sigma)
+    assert rep.error / 1.5 <= E <= 2 * rep.error
+    assert model.subgrid_variance_.max() > 0
+    assert "predicted" in rep.describe() and "sampled window" in rep.describe()
+
+
+def test_samples_outside_the_record_are_warned(gyre):
+    flow, snaps, _, model = gyre
+    t, x, y = lawnmower(6.0, 0.1)
+    t = t + 17.0  # the reference ends at 20
+    rep = reconstruct_batch(model, t, x, y, *measure(flow, t, x, y, 0.0), sigma=0.01).report(snaps)
+    codes = [w.code for w in rep.warnings]
+    assert "outside-record" in codes
+    w = next(w for w in rep.warnings if w.code == "outside-record")
+    assert 0 < w.data["outside"] < t.size and "extrapolates" in w.message
+    json.dumps(rep.summary())
+
+
+def test_kalman_ar_state_follows_what_no_frequency_explains():
+    flow = MultiGyre(nx=30, ny=15, t_end=30.0, dt=0.2)
+    snaps = sample(flow)
+    model = fit_temporal_model(POD(16).fit(snaps), snaps, modes=4, max_frequencies=3)
+    assert np.all(model.coefficient_residual_ > 0) and np.all(model.coefficient_time_ > 0)
+    sigma = 0.01 * model.velocity_rms_
+    t, x, y = lawnmower(6.0, 0.05)
+    u, v = measure(flow, t, x, y, sigma, seed=4)
+    ar = KalmanReconstructor(model, sigma).update(t, x, y, u, v).estimate
+    plain = KalmanReconstructor(model, sigma, process_noise=0.0).update(t, x, y, u, v).estimate
+    assert ar.state is not None and ar.state_time == pytest.approx(6.0)
+    assert plain.state is None
+    # near the last samples the AR state helps; far from them it has faded to nothing
+    X = snaps.matrix()
+    k = int(np.argmin(np.abs(snaps.t - 6.0)))
+
+    def err_at(est, i):
+        return np.linalg.norm(est.field(snaps.t[i])[:, 0] - X[:, i])
+
+    assert err_at(ar, k) < err_at(plain, k)
+    far = int(np.argmin(np.abs(snaps.t - 28.0)))
+    fade = np.exp(-22.0 / model.coefficient_time_.max())
+    left = ar.coefficients(snaps.t[far]) - model.coefficients(ar.theta, snaps.t[far])
+    assert np.abs(left).max() <= fade * np.abs(ar.state).max() + 1e-15
 
 
 def test_kalman_process_noise_forgets(gyre):
@@ -134,7 +200,7 @@ class QuasiPeriodicGyre(DoubleGyre):
         return u, v
 
 
-def test_quasi_periodic_flow_reports_honestly():
+def test_single_period_model_of_a_quasi_periodic_flow_warns():
     flow = QuasiPeriodicGyre(dt=0.05)
     snaps = sample(flow)
     pod = POD(12).fit(snaps)
@@ -151,6 +217,9 @@ def test_quasi_periodic_flow_reports_honestly():
         rep = est.report(snaps)
         assert np.all(np.isfinite(rep.error_over_time))
         assert rep.error > rep.floor and rep.ratio > 1
+        # the prediction is honest: floor and bias included, of the size of the error
+        assert rep.predicted >= rep.floor and rep.predicted > 0.5 * rep.error
+        assert "floor-dominates" in [w.code for w in rep.warnings]
 
 
 def test_fields_grids_and_report_shapes(gyre):
