@@ -136,6 +136,28 @@ def _keep_out(values: list[str]) -> list[list[float]]:
     return boxes
 
 
+def _trials_text(sel: Any) -> str:
+    if sel.method == "optimal":
+        return f", best of {sel.trials} local optima (greedy start and restarts)"
+    if sel.method == "qr":
+        return ", guarded by the greedy log-det set"
+    return f", best of {sel.trials} trials" if sel.trials > 1 else ""
+
+
+def certificate_line(sel: Any) -> str:
+    """The selection's gap to the convex relaxation's bound, or why there is none."""
+    c = sel.certificate
+    if c is None:
+        return (
+            f"certificate: none ({sel.m} locations give {2 * sel.m} rows for {sel.modes} modes: "
+            "the relaxation needs 2m >= r)"
+        )
+    return (
+        f"certificate: log det {c.logdet:.4g}, bound {c.bound:.4g} (convex relaxation), "
+        f"gap {c.gap:.3g} nats: D-efficiency >= {c.efficiency:.3g}"
+    )
+
+
 def cmd_waypoints(args: argparse.Namespace) -> int:
     from dcs_gcs.analysis import fit_pod
     from dcs_gcs.sensing import WaypointSelector
@@ -180,10 +202,13 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
         f"({sel.n_candidates} allowed), {snaps.n_snapshots} snapshots",
         *flow_summary(flow),
         f"method {sel.method}, m = {sel.m}, r = {sel.modes} modes, noise sigma {sel.noise:g}"
-        + (f", best of {sel.trials} trials" if sel.trials > 1 else ""),
+        + _trials_text(sel),
         f"error {sel.error:.4g}  (POD floor {sel.pod_floor:.4g}, ratio {sel.ratio:.3g})"
         + (f", expected {sel.expected_error:.4g}" if sel.noise > 0 else "")
         + f"; {sel.seconds:.2f} s",
+        "  (least squares through the pseudo-inverse truncated at 1e-6 of the largest "
+        "singular value)",
+        certificate_line(sel),
         "   #  index           x           y",
     ]
     for i, (idx, (x, y)) in enumerate(zip(sel.indices, sel.points, strict=True), start=1):

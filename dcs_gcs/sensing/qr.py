@@ -8,7 +8,15 @@ mode space does not win on norm alone; the Frobenius norm decides when one direc
 Both columns are then projected out (block Businger-Golub pivoting). Once the chosen rows span
 all ``r`` modes (``2m > r``), pivoting restarts on the unchosen locations, a second sweep of
 the same rule. Pivoting single rows and mapping them to locations breaks
-down once ``r > m`` (DESIGN.md section 3); the block rule does not.
+down once ``r > m`` (the error 10^4 to 10^13 times the floor); the block rule does not.
+
+**Guard.** Pivoting looks at the modes' geometry only, never at the reconstruction error, and
+on flows whose energy spreads over many modes it can be worse than random sets (measured on
+the quasi-periodic test flow at m = 3: 1.83x the POD floor against 1.28x for the best of 20
+random sets; on a coarse multi-gyre at m = 4: 3.0x against 2.6x). The pivoted set is
+therefore compared with the greedy log-det set of :mod:`~dcs_gcs.sensing.optimal` (a few ms)
+and the better of the two by expected error is returned; ``trial_errors`` holds both. Use
+``optimal`` when the error matters: it starts from that greedy set and improves it.
 """
 
 from __future__ import annotations
@@ -16,13 +24,26 @@ from __future__ import annotations
 import numpy as np
 
 from dcs_gcs.progress import ProgressFn, report
-from dcs_gcs.sensing.problem import SensingProblem, first_best
+from dcs_gcs.sensing.problem import ABS_TOLERANCE, TIE, SensingProblem, first_best
 
 
 def select_qr(
     problem: SensingProblem, progress: ProgressFn | None = None
-) -> tuple[np.ndarray, None]:
-    """``problem.m`` locations by block QR pivoting. Deterministic: no trials."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """``problem.m`` locations by block QR pivoting, guarded by the greedy log-det set (see
+    the module docstring); returns the set and the expected errors of ``[pivoted, greedy]``.
+    Deterministic."""
+    from dcs_gcs.sensing.optimal import greedy_logdet
+
+    pivoted = _pivot(problem, progress)
+    greedy = greedy_logdet(problem, problem.m)
+    errors = problem.search_errors(np.array([pivoted, greedy]))
+    chosen = pivoted if errors[0] <= errors[1] * (1 + TIE) + ABS_TOLERANCE else greedy
+    return chosen, errors
+
+
+def _pivot(problem: SensingProblem, progress: ProgressFn | None) -> np.ndarray:
+    """The block-pivoted locations."""
     n = problem.n
     A = problem.Phi.T  # (r, 2n)
     residual = A.copy()
@@ -46,7 +67,7 @@ def select_qr(
         q, sv, _ = np.linalg.svd(block, full_matrices=False)
         q = q[:, sv > 1e-12 * np.sqrt(scale)]
         residual = residual - q @ (q.T @ residual)
-    return np.array(chosen, dtype=int), None
+    return np.array(chosen, dtype=int)
 
 
 def _pair_norms(residual: np.ndarray, n: int) -> np.ndarray:

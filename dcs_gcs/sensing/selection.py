@@ -19,6 +19,7 @@ from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import Snapshots
 from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn
+from dcs_gcs.sensing.certificate import Certificate, certify
 from dcs_gcs.sensing.cs import select_cs
 from dcs_gcs.sensing.mask import KeepOut
 from dcs_gcs.sensing.optimal import select_optimal
@@ -29,7 +30,8 @@ from dcs_gcs.sensing.random_sets import select_random
 
 class Choice(NamedTuple):
     """What a method chose: location ``indices`` (m,), the expected error of each trial
-    (randomised methods, else None), and the locations drawn at random to fill the set."""
+    (randomised methods; ``optimal``: of each local optimum; ``qr``: of the pivoted set and
+    its guard), and the locations drawn at random to fill the set."""
 
     indices: np.ndarray
     trial_errors: np.ndarray | None = None
@@ -91,12 +93,17 @@ class Selection:
     expected_error : its expectation over the noise (equal to ``error`` without noise).
     pod_floor : truncation error of the ``r`` modes; no linear reconstruction does better.
     noise : measurement noise sigma.
-    trials : trials drawn (1 for the deterministic methods).
-    trial_errors : (trials,) expected error of each trial (randomised methods), else None.
+    trials : trials drawn (``optimal``: the local optima its restarts found; ``qr``: 2, the
+        pivoted set and its guard).
+    trial_errors : (trials,) expected error of each trial (randomised methods) or of each
+        restart's local optimum (``optimal``), else None.
     seconds : wall time of the selection and its scoring (plus the POD if fitted here).
     seed : seed of the trials and of the scoring noise.
     n_candidates : candidate locations allowed by the keep-out mask.
     fills : locations ``cs`` had to draw at random because ``s`` named too few.
+    certificate : the set's gap to the convex relaxation's bound on log det
+        (:class:`~dcs_gcs.sensing.certificate.Certificate`), or None when ``2m < r`` (no
+        bound) or not asked for.
     """
 
     method: str
@@ -113,6 +120,7 @@ class Selection:
     seed: int
     n_candidates: int
     fills: int = 0
+    certificate: Certificate | None = None
 
     @property
     def m(self) -> int:
@@ -143,6 +151,7 @@ class Selection:
             "seed": self.seed,
             "n_candidates": self.n_candidates,
             "fills": self.fills,
+            "certificate": None if self.certificate is None else self.certificate.to_dict(),
         }
 
 
@@ -170,6 +179,9 @@ class WaypointSelector:
     keep_out
         Keep-out mask: ``(n,)`` booleans over candidates (True = kept out) or rectangles
         ``[xmin, xmax, ymin, ymax]``.
+    certify
+        Solve the convex relaxation (cvxpy) and report the set's gap to its bound
+        (:mod:`~dcs_gcs.sensing.certificate`); once per problem and ``m``.
 
     Attributes (after :meth:`fit`)
     ------------------------------
@@ -187,6 +199,7 @@ class WaypointSelector:
         noise: float = 0.0,
         seed: int = 0,
         keep_out: KeepOut = None,
+        certify: bool = True,
     ):
         if method not in REGISTRY:
             raise DcsError(f"unknown selection method {method!r} (choose {', '.join(REGISTRY)})")
@@ -199,6 +212,7 @@ class WaypointSelector:
         self.noise = noise
         self.seed = seed
         self.keep_out = keep_out
+        self.certify = certify
 
     def fit(
         self,
@@ -232,12 +246,13 @@ class WaypointSelector:
             expected_error=expected,
             pod_floor=problem.pod_floor,
             noise=problem.noise,
-            trials=self.trials if method.randomised else 1,
+            trials=len(trial_errors) if trial_errors is not None else 1,
             trial_errors=trial_errors,
             seconds=time.perf_counter() - start,
             seed=int(self.seed),
             n_candidates=int(problem.allowed.sum()),
             fills=fills,
+            certificate=certify(problem, indices) if self.certify else None,
         )
         return self
 
@@ -254,6 +269,7 @@ def select_waypoints(
     seed: int = 0,
     mask: KeepOut = None,
     progress: ProgressFn | None = None,
+    certify: bool = True,
 ) -> Selection:
     """Choose ``m`` waypoint locations; see :class:`WaypointSelector` for the parameters.
 
@@ -262,6 +278,13 @@ def select_waypoints(
     Raises :class:`~dcs_gcs.errors.DcsError` naming a bad argument.
     """
     selector = WaypointSelector(
-        m, method, modes=modes, trials=trials, noise=noise, seed=seed, keep_out=mask
+        m,
+        method,
+        modes=modes,
+        trials=trials,
+        noise=noise,
+        seed=seed,
+        keep_out=mask,
+        certify=certify,
     )
     return selector.fit(snapshots, pod=pod, progress=progress).selection_

@@ -69,8 +69,13 @@ def test_waypoints_every_method(capsys, small, method):
     data = json.loads(out)
     assert code == 0 and data["method"] == method and data["modes"] == 3
     assert data["noise"] == 0.001 and data["seed"] == 4
-    assert data["trials"] == (3 if method != "qr" else 1)
+    if method in ("cs", "random"):
+        assert data["trials"] == 3
+    else:  # optimal: its local optima; qr: the pivoted set and its guard
+        assert data["trials"] == len(data["trial_errors"]) >= (2 if method == "qr" else 1)
     assert data["error"] >= data["pod_floor"]
+    cert = data["certificate"]  # 2 locations, 4 rows, 3 modes: a bound exists
+    assert cert["bound"] >= cert["logdet"] - 1e-6 and cert["gap"] >= -1e-6
 
 
 def test_waypoints_text_keep_out_and_figure(capsys, small, tmp_path):
@@ -79,6 +84,7 @@ def test_waypoints_text_keep_out_and_figure(capsys, small, tmp_path):
     code, out, err = run(capsys, *argv)
     assert code == 0 and err == ""
     assert "method optimal, m = 4" in out and "POD floor" in out and f"figure: {fig}" in out
+    assert "certificate: log det" in out and "gap" in out and "truncated" in out
     assert "(100 allowed)" in out
     xs = [float(line.split()[2]) for line in out.splitlines() if line.strip()[:1].isdigit()]
     assert len(xs) == 4 and all(x > 1.0 for x in xs)

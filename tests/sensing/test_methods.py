@@ -111,3 +111,31 @@ def test_optimal_choice_does_not_follow_rounding(gyre, m):
     here = select_optimal(SensingProblem(snaps, m, pod=pod))[0]
     there = select_optimal(SensingProblem(nudged, m, pod=POD(40).fit(nudged.matrix())))[0]
     assert sorted(here) == sorted(there)
+
+
+def test_restarts_improve_the_local_optimum_and_repeat(multi):
+    snaps, pod = multi
+    problem = SensingProblem(snaps, 4, pod=pod)
+    single, errs0 = select_optimal(problem, restarts=0)
+    assert errs0.size == 1
+    best, errs = select_optimal(problem)
+    e_single, e_best = problem.search_errors(np.array([single, best]))
+    assert e_best <= e_single and errs.size > 1
+    assert e_best == pytest.approx(errs.min(), rel=1e-12)
+    # a budget in work, not seconds: the same set every time
+    again, _ = select_optimal(SensingProblem(snaps, 4, pod=pod))
+    assert sorted(again) == sorted(best)
+    # a tight budget stops early
+    _, few = select_optimal(problem, budget=1)
+    assert few.size < errs.size
+
+
+def test_qr_is_guarded_by_the_greedy_set(multi):
+    snaps, pod = multi
+    for m in (2, 3, 4):
+        problem = SensingProblem(snaps, m, pod=pod)
+        locs, errs = select_qr(problem)
+        greedy = greedy_logdet(problem, m)
+        got = problem.search_errors(locs[None])[0]
+        assert got == pytest.approx(errs.min(), rel=1e-12)
+        assert got <= problem.search_errors(greedy[None])[0] * (1 + 1e-6)
