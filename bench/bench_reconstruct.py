@@ -1,168 +1,199 @@
-"""Benchmark: moving-sample reconstruction (batch LS vs Kalman) and the cost of the E term.
+"""Benchmark: the temporal model chosen by the data against the harmonic model, end to end.
 
-Run: ``python bench/bench_reconstruct.py``. On the default double gyre (50 x 25 grid,
-2001 snapshots over two periods), samples along realistic paths with 1 % noise
-(``sigma = 0.01 * velocity RMS``): seconds, errors, model floor, ratio to the floor; then
-``expected_error`` numpy vs CasADi (value, gradient, Hessian), with numpy finite differences
-as the gradient baseline.
+Run: ``python bench/bench_reconstruct.py [--quick]``. For three flows (the double gyre, the
+multi-gyre and the quasi-periodic flow with land) both models are fitted to the same snapshots
+and POD, the planner plans the default mission with each (E from that model), and the field is
+reconstructed from samples along each plan every 0.01 flow time with 1 % noise. The current
+model is the harmonic model as the planner used it before: its default size (target floor
+1e-2), the ridge estimate weighing the noise only, and E its noise part only (as printed by
+the planner then); the data's own is :func:`~dcs_gcs.reconstruct.fit_temporal_model` with E and
+the estimate as they are now
+(``sigma = 0.01 * velocity RMS``, seeded). Errors are computed independently: the true field is
+the flow's own ``velocity`` on the grid at the reference times, the error
+``||X_hat - X||_F / ||X - mean||_F`` over the whole record (and the sampled window).
+
+Printed per flow and model: the model, its fit time, the plan's E, the measured error, the
+report's predicted error, their ratios, the POD floor of the modes used and the error's ratio
+to it; then the goals (double gyre <= 0.006; multi-gyre and quasi-periodic <= 3x the POD
+floor; E and the prediction within 1.5x of the measured error) and E's cost in CasADi: value,
+gradient and Hessian, automatic differentiation against the hand-derived derivatives.
+``--quick`` plans with one search ordering and one shuffle (faster, other paths).
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import time
 
 import casadi as ca
 import numpy as np
 
-from dcs_gcs.flow import DoubleGyre, sample
-from dcs_gcs.pod import POD
-from dcs_gcs.reconstruct.harmonic import HarmonicModel
-from dcs_gcs.reconstruct.moving import KalmanReconstructor, reconstruct_batch
+from dcs_gcs.flow import load_flow
+from dcs_gcs.planner import Context, plan_mission
+from dcs_gcs.reconstruct import HarmonicModel, KalmanReconstructor, reconstruct_batch
+from dcs_gcs.reconstruct.temporal import SAMPLE_DT
+from dcs_gcs.spec import MissionSpec
+
+FLOWS = ("double-gyre", "multi-gyre", "quasi-periodic")
 
 
-def best_of(fn, *args, repeat: int = 5, **kwargs) -> float:
-    """Best wall time of ``repeat`` calls ``fn(*args, **kwargs)``."""
-    times = []
-    for _ in range(repeat):
+def true_field(flow, snaps) -> np.ndarray:
+    """The flow's own velocity on the grid at the reference times, as snapshot rows."""
+    x, y = np.meshgrid(snaps.x, snaps.y)
+    px, py = x.ravel()[snaps.cells], y.ravel()[snaps.cells]
+    out = np.empty((2 * px.size, snaps.t.size))
+    for k, t in enumerate(snaps.t):
+        u, v = flow.velocity(px, py, t)
+        out[: px.size, k] = u
+        out[px.size :, k] = v
+    return out
+
+
+def relative(Xh: np.ndarray, X: np.ndarray, cols=slice(None)) -> float:
+    Xc = X[:, cols]
+    return float(np.linalg.norm(Xh[:, cols] - Xc) / np.linalg.norm(Xc - Xc.mean(axis=1)[:, None]))
+
+
+def run_flow(name: str, quick: bool) -> list[dict]:
+    spec = MissionSpec()
+    spec.flow.source = name
+    if quick:
+        spec.planner.c2, spec.planner.candidates = 1, 1
+    t0 = time.perf_counter()
+    new = Context.build(spec)
+    t_new = time.perf_counter() - t0
+    flow, snaps, pod = new.flow, new.snapshots, new.pod
+    t0 = time.perf_counter()
+    old_model = HarmonicModel().fit(pod, snaps, period=flow.period)
+    t_old = time.perf_counter() - t0
+    floor = old_model.floor_
+    old_model.residual_variance_[:] = 0.0  # the noise only, as before
+    old_model._build_splines(snaps)
+    old = Context(flow, snaps, pod, old_model, new.sigma)
+    X = true_field(load_flow(name), snaps)
+    rows = []
+    for label, ctx, fit_s in (("harmonic (current)", old, t_old), ("data's own", new, t_new)):
         t0 = time.perf_counter()
-        fn(*args, **kwargs)
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        if ctx is old:
+            old_model.floor_ = 0.0  # E as it was: the noise part only
+        plan = plan_mission(spec, context=ctx)
+        if ctx is old:
+            old_model.floor_ = floor
+        t_plan = time.perf_counter() - t0
+        t, pos, _ = plan.trajectory.sample(SAMPLE_DT)
+        x, y = pos[:, 0], pos[:, 1]
+        u, v = flow.velocity(x, y, t)
+        sigma = ctx.sigma
+        rng = np.random.default_rng(0)
+        u = u + sigma * rng.standard_normal(t.size)
+        v = v + sigma * rng.standard_normal(t.size)
+        m = ctx.model
+        est = reconstruct_batch(m, t, x, y, u, v, sigma=sigma, ridge=True)
+        rep = est.report(snaps)
+        kf = KalmanReconstructor(m, sigma).update(t, x, y, u, v).estimate
+        Xh = est.field(snaps.t)
+        inside = (snaps.t >= t[0]) & (snaps.t <= t[-1])
+        err = relative(Xh, X)
+        rows.append(
+            {
+                "flow": name,
+                "model": label,
+                "describe": m.describe(),
+                "r": m.r_,
+                "p": m.n_params_,
+                "fit_s": fit_s,
+                "plan_s": t_plan,
+                "E": plan.costs["E"],
+                "error": err,
+                "window_error": relative(Xh, X, inside),
+                "kalman": relative(kf.field(snaps.t), X),
+                "predicted": rep.predicted,
+                "floor": m.floor_,
+                "pod_floor": pod.truncation_error(m.r_),
+                "span": (float(t[0]), float(t[-1])),
+                "warnings": [w["code"] for w in plan.warnings],
+                "model_obj": m,
+                "sigma": sigma,
+                "path": (t, x, y),
+            }
+        )
+    return rows
 
 
-def live(model, sigma, samples):
-    """The Kalman filter fed one sample at a time, as in flight."""
-    kf = KalmanReconstructor(model, sigma)
-    for sample_ in zip(*samples, strict=True):
-        kf.update(*sample_)
-    return kf
+def derivative_costs(row: dict) -> str:
+    """E's value, gradient and Hessian for 61 nodes: AD of the expression vs the derivatives."""
+    m, sigma = row["model_obj"], row["sigma"]
+    N = 61
+    t, x, y = row["path"]
+    idx = np.linspace(0, t.size - 1, N).astype(int)
+    z0 = np.r_[t[idx], x[idx], y[idx]]
+    z = ca.MX.sym("z", 3 * N)
+    out = []
+    if not hasattr(m, "fast_derivatives"):
+        return ""
+    for fast in (False, True):
+        m.fast_derivatives = fast
+        e = m.expected_error_expr(z[:N], z[N : 2 * N], z[2 * N :], sigma)
+        h, g = ca.hessian(e, z)
+        fH = ca.Function("H", [z], [e, g, h])
+        best = min(_timed(fH, z0) for _ in range(3))
+        out.append(best)
+    m.fast_derivatives = True
+    return (
+        f"Hessian of E (N = {N}, p = {m.n_params_}): AD {1e3 * out[0]:.1f} ms, "
+        f"derived {1e3 * out[1]:.1f} ms ({out[0] / out[1]:.1f}x)"
+    )
 
 
-def paths(duration: float, dt: float):
-    t = np.arange(0.0, duration + 1e-9, dt)
-    s = t / duration
-    yield "line", t, 0.1 + 1.8 * s, 0.1 + 0.8 * s
-    yield "lawnmower", t, 0.1 + 1.8 * s, 0.5 + 0.38 * np.sin(2 * np.pi * 2.5 * s)
+def _timed(fn, arg) -> float:
+    t0 = time.perf_counter()
+    fn(arg)
+    return time.perf_counter() - t0
 
 
 def main() -> None:
-    flow = DoubleGyre()
-    t0 = time.perf_counter()
-    snaps = sample(flow)
-    pod = POD(12).fit(snaps)
-    t_pod = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    models = {
-        "default (target 1e-2)": HarmonicModel().fit(pod, snaps, period=flow.period),
-        "target 1e-3": HarmonicModel(target_floor=1e-3).fit(pod, snaps, period=flow.period),
-    }
-    t_fit = (time.perf_counter() - t0) / 2
-    t0 = time.perf_counter()
-    HarmonicModel().fit(pod, snaps)
-    t_fit_est = time.perf_counter() - t0
-    print(f"double gyre {snaps.shape[1]}x{snaps.shape[0]} grid, {snaps.t.size} snapshots")
-    print(
-        f"sample + POD(12): {t_pod:.2f} s; model fit {t_fit:.2f} s (period given), "
-        f"{t_fit_est:.2f} s (period estimated)"
-    )
-    for name, m in models.items():
-        print(f"  {name}: {m.describe()}")
-
-    rng = np.random.default_rng(0)
-    print(
-        "\nreconstruction, 1 % noise; errors relative to the fluctuation, over all 2001 snapshots"
-    )
-    header = (
-        f"{'model':22s} {'path':10s} {'D':>4s} {'dt':>5s} {'N':>5s} {'floor':>8s} "
-        f"{'batch':>8s} {'x floor':>7s} {'kalman':>8s} {'x floor':>7s} {'E':>8s} "
-        f"{'batch s':>8s} {'kf 1-by-1 s':>11s} {'kf/batch':>8s}"
-    )
-    print(header)
-    for name, m in models.items():
-        sigma = 0.01 * m.velocity_rms_
-        for duration in (6.0, 20.0):
-            for dt in (0.01, 0.1):
-                for pname, t, x, y in paths(duration, dt):
-                    u, v = flow.velocity(x, y, t)
-                    u = u + sigma * rng.standard_normal(t.size)
-                    v = v + sigma * rng.standard_normal(t.size)
-                    tb = best_of(reconstruct_batch, m, t, x, y, u, v, sigma=sigma, repeat=3)
-                    batch = reconstruct_batch(m, t, x, y, u, v, sigma=sigma)
-
-                    tk = best_of(live, m, sigma, (t, x, y, u, v), repeat=1)
-                    kf = live(m, sigma, (t, x, y, u, v)).estimate
-                    rb, rk = batch.report(snaps), kf.report(snaps)
-                    E = m.expected_error(t, x, y, sigma, sample_dt=dt)
-                    print(
-                        f"{name:22s} {pname:10s} {duration:4.0f} {dt:5.2f} {t.size:5d} "
-                        f"{rb.floor:8.2e} {rb.error:8.2e} {rb.ratio:7.2f} {rk.error:8.2e} "
-                        f"{rk.ratio:7.2f} {E:8.2e} {tb:8.4f} {tk:11.4f} {tk / tb:8.0f}"
-                    )
-
-    print("\nexpected_error E: numpy vs CasADi MX (default model, 1 % noise)")
-    m = models["default (target 1e-2)"]
-    sigma = 0.01 * m.velocity_rms_
-    print(
-        f"{'nodes':>6s} {'numpy E':>9s} {'numpy FD grad':>13s} {'casadi E':>9s} "
-        f"{'casadi grad':>11s} {'FD/AD':>6s} {'hess build':>10s} {'hess eval':>9s} {'|dE| rel':>9s}"
-    )
-    for N in (60, 100, 200):
-        t, x, y = next(iter(paths(6.0, 6.0 / (N - 1))))[1:]
-        t_np = best_of(m.expected_error, t, x, y, sigma)
-        t_fd = 6 * N * t_np  # central differences in t, x, y
-        T, X, Y = ca.MX.sym("t", N), ca.MX.sym("x", N), ca.MX.sym("y", N)
-        z = ca.vertcat(T, X, Y)
-        e = m.expected_error_expr(T, X, Y, sigma)
-        fE = ca.Function("E", [z], [e])
-        fG = ca.Function("G", [z], [ca.gradient(e, z)])
-        t0 = time.perf_counter()
-        fH = ca.Function("H", [z], [ca.jacobian(ca.gradient(e, z), z)])
-        t_hb = time.perf_counter() - t0
-        z0 = np.r_[t, x, y]
-        t_e = best_of(fE, z0)
-        t_g = best_of(fG, z0)
-        t_h = best_of(fH, z0, repeat=3)
-        ref = m.expected_error(t, x, y, sigma)
-        diff = abs(float(fE(z0)) - ref) / ref
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one search ordering, one shuffle")
+    parser.add_argument("--flows", nargs="*", default=list(FLOWS), help="flows to run")
+    args = parser.parse_args()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"{os.cpu_count()} CPU(s), load average {load:.2f} at start")
+    rows = []
+    for name in args.flows:
+        print(f"\n{name}: planning with each model ...", flush=True)
+        flow_rows = run_flow(name, args.quick)
+        rows += flow_rows
+        for r in flow_rows:
+            a, b = r["span"]
+            print(f"  {r['model']}: {r['describe']}")
+            print(
+                f"    fit {r['fit_s']:.2f} s, plan {r['plan_s']:.1f} s, path [{a:.3g}, {b:.3g}]; "
+                f"error {r['error']:.4f} (window {r['window_error']:.4f}, Kalman {r['kalman']:.4f})"
+                f"; E {r['E']:.4f} ({r['E'] / r['error']:.2f}x), predicted {r['predicted']:.4f} "
+                f"({r['predicted'] / r['error']:.2f}x); model floor {r['floor']:.3g}, POD floor "
+                f"of r = {r['r']} {r['pod_floor']:.3g} (error {r['error'] / r['pod_floor']:.2f}x)"
+            )
+            if r["warnings"]:
+                print(f"    warnings: {', '.join(r['warnings'])}")
+        print("    " + derivative_costs(flow_rows[1]))
+    print("\ngoals (the data's own model, 1 % noise, independent error):")
+    for r in rows:
+        if r["model"] != "data's own":
+            continue
+        old = next(o for o in rows if o["flow"] == r["flow"] and o is not r)
+        if r["flow"] == "double-gyre":
+            goal = f"error {r['error']:.4f} <= 0.006: {'met' if r['error'] <= 0.006 else 'MISSED'}"
+        else:
+            ratio = r["error"] / r["pod_floor"]
+            goal = f"error {ratio:.2f}x the POD floor <= 3: {'met' if ratio <= 3 else 'MISSED'}"
+        e_ok = 1 / 1.5 <= r["E"] / r["error"] <= 1.5
+        p_ok = 1 / 1.5 <= r["predicted"] / r["error"] <= 1.5
         print(
-            f"{N:6d} {t_np * 1e3:7.2f}ms {t_fd * 1e3:11.1f}ms {t_e * 1e3:7.2f}ms "
-            f"{t_g * 1e3:9.2f}ms {t_fd / t_g:6.0f} {t_hb:9.2f}s {t_h * 1e3:7.1f}ms {diff:9.1e}"
+            f"  {r['flow']}: {goal} (current model {old['error']:.4f}); E/error "
+            f"{r['E'] / r['error']:.2f} {'met' if e_ok else 'MISSED'}, predicted/error "
+            f"{r['predicted'] / r['error']:.2f} {'met' if p_ok else 'MISSED'}"
         )
-
-    print(
-        "\nIPOPT with exact Hessian on E (min E + 0.05 |path - line|^2 over node positions): "
-        "nlpsol's default Hessian (symmetric colouring) vs hess_lag = jacobian(gradient(L))"
-    )
-    for N in (60, 100, 200):
-        t = np.linspace(0.0, 6.0, N)
-        xs, ys = ca.MX.sym("x", N), ca.MX.sym("y", N)
-        w = ca.vertcat(xs, ys)
-        f = m.expected_error_expr(t, xs, ys, sigma)
-        f = f + 0.05 * ca.sumsqr(xs - np.linspace(0.1, 1.9, N)) + 0.05 * ca.sumsqr(ys - 0.5)
-        x0 = np.r_[np.linspace(0.1, 1.9, N), np.full(N, 0.5)]
-        bounds = {"lbx": np.zeros(2 * N), "ubx": np.r_[np.full(N, 2.0), np.ones(N)]}
-        row = []
-        for custom in (False, True):
-            opts = {"ipopt.sb": "yes", "ipopt.print_level": 0, "print_time": 0}
-            if custom:
-                sf, lam = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 0)
-                hess = ca.triu(ca.jacobian(ca.gradient(sf * f, w), w))
-                opts["hess_lag"] = ca.Function(
-                    "nlp_hess_l",
-                    [w, ca.MX.sym("p", 0), sf, lam],
-                    [hess],
-                    ["x", "p", "lam_f", "lam_g"],
-                    ["triu_hess_gamma_x_x"],
-                )
-            t0 = time.perf_counter()
-            solver = ca.nlpsol("S", "ipopt", {"x": w, "f": f}, opts)
-            t_build = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            solver(x0=x0, **bounds)
-            t_solve = time.perf_counter() - t0
-            it = solver.stats()["iter_count"]
-            row.append(f"build {t_build:6.2f}s solve {t_solve:5.2f}s ({it} it)")
-        print(f"  N={N:3d}  default: {row[0]}   hess_lag: {row[1]}")
 
 
 if __name__ == "__main__":

@@ -13,8 +13,10 @@ with one rule for each step:
   seed :data:`POD_SEED`, so the reference depends on the flow only; the temporal model picks
   the few it needs (:func:`fit_pod`); the energy spectrum keeps as many as hold 99 % of the
   energy (:func:`spectrum`);
-- **temporal model**: :func:`temporal_model` is the one place that chooses and fits it
-  (today the harmonic model, :class:`~dcs_gcs.reconstruct.HarmonicModel`);
+- **temporal model**: :func:`temporal_model` is the one place that chooses and fits it:
+  :func:`~dcs_gcs.reconstruct.fit_temporal_model`, the flow's own frequencies (or the
+  harmonics of ``flow.period`` / the spec's ``[flow] period``) sized by cross-validation, for
+  the straight path from start to goal when a spec is known (:func:`straight_design`);
 - **noise**: :func:`noise_sigma`: the noise the sensor reports (WIND_COV ``var_horiz``, when
   positive), else the spec's ``planner.noise``, else :data:`DEFAULT_NOISE` (1 %) of the
   reference's RMS velocity.
@@ -42,13 +44,14 @@ from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.reconstruct import (
-    HarmonicModel,
+    SAMPLE_DT,
     KalmanReconstructor,
     MovingEstimate,
     ReconstructionReport,
+    TemporalModel,
+    fit_temporal_model,
     reconstruct_batch,
 )
-from dcs_gcs.reconstruct.harmonic import SAMPLE_DT
 from dcs_gcs.sensing.problem import MIN_BASIS_MODES
 from dcs_gcs.spec import MissionSpec
 
@@ -66,8 +69,6 @@ DEFAULT_NOISE = 0.01
 NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
 #: Figures :func:`review_flight` writes.
 FIGURES = ("reconstruction.png", "error.png", "comparison.png")
-
-TemporalModel = HarmonicModel
 
 
 # --------------------------------------------------------------------------- the chain
@@ -111,10 +112,39 @@ def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
         k = min(2 * k, bound)
 
 
-def temporal_model(pod: POD, snapshots: Snapshots, flow: FlowField) -> TemporalModel:
+def temporal_model(
+    pod: POD,
+    snapshots: Snapshots,
+    flow: FlowField,
+    *,
+    period: float | None = None,
+    noise: float = 0.0,
+    design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> TemporalModel:
     """The temporal model of the POD coefficients of ``snapshots``: the one place that
-    chooses it (everything else takes the model this returns)."""
-    return HarmonicModel().fit(pod, snapshots, period=flow.period)
+    chooses it (everything else takes the model this returns). ``period`` (the spec's
+    ``[flow] period``) overrides the flow's own; ``noise`` (``planner.noise``, 0: 1 % of the
+    RMS velocity) and ``design`` (the path to size it for) go to
+    :func:`~dcs_gcs.reconstruct.fit_temporal_model`."""
+    return fit_temporal_model(
+        pod,
+        snapshots,
+        period if period is not None else flow.period,
+        noise=noise if noise > 0 else None,
+        design=design,
+    )
+
+
+def straight_design(spec: MissionSpec, dt: float = SAMPLE_DT) -> tuple[np.ndarray, ...]:
+    """Samples ``(t, x, y)`` every ``dt`` along the straight line from the spec's start to its
+    goal at half ``v_max``, from ``t0``: the path the temporal model is sized for before any
+    is planned."""
+    t = spec.trajectory
+    a, b = np.asarray(t.start, float), np.asarray(t.goal, float)
+    duration = max(float(np.linalg.norm(b - a)) / (0.5 * t.v_max), dt)
+    s = np.linspace(0.0, 1.0, max(int(duration / dt), 2))
+    xy = a + s[:, None] * (b - a)
+    return t.t0 + s * duration, xy[:, 0], xy[:, 1]
 
 
 def noise_sigma(
@@ -154,6 +184,8 @@ class Reference:
             flow or reference_flow(spec),
             noise=p.noise,
             modes=p.modes or 2 * p.m,
+            period=spec.flow.period,
+            design=straight_design(spec),
             progress=progress,
         )
 
@@ -164,16 +196,19 @@ class Reference:
         *,
         noise: float = 0.0,
         modes: int = 0,
+        period: float | None = None,
+        design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         progress: ProgressFn | None = None,
     ) -> Reference:
         """Sample ``flow`` on its grid, fit the POD (:func:`fit_pod` with ``modes``) and the
-        temporal model; ``noise`` is ``planner.noise``."""
+        temporal model (:func:`temporal_model` with ``period``, ``noise`` and ``design``);
+        ``noise`` is ``planner.noise``."""
         report(progress, 0, 3, "sampling the reference flow")
         snapshots = sample(flow)
         report(progress, 1, 3, "POD of the reference")
         pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
-        model = temporal_model(pod, snapshots, flow)
+        model = temporal_model(pod, snapshots, flow, period=period, noise=noise, design=design)
         report(progress, 3, 3, "reference ready")
         return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
 

@@ -228,6 +228,13 @@ class Plan:
         self.costs = Costs.of(self.costs)
 
     @property
+    def warnings(self) -> list[dict[str, Any]]:
+        """Warnings about the plan's figures (the model's floor, the record, ...), each
+        ``{"code", "message", "data"}`` (:mod:`dcs_gcs.reconstruct.diagnostics`; empty for
+        plans saved before they existed)."""
+        return list(self.selection.get("warnings", []))
+
+    @property
     def ordered_waypoints(self) -> np.ndarray:
         """Waypoints in visiting order, (m, 2)."""
         return self.waypoints[self.order]

@@ -7,9 +7,14 @@
 Steps (the paper's Algorithm 1, with its gaps filled):
 
 1. The flow's reference (:class:`dcs_gcs.analysis.Reference`): sampled on its grid,
-   decomposed by POD, the temporal model of the POD coefficients fitted; the model gives the
-   information term ``E`` of the trajectory cost, with noise ``planner.noise`` (or 1 % of
-   the flow's RMS velocity when that is 0).
+   decomposed by POD, the temporal model of the POD coefficients chosen by the data
+   (:func:`dcs_gcs.reconstruct.fit_temporal_model`: the flow's frequencies, or the harmonics
+   of the period when known, sized by cross-validation); it gives the term ``E`` of the
+   trajectory cost, the expected reconstruction error over the reference record, the model's
+   floor included, with noise ``planner.noise`` (or 1 % of the flow's RMS velocity when that
+   is 0). The plan's ``selection`` holds the model (``temporal_model``), ``E`` over the
+   record and the sampled window with its floor and estimation parts (``expected_error``)
+   and the ``warnings``.
 2. ``m`` waypoints are selected by ``planner.method`` (``c1`` trials for the randomised
    methods ``cs`` and ``random``) among the valid cells outside the keep-out areas.
 3. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
@@ -222,6 +227,7 @@ def plan_mission(
             "no ordering gave a trajectory that keeps the speed limit and the keep-out areas"
         )
     best_o, best = min(feasible, key=lambda item: item[0].J)
+    expected = expected_error_summary(ctx, best.trajectory)
     return Plan(
         spec=spec,
         waypoints=waypoints,
@@ -234,6 +240,9 @@ def plan_mission(
             **selection.to_dict(),
             "harmonic_model": ctx.model.describe(),
             "harmonic_floor": ctx.model.floor_,
+            "temporal_model": ctx.model.to_dict(),
+            "expected_error": expected["parts"],
+            "warnings": expected["warnings"],
             "sigma": ctx.sigma,
         },
         solver={
@@ -248,6 +257,17 @@ def plan_mission(
         },
         seconds=time.perf_counter() - started,
     )
+
+
+def expected_error_summary(ctx: Reference, trajectory) -> dict[str, Any]:
+    """The expected error of a planned path over the record and over its sampled window
+    (floor and estimation parts) and the warnings about it, as JSON-ready data."""
+    from dcs_gcs.reconstruct.diagnostics import error_warnings
+
+    t, xy = trajectory.t, trajectory.xy
+    parts = ctx.model.expected_error_parts(t, xy[:, 0], xy[:, 1], ctx.sigma)
+    warnings = [*ctx.model.warnings_, *error_warnings(parts, t, ctx.model.record_)]
+    return {"parts": parts, "warnings": [w.to_dict() for w in warnings]}
 
 
 def ordering_summary(results: list[OrderingResult], best: OrderingResult) -> dict[str, Any]:

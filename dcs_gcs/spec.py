@@ -3,7 +3,7 @@
 A spec has five tables, every key optional (defaults below)::
 
     [flow]        source = "double-gyre" | "path/to/file.npz|.nc" | "files_*.nc"; A, epsilon,
-                  omega; for NetCDF files: depth, depth_method, time, bbox, length_units,
+                  omega, period; for NetCDF files: depth, depth_method, time, bbox, length_units,
                   time_units, velocity_units, velocity, velocity_axes, stagger, resolution,
                   load
     [planner]     m, method, c1, c2, ordering, modes, noise, seed, keep_out
@@ -93,6 +93,10 @@ class FlowSpec:
     ``velocity = ["U", "V"]`` the variable names, ``velocity_axes`` ``"east-north"`` or
     ``"grid"``, ``stagger`` ``"c"`` / ``"none"``, ``resolution`` metres of the regridded
     grid (0: the data's), ``load`` ``"auto"`` / ``"eager"`` / ``"lazy"`` (dask).
+
+    ``period`` (flow time) is the flow's period where the user knows it: the temporal model
+    then uses its harmonics instead of estimating frequencies (None: the flow's own, e.g.
+    the double gyre's, else estimated from the data).
     """
 
     source: str = "double-gyre"
@@ -111,6 +115,9 @@ class FlowSpec:
     stagger: str = field(default="auto", metadata=_option("stagger"))
     resolution: float = field(default=0.0, metadata=_option("resolution"))
     load: str = field(default="auto", metadata=_option("load"))
+    period: float | None = field(
+        default=None, metadata=rule("a number > 0", lambda v: math.isfinite(v) and v > 0)
+    )
 
     def double_gyre_params(self) -> dict[str, float]:
         return {
@@ -191,9 +198,11 @@ class TrajectorySpec:
     velocity zero there), as a real vehicle waiting at the start does. The paper has
     neither constraint (``missions/paper.toml`` relaxes both).
 
-    The default weights make the three terms comparable on the default mission (D about 8,
-    F about 4, E about 1.5e-3 with 1 % noise): time first, energy shapes the path, and
-    ``a2 = 1000`` lets information trade against a few percent of time.
+    The default weights make the three terms comparable on the default mission (D about 5,
+    F about 2, E about 3.5e-3 with 1 % noise): time first, energy shapes the path, and
+    ``a2 = 1000`` lets information trade against a few percent of time. E includes the
+    temporal model's floor, a constant of the path, so on flows the model holds poorly a2 E
+    is large without steering the path more.
     """
 
     start: list[float] | None = field(default=None, metadata=_POINT)

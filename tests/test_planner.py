@@ -7,7 +7,7 @@ from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import Cancelled, InfeasibleError
 from dcs_gcs.flow import DoubleGyre, sample
 from dcs_gcs.plan import Plan
-from dcs_gcs.planner import plan_mission
+from dcs_gcs.planner import build_reference, plan_mission
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct import HarmonicModel
 from dcs_gcs.spec import MissionSpec
@@ -138,3 +138,25 @@ def test_a_mission_longer_than_the_record_is_refused_before_the_nlp(tmp_path):
     spec.trajectory.t0 = 90000.0
     with pytest.raises(InfeasibleError, match=r"trajectory\.t0 = 90000 is outside the flow record"):
         plan_mission(spec)
+
+
+def test_context_chooses_the_temporal_model_and_the_plan_states_its_error():
+    from dcs_gcs.reconstruct import SpectralModel
+
+    spec = small_spec()
+    spec.flow.period = 10.0  # the double gyre's, given by the user
+    ctx = build_reference(spec, flow=DoubleGyre(nx=30, ny=15, dt=0.1))
+    assert isinstance(ctx.model, SpectralModel) and ctx.model.period_ == 10.0
+    assert ctx.model.cross_validation_.estimation is not None  # sized for the straight path
+    plan = plan_mission(spec, context=ctx)
+    model = plan.selection["temporal_model"]
+    assert model["kind"] == "spectral" and model["floor"] == pytest.approx(ctx.model.floor_)
+    parts = plan.selection["expected_error"]
+    assert parts["record"]["total"] == pytest.approx(plan.costs["E"], rel=1e-6)
+    assert parts["record"]["floor"] == pytest.approx(ctx.model.floor_)
+    t = plan.trajectory.t
+    assert parts["window"]["span"] == [pytest.approx(t[0]), pytest.approx(t[-1])]
+    assert isinstance(plan.warnings, list)
+    assert all({"code", "message", "data"} <= set(w) for w in plan.warnings)
+    back = Plan.from_dict(plan.to_dict())
+    assert back.warnings == plan.warnings

@@ -9,8 +9,8 @@ from typing import Any
 
 #: What FLOW may be, for every command's help.
 FLOW_HELP = (
-    "'double-gyre', 'multi-gyre', a .npz / .nc flow file, or a quoted glob of NetCDF files "
-    "read as one record"
+    "'double-gyre', 'multi-gyre', 'quasi-periodic', a .npz / .nc flow file, or a quoted glob "
+    "of NetCDF files read as one record"
 )
 #: The NetCDF loader's options (the spec's [flow] keys) that every flow command takes.
 FLOW_FILE_OPTIONS = (
@@ -70,7 +70,7 @@ def flow_summary(flow) -> list[str]:
 
 
 def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) -> None:
-    """FLOW: ``double-gyre`` (default), ``multi-gyre`` or a ``.npz`` / ``.nc`` file."""
+    """FLOW: ``double-gyre`` (default), ``multi-gyre``, ``quasi-periodic`` or a file."""
     help_text = f"{FLOW_HELP} (default: double-gyre)"
     if positional:
         parser.add_argument(

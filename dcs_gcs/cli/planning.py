@@ -85,6 +85,13 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
     p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")
     p.add_argument("--noise", type=float, help="measurement noise sigma (0: 1 %% for E)")
+    p.add_argument(
+        "--period",
+        type=float,
+        metavar="P",
+        help="the flow's period where known (flow time): the temporal model uses its "
+        "harmonics instead of estimating frequencies",
+    )
     p.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), help="start g1")
     p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal g2")
     p.add_argument("--vmax", type=float, help="speed limit v_max")
@@ -131,6 +138,7 @@ def build_spec(args: argparse.Namespace):
         (p, "candidates", getattr(args, "candidates", None)),
         (p, "seed", args.seed),
         (p, "noise", args.noise),
+        (spec.flow, "period", getattr(args, "period", None)),
         (t, "v_max", args.vmax),
         (t, "speed_limit", args.speed_limit),
         (t, "a_max", args.a_max),
@@ -190,6 +198,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         ],
         "ordering": plan.solver.get("ordering"),
         "selection": {k: plan.selection.get(k) for k in ("method", "error", "pod_floor")},
+        "temporal_model": plan.selection.get("temporal_model"),
+        "expected_error": plan.selection.get("expected_error"),
+        "warnings": plan.warnings,
         "reconstruction": recon,
         "figures": figures,
         "seconds": time.perf_counter() - started,
@@ -212,6 +223,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
         f"J = {c.text('J', '.4f')}",
     ]
+    model = plan.selection.get("temporal_model") or {}
+    if model.get("description"):
+        lines.append(model["description"])
+    lines += expected_error_lines(plan.selection.get("expected_error"))
     if summary.get("search_gain") is not None:
         lines.append(
             f"search J {summary['best_search_J']:.4f} vs best shuffle "
@@ -219,10 +234,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         )
     if recon is not None:
         lines.append(
-            f"reconstruction from the path (noise sigma {recon['noise']:.3g}): error "
-            f"{recon['error']:.3g}, "
-            f"model floor {recon['floor']:.3g}"
+            f"reconstruction from the path (noise sigma {recon['noise']:.3g}): {recon['text']}"
         )
+    warnings = list(plan.warnings)
+    if recon is not None:
+        warnings += [w for w in recon["warnings"] if w not in warnings]
+    lines += [f"warning: {w['message']}" for w in warnings]
     lines.append(f"wrote {plan_path}" + (f" and {len(figures)} figures" if figures else ""))
     lines.append(f"{data['seconds']:.1f} s")
     emit(args, data, "\n".join(lines))
@@ -242,8 +259,33 @@ def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
     s, rep = path.samples, path.report
     when = float(min(s.t[-1], ctx.snapshots.t[-1]))
     reconstruction_figure(ctx.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2])
-    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": path.sigma}
+    recon = {
+        "error": rep.error,
+        "floor": rep.floor,
+        "ratio": rep.ratio,
+        "predicted": rep.predicted,
+        "window": rep.window,
+        "noise": path.sigma,
+        "text": rep.describe(),
+        "warnings": [w.to_dict() for w in rep.warnings],
+    }
     return [str(p) for p in paths], recon
+
+
+def expected_error_lines(parts: dict[str, Any] | None) -> list[str]:
+    """E stated over the record and the sampled window, floor and estimation parts."""
+    if not parts:
+        return []
+    out = []
+    for key, name in (("record", "reference record"), ("window", "sampled window")):
+        part = parts.get(key)
+        if part:
+            a, b = part["span"]
+            out.append(
+                f"expected error over the {name} [{a:.4g}, {b:.4g}]: {part['total']:.3g} "
+                f"(model floor {part['floor']:.3g}, estimation {part['estimation']:.3g})"
+            )
+    return out
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

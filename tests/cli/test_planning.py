@@ -267,3 +267,18 @@ def test_plan_on_a_flow_file_takes_its_geography_and_says_its_defaults(tmp_path,
     start_lat, start_lon = geo.domain_to_geodetic(*plan.trajectory.xy[0])
     assert first["params"][4] == pytest.approx(start_lat, abs=1e-6)
     assert first["params"][5] == pytest.approx(start_lon, abs=1e-6)
+
+
+def test_period_option_and_spec_key(tmp_path, capsys):
+    from dcs_gcs.cli import build_parser
+    from dcs_gcs.cli.planning import build_spec
+
+    spec = build_spec(build_parser().parse_args(["plan", "--period", "12.5", "-o", str(tmp_path)]))
+    assert spec.flow.period == 12.5
+    path = tmp_path / "p.toml"
+    path.write_text("[flow]\nperiod = 8\n", encoding="utf-8")
+    assert MissionSpec.load(path).flow.period == 8.0
+    path.write_text("[flow]\nperiod = -3\n", encoding="utf-8")
+    code = main(["plan", str(path), "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "flow.period must be a number > 0, got -3.0" in err
