@@ -29,8 +29,9 @@ import time
 import casadi as ca
 import numpy as np
 
+from dcs_gcs.analysis import Reference
 from dcs_gcs.flow import load_flow
-from dcs_gcs.planner import Context, plan_mission
+from dcs_gcs.planner import build_reference, plan_mission
 from dcs_gcs.reconstruct import HarmonicModel, KalmanReconstructor, reconstruct_batch
 from dcs_gcs.reconstruct.temporal import SAMPLE_DT
 from dcs_gcs.spec import MissionSpec
@@ -61,7 +62,7 @@ def run_flow(name: str, quick: bool) -> list[dict]:
     if quick:
         spec.planner.c2, spec.planner.candidates = 1, 1
     t0 = time.perf_counter()
-    new = Context.build(spec)
+    new = build_reference(spec)
     t_new = time.perf_counter() - t0
     flow, snaps, pod = new.flow, new.snapshots, new.pod
     t0 = time.perf_counter()
@@ -70,7 +71,7 @@ def run_flow(name: str, quick: bool) -> list[dict]:
     floor = old_model.floor_
     old_model.residual_variance_[:] = 0.0  # the noise only, as before
     old_model._build_splines(snaps)
-    old = Context(flow, snaps, pod, old_model, new.sigma)
+    old = Reference(flow, snaps, pod, old_model, new.sigma)
     X = true_field(load_flow(name), snaps)
     rows = []
     for label, ctx, fit_s in (("harmonic (current)", old, t_old), ("data's own", new, t_new)):

@@ -15,8 +15,9 @@ with one rule for each step:
   energy (:func:`spectrum`);
 - **temporal model**: :func:`temporal_model` is the one place that chooses and fits it:
   :func:`~dcs_gcs.reconstruct.fit_temporal_model`, the flow's own frequencies (or the
-  harmonics of ``flow.period`` / the spec's ``[flow] period``) sized by cross-validation, for
-  the straight path from start to goal when a spec is known (:func:`straight_design`);
+  harmonics of the spec's ``[flow] period``, else of ``flow.period``) sized by
+  cross-validation and the noise of 1 % along a default path, so it depends on the flow
+  only;
 - **noise**: :func:`noise_sigma`: the noise the sensor reports (WIND_COV ``var_horiz``, when
   positive), else the spec's ``planner.noise``, else :data:`DEFAULT_NOISE` (1 %) of the
   reference's RMS velocity.
@@ -113,38 +114,12 @@ def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
 
 
 def temporal_model(
-    pod: POD,
-    snapshots: Snapshots,
-    flow: FlowField,
-    *,
-    period: float | None = None,
-    noise: float = 0.0,
-    design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    pod: POD, snapshots: Snapshots, flow: FlowField, period: float | None = None
 ) -> TemporalModel:
     """The temporal model of the POD coefficients of ``snapshots``: the one place that
     chooses it (everything else takes the model this returns). ``period`` (the spec's
-    ``[flow] period``) overrides the flow's own; ``noise`` (``planner.noise``, 0: 1 % of the
-    RMS velocity) and ``design`` (the path to size it for) go to
-    :func:`~dcs_gcs.reconstruct.fit_temporal_model`."""
-    return fit_temporal_model(
-        pod,
-        snapshots,
-        period if period is not None else flow.period,
-        noise=noise if noise > 0 else None,
-        design=design,
-    )
-
-
-def straight_design(spec: MissionSpec, dt: float = SAMPLE_DT) -> tuple[np.ndarray, ...]:
-    """Samples ``(t, x, y)`` every ``dt`` along the straight line from the spec's start to its
-    goal at half ``v_max``, from ``t0``: the path the temporal model is sized for before any
-    is planned."""
-    t = spec.trajectory
-    a, b = np.asarray(t.start, float), np.asarray(t.goal, float)
-    duration = max(float(np.linalg.norm(b - a)) / (0.5 * t.v_max), dt)
-    s = np.linspace(0.0, 1.0, max(int(duration / dt), 2))
-    xy = a + s[:, None] * (b - a)
-    return t.t0 + s * duration, xy[:, 0], xy[:, 1]
+    ``[flow] period``, what the user knows of the flow) overrides the flow's own."""
+    return fit_temporal_model(pod, snapshots, period if period is not None else flow.period)
 
 
 def noise_sigma(
@@ -185,7 +160,6 @@ class Reference:
             noise=p.noise,
             modes=p.modes or 2 * p.m,
             period=spec.flow.period,
-            design=straight_design(spec),
             progress=progress,
         )
 
@@ -197,18 +171,17 @@ class Reference:
         noise: float = 0.0,
         modes: int = 0,
         period: float | None = None,
-        design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         progress: ProgressFn | None = None,
     ) -> Reference:
         """Sample ``flow`` on its grid, fit the POD (:func:`fit_pod` with ``modes``) and the
-        temporal model (:func:`temporal_model` with ``period``, ``noise`` and ``design``);
-        ``noise`` is ``planner.noise``."""
+        temporal model (:func:`temporal_model`, the spec's ``period`` if known); ``noise``
+        is ``planner.noise``."""
         report(progress, 0, 3, "sampling the reference flow")
         snapshots = sample(flow)
         report(progress, 1, 3, "POD of the reference")
         pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
-        model = temporal_model(pod, snapshots, flow, period=period, noise=noise, design=design)
+        model = temporal_model(pod, snapshots, flow, period)
         report(progress, 3, 3, "reference ready")
         return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
 

@@ -21,6 +21,7 @@ from dcs_gcs.analysis import (
 )
 from dcs_gcs.flow import DoubleGyre, FlowSamples, Track, sample
 from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.reconstruct import KalmanReconstructor
 from dcs_gcs.spec import MissionSpec
 
 
@@ -83,7 +84,8 @@ def test_a_flight_that_flew_the_plan_reviews_as_the_plan(reference, plan, tmp_pa
     assert review.noise_source == "sensor" and review.sigma == sigma
     assert review.error == pytest.approx(review.planned_error, rel=1e-12)
     assert review.planned_error == pytest.approx(path.report.error, rel=1e-12)
-    assert review.floor <= review.error < 3 * review.floor
+    predicted = review.report.predicted  # floor, propagated bias and noise
+    assert review.floor <= review.error and predicted / 1.5 <= review.error <= 1.5 * predicted
     assert review.offset_max == pytest.approx(0.0, abs=1e-9)
     assert [p.rsplit("/", 1)[-1] for p in review.figures] == list(FIGURES)
     assert all((tmp_path / name).read_bytes()[:4] == b"\x89PNG" for name in FIGURES)
@@ -101,8 +103,8 @@ def test_a_flight_without_reported_noise_takes_the_spec_noise(reference, plan):
 
 
 def test_live_reconstruction_fuses_new_samples_only(reference, plan):
-    """Fed in two parts, the causal filter ends where the batch (ridge) estimate of all
-    samples is (no process noise)."""
+    """Fed in two parts, the causal filter ends where the same filter fed all samples at
+    once does."""
     path = reconstruct_path(plan, reference, 0.05)
     s = path.samples
     live = LiveReconstruction(reference, reference.sigma)
@@ -111,4 +113,6 @@ def test_live_reconstruction_fuses_new_samples_only(reference, plan):
     assert live.fused == len(half)
     estimate, report = live.update(s)
     assert live.fused == len(s) and report.samples == len(s)
-    np.testing.assert_allclose(estimate.theta, path.estimate.theta, rtol=1e-6, atol=1e-9)
+    once = KalmanReconstructor(reference.model, reference.sigma).update(s.t, s.x, s.y, s.u, s.v)
+    np.testing.assert_allclose(estimate.theta, once.estimate.theta, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(estimate.state, once.estimate.state, rtol=1e-6, atol=1e-9)

@@ -147,7 +147,7 @@ def test_context_chooses_the_temporal_model_and_the_plan_states_its_error():
     spec.flow.period = 10.0  # the double gyre's, given by the user
     ctx = build_reference(spec, flow=DoubleGyre(nx=30, ny=15, dt=0.1))
     assert isinstance(ctx.model, SpectralModel) and ctx.model.period_ == 10.0
-    assert ctx.model.cross_validation_.estimation is not None  # sized for the straight path
+    assert ctx.model.cross_validation_.estimation is not None  # sized for a typical path
     plan = plan_mission(spec, context=ctx)
     model = plan.selection["temporal_model"]
     assert model["kind"] == "spectral" and model["floor"] == pytest.approx(ctx.model.floor_)

@@ -134,8 +134,8 @@ def fit_temporal_model(
     part of the unknowns' estimate from a sampling ``design`` ``(t, x, y)`` with measurement
     ``noise`` sigma (:func:`_estimation_by_size`), so modes and frequencies finer than the
     noise lets the samples resolve are not used. ``noise`` defaults to the package's 1 % of
-    the velocity RMS, ``design`` to :func:`default_design` (the planner passes the straight
-    path from start to goal).
+    the velocity RMS, ``design`` to :func:`default_design`: with both defaults the model
+    depends on the flow only (what :mod:`dcs_gcs.analysis` uses).
     Returns a :class:`SpectralModel` or a :class:`PersistenceModel` with ``warnings_`` and
     ``cross_validation_`` set.
     """

@@ -246,7 +246,11 @@ class WaypointSelector:
             expected_error=expected,
             pod_floor=problem.pod_floor,
             noise=problem.noise,
-            trials=len(trial_errors) if trial_errors is not None else 1,
+            trials=(
+                len(trial_errors)
+                if trial_errors is not None
+                else (self.trials if method.randomised else 1)
+            ),
             trial_errors=trial_errors,
             seconds=time.perf_counter() - start,
             seed=int(self.seed),
