@@ -1,5 +1,7 @@
 """Flow figures: the reusable background, waypoints, per-trial errors, the PNG."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -65,7 +67,8 @@ def test_plot_selection_with_trials_writes_a_png(gyre, tmp_path):
 
 def test_plot_selection_without_trials_has_one_map(gyre):
     flow, snaps = gyre
-    sel = select_waypoints(snaps, 2, "qr")
-    fig = plot_selection(flow, sel)
+    sel = select_waypoints(snaps, 2, "qr", certify=False)
+    assert sel.trial_errors.size == 2  # the pivoted set and its guard: drawn as trials
+    fig = plot_selection(flow, replace(sel, trial_errors=None))
     maps = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
     assert len(maps) == 1 and "qr: m = 2" in maps[0].get_title()
