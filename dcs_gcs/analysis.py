@@ -327,6 +327,11 @@ class FlightReview:
             "t0": self.t0,
             "time_origin": self.time_origin,
             "figures": list(self.figures),
+            # the flown samples' predicted error (floor and bias included), the sampled
+            # window's figures and the warnings (dcs_gcs.reconstruct.diagnostics)
+            "predicted": None if self.report is None else self.report.predicted,
+            "window": None if self.report is None else self.report.window,
+            "warnings": [] if self.report is None else [w.to_dict() for w in self.report.warnings],
         }
 
 

@@ -310,6 +310,9 @@ def _review_text(r: Any) -> str:
         f"({r.planned_error / r.floor:.2f}x floor)",
         f"noise sigma {r.sigma:.3g} ({r.noise_source})",
     ]
+    if r.report is not None:  # the flown samples' figures over the record and the window
+        lines.append(f"flown: {r.report.describe()}")
+        lines += [f"warning: {w.message}" for w in r.report.warnings]
     if r.offset_mean is not None:
         lines.append(
             f"track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"

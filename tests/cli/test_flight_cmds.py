@@ -93,6 +93,12 @@ def test_reconstruct_from_the_log(flown, capsys):
     # a short path in one corner sees little of the field: as well as the planned path does
     assert r["samples"] > 100 and 0 < r["floor"] <= r["error"] < 1.5 * r["planned"]["error"]
     assert r["offset"]["max"] < 10.0 and r["time_origin"] == 0.0
+    # the flown error next to what the estimate predicts of itself (for the 1 % noise it
+    # assumes: this SITL's sensor adds none, so no more than that), and the sampled window
+    assert r["floor"] <= r["predicted"] and r["error"] <= 1.5 * r["predicted"]
+    assert r["window"]["span"][0] < r["window"]["span"][1] and isinstance(r["warnings"], list)
+    code, text, _ = run(capsys, "reconstruct", flown / "flight.tlog", "--plan", flown)
+    assert code == 0 and "flown: error" in text and "sampled window" in text
     for name in ("reconstruction.png", "error.png", "comparison.png"):
         assert (flown / "figs" / name).read_bytes()[:4] == b"\x89PNG"
 
