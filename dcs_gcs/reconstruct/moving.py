@@ -34,7 +34,7 @@ from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import Snapshots
 from dcs_gcs.reconstruct.diagnostics import ModelWarning, floor_warning, outside_warning
 from dcs_gcs.reconstruct.spline import Spline2D
-from dcs_gcs.reconstruct.temporal import SAMPLE_DT, TemporalModel
+from dcs_gcs.reconstruct.temporal import SAMPLE_DT, TemporalModel, _inv_spd
 
 OnBad = Literal["drop", "raise"]
 
@@ -633,15 +633,3 @@ class KalmanReconstructor:
             state_time=self.t_last if self.ar else None,
             used=used,
         )
-
-
-def _inv_spd(A: np.ndarray) -> np.ndarray:
-    """Inverse of a symmetric positive definite matrix (Cholesky; eigen fallback)."""
-    try:
-        L = np.linalg.cholesky(A)
-    except np.linalg.LinAlgError:
-        w, V = np.linalg.eigh((A + A.T) / 2)
-        w = np.maximum(w, w.max() * 1e-14)
-        return (V / w) @ V.T
-    Linv = np.linalg.solve(L, np.eye(A.shape[0]))
-    return Linv.T @ Linv

@@ -29,12 +29,7 @@ import numpy as np
 from dcs_gcs.flow import Snapshots
 from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct.frequencies import fit_amplitudes
-from dcs_gcs.reconstruct.temporal import (
-    SAMPLE_DT,
-    TemporalModel,
-    _mx_column,
-    trapezoid_weights_casadi,
-)
+from dcs_gcs.reconstruct.temporal import SAMPLE_DT, TemporalModel, _mx_column
 
 
 class SpectralModel(TemporalModel):
@@ -172,19 +167,9 @@ class PersistenceModel(TemporalModel):
         if e == 0:
             return ca.MX(0)
         N = t.shape[0]
-        w = trapezoid_weights_casadi(t) if weights is None else _mx_column(weights)
-        rr = self.r_
-        b = self.bounds_
-        pts = ca.horzcat(ca.fmin(ca.fmax(x, b.xmin), b.xmax), ca.fmin(ca.fmax(y, b.ymin), b.ymax))
-        vals = self._spline_function().map(N)(pts.T).T
-        inflate = max(sample_dt, 2.0 * self.residual_time_)
-        M = 0
-        for k, offset in enumerate((0, rr)):
-            phi = vals[:, offset : offset + rr]
-            wk = w / (sigma**2 * sample_dt + inflate * ca.fmax(vals[:, 2 * rr + k], 0))
-            M = M + ca.mtimes((phi * ca.repmat(wk, 1, rr)).T, phi)
-        A = M + ca.diag(ca.DM(self.prior_precision_))
-        tr = ca.trace(ca.solve(A, ca.DM.eye(rr)))
+        A = self._information_expr(t, x, y, sigma, weights, sample_dt)
+        A = A + ca.diag(ca.DM(self.prior_precision_))
+        tr = ca.trace(ca.solve(A, ca.DM.eye(self.r_)))
         within = _within_window(t[N - 1] - t[0], self.coefficient_time_, ca)
         var = ca.dot(ca.DM(self.coefficient_residual_), within)
         return ca.sqrt((tr + self.tail_energy_ + var) / e)

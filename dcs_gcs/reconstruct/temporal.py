@@ -490,6 +490,16 @@ class TemporalModel:
             from dcs_gcs.reconstruct.expected_error import expected_error_function
 
             return expected_error_function(self, N, sigma, sample_dt)(ca.vertcat(t, x, y))
+        A = self._information_expr(t, x, y, sigma, weights, sample_dt)
+        A = A + ca.diag(ca.DM(self.prior_precision_))
+        tr = ca.trace(ca.solve(A, ca.DM(self.metric_)))
+        return ca.sqrt(tr / self.fluctuation_energy_ + self.floor_**2)
+
+    def _information_expr(self, t, x, y, sigma: float, weights, sample_dt: float):
+        """:meth:`information` as a CasADi MX expression of (N, 1) columns ``t, x, y``."""
+        import casadi as ca
+
+        N = t.shape[0]
         w = trapezoid_weights_casadi(t) if weights is None else _mx_column(weights)
         rr = self.r_
         b = self.bounds_
@@ -506,9 +516,7 @@ class TemporalModel:
             s2 = ca.fmax(vals[:, 2 * rr + k], 0)
             wk = w / (sigma**2 * sample_dt + inflate * s2)
             M = M + ca.mtimes((Z * ca.repmat(wk, 1, self.n_params_)).T, Z)
-        A = M + ca.diag(ca.DM(self.prior_precision_))
-        tr = ca.trace(ca.solve(A, ca.DM(self.metric_)))
-        return ca.sqrt(tr / self.fluctuation_energy_ + self.floor_**2)
+        return M
 
     #: E's CasADi expression has exact hand-derived derivatives
     #: (:mod:`~dcs_gcs.reconstruct.expected_error`); False: CasADi's AD of the expression.

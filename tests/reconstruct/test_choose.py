@@ -2,6 +2,7 @@
 
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -141,6 +142,9 @@ def test_short_record_fits_only_what_it_can_determine():
     assert model.cost_window_ == "sampled"
     assert model.expected_error(t, x, y, sigma) == pytest.approx(parts["window"]["total"])
     assert parts["window"]["total"] < parts["record"]["total"]
+    z = ca.MX.sym("z", 150)  # the NLP's E: the same, the window being the path's span
+    e = ca.Function("E", [z], [model.expected_error_expr(z[:50], z[50:100], z[100:], sigma)])
+    assert float(e(np.r_[t, x, y])) == pytest.approx(parts["window"]["total"], rel=1e-10)
     u, v = flow.velocity(x, y, t)
     est = reconstruct_batch(model, t, x, y, u, v, sigma=sigma, ridge=True)
     assert np.all(np.isfinite(est.theta))
