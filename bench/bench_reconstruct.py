@@ -3,7 +3,8 @@
 Run: ``python bench/bench_reconstruct.py [--quick]``. For three flows (the double gyre, the
 multi-gyre and the quasi-periodic flow with land) both models are fitted to the same snapshots
 and POD, the planner plans the default mission with each (E from that model), and the field is
-reconstructed from samples along each plan every 0.01 flow time with 1 % noise. The current
+reconstructed from samples along each plan every 0.01 flow time with 1 % noise (the measured
+error is the RMS over five seeded noise draws: E and the prediction are expectations). The current
 model is the harmonic model as the planner used it before: its default size (target floor
 1e-2), the ridge estimate weighing the noise only, and E its noise part only (as printed by
 the planner then); the data's own is :func:`~dcs_gcs.reconstruct.fit_temporal_model` with E and
@@ -37,6 +38,8 @@ from dcs_gcs.reconstruct.temporal import SAMPLE_DT
 from dcs_gcs.spec import MissionSpec
 
 FLOWS = ("double-gyre", "multi-gyre", "quasi-periodic")
+#: Noise draws the measured error is the RMS of (the prediction is an expectation).
+DRAWS = 5
 
 
 def true_field(flow, snaps) -> np.ndarray:
@@ -84,18 +87,23 @@ def run_flow(name: str, quick: bool) -> list[dict]:
         t_plan = time.perf_counter() - t0
         t, pos, _ = plan.trajectory.sample(SAMPLE_DT)
         x, y = pos[:, 0], pos[:, 1]
-        u, v = flow.velocity(x, y, t)
+        u0, v0 = flow.velocity(x, y, t)
         sigma = ctx.sigma
-        rng = np.random.default_rng(0)
-        u = u + sigma * rng.standard_normal(t.size)
-        v = v + sigma * rng.standard_normal(t.size)
         m = ctx.model
-        est = reconstruct_batch(m, t, x, y, u, v, sigma=sigma, ridge=True)
-        rep = est.report(snaps)
-        kf = KalmanReconstructor(m, sigma).update(t, x, y, u, v).estimate
-        Xh = est.field(snaps.t)
         inside = (snaps.t >= t[0]) & (snaps.t <= t[-1])
-        err = relative(Xh, X)
+        errors, window = [], []
+        for seed in range(DRAWS):  # the prediction is an expectation: several noise draws
+            rng = np.random.default_rng(seed)
+            u = u0 + sigma * rng.standard_normal(t.size)
+            v = v0 + sigma * rng.standard_normal(t.size)
+            est = reconstruct_batch(m, t, x, y, u, v, sigma=sigma, ridge=True)
+            Xh = est.field(snaps.t)
+            errors.append(relative(Xh, X))
+            window.append(relative(Xh, X, inside))
+            if seed == 0:
+                rep = est.report(snaps)
+                kf = KalmanReconstructor(m, sigma).update(t, x, y, u, v).estimate
+        err = float(np.sqrt(np.mean(np.square(errors))))
         rows.append(
             {
                 "flow": name,
@@ -107,7 +115,8 @@ def run_flow(name: str, quick: bool) -> list[dict]:
                 "plan_s": t_plan,
                 "E": plan.costs["E"],
                 "error": err,
-                "window_error": relative(Xh, X, inside),
+                "window_error": float(np.sqrt(np.mean(np.square(window)))),
+                "first_draw": errors[0],
                 "kalman": relative(kf.field(snaps.t), X),
                 "predicted": rep.predicted,
                 "floor": m.floor_,
@@ -170,7 +179,8 @@ def main() -> None:
             print(f"  {r['model']}: {r['describe']}")
             print(
                 f"    fit {r['fit_s']:.2f} s, plan {r['plan_s']:.1f} s, path [{a:.3g}, {b:.3g}]; "
-                f"error {r['error']:.4f} (window {r['window_error']:.4f}, Kalman {r['kalman']:.4f})"
+                f"error {r['error']:.4f} (RMS of {DRAWS} draws, the first {r['first_draw']:.4f}"
+                f"; window {r['window_error']:.4f}; Kalman, first draw {r['kalman']:.4f})"
                 f"; E {r['E']:.4f} ({r['E'] / r['error']:.2f}x), predicted {r['predicted']:.4f} "
                 f"({r['predicted'] / r['error']:.2f}x); model floor {r['floor']:.3g}, POD floor "
                 f"of r = {r['r']} {r['pod_floor']:.3g} (error {r['error'] / r['pod_floor']:.2f}x)"

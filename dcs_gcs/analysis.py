@@ -16,8 +16,8 @@ with one rule for each step:
 - **temporal model**: :func:`temporal_model` is the one place that chooses and fits it:
   :func:`~dcs_gcs.reconstruct.fit_temporal_model`, the flow's own frequencies (or the
   harmonics of the spec's ``[flow] period``, else of ``flow.period``) sized by
-  cross-validation and the noise of 1 % along a default path, so it depends on the flow
-  only;
+  cross-validation and the noise part of 1 % noise along the mission's straight path from
+  start to goal (:func:`straight_design`; not the spec's noise or seed);
 - **noise**: :func:`noise_sigma`: the noise the sensor reports (WIND_COV ``var_horiz``, when
   positive), else the spec's ``planner.noise``, else :data:`DEFAULT_NOISE` (1 %) of the
   reference's RMS velocity.
@@ -114,12 +114,34 @@ def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
 
 
 def temporal_model(
-    pod: POD, snapshots: Snapshots, flow: FlowField, period: float | None = None
+    pod: POD,
+    snapshots: Snapshots,
+    flow: FlowField,
+    period: float | None = None,
+    design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> TemporalModel:
     """The temporal model of the POD coefficients of ``snapshots``: the one place that
     chooses it (everything else takes the model this returns). ``period`` (the spec's
-    ``[flow] period``, what the user knows of the flow) overrides the flow's own."""
-    return fit_temporal_model(pod, snapshots, period if period is not None else flow.period)
+    ``[flow] period``, what the user knows of the flow) overrides the flow's own; ``design``
+    is the path it is sized for (default: a crossing of the domain)."""
+    return fit_temporal_model(
+        pod, snapshots, period if period is not None else flow.period, design=design
+    )
+
+
+def straight_design(spec: MissionSpec, dt: float = SAMPLE_DT) -> tuple[np.ndarray, ...] | None:
+    """Samples ``(t, x, y)`` every ``dt`` along the straight line from the spec's start to its
+    goal at half ``v_max``, from ``t0``: the path the temporal model is sized for before any
+    is planned (a mission's length sets how fine a model its samples can determine); None
+    while start, goal or ``v_max`` are not set (not yet fitted to the flow)."""
+    t = spec.trajectory
+    if t.start is None or t.goal is None or not t.v_max:
+        return None
+    a, b = np.asarray(t.start, float), np.asarray(t.goal, float)
+    duration = max(float(np.linalg.norm(b - a)) / (0.5 * t.v_max), dt)
+    s = np.linspace(0.0, 1.0, max(int(duration / dt), 2))
+    xy = a + s[:, None] * (b - a)
+    return t.t0 + s * duration, xy[:, 0], xy[:, 1]
 
 
 def noise_sigma(
@@ -160,6 +182,7 @@ class Reference:
             noise=p.noise,
             modes=p.modes or 2 * p.m,
             period=spec.flow.period,
+            design=straight_design(spec),
             progress=progress,
         )
 
@@ -171,17 +194,18 @@ class Reference:
         noise: float = 0.0,
         modes: int = 0,
         period: float | None = None,
+        design: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
         progress: ProgressFn | None = None,
     ) -> Reference:
         """Sample ``flow`` on its grid, fit the POD (:func:`fit_pod` with ``modes``) and the
-        temporal model (:func:`temporal_model`, the spec's ``period`` if known); ``noise``
-        is ``planner.noise``."""
+        temporal model (:func:`temporal_model` with ``period`` and ``design``); ``noise`` is
+        ``planner.noise``."""
         report(progress, 0, 3, "sampling the reference flow")
         snapshots = sample(flow)
         report(progress, 1, 3, "POD of the reference")
         pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
-        model = temporal_model(pod, snapshots, flow, period)
+        model = temporal_model(pod, snapshots, flow, period, design)
         report(progress, 3, 3, "reference ready")
         return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
 
