@@ -66,6 +66,14 @@ DEFAULT_NOISE = 0.01
 NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
 #: Figures :func:`review_flight` writes.
 FIGURES = ("reconstruction.png", "error.png", "comparison.png")
+#: A flight whose samples cover less of the planned time span than this was cut short: its
+#: reconstruction is not the plan's (:func:`flight_warnings`).
+MIN_COVERAGE = 0.9
+#: More of a flight's samples than this outside the planned time span: a clock mismatch.
+MAX_OUTSIDE = 0.25
+#: The most samples the planned path of a review is sampled at (a long plan at a flight's
+#: sampling rate is sampled more coarsely).
+MAX_PATH_SAMPLES = 100_000
 
 TemporalModel = HarmonicModel
 
@@ -259,7 +267,8 @@ class FlightData(Protocol):
     """What :func:`review_flight` needs of a flight (as
     :func:`dcs_gcs.link.flight_log.read_flight` reads it from a log): the flow ``samples``
     in flow time, the ``track`` in plan-aligned time, the sensor's reported ``noise``
-    (domain velocity units, 0 if none), and the clock mapping used (``t0``, ``time_origin``)."""
+    (domain velocity units, 0 if none), and the clock mapping used (``t0``, ``time_origin``);
+    optionally ``dropped`` samples and ``rejected`` messages left out, for the warnings."""
 
     samples: FlowSamples
     track: Track
@@ -277,7 +286,9 @@ class FlightReview:
     (domain velocity units) and ``noise_source`` where it came from (:data:`NOISE_SOURCES`);
     ``figures`` written PNG paths; ``report`` / ``planned_report`` the two
     :class:`~dcs_gcs.reconstruct.ReconstructionReport`; ``estimate`` the flown samples'
-    :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display).
+    :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display); ``coverage`` the
+    fraction of the planned time span the samples cover; ``warnings`` why a figure may not be
+    trusted (:func:`flight_warnings`).
     """
 
     samples: int
@@ -296,6 +307,8 @@ class FlightReview:
     report: Any = None
     planned_report: Any = None
     estimate: Any = None
+    coverage: float = 1.0
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ratio(self) -> float:
@@ -318,8 +331,55 @@ class FlightReview:
             "noise_source": self.noise_source,
             "t0": self.t0,
             "time_origin": self.time_origin,
+            "coverage": self.coverage,
+            "warnings": list(self.warnings),
             "figures": list(self.figures),
         }
+
+
+def coverage(plan: Plan, t: np.ndarray) -> float:
+    """The fraction of the plan's time span that samples at flow times ``t`` cover (from the
+    first to the last of them within the span)."""
+    t0, t1 = float(plan.trajectory.t[0]), float(plan.trajectory.t[-1])
+    inside = t[(t >= t0) & (t <= t1)]
+    return float((inside.max() - inside.min()) / (t1 - t0)) if inside.size > 1 else 0.0
+
+
+def flight_warnings(plan: Plan, flight: FlightData, review: FlightReview) -> list[str]:
+    """Why the figures of ``review`` may not be what they seem: a flight cut short (samples
+    covering less than :data:`MIN_COVERAGE` of the planned time span), samples outside the
+    planned span (a clock mismatch: ``--t0``, ``--time-origin``), samples or messages left out
+    (no position fix; values that cannot be real)."""
+    out = []
+    t = np.asarray(flight.samples.t, dtype=float)
+    t0, t1 = float(plan.trajectory.t[0]), float(plan.trajectory.t[-1])
+    if review.coverage < MIN_COVERAGE:
+        text = (
+            f"the samples cover {100 * review.coverage:.0f} % of the planned time span "
+            f"(flow time {t.min():.4g} to {t.max():.4g}, the plan {t0:.4g} to {t1:.4g}): "
+            "a flight cut short"
+        )
+        if review.floor > 0:
+            text += (
+                f", whose error ({review.ratio:.3g}x the floor) is not the plan's "
+                f"({review.planned_error / review.floor:.3g}x)"
+            )
+        out.append(text)
+    outside = int(np.count_nonzero((t < t0) | (t > t1)))
+    if outside > MAX_OUTSIDE * t.size:
+        out.append(
+            f"{outside} of {t.size} samples lie outside the planned time span "
+            f"({t0:.4g} to {t1:.4g}): check the clock (--t0, --time-origin)"
+        )
+    dropped, rejected = getattr(flight, "dropped", 0), getattr(flight, "rejected", 0)
+    if dropped:
+        out.append(f"{dropped} flow samples without a position fix were left out")
+    if rejected:
+        out.append(
+            f"{rejected} messages with values that cannot be real (not finite, latitude or "
+            "longitude out of range) were left out"
+        )
+    return out
 
 
 def review_flight(
@@ -343,7 +403,8 @@ def review_flight(
     est_f = ref.estimate(flown, sigma)
     rep_f = est_f.report(ref.snapshots)
     dt = float(np.median(np.diff(flown.t))) if len(flown) > 1 else SAMPLE_DT
-    planned = reconstruct_path(plan, ref, max(dt, 1e-3), sigma)
+    dt = max(dt, 1e-3, plan.trajectory.duration / MAX_PATH_SAMPLES)
+    planned = reconstruct_path(plan, ref, dt, sigma)
     report(progress, 2, 4, "track offset")
     t_off, dist = track_offset(plan, flight.track)
     review = FlightReview(
@@ -362,7 +423,9 @@ def review_flight(
         report=rep_f,
         planned_report=planned.report,
         estimate=est_f,
+        coverage=coverage(plan, np.asarray(flown.t, dtype=float)),
     )
+    review.warnings = flight_warnings(plan, flight, review)
     if outdir is not None:
         report(progress, 3, 4, "figures")
         review.figures = _write_figures(

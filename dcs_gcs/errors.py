@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
+from typing import Any
+
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel, _SHOWN.maxstring, _SHOWN.maxlong, _SHOWN.maxother = 2, 60, 40, 60
+_SHOWN.maxtuple = _SHOWN.maxlist = _SHOWN.maxdict = _SHOWN.maxset = 4
 
 
 class DcsError(Exception):
@@ -35,6 +41,17 @@ class Cancelled(DcsError):
     """Raised by a progress callback to abort long work (the TUI's cancel key)."""
 
     exit_code = 130
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` for an error message, cut short: at most a few items of a list and two
+    levels of nesting (a hostile value of any size or depth shows in one short line)."""
+    if isinstance(value, int) and value.bit_length() > 128:
+        return f"an integer of about {round(value.bit_length() * 0.30103)} digits"
+    try:
+        return _SHOWN.repr(value)
+    except Exception:  # a value whose own repr fails shows as its type
+        return f"a {type(value).__name__}"
 
 
 def make_directory(path: str | Path) -> Path:

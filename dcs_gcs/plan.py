@@ -9,26 +9,40 @@ to it.
 Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
 ``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
 costs read as unknown.
+
+Reading checks every value a later stage uses (:meth:`Plan.from_dict`): types, shapes,
+finite numbers, an ``order`` that is a permutation, strictly increasing times, and positions,
+speeds and times a vehicle on Earth can have (:data:`MAX_DISTANCE`, :data:`MAX_SPEED`,
+:data:`MAX_DURATION`); an error names the file and the key. The file itself is strict JSON
+(:mod:`dcs_gcs.jsonfile`); writing turns non-finite numbers into null.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import typing
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dcs_gcs import __version__
-from dcs_gcs.errors import SpecError
-from dcs_gcs.spec import MissionSpec
+from dcs_gcs import __version__, jsonfile
+from dcs_gcs.errors import SpecError, shown
+from dcs_gcs.spec import MissionSpec, read_typed, type_problem
 
 SCHEMA_VERSION = 2
 #: Versions :meth:`Plan.from_dict` reads.
 READABLE_VERSIONS = (1, 2)
+#: The farthest a plan's point may be from the geo origin (m): half the Earth's circumference.
+MAX_DISTANCE = 2.0e7
+#: The largest ground speed a plan may have at a node (m/s).
+MAX_SPEED = 1.0e4
+#: The longest a plan's trajectory may last (s): 11.6 days.
+MAX_DURATION = 1.0e6
+#: The most trajectory nodes a plan may have (the spec's limits give at most 1261).
+MAX_NODES = 100_000
 
 
 @dataclass
@@ -258,55 +272,67 @@ class Plan:
             "trajectory": self.trajectory.to_dict(),
             "costs": self.costs.to_dict(),
             "orderings": [o.to_dict() for o in self.orderings],
-            "selection": _jsonable(self.selection),
-            "solver": _jsonable(self.solver),
+            "selection": jsonfile.plain(self.selection),
+            "solver": jsonfile.plain(self.solver),
             "seconds": float(self.seconds),
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "plan") -> Plan:
-        if not isinstance(data, dict):
-            raise SpecError(f"{where}: expected a JSON object")
+        """Read a plan (:meth:`to_dict`'s layout), checking every value (module docstring);
+        a :class:`SpecError` naming ``where`` and the key otherwise. Keys it does not know
+        are ignored."""
+        r = _Reader(where)
+        data = r.table(data, "(file)")
         version = data.get("schema_version")
         if version not in READABLE_VERSIONS or isinstance(version, bool):
             raise SpecError(
-                f"{where}: schema_version {version!r} is not supported "
+                f"{where}: schema_version {shown(version)} is not supported "
                 f"(expected one of {', '.join(map(str, READABLE_VERSIONS))})"
             )
-        try:
-            return cls(
-                spec=MissionSpec.from_dict(data["spec"], where=f"{where}: spec"),
-                waypoints=data["waypoints"],
-                indices=data["indices"],
-                order=[int(i) for i in data["order"]],
-                trajectory=Trajectory.from_dict(data["trajectory"]),
-                costs=Costs.of(data["costs"]),
-                orderings=[OrderingResult.from_dict(o, version) for o in data.get("orderings", [])],
-                selection=data.get("selection", {}),
-                solver=data.get("solver", {}),
-                seconds=float(data.get("seconds", 0.0)),
-            )
-        except KeyError as exc:
-            raise SpecError(f"{where}: missing field {exc}") from None
-        except (TypeError, ValueError) as exc:
-            raise SpecError(f"{where}: malformed plan ({exc})") from None
+        spec = MissionSpec.from_dict(r.need(data, "spec"), where=f"{where}: spec")
+        waypoints = r.array(r.need(data, "waypoints"), "waypoints", columns=2, min_rows=1)
+        m = waypoints.shape[0]
+        indices = r.array(r.need(data, "indices"), "indices", kind=int, rows=m, low=0)
+        order = r.permutation(r.need(data, "order"), "order", m)
+        trajectory = r.trajectory(r.need(data, "trajectory"), m, spec)
+        costs = r.costs(r.need(data, "costs"), "costs")
+        raw_orderings = data.get("orderings", [])
+        if not isinstance(raw_orderings, list):
+            r.fail("orderings", "a list", raw_orderings)
+        orderings = [
+            r.ordering(o, f"orderings[{i}]", m, version) for i, o in enumerate(raw_orderings)
+        ]
+        selection = r.table(data.get("selection", {}), "selection")
+        for key, hint in SELECTION_KEYS.items():
+            if key in selection:
+                selection[key] = r.typed(selection[key], hint, f"selection.{key}")
+        solver = r.table(data.get("solver", {}), "solver")
+        seconds = r.typed(data.get("seconds", 0.0), float, "seconds")
+        return cls(
+            spec=spec,
+            waypoints=waypoints,
+            indices=indices,
+            order=order,
+            trajectory=trajectory,
+            costs=costs,
+            orderings=orderings,
+            selection=selection,
+            solver=solver,
+            seconds=seconds,
+        )
 
     def save(self, path: str | Path) -> None:
-        """Write the plan as JSON, creating the parent directories."""
+        """Write the plan as JSON (non-finite numbers as null), creating the parent
+        directories."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
+        jsonfile.write(path, self.to_dict(), indent=1)
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise SpecError(f"{path}: no such file") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SpecError(f"{path}: not valid JSON ({exc})") from None
-        return cls.from_dict(data, where=str(path))
+        """Read and check a plan file (strict JSON, :meth:`from_dict`)."""
+        return cls.from_dict(jsonfile.read(path, SpecError), where=str(path))
 
 
 def track_offset(plan: Plan, track: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -322,14 +348,143 @@ def track_offset(plan: Plan, track: Any) -> tuple[np.ndarray, np.ndarray]:
     return t[inside], dist * plan.spec.geo.length_scale
 
 
-def _jsonable(value: Any) -> Any:
-    """Numpy scalars and arrays inside nested dicts/lists as plain JSON values."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+#: Keys of a plan's ``selection`` that the front ends read, and their types.
+SELECTION_KEYS: dict[str, Any] = {
+    "method": str,
+    "error": float | None,
+    "pod_floor": float | None,
+    "expected_error": float | None,
+    "trial_errors": list[float | None] | None,
+}
+
+
+class _Reader:
+    """The checks of :meth:`Plan.from_dict`: each raises a :class:`SpecError` naming the file
+    and the key."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def fail(self, key: str, what: str, value: Any) -> typing.NoReturn:
+        raise SpecError(f"{self.where}: {key} must be {what}, got {shown(value)}")
+
+    def table(self, value: Any, key: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            self.fail(key, "an object", value)
+        return dict(value)
+
+    def need(self, table: dict[str, Any], key: str, prefix: str = "") -> Any:
+        if key not in table:
+            raise SpecError(f"{self.where}: missing field '{prefix}{key}'")
+        return table[key]
+
+    def typed(self, value: Any, hint: Any, key: str) -> Any:
+        """``value`` as type ``hint`` (:func:`dcs_gcs.spec.read_typed`: finite numbers)."""
+        try:
+            return read_typed(value, hint)
+        except ValueError as exc:
+            raise SpecError(f"{self.where}: {key}: {type_problem(exc, hint, value)}") from None
+
+    def array(
+        self,
+        value: Any,
+        key: str,
+        *,
+        columns: int | None = None,
+        kind: type = float,
+        rows: int | None = None,
+        min_rows: int = 0,
+        low: float | None = None,
+    ) -> np.ndarray:
+        """A list of ``kind`` (``columns`` None) or of lists of ``columns`` of them, with
+        ``rows`` (or at least ``min_rows``) entries, each finite and >= ``low``."""
+        what = "finite numbers" if kind is float else "integers"
+        if columns is not None:
+            what = f"rows of {columns} {what}"
+        if rows is not None:
+            what = f"a list of {rows} {what}"
+        else:
+            what = f"a list of at least {min_rows} {what}" if min_rows else f"a list of {what}"
+        if not isinstance(value, list) or len(value) > MAX_NODES:
+            self.fail(key, what, value)
+        if (rows is not None and len(value) != rows) or len(value) < min_rows:
+            self.fail(key, what, value)
+        flat = value
+        if columns is not None:
+            if not all(isinstance(row, list) and len(row) == columns for row in value):
+                self.fail(key, what, value)
+            flat = [v for row in value for v in row]
+        numbers = (int, float) if kind is float else (int,)
+        if not all(type(v) in numbers for v in flat):  # bools and strings are not numbers
+            self.fail(key, what, value)
+        try:
+            out = np.array(flat, dtype=kind)
+        except OverflowError:
+            self.fail(key, what, value)
+        if kind is float and not np.all(np.isfinite(out)):
+            self.fail(key, what, value)
+        if kind is int and flat and max(abs(v) for v in flat) > MAX_NODES:
+            self.fail(key, f"{what} of at most {MAX_NODES}", value)
+        if low is not None and out.size and out.min() < low:
+            self.fail(key, f"{what}, each >= {low:g}", value)
+        return out.reshape(-1, columns) if columns is not None else out
+
+    def permutation(self, value: Any, key: str, m: int) -> list[int]:
+        order = self.array(value, key, kind=int, rows=m)
+        if sorted(order.tolist()) != list(range(m)):
+            self.fail(key, f"a permutation of 0..{m - 1} (the waypoints' indices)", value)
+        return order.tolist()
+
+    def trajectory(self, value: Any, m: int, spec: MissionSpec) -> Trajectory:
+        data = self.table(value, "trajectory")
+        need = {k: self.need(data, k, "trajectory.") for k in ("t", "xy", "velocity")}
+        t = self.array(need["t"], "trajectory.t", min_rows=2)
+        n = t.size
+        xy = self.array(need["xy"], "trajectory.xy", columns=2, rows=n)
+        velocity = self.array(need["velocity"], "trajectory.velocity", columns=2, rows=n)
+        if not np.all(np.diff(t) > 0):
+            self.fail("trajectory.t", "strictly increasing times", need["t"])
+        geo = spec.geo
+        if geo.to_seconds(t[-1] - t[0]) > MAX_DURATION:
+            self.fail("trajectory.t", f"a span of at most {MAX_DURATION:g} s", need["t"])
+        if np.abs(xy).max() * geo.length_scale > MAX_DISTANCE:
+            self.fail("trajectory.xy", f"points within {MAX_DISTANCE:g} m of the origin", xy)
+        if np.abs(velocity).max() * geo.speed_scale > MAX_SPEED:
+            self.fail("trajectory.velocity", f"speeds of at most {MAX_SPEED:g} m/s", velocity)
+        raw_nodes = self.need(data, "waypoint_nodes", "trajectory.")
+        nodes = self.array(raw_nodes, "trajectory.waypoint_nodes", kind=int, rows=m + 2)
+        if nodes[0] != 0 or nodes[-1] != n - 1 or np.any(np.diff(nodes) <= 0):
+            self.fail(
+                "trajectory.waypoint_nodes",
+                f"increasing node indices from 0 to {n - 1} (start, waypoints, goal)",
+                raw_nodes,
+            )
+        return Trajectory(t, xy, velocity, nodes)
+
+    def costs(self, value: Any, key: str, version: int = SCHEMA_VERSION) -> Costs:
+        data = self.table(value, key)
+        unknown = set(data) - set(COST_KEYS)
+        if unknown:
+            raise SpecError(f"{self.where}: {key}: unknown cost {shown(sorted(unknown)[0])}")
+        return Costs(**{k: self.typed(data.get(k), float | None, f"{key}.{k}") for k in data})
+
+    def ordering(self, value: Any, key: str, m: int, version: int) -> OrderingResult:
+        data = self.table(value, key)
+        known = {f.name: f for f in fields(OrderingResult)}
+        unknown = set(data) - set(known)
+        if unknown:
+            raise SpecError(f"{self.where}: {key}: unknown field {shown(sorted(unknown)[0])}")
+        hints = typing.get_type_hints(OrderingResult)
+        values: dict[str, Any] = {}
+        for name, f in known.items():
+            if name not in data:
+                if f.default is MISSING and f.default_factory is MISSING:
+                    if name not in COST_KEYS:
+                        self.need(data, name, f"{key}.")
+                    values[name] = None  # a missing cost is unknown
+                continue
+            if name == "order":
+                values[name] = self.permutation(data[name], f"{key}.order", m)
+            else:
+                values[name] = self.typed(data[name], hints[name], f"{key}.{name}")
+        return OrderingResult.from_dict(values, version)

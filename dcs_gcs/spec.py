@@ -18,8 +18,14 @@ Each key is a dataclass field: its type hint is the type a file must give (``int
 ``X | None``), and its :func:`rule` (field metadata) the condition the value must meet, checked
 by :meth:`MissionSpec.validate`. A new key is one field with a hint and, where needed, a rule.
 
-Errors name the file and the key: ``spec.toml: planner.m must be an integer >= 1, got 0``
-(a rule) or ``spec.toml: planner.m: expected an integer, got 'x'`` (the type).
+Numbers are finite (TOML's ``nan`` and ``inf`` are refused), strings hold no control
+characters, and the counts that set a plan's time and memory have upper limits
+(:data:`LIMITS`; the README's "Bounds on inputs" gives what each costs). A spec file is at
+most :data:`MAX_FILE_BYTES`.
+
+Errors name the file and the key: ``spec.toml: planner.m must be an integer from 1 to 20,
+got 0`` (a rule) or ``spec.toml: planner.m: expected an integer, got 'x'`` (the type); a value
+shows cut short (:func:`dcs_gcs.errors.shown`), however large or deep.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from typing import Any
 
 import tomli_w
 
-from dcs_gcs.errors import SpecError
+from dcs_gcs.errors import SpecError, shown
 from dcs_gcs.flow.options import CHECKS, LoadOptions
 from dcs_gcs.geo import GeoFrame
 
@@ -66,9 +72,42 @@ def _one_of(choices: tuple[str, ...]) -> dict[str, Rule]:
     return rule(f"one of {choices}", lambda v: v in choices)
 
 
-def _at_least(low: int) -> dict[str, Rule]:
-    return rule(f"an integer >= {low}", lambda v: v >= low)
+def _count(low: int, key: str) -> dict[str, Rule]:
+    """An integer from ``low`` to ``LIMITS[key]``."""
+    high = LIMITS[key]
+    return rule(f"an integer from {low} to {high}", lambda v: low <= v <= high)
 
+
+def _between(low: float, high: float, unit: str = "") -> dict[str, Rule]:
+    unit = f" {unit}" if unit else ""
+    return rule(f"a number from {low:g} to {high:g}{unit}", lambda v: low <= v <= high)
+
+
+#: Upper limits of the counts that set a plan's time and memory (README, "Bounds on
+#: inputs"): ``m`` waypoints, ``c1`` trials, ``c2`` shuffles, ``candidates`` of the search,
+#: ``modes`` POD modes, ``nodes`` per segment, ``keep_out`` boxes, ``nlp_nodes`` the NLP's
+#: size ``(m + 1) * nodes`` (one ordering's solve time grows as its square), and
+#: ``fence_vertices`` the geofence's polygon vertices.
+LIMITS = {
+    "m": 20,
+    "c1": 1000,
+    "c2": 100,
+    "candidates": 20,
+    "modes": 100,
+    "nodes": 40,
+    "keep_out": 20,
+    "nlp_nodes": 200,
+    "fence_vertices": 1000,
+}
+#: Smallest ``mission.spacing`` (m): closer path items lie within a GNSS fix's noise.
+MIN_SPACING = 0.5
+#: Largest spec file read (bytes).
+MAX_FILE_BYTES = 2**20
+#: Longest string value (a flow file's path, a name).
+MAX_STRING = 4096
+#: Largest magnitude of any number in a spec (coordinates, times, flow parameters, limits):
+#: their squares and products stay finite, and flow times keep a resolution of 1e-4.
+MAX_MAGNITUDE = 1e12
 
 _POSITIVE = rule("a number > 0", lambda v: v > 0)
 _NON_NEGATIVE = rule("a number >= 0", lambda v: v >= 0)
@@ -98,7 +137,7 @@ class FlowSpec:
     source: str = "double-gyre"
     A: float | None = None
     epsilon: float | None = None
-    omega: float | None = None
+    omega: float | None = field(default=None, metadata=_POSITIVE)
     depth: float | None = field(default=None, metadata=_option("depth"))
     depth_method: str = field(default="nearest", metadata=_option("depth_method"))
     time: list[str] = field(default_factory=list, metadata=_option("time"))
@@ -151,15 +190,17 @@ class PlannerSpec:
     ``[xmin, xmax, ymin, ymax]`` no waypoint or path may enter.
     """
 
-    m: int = field(default=5, metadata=_at_least(1))
+    m: int = field(default=5, metadata=_count(1, "m"))
     method: str = field(default="optimal", metadata=_one_of(METHODS))
-    c1: int = field(default=20, metadata=_at_least(1))
-    c2: int = field(default=7, metadata=_at_least(1))
+    c1: int = field(default=20, metadata=_count(1, "c1"))
+    c2: int = field(default=7, metadata=_count(1, "c2"))
     ordering: str = field(default="search", metadata=_one_of(ORDERINGS))
-    candidates: int = field(default=3, metadata=_at_least(1))
-    modes: int = field(default=0, metadata=_at_least(0))
+    candidates: int = field(default=3, metadata=_count(1, "candidates"))
+    modes: int = field(default=0, metadata=_count(0, "modes"))
     noise: float = field(default=0.0, metadata=_NON_NEGATIVE)
-    seed: int = 0
+    seed: int = field(
+        default=0, metadata=rule("an integer from 0 to 2**63 - 1", lambda v: 0 <= v < 2**63)
+    )
     keep_out: list[list[float]] = field(
         default_factory=list,
         metadata=rule(
@@ -199,9 +240,7 @@ class TrajectorySpec:
     start: list[float] | None = field(default=None, metadata=_POINT)
     goal: list[float] | None = field(default=None, metadata=_POINT)
     v_max: float | None = field(default=None, metadata=_POSITIVE)
-    a_max: float | None = field(
-        default=None, metadata=rule("a number > 0", lambda v: math.isfinite(v) and v > 0)
-    )
+    a_max: float | None = field(default=None, metadata=_POSITIVE)
     rest_at_ends: bool = True
     weights: list[float] = field(
         default_factory=lambda: [1.0, 1000.0, 1.0],
@@ -212,7 +251,7 @@ class TrajectorySpec:
     )
     t0: float = 0.0
     speed_limit: str = field(default="relative", metadata=_one_of(SPEED_LIMITS))
-    nodes: int = field(default=10, metadata=_at_least(2))
+    nodes: int = field(default=10, metadata=_count(2, "nodes"))
 
 
 @dataclass
@@ -232,18 +271,18 @@ class MissionParams:
     polygon vertices.
     """
 
-    altitude: float = 10.0
-    acceptance_radius: float = field(default=2.0, metadata=_POSITIVE)
-    hold_time: float = field(default=0.0, metadata=_NON_NEGATIVE)
-    spacing: float = field(default=10.0, metadata=_POSITIVE)
+    altitude: float = field(default=10.0, metadata=_between(-1000, 100_000, "m"))
+    acceptance_radius: float = field(
+        default=2.0, metadata=rule("a number > 0 and <= 10000 m", lambda v: 0 < v <= 10_000)
+    )
+    hold_time: float = field(default=0.0, metadata=_between(0, 86_400, "s"))
+    spacing: float = field(default=10.0, metadata=_between(MIN_SPACING, 100_000, "m"))
     autopilot: str = field(default="px4", metadata=_one_of(AUTOPILOTS))
     vehicle: str = field(default="boat", metadata=_one_of(VEHICLES))
     confirm: bool = True
     fence: bool = True
-    fence_margin: float = field(
-        default=5.0, metadata=rule("a number >= 0 (metres)", lambda v: math.isfinite(v) and v >= 0)
-    )
-    fence_vertices: int = field(default=64, metadata=_at_least(3))
+    fence_margin: float = field(default=5.0, metadata=_between(0, 100_000, "m"))
+    fence_vertices: int = field(default=64, metadata=_count(3, "fence_vertices"))
 
 
 @dataclass
@@ -272,8 +311,13 @@ class MissionSpec:
             raise SpecError(f"{where}: expected a table, got {type(data).__name__}")
         unknown = set(data) - {"name", *_SECTIONS}
         if unknown:
-            raise SpecError(f"{where}: unknown key '{sorted(unknown)[0]}'")
-        kwargs: dict[str, Any] = {"name": str(data.get("name", "mission"))}
+            raise SpecError(f"{where}: unknown key '{_key(sorted(map(str, unknown))[0])}'")
+        name = data.get("name", "mission")
+        try:
+            read_typed(name, str)
+        except ValueError as exc:
+            raise SpecError(f"{where}: name: {type_problem(exc, str, name)}") from None
+        kwargs: dict[str, Any] = {"name": name}
         for section, kind in _SECTIONS.items():
             kwargs[section] = _build(kind, data.get(section, {}), f"{where}: {section}")
         spec = cls(**kwargs)
@@ -282,13 +326,25 @@ class MissionSpec:
 
     @classmethod
     def load(cls, path: str | Path) -> MissionSpec:
+        """Read and validate a spec file (at most :data:`MAX_FILE_BYTES`, UTF-8 TOML)."""
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
+            with path.open("rb") as f:
+                raw = f.read(MAX_FILE_BYTES + 1)
         except FileNotFoundError:
             raise SpecError(f"{path}: no such file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise SpecError(f"{path}: not valid TOML ({exc})") from None
+        except OSError as exc:
+            raise SpecError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        if len(raw) > MAX_FILE_BYTES:
+            raise SpecError(f"{path}: larger than {MAX_FILE_BYTES // 1024} KiB, not a spec")
+        try:
+            data = tomllib.loads(raw.decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise SpecError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+        except ValueError as exc:  # TOMLDecodeError, or an integer of > 4300 digits
+            raise SpecError(f"{path}: not valid TOML ({str(exc)[:200]})") from None
+        except RecursionError:
+            raise SpecError(f"{path}: not valid TOML (nested too deeply)") from None
         return cls.from_dict(data, where=str(path))
 
     def save(self, path: str | Path) -> None:
@@ -297,12 +353,21 @@ class MissionSpec:
     # ---------------------------------------------------------------- validation
     def validate(self, where: str = "spec") -> None:
         """Raise :class:`SpecError` naming the first value that does not have its field's type
-        or break its field's :func:`rule`."""
+        or break its field's :func:`rule` (or the rule :data:`GEO_RULES` gives it)."""
         for section in _SECTIONS:
             table = getattr(self, section)
             hints = _hints(type(table))
             for f in dataclasses.fields(table):
-                _check(getattr(table, f.name), hints[f.name], f, f"{section}.{f.name}", where)
+                found = f.metadata.get("rule") or GEO_RULES.get(f.name if section == "geo" else "")
+                key = f"{section}.{f.name}"
+                _check(getattr(table, f.name), hints[f.name], found, key, where)
+        m, nodes = self.planner.m, self.trajectory.nodes
+        if (m + 1) * nodes > LIMITS["nlp_nodes"]:
+            raise SpecError(
+                f"{where}: planner.m and trajectory.nodes: (m + 1) * nodes must be at most "
+                f"{LIMITS['nlp_nodes']} (the NLP's size), got ({m} + 1) * {nodes} = "
+                f"{(m + 1) * nodes}"
+            )
         from dcs_gcs.flow.io import BUILTIN_FLOWS
 
         options = self.flow.file_options()
@@ -312,6 +377,13 @@ class MissionSpec:
                 f"{self.flow.source!r})"
             )
 
+
+#: The rules of the geo frame's fields (:class:`~dcs_gcs.geo.GeoFrame` checks lat/lon itself).
+GEO_RULES: dict[str, Rule] = {
+    "alt": Rule("a number from -12000 to 100000 m", lambda v: -12_000 <= v <= 100_000),
+    "length_scale": Rule("a number from 0.001 to 1e+07 m", lambda v: 1e-3 <= v <= 1e7),
+    "time_scale": Rule("a number from 0.001 to 1e+07 s", lambda v: 1e-3 <= v <= 1e7),
+}
 
 _SECTIONS: dict[str, type] = {
     "flow": FlowSpec,
@@ -359,25 +431,42 @@ def _describe(hint: Any) -> str:
     return names[hint]
 
 
-def _read(value: Any, hint: Any) -> Any:
-    """``value`` (from TOML) as type ``hint``: numbers as floats; raises ValueError if it is
-    not of that type."""
+class _NotFinite(ValueError):
+    """A number that is NaN, infinite or larger than :data:`MAX_MAGNITUDE`."""
+
+
+class _BadString(ValueError):
+    """A string that is too long or holds control characters."""
+
+
+def read_typed(value: Any, hint: Any) -> Any:
+    """``value`` (from TOML) as type ``hint``: numbers as finite floats of magnitude at most
+    :data:`MAX_MAGNITUDE`, strings of at most :data:`MAX_STRING` characters without control
+    characters; raises ValueError if it is not of that type."""
     hint, optional = _optional(hint)
     if value is None and optional:
         return None
     if typing.get_origin(hint) is list:
         if not isinstance(value, list):
             raise ValueError
-        return [_read(item, typing.get_args(hint)[0]) for item in value]
+        return [read_typed(item, typing.get_args(hint)[0]) for item in value]
     if hint is bool:
         ok = isinstance(value, bool)
     elif hint is int:
         ok = _is_int(value)
     elif hint is float:
         ok = isinstance(value, int | float) and not isinstance(value, bool)
-        value = float(value) if ok else value
+        if ok:
+            try:
+                value = float(value)
+            except OverflowError:
+                raise _NotFinite from None
+            if not (math.isfinite(value) and abs(value) <= MAX_MAGNITUDE):
+                raise _NotFinite
     elif hint is str:
         ok = isinstance(value, str)
+        if ok and (len(value) > MAX_STRING or any(ord(c) < 32 or ord(c) == 127 for c in value)):
+            raise _BadString
     else:
         raise TypeError(f"spec fields of type {hint!r} are not supported")
     if not ok:
@@ -385,40 +474,59 @@ def _read(value: Any, hint: Any) -> Any:
     return value
 
 
-def _check(value: Any, hint: Any, f: dataclasses.Field, key: str, where: str) -> None:
+def _key(name: str) -> str:
+    """A key as an error shows it: as it is if it is a plain name, else quoted and cut."""
+    return name if name.isidentifier() and len(name) <= 60 else shown(name)
+
+
+def type_problem(exc: ValueError, hint: Any, value: Any) -> str:
+    """What :func:`read_typed` refused (``exc``), as an error message says it."""
+    if isinstance(exc, _NotFinite):
+        return f"expected a finite number of magnitude <= {MAX_MAGNITUDE:g}, got {shown(value)}"
+    if isinstance(exc, _BadString):
+        return (
+            f"expected a string of at most {MAX_STRING} characters without control "
+            f"characters, got {shown(value)}"
+        )
+    return f"expected {_describe(hint)}, got {shown(value)}"
+
+
+def _check(value: Any, hint: Any, found: Rule | None, key: str, where: str) -> None:
     """The field's type, then its rule; a :class:`SpecError` naming ``key`` if broken."""
-    found: Rule | None = f.metadata.get("rule")
     what = found.what if found else _describe(hint)
     try:
-        _read(value, hint)
+        read_typed(value, hint)
+    except (_NotFinite, _BadString) as exc:
+        raise SpecError(f"{where}: {key}: {type_problem(exc, hint, value)}") from None
     except ValueError:
-        raise SpecError(f"{where}: {key} must be {what}, got {value!r}") from None
+        raise SpecError(f"{where}: {key} must be {what}, got {shown(value)}") from None
     if found is None or value is None:
         return
+    if found.each and len(value) > LIMITS.get(key.rpartition(".")[2], len(value)):
+        limit = LIMITS[key.rpartition(".")[2]]
+        raise SpecError(f"{where}: {key} may have at most {limit} items, got {len(value)}")
     items = list(enumerate(value)) if found.each else [(None, value)]
     for i, item in items:
         if not found.ok(item):
             name = key if i is None else f"{key}[{i}]"
-            raise SpecError(f"{where}: {name} must be {what}, got {item!r}")
+            raise SpecError(f"{where}: {name} must be {what}, got {shown(item)}")
 
 
 def _build(kind: type, table: Any, where: str):
     """Instantiate dataclass ``kind`` from a TOML table; each value must have the type of its
     field's hint."""
     if not isinstance(table, dict):
-        raise SpecError(f"{where}: expected a table, got {table!r}")
+        raise SpecError(f"{where}: expected a table, got {shown(table)}")
     hints = _hints(kind)
     unknown = set(table) - {f.name for f in dataclasses.fields(kind)}
     if unknown:
-        raise SpecError(f"{where}.{sorted(unknown)[0]}: unknown key")
+        raise SpecError(f"{where}.{_key(sorted(map(str, unknown))[0])}: unknown key")
     values = {}
     for name, value in table.items():
         try:
-            values[name] = _read(value, hints[name])
-        except ValueError:
-            raise SpecError(
-                f"{where}.{name}: expected {_describe(hints[name])}, got {value!r}"
-            ) from None
+            values[name] = read_typed(value, hints[name])
+        except ValueError as exc:
+            raise SpecError(f"{where}.{name}: {type_problem(exc, hints[name], value)}") from None
     try:
         return kind(**values)
     except ValueError as exc:  # GeoFrame's own checks

@@ -3,6 +3,12 @@
 import os
 
 import pytest
+from hypothesis import settings
+
+# Property-based tests: no per-example deadline (timing on a shared 2-core machine is noise),
+# 100 examples each unless a test says otherwise.
+settings.register_profile("dcs", deadline=None, max_examples=100)
+settings.load_profile("dcs")
 
 # Multi-threaded BLAS on a 2-core CI machine shared with SITL child processes slows small
 # LAPACK calls 10-100x; one thread per process is faster here. Set before numpy is imported

@@ -17,7 +17,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
-FIRST_PARTY = {"dcs_gcs", "sitl", "tests", "conftest"}
+FIRST_PARTY = {"dcs_gcs", "sitl", "tests", "conftest"} | {
+    p.stem
+    for p in (ROOT / "tests").rglob("*.py")  # helpers a test imports from its folder
+}
 #: Declared but imported by no module of ours, with the reason.
 USED_INDIRECTLY = {
     "netcdf4": "xarray's engine for .nc files (xarray imports it)",

@@ -15,8 +15,8 @@ import pytest
 ROOT = Path(__file__).parents[1]
 #: The science: what the planner and the analysis are made of (and their figures).
 SCIENCE = {
-    "errors", "progress", "geo", "spec", "plan", "flow", "pod", "reconstruct", "sensing",
-    "trajectory", "ordering", "planner", "planner_process", "analysis", "sweep", "viz",
+    "errors", "progress", "jsonfile", "geo", "spec", "plan", "flow", "pod", "reconstruct",
+    "sensing", "trajectory", "ordering", "planner", "planner_process", "analysis", "sweep", "viz",
 }  # fmt: skip
 FRONT_ENDS = {"cli", "tui", "mavproxy"}
 #: Third-party libraries of the vehicle link and of the user interfaces.
@@ -25,8 +25,8 @@ UI_LIBRARIES = {"textual", "rich", "MAVProxy"}
 #: What each part may import of ours: dcs_gcs subpackages (or "sitl"); None: anything.
 ALLOWED: dict[str, set[str] | None] = {
     **{name: SCIENCE for name in SCIENCE},
-    "link": {"errors", "progress", "geo", "spec", "plan", "flow", "mission"},
-    "mission": {"errors", "geo", "spec", "plan", "flow", "sitl"},
+    "link": {"errors", "progress", "jsonfile", "geo", "spec", "plan", "flow", "mission"},
+    "mission": {"errors", "jsonfile", "geo", "spec", "plan", "flow", "sitl"},
     "cli": None,
     "tui": SCIENCE | {"link", "mission", "sitl", "tui"},
     "mavproxy": SCIENCE | {"link", "mission", "mavproxy"},

@@ -1,7 +1,10 @@
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from dcs_gcs.errors import SpecError
 from dcs_gcs.flow import Track
@@ -9,11 +12,11 @@ from dcs_gcs.plan import Costs, OrderingResult, Plan, Trajectory, track_offset
 from dcs_gcs.spec import MissionSpec
 
 
-def _trajectory() -> Trajectory:
+def _trajectory(waypoint_nodes=(0, 4, 8)) -> Trajectory:
     t = np.linspace(0.0, 2.0, 9)
     xy = np.column_stack([0.1 + 0.9 * t, 0.1 + 0.4 * np.sin(t)])
     vel = np.column_stack([np.full_like(t, 0.9), 0.4 * np.cos(t)])
-    return Trajectory(t, xy, vel, [0, 4, 8])
+    return Trajectory(t, xy, vel, list(waypoint_nodes))
 
 
 def test_hermite_is_exact_at_nodes_and_c1():
@@ -64,7 +67,7 @@ def _plan() -> Plan:
         waypoints=[[0.5, 0.5], [1.2, 0.3]],
         indices=[10, 20],
         order=[1, 0],
-        trajectory=_trajectory(),
+        trajectory=_trajectory((0, 3, 5, 8)),  # start, 2 waypoints, goal
         costs={"D": 2.0, "E": 0.1, "F": 0.5, "J": 2.15},
         selection={"method": "optimal", "error": np.float64(1e-3)},
     )
@@ -87,7 +90,9 @@ def test_plan_json_round_trip(tmp_path):
     [
         (lambda d: d.update(schema_version=99), "schema_version 99"),
         (lambda d: d.pop("trajectory"), "missing field 'trajectory'"),
-        (lambda d: d["trajectory"].update(t=[0, 0]), "malformed plan"),
+        (lambda d: d["trajectory"].update(t=[0, 0]), "trajectory.xy must be a list of 2 rows"),
+        (lambda d: d["trajectory"].update(t=[0, 0, *range(1, 8)]), "strictly increasing"),
+        (lambda d: d["trajectory"].update(t=[0.5]), "trajectory.t must be a list of at least 2"),
         (lambda d: d["spec"]["planner"].update(m=-1), "planner.m"),
     ],
 )
@@ -173,3 +178,140 @@ def test_waypoints_are_numbered_in_visiting_order():
     plan = _plan()  # order [1, 0]: the second selected waypoint is visited first
     assert plan.visit_numbers.tolist() == [2, 1]
     assert plan.order_text() == "1-2" and plan.order_text([0, 1]) == "2-1"
+
+
+# --------------------------------------------------------------------------- properties
+JSON_VALUES = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats()
+    | st.text(max_size=5)
+    | st.sampled_from([10**400, 1e308, -1, 0, 2, 1e7]),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=3), inner, max_size=2)
+    ),
+    max_leaves=10,
+)
+
+
+def _paths(tree, prefix=()):
+    out = []
+    items = (
+        tree.items()
+        if isinstance(tree, dict)
+        else enumerate(tree)
+        if isinstance(tree, list)
+        else []
+    )
+    for k, v in items:
+        out.append((*prefix, k))
+        out += _paths(v, (*prefix, k))
+    return out
+
+
+PLAN_DICT = _plan().to_dict()
+PLAN_PATHS = [p for p in _paths(PLAN_DICT) if p[0] != "spec"]  # the spec: tests/test_spec.py
+
+
+@st.composite
+def plan_dicts(draw):
+    data = json.loads(json.dumps(PLAN_DICT))
+    for path in draw(st.lists(st.sampled_from(PLAN_PATHS), min_size=1, max_size=3)):
+        node = data
+        try:
+            for k in path[:-1]:
+                node = node[k]
+            if draw(st.integers(0, 9)) == 0 and isinstance(node, dict):
+                node.pop(path[-1], None)
+            else:
+                node[path[-1]] = draw(JSON_VALUES)
+        except (KeyError, IndexError, TypeError):
+            continue
+    return data
+
+
+@given(plan_dicts())
+def test_any_plan_is_consistent_or_an_error_naming_the_key(data):
+    try:
+        plan = Plan.from_dict(data, where="p.json")
+    except SpecError as exc:
+        text = str(exc)
+        assert text.startswith("p.json: ") and "\n" not in text and len(text) < 500
+        return
+    traj, m = plan.trajectory, len(plan.waypoints)
+    for array in (plan.waypoints, traj.t, traj.xy, traj.velocity):
+        assert np.all(np.isfinite(array))
+    assert sorted(plan.order) == list(range(m)) and plan.indices.shape == (m,)
+    assert traj.xy.shape == traj.velocity.shape == (traj.t.size, 2) and np.all(np.diff(traj.t) > 0)
+    nodes = traj.waypoint_nodes
+    assert nodes.size == m + 2 and nodes[0] == 0 and nodes[-1] == traj.t.size - 1
+    for o in plan.orderings:
+        assert sorted(o.order) == list(range(m))
+        assert all(v is None or math.isfinite(v) for v in (o.D, o.E, o.F, o.J))
+    assert all(v is None or math.isfinite(v) for v in plan.costs.to_dict().values())
+    plan.to_dict()  # and it writes back
+
+
+@given(st.binary(max_size=200))
+def test_any_bytes_are_a_plan_or_an_error(tmp_path_factory, raw):
+    path = tmp_path_factory.getbasetemp() / "any.json"
+    path.write_bytes(raw)
+    with pytest.raises(SpecError) as info:
+        Plan.load(path)
+    assert str(info.value).startswith(f"{path}: ")
+
+
+@pytest.mark.parametrize(
+    ("mutate", "fragment"),
+    [
+        (lambda d: d["spec"]["mission"].update(altitude=math.nan), "spec: mission.altitude"),
+        (lambda d: d["waypoints"][0].__setitem__(0, "0.5"), "waypoints must be a list"),
+        (lambda d: d.update(waypoints=[0.5, 0.5, 1.2, 0.3]), "waypoints must be a list"),
+        (lambda d: d.update(order=[0, 0]), "order must be a permutation of 0..1"),
+        (lambda d: d.update(order=[1.0, 0.0]), "order must be a list of 2 integers"),
+        (lambda d: d["trajectory"]["xy"].pop(), "trajectory.xy must be a list of 9 rows"),
+        (lambda d: d["trajectory"]["t"].__setitem__(4, math.inf), "trajectory.t must be"),
+        (lambda d: d["trajectory"]["xy"][2].__setitem__(1, 1e6), "within 2e+07 m of the origin"),
+        (
+            lambda d: d["trajectory"].update(t=[i * 2e4 for i in range(9)]),
+            "span of at most 1e+06 s",
+        ),
+        (lambda d: d["trajectory"].update(waypoint_nodes=[0, 5, 3, 8]), "waypoint_nodes must be"),
+        (lambda d: d["costs"].update(J="8.7"), "costs.J: expected a number, got '8.7'"),
+        (lambda d: d["costs"].update(K=1.0), "costs: unknown cost 'K'"),
+        (lambda d: d.update(orderings=[{"order": [1, 0]}]), "missing field 'orderings[0].source'"),
+        (lambda d: d["selection"].update(error=[1]), "selection.error: expected a number"),
+        (lambda d: d.update(seconds=True), "seconds: expected a number, got True"),
+    ],
+)
+def test_each_bad_value_is_named_with_its_key(tmp_path, mutate, fragment):
+    data = _plan().to_dict()
+    mutate(data)
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))  # Python writes NaN as NaN: the reader names the key
+    with pytest.raises(SpecError) as info:
+        Plan.load(path)
+    assert str(info.value).startswith(f"{path}: ") and fragment in str(info.value)
+
+
+def test_json_that_python_accepts_and_the_plan_does_not(tmp_path):
+    path = tmp_path / "plan.json"
+    text = json.dumps(_plan().to_dict())
+    path.write_text(text.replace('"order": [1, 0]', '"order": [1, 0], "order": [0, 1]'))
+    with pytest.raises(SpecError, match="the key 'order' appears twice"):
+        Plan.load(path)
+    path.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(SpecError, match="nested deeper than 32 levels"):
+        Plan.load(path)
+
+
+def test_saved_plans_hold_no_nan(tmp_path):
+    plan = _plan()
+    plan.selection["ratio"] = np.float64(np.inf)
+    plan.solver["gain"] = [np.nan, 1.0]
+    plan.save(tmp_path / "plan.json")
+    text = (tmp_path / "plan.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    back = Plan.load(tmp_path / "plan.json")
+    assert back.selection["ratio"] is None and back.solver["gain"] == [None, 1.0]

@@ -1,5 +1,11 @@
-import pytest
+import dataclasses
+import math
 
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from dcs_gcs import spec as spec_module
 from dcs_gcs.errors import SpecError
 from dcs_gcs.spec import MissionSpec
 
@@ -38,7 +44,7 @@ def test_partial_file_keeps_defaults(tmp_path):
     ("text", "fragment"),
     [
         ("[planner]\nm = 'five'\n", "planner.m: expected an integer"),
-        ("[planner]\nm = 0\n", "planner.m must be an integer >= 1"),
+        ("[planner]\nm = 0\n", "planner.m must be an integer from 1 to 20"),
         ("[planner]\nmethod = 'magic'\n", "planner.method must be one of"),
         ("[planner]\nmm = 3\n", "planner.mm: unknown key"),
         ("[bogus]\n", "unknown key 'bogus'"),
@@ -47,7 +53,7 @@ def test_partial_file_keeps_defaults(tmp_path):
         ("[trajectory]\nweights = [0, 0, 0]\n", "trajectory.weights"),
         ("[trajectory]\na_max = 0\n", "trajectory.a_max must be a number > 0, got 0.0"),
         ("[trajectory]\na_max = -2.0\n", "trajectory.a_max must be a number > 0"),
-        ("[trajectory]\na_max = inf\n", "trajectory.a_max must be a number > 0, got inf"),
+        ("[trajectory]\na_max = inf\n", "trajectory.a_max: expected a finite number"),
         ("[trajectory]\na_max = 'fast'\n", "trajectory.a_max: expected a number"),
         ("[trajectory]\nrest_at_ends = 1\n", "trajectory.rest_at_ends: expected true or false"),
         ("[geo]\nlat = 123\n", "not a valid lat/lon"),
@@ -103,13 +109,13 @@ def test_types_come_from_the_field_hints(tmp_path):
 @pytest.mark.parametrize(
     ("section", "key", "value", "message"),
     [
-        ("planner", "m", 2.5, "planner.m must be an integer >= 1, got 2.5"),
-        ("planner", "seed", "7", "planner.seed must be an integer, got '7'"),
+        ("planner", "m", 2.5, "planner.m must be an integer from 1 to 20, got 2.5"),
+        ("planner", "seed", "7", "planner.seed must be an integer from 0 to 2**63 - 1, got '7'"),
         ("flow", "A", "x", "flow.A must be a number, got 'x'"),
         ("trajectory", "weights", [1, "x", 1], "trajectory.weights must be [a1, a2, a3]"),
         ("trajectory", "rest_at_ends", 1, "trajectory.rest_at_ends must be true or false"),
         ("planner", "keep_out", [[0, 1, 0, 1], [1, 1, 0, 1]], "planner.keep_out[1] must be"),
-        ("mission", "spacing", 0, "mission.spacing must be a number > 0, got 0"),
+        ("mission", "spacing", 0, "mission.spacing must be a number from 0.5 to 100000 m, got 0"),
     ],
 )
 def test_validate_checks_each_field_set_in_code(section, key, value, message):
@@ -143,3 +149,122 @@ def test_flow_file_keys_round_trip(tmp_path):
     }
     spec.save(tmp_path / "again.toml")
     assert MissionSpec.load(tmp_path / "again.toml") == spec
+
+
+# --------------------------------------------------------------------------- properties
+#: Values of any TOML type, NaN, infinities and huge integers among them.
+TOML_VALUES = st.recursive(
+    st.booleans()
+    | st.integers()
+    | st.floats()
+    | st.text(max_size=6)
+    | st.sampled_from([0, 1, -1, 2**63, 10**30, 1e-300, 1e308, 20, 21, 200]),
+    lambda inner: (
+        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=3), inner, max_size=2)
+    ),
+    max_leaves=12,
+)
+KEYS = [
+    (section, f.name)
+    for section, kind in spec_module._SECTIONS.items()
+    for f in dataclasses.fields(kind)
+]
+
+
+@st.composite
+def spec_tables(draw):
+    """A spec table: the defaults with a few keys set to arbitrary values (and sometimes an
+    unknown key)."""
+    data = MissionSpec().to_dict()
+    for section, key in draw(st.lists(st.sampled_from(KEYS), min_size=1, max_size=4)):
+        data[section][key] = draw(TOML_VALUES)
+    if draw(st.booleans()) and draw(st.booleans()):
+        data[draw(st.sampled_from(["planner", "geo", "bogus"]))] = draw(TOML_VALUES)
+    return data
+
+
+def _finite_everywhere(value) -> bool:
+    if isinstance(value, float):
+        return math.isfinite(value) and abs(value) <= spec_module.MAX_MAGNITUDE
+    if isinstance(value, list):
+        return all(_finite_everywhere(v) for v in value)
+    return True
+
+
+@given(spec_tables())
+def test_any_table_is_a_valid_spec_or_an_error_naming_the_key(data):
+    try:
+        spec = MissionSpec.from_dict(data, where="s.toml")
+    except SpecError as exc:
+        text = str(exc)
+        assert text.startswith("s.toml: ") and "\n" not in text and len(text) < 400
+        assert any(f"{s}.{k}" in text or f"{s}: " in text for s, k in KEYS) or "unknown key" in text
+        return
+    for section, key in KEYS:  # what validates has the hint's type, finite, within its rule
+        value = getattr(getattr(spec, section), key)
+        assert _finite_everywhere(value), (section, key, value)
+    p, t = spec.planner, spec.trajectory
+    assert 1 <= p.m <= spec_module.LIMITS["m"] and (p.m + 1) * t.nodes <= 200
+    assert p.c2 <= spec_module.LIMITS["c2"] and p.seed >= 0 and len(t.weights) == 3
+
+
+@given(st.binary(max_size=300))
+def test_any_bytes_are_a_spec_or_an_error(tmp_path_factory, raw):
+    path = tmp_path_factory.getbasetemp() / "any.toml"
+    path.write_bytes(raw)
+    try:
+        MissionSpec.load(path)
+    except SpecError as exc:
+        assert str(exc).startswith(f"{path}: ") and "\n" not in str(exc)
+
+
+@given(spec_tables())
+def test_a_valid_spec_survives_save_and_load(tmp_path_factory, data):
+    try:
+        spec = MissionSpec.from_dict(data)
+    except SpecError:
+        return
+    path = tmp_path_factory.getbasetemp() / "round.toml"
+    spec.save(path)
+    assert MissionSpec.load(path) == spec
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("[planner]\nseed = -1\n", "planner.seed must be an integer from 0 to 2**63 - 1, got -1"),
+        ("[trajectory]\nt0 = nan\n", "trajectory.t0: expected a finite number"),
+        ("[flow]\nomega = 0.0\n", "flow.omega must be a number > 0, got 0.0"),
+        ("[trajectory]\nnodes = 100000\n", "trajectory.nodes must be an integer from 2 to 40"),
+        ("[planner]\nc2 = 1000000000\n", "planner.c2 must be an integer from 1 to 100"),
+        ("[trajectory]\nv_max = inf\n", "trajectory.v_max: expected a finite number"),
+        ("[mission]\nacceptance_radius = inf\n", "mission.acceptance_radius: expected a finite"),
+        ("[mission]\nspacing = 0.001\n", "mission.spacing must be a number from 0.5 to 100000 m"),
+        ("[planner]\nm = 20\n[trajectory]\nnodes = 10\n", "(m + 1) * nodes must be at most 200"),
+        ("[trajectory]\nweights = [[1.0], 1000.0, 1.0]\n", "trajectory.weights: expected a list"),
+        ("[planner]\nkeep_out = [0.5, 0.7, 0.2, 0.4]\n", "planner.keep_out: expected a list of"),
+        ("[planner]\nkeep_out = [" + "[0, 1, 0, 1], " * 21 + "]\n", "at most 20 items, got 21"),
+        ("[geo]\nlength_scale = 1e-300\n", "geo.length_scale must be a number from 0.001"),
+        ('name = "a\\u0000b"\n', "name: expected a string of at most 4096 characters without"),
+        ("[planner]\nseed = " + "9" * 5000 + "\n", "not valid TOML (Exceeds the limit"),
+        ("x = " + "[" * 3000 + "]" * 3000 + "\n", "not valid TOML (nested too deeply)"),
+        ("[planner]\nm = 3\nm = 4\n", "not valid TOML (Cannot overwrite a value"),
+        ("[planner]\nbogus" + "x" * 100 + " = 1\n", "planner.'bogusxxxx"),
+    ],
+)
+def test_values_that_once_failed_deep_inside_are_refused_by_name(tmp_path, text, fragment):
+    """The issue's hand-found spec values (each crashed or hung the planner), refused when
+    read, with the file and the key."""
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as info:
+        MissionSpec.load(path)
+    assert str(info.value).startswith(f"{path}: ") and fragment in str(info.value)
+    assert len(str(info.value)) < 300
+
+
+def test_a_spec_file_larger_than_a_megabyte_is_refused(tmp_path):
+    path = tmp_path / "big.toml"
+    path.write_text("# " + "x" * spec_module.MAX_FILE_BYTES)
+    with pytest.raises(SpecError, match="larger than 1024 KiB"):
+        MissionSpec.load(path)

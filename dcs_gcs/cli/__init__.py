@@ -13,6 +13,7 @@ import importlib
 import sys
 
 from dcs_gcs import __version__
+from dcs_gcs.cli.common import OneLineParser
 from dcs_gcs.errors import DcsError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -25,7 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="dcs-gcs",
         description="Ground-control mission planner for dynamic compressed sensing of flows.",
     )
@@ -39,7 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; bad input is one line on stderr and a non-zero exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a bad argument (one line, 2), or --help / --version (0)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except DcsError as exc:

@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, integer, number, spec_value
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 from sitl.options import SENSOR_NOISE
@@ -65,10 +65,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="do not upload the geofence (the mission is still checked against it)",
     )
     f.add_argument(
-        "--rate", type=float, default=20.0, help="offboard setpoints per vehicle second (20)"
+        "--rate",
+        type=number(0, 1000, above=True),
+        default=20.0,
+        help="offboard setpoints per vehicle second (20; at most 1000)",
     )
     f.add_argument(
-        "--attempts", type=int, default=3, help="upload attempts after transient failures (3)"
+        "--attempts",
+        type=integer(1, 100),
+        default=3,
+        help="upload attempts after transient failures (3)",
     )
     add_json_flag(f)
     f.set_defaults(func=cmd_fly)
@@ -84,8 +90,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument(
         "-o", "--output", metavar="DIR", help="figure directory (default: the log's directory)"
     )
+    r.add_argument("--no-figures", action="store_true", help="write no figures")
     r.add_argument(
-        "--t0", type=float, help="flow time at the time origin (default: the plan's first time)"
+        "--t0",
+        type=spec_value("trajectory", "t0"),
+        help="flow time at the time origin (default: the plan's first time)",
     )
     r.add_argument(
         "--time-origin",
@@ -105,7 +114,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "figures.",
     )
     d.add_argument("-o", "--output", default="demo-out", metavar="DIR", help="output (demo-out)")
-    d.add_argument("--speedup", type=float, default=DEMO_SPEEDUP, help="SITL speed-up (20)")
+    d.add_argument(
+        "--speedup",
+        type=number(0, 1000, above=True),
+        default=DEMO_SPEEDUP,
+        help="SITL speed-up (20; at most 1000)",
+    )
     d.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
     d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
     d.add_argument(
@@ -121,7 +135,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     d.add_argument(
         "--noise",
-        type=float,
+        type=number(0, 10),
         default=SENSOR_NOISE,
         help="flow-sensor noise as a fraction of the flow's RMS speed (0.01)",
     )
@@ -297,9 +311,19 @@ def cmd_reconstruct(args: argparse.Namespace) -> int:
     outdir = Path(args.output) if args.output else Path(args.log).parent
     flight = read_flight(args.log, plan, t0=args.t0, time_origin=origin)
     with ProgressBar() as bar:
-        review = review_flight(plan, flight, outdir=outdir, progress=bar)
+        review = review_flight(
+            plan, flight, outdir=None if args.no_figures else outdir, progress=bar
+        )
+    _warn_json(args, review.warnings)
     emit(args, review.to_dict(), _review_text(review))
     return 0
+
+
+def _warn_json(args: argparse.Namespace, warnings: list[str]) -> None:
+    """With ``--json`` the warnings are in the JSON, and on stderr (the text has them too)."""
+    if getattr(args, "json", False):
+        for text in warnings:
+            print(f"dcs-gcs {args.command}: warning: {text}", file=sys.stderr)
 
 
 def _review_text(r: Any) -> str:
@@ -314,6 +338,7 @@ def _review_text(r: Any) -> str:
         lines.append(
             f"track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"
         )
+    lines += [f"warning: {text}" for text in r.warnings]
     lines += [f"wrote {p}" for p in r.figures]
     lines.append(f"{r.seconds:.1f} s")
     return "\n".join(lines)
@@ -334,10 +359,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from sitl.launcher import SitlProcess
     from sitl.vehicle import SitlError
 
-    if not (math.isfinite(args.speedup) and args.speedup > 0):
-        raise DcsError(f"--speedup must be positive, got {args.speedup}")
-    if not (math.isfinite(args.noise) and args.noise >= 0):
-        raise DcsError(f"--noise must be >= 0, got {args.noise}")
     if args.signing_key:
         from dcs_gcs.link.connection import parse_signing_key
         from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
@@ -425,6 +446,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "reconstruction": review.to_dict(),
         "seconds": time.perf_counter() - started,
     }
+    _warn_json(args, review.warnings)
     emit(args, summary, _demo_text(plan, flight, review, summary))
     return 0
 
@@ -460,6 +482,7 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
         f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "
         f"({review.planned_error / review.floor:.2f}x)"
     )
+    lines += [f"warning: {text}" for text in review.warnings]
     files = [s["plan"], str(flight.log), str(sidecar_path(flight.log)), *review.figures]
     lines += [f"wrote {p}" for p in files]
     lines.append(f"done in {s['seconds']:.1f} s")

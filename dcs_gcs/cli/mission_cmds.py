@@ -20,7 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit
+from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, integer
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn
 
@@ -56,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     u.add_argument("--via", choices=sorted(UPLOADERS), default="pymavlink", help="upload backend")
     u.add_argument(
         "--attempts",
-        type=int,
+        type=integer(1, 100),
         default=3,
         help="start a transfer again after a timeout or a vehicle cancel, up to N times (3)",
     )

@@ -14,16 +14,23 @@ from pathlib import Path
 from typing import Any
 
 from dcs_gcs.cli.common import (
+    FINITE,
     FLOW_HELP,
     add_flow_options,
     add_json_flag,
     emit,
     flow_options,
     flow_summary,
+    integer,
+    spec_value,
 )
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import METHODS
+
+#: The most waypoint sets per count and worker processes ``sweep`` takes.
+SWEEP_SETS = 1000
+SWEEP_JOBS = 256
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,10 +42,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "reconstruction.png.",
     )
     _add_spec_arguments(p)
-    p.add_argument("-m", type=int, help="number of waypoints")
-    p.add_argument("--c2", type=int, help="random orderings tried (the paper's c2)")
+    p.add_argument("-m", type=spec_value("planner", "m"), help="number of waypoints")
+    p.add_argument(
+        "--c2", type=spec_value("planner", "c2"), help="random orderings tried (the paper's c2)"
+    )
     p.add_argument("--ordering", choices=("search", "shuffle"), help="ordering strategy")
-    p.add_argument("--candidates", type=int, help="orderings of the search solved by the NLP")
+    p.add_argument(
+        "--candidates",
+        type=spec_value("planner", "candidates"),
+        help="orderings of the search solved by the NLP",
+    )
     p.add_argument("--no-figures", action="store_true", help="write plan.json only")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     add_json_flag(p)
@@ -56,13 +69,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "DIR/sweep.csv, sweep.json and sweep.png.",
     )
     _add_spec_arguments(s)
-    s.add_argument("--m-min", type=int, default=1, help="smallest waypoint count (1)")
-    s.add_argument("--m-max", type=int, default=10, help="largest waypoint count (10)")
-    s.add_argument("--sets", type=int, default=10, help="waypoint sets per count (10)")
-    s.add_argument("--shuffles", type=int, default=7, help="random orderings per set (7)")
+    m_count = spec_value("planner", "m")
+    s.add_argument("--m-min", type=m_count, default=1, help="smallest waypoint count (1)")
+    s.add_argument("--m-max", type=m_count, default=10, help="largest waypoint count (10)")
+    s.add_argument(
+        "--sets", type=integer(1, SWEEP_SETS), default=10, help="waypoint sets per count (10)"
+    )
+    s.add_argument(
+        "--shuffles",
+        type=spec_value("planner", "c2"),
+        default=7,
+        help="random orderings per set (7)",
+    )
     s.add_argument(
         "--jobs",
-        type=int,
+        type=integer(1, SWEEP_JOBS),
         default=os.cpu_count() or 1,
         help="worker processes of the local dask cluster (all cores); 1: in this process",
     )
@@ -82,25 +103,39 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--flow", metavar="FLOW", help=FLOW_HELP)
     add_flow_options(p)
     p.add_argument("--method", choices=METHODS, help="waypoint method")
-    p.add_argument("--c1", type=int, help="waypoint trials of the randomised methods")
-    p.add_argument("--seed", type=int, help="seed of trials, orderings and noise")
-    p.add_argument("--noise", type=float, help="measurement noise sigma (0: 1 %% for E)")
-    p.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), help="start g1")
-    p.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"), help="goal g2")
-    p.add_argument("--vmax", type=float, help="speed limit v_max")
+    p.add_argument(
+        "--c1", type=spec_value("planner", "c1"), help="waypoint trials of the randomised methods"
+    )
+    p.add_argument(
+        "--seed", type=spec_value("planner", "seed"), help="seed of trials, orderings and noise"
+    )
+    p.add_argument(
+        "--noise",
+        type=spec_value("planner", "noise"),
+        help="measurement noise sigma (0: 1 %% for E)",
+    )
+    p.add_argument("--start", type=FINITE, nargs=2, metavar=("X", "Y"), help="start g1")
+    p.add_argument("--goal", type=FINITE, nargs=2, metavar=("X", "Y"), help="goal g2")
+    p.add_argument("--vmax", type=spec_value("trajectory", "v_max"), help="speed limit v_max")
     p.add_argument("--speed-limit", choices=("relative", "ground"), help="what v_max bounds")
-    p.add_argument("--a-max", type=float, help="acceleration limit over ground a_max")
+    p.add_argument(
+        "--a-max",
+        type=spec_value("trajectory", "a_max"),
+        help="acceleration limit over ground a_max",
+    )
     p.add_argument(
         "--rest-at-ends",
         action=argparse.BooleanOptionalAction,
         help="start and end at rest (--no-rest-at-ends: free end velocities)",
     )
-    p.add_argument("--weights", type=float, nargs=3, metavar=("A1", "A2", "A3"), help="J weights")
-    p.add_argument("--t0", type=float, help="start time in the flow")
-    p.add_argument("--nodes", type=int, help="node intervals per segment")
+    p.add_argument("--weights", type=FINITE, nargs=3, metavar=("A1", "A2", "A3"), help="J weights")
+    p.add_argument("--t0", type=spec_value("trajectory", "t0"), help="start time in the flow")
+    p.add_argument(
+        "--nodes", type=spec_value("trajectory", "nodes"), help="node intervals per segment"
+    )
     p.add_argument(
         "--keep-out",
-        type=float,
+        type=FINITE,
         nargs=4,
         action="append",
         metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
@@ -252,11 +287,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = build_spec(args)
     if args.method is None and not args.spec:
         spec.planner.method = "cs"  # the paper's evaluation draws its sets by cs
-    if not 1 <= args.m_min <= args.m_max:
-        raise DcsError(f"need 1 <= --m-min <= --m-max, got {args.m_min} and {args.m_max}")
-    for name in ("sets", "shuffles", "jobs"):
-        if getattr(args, name) < 1:
-            raise DcsError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.m_min > args.m_max:
+        raise DcsError(f"need --m-min <= --m-max, got {args.m_min} and {args.m_max}")
     out = make_directory(args.output)
     try:
         with ProgressBar() as bar:

@@ -13,9 +13,12 @@ from dcs_gcs.cli.common import (
     emit,
     flow_options,
     flow_summary,
+    integer,
+    spec_value,
 )
 from dcs_gcs.errors import DcsError
 from dcs_gcs.progress import ProgressBar, ProgressFn, report
+from dcs_gcs.spec import LIMITS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_flow_argument(w)
     add_flow_options(w)
-    w.add_argument("-m", type=int, default=5, metavar="M", help="number of waypoints (5)")
+    w.add_argument("-m", type=integer(1), default=5, metavar="M", help="number of waypoints (5)")
     w.add_argument(
         "--method",
         default="optimal",
@@ -48,13 +51,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="optimal (default: greedy log-det + exchanges), qr (QR pivoting), "
         "cs (the paper's L1 step), random (best of trials)",
     )
-    w.add_argument("--trials", type=int, default=20, metavar="N", help="trials of cs/random (20)")
-    w.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
     w.add_argument(
-        "--modes", type=int, metavar="R", help="POD modes (default 2M, capped by rank and noise)"
+        "--trials",
+        type=spec_value("planner", "c1"),
+        default=20,
+        metavar="N",
+        help="trials of cs/random (20)",
     )
     w.add_argument(
-        "--noise", type=float, default=0.0, metavar="SIGMA", help="measurement noise sigma (0)"
+        "--seed", type=spec_value("planner", "seed"), default=0, metavar="S", help="random seed (0)"
+    )
+    w.add_argument(
+        "--modes",
+        type=integer(1, LIMITS["modes"]),
+        metavar="R",
+        help="POD modes (default 2M, capped by rank and noise)",
+    )
+    w.add_argument(
+        "--noise",
+        type=spec_value("planner", "noise"),
+        default=0.0,
+        metavar="SIGMA",
+        help="measurement noise sigma (0)",
     )
     w.add_argument(
         "--keep-out",

@@ -28,7 +28,9 @@ from dcs_gcs.plan import Plan
 class FlightLog:
     """A flight read from a log (see the module docstring): ``samples`` in flow time,
     ``track`` in plan-aligned time, ``noise`` the sensor's reported 1-STD noise in domain
-    velocity units (0: it reported none), and the clock mapping ``t0``, ``time_origin``."""
+    velocity units (0: it reported none), the clock mapping ``t0``, ``time_origin``, and what
+    was left out: ``dropped`` flow samples without a position fix, ``rejected`` messages with
+    values that cannot be real (:class:`~dcs_gcs.link.samples.SampleExtractor`)."""
 
     path: Path
     samples: FlowSamples
@@ -36,6 +38,8 @@ class FlightLog:
     noise: float
     t0: float
     time_origin: float
+    dropped: int = 0
+    rejected: int = 0
 
 
 def read_flight(
@@ -57,12 +61,12 @@ def read_flight(
         for _, msg in read_tlog(path):
             if msg.get_type() in SAMPLE_MESSAGES:
                 extractor.add(msg)
+        start = flight_start(path, source)
     except OSError as exc:
-        raise DcsError(f"{path}: cannot read ({exc.strerror})") from None
+        raise DcsError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if not len(extractor):
         raise DcsError(f"{path}: no flow samples (WIND_COV) from vehicle {source[0]}:{source[1]}")
     plan_t0 = float(plan.trajectory.t[0])
-    start = flight_start(path, source)
     extractor.t0, extractor.time_origin = plan_t0, (start if start is not None else 0.0)
     track = extractor.track()
     extractor.t0 = plan_t0 if t0 is None else float(t0)
@@ -75,5 +79,12 @@ def read_flight(
     if not len(samples):
         raise DcsError(f"{path}: no flow sample has a position fix")
     return FlightLog(
-        path, samples, track, extractor.sensor_noise(), extractor.t0, extractor.time_origin
+        path,
+        samples,
+        track,
+        extractor.sensor_noise(),
+        extractor.t0,
+        extractor.time_origin,
+        dropped=extractor.dropped,
+        rejected=extractor.rejected,
     )

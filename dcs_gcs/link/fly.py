@@ -34,8 +34,6 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import json
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -45,7 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from dcs_gcs.errors import Cancelled, LinkError
+from dcs_gcs import jsonfile
+from dcs_gcs.errors import Cancelled, DcsError, LinkError, shown
 from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.link.commands import PymavlinkControl, is_armed, is_mode
 from dcs_gcs.link.connection import MavConnection, mavlink, mavutil, parse_target
@@ -61,6 +60,7 @@ from dcs_gcs.link.samples import SampleExtractor, SampleRecorder
 from dcs_gcs.link.tlog import read_tlog
 from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.progress import ProgressFn, report
+from dcs_gcs.spec import read_typed, type_problem
 
 MODES = ("mission", "offboard")
 BACKENDS = ("pymavlink", "mavsdk")
@@ -132,6 +132,45 @@ def sidecar_path(log: str | Path) -> Path:
     """``LOG.json`` for ``LOG``."""
     log = Path(log)
     return log.with_name(log.name + ".json")
+
+
+#: The sidecar's keys and their types (all may be null): the flight's mode and backend, its
+#: start and end in vehicle seconds, the plan's first time, the vehicle's clock speed-up and
+#: why it was aborted.
+SIDECAR_KEYS: dict[str, Any] = {
+    "mode": str | None,
+    "via": str | None,
+    "start_time": float | None,
+    "end_time": float | None,
+    "t0": float | None,
+    "speedup": float | None,
+    "aborted": str | None,
+}
+#: Largest sidecar read (bytes; ours are about 200).
+SIDECAR_MAX_BYTES = 2**16
+
+
+def read_sidecar(log: str | Path) -> dict[str, Any] | None:
+    """The sidecar of ``log`` (None if there is none), strict JSON with the types of
+    :data:`SIDECAR_KEYS` (other keys ignored) and times >= 0; a :class:`DcsError` naming the
+    file and the key otherwise."""
+    side = sidecar_path(log)
+    if not side.is_file():
+        return None
+    data = jsonfile.read(side, DcsError, max_bytes=SIDECAR_MAX_BYTES)
+    if not isinstance(data, dict):
+        raise DcsError(f"{side}: expected a JSON object, got {shown(data)}")
+    out = {}
+    for key, hint in SIDECAR_KEYS.items():
+        value = data.get(key)
+        try:
+            out[key] = read_typed(value, hint)
+        except ValueError as exc:
+            raise DcsError(f"{side}: {key}: {type_problem(exc, hint, value)}") from None
+    for key in ("start_time", "end_time"):
+        if out[key] is not None and out[key] < 0:
+            raise DcsError(f"{side}: {key} must be vehicle seconds >= 0, got {out[key]!r}")
+    return out
 
 
 # --------------------------------------------------------------------------- mission mode
@@ -493,14 +532,15 @@ def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
         "aborted": result.aborted,
     }
     with contextlib.suppress(OSError):  # the log itself is what matters
-        sidecar_path(log).write_text(json.dumps(data, indent=1), encoding="utf-8")
+        jsonfile.write(sidecar_path(log), data)
 
 
 # --------------------------------------------------------------------------- from a log
 def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | None:
     """Vehicle seconds at which a logged flight began following its plan.
 
-    ``start_time`` from ``LOG.json`` if there is one. Else, for an offboard flight (the log
+    ``start_time`` from ``LOG.json`` if there is one (a malformed one is a
+    :class:`DcsError`, :func:`read_sidecar`). Else, for an offboard flight (the log
     holds our SET_POSITION_TARGET_LOCAL_NED), the last setpoint at the start point before
     the setpoints move on: its ``time_boot_ms`` if that is on the vehicle's clock (the
     pymavlink streamer stamps each setpoint with the vehicle time it is for), else the
@@ -508,14 +548,9 @@ def flight_start(log: str | Path, source: tuple[int, int] = (1, 1)) -> float | N
     mission, the vehicle's latest stamp before it reported its start item reached, armed in
     its mission mode (as ``fly`` takes it live). None if neither is found.
     """
-    side = sidecar_path(log)
-    if side.is_file():
-        try:
-            start = json.loads(side.read_text(encoding="utf-8")).get("start_time")
-        except (OSError, ValueError):
-            start = None
-        if isinstance(start, int | float) and math.isfinite(start):
-            return float(start)
+    side = read_sidecar(log)
+    if side is not None and side["start_time"] is not None:
+        return side["start_time"]
     stamp = None  # the vehicle's latest time_boot_ms, seconds
     held = None  # (x, y, own stamp, vehicle stamp) of the setpoint at the start point
     start_seq = None

@@ -17,10 +17,14 @@ time_scale``. Pass the ``time_origin`` you know when the vehicle did not start a
 Position of a sample: linear interpolation between the position fixes around its time
 stamp, or, after the last fix, the last fix moved on by its velocity if it is at most
 ``max_age`` seconds old. Samples with no usable fix are dropped (``dropped`` counts them).
+
+Messages whose values cannot be real are left out and counted (``rejected``): a non-finite
+wind or local position, a latitude beyond 90 or a longitude beyond 180 degrees.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 from pathlib import Path
 from typing import Any
@@ -66,6 +70,7 @@ class SampleExtractor:
         self._global: list[tuple[float, float, float, float, float]] = []
         self._local: list[tuple[float, float, float, float, float]] = []
         self.dropped = 0
+        self.rejected = 0
 
     def add(self, msg: Any) -> None:
         """Take one message (others than WIND_COV and the position messages are ignored)."""
@@ -75,13 +80,27 @@ class SampleExtractor:
             return
         kind = msg.get_type()
         if kind == "WIND_COV":
-            self._wind.append((msg.time_usec * 1e-6, msg.wind_x, msg.wind_y))
-            self._noise.append(msg.var_horiz)
+            row = (msg.time_usec * 1e-6, msg.wind_x, msg.wind_y)
+            if self._real(row):
+                self._wind.append(row)
+                self._noise.append(msg.var_horiz)
         elif kind == "GLOBAL_POSITION_INT":
             fix = (msg.time_boot_ms * 1e-3, msg.lat * 1e-7, msg.lon * 1e-7)
-            self._global.append((*fix, msg.vx / 100, msg.vy / 100))
+            if abs(fix[1]) <= 90 and abs(fix[2]) <= 180:  # integers: finite
+                self._global.append((*fix, msg.vx / 100, msg.vy / 100))
+            else:
+                self.rejected += 1
         elif kind == "LOCAL_POSITION_NED":
-            self._local.append((msg.time_boot_ms * 1e-3, msg.x, msg.y, msg.vx, msg.vy))
+            row = (msg.time_boot_ms * 1e-3, msg.x, msg.y, msg.vx, msg.vy)
+            if self._real(row):
+                self._local.append(row)
+
+    def _real(self, values: tuple[float, ...]) -> bool:
+        """All ``values`` finite (else the message is counted in ``rejected``)."""
+        if all(math.isfinite(v) for v in values):
+            return True
+        self.rejected += 1
+        return False
 
     def __len__(self) -> int:
         return len(self._wind)

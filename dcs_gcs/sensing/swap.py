@@ -133,7 +133,7 @@ def _woodbury(Phi, Ytail, n, PhiF, YtF, cand):
     w, V = np.linalg.eigh(A)
     q = None
     if PhiF.shape[0] < r or w[0] <= CONDITION * w[-1]:
-        if w[1] <= CONDITION * w[-1]:
+        if r < 2 or w[1] <= CONDITION * w[-1]:  # one mode, unseen: nothing to update
             return None
         q = V[:, 0] * np.sqrt(w[-1])  # the update column: A = M_F + q q^T
         A = A + np.outer(q, q)

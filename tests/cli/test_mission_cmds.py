@@ -123,6 +123,8 @@ def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
     folder, _ = plan_dir
     code, _, err = run(capsys, "upload", folder, "--connect", "udp-somewhere")
     assert code == 3 and "is not a connection URL" in err
-    with pytest.raises(SystemExit) as exit_:
-        main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"])
-    assert exit_.value.code == 2
+    code, _, err = run(
+        capsys, "upload", folder, "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"
+    )
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("dcs-gcs upload: error: argument --via: invalid choice")

@@ -146,7 +146,9 @@ def test_spec_file_and_overrides(tmp_path, capsys):
     code = main(["plan", str(spec), "-o", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.strip() == f"dcs-gcs plan: error: {spec}: planner.m must be an integer >= 1, got 0"
+    assert err.strip() == (
+        f"dcs-gcs plan: error: {spec}: planner.m must be an integer from 1 to 20, got 0"
+    )
     code = main(["plan", "--weights", "1", "-2", "1", "-o", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "trajectory.weights" in err and err.count("\n") == 1

@@ -88,14 +88,14 @@ def test_waypoints_text_keep_out_and_figure(capsys, small, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["-m", "0"], "m must be an integer >= 1, got 0"),
+        (["-m", "0"], "argument -m: expected an integer >= 1, got '0'"),
         (["-m", "201"], "only 200 candidate locations"),
         (["--method", "magic"], "unknown selection method 'magic'"),
-        (["--trials", "0", "--method", "cs"], "trials must be an integer >= 1"),
-        (["--noise", "-0.1"], "noise sigma must be a finite number >= 0"),
-        (["--noise", "nan"], "noise sigma must be a finite number >= 0"),
-        (["--modes", "0"], "modes must be an integer >= 1"),
-        (["--modes", "999"], "999 modes requested"),
+        (["--trials", "0", "--method", "cs"], "--trials: must be an integer from 1 to 1000"),
+        (["--noise", "-0.1"], "argument --noise: must be a number >= 0, got '-0.1'"),
+        (["--noise", "nan"], "argument --noise: expected a finite number"),
+        (["--modes", "0"], "argument --modes: expected an integer >= 1 and <= 100, got '0'"),
+        (["--modes", "999"], "argument --modes: expected an integer >= 1 and <= 100"),
         (["--keep-out", "0,1,0"], "--keep-out '0,1,0': expected four numbers"),
         (["--keep-out", "1,0,0,1"], "keep-out rectangle 0 must be"),
         (["--keep-out=-1,3,-1,2"], "outside the keep-out areas"),
@@ -153,9 +153,9 @@ def test_console_script_bad_input():
         timeout=60,
     )
     assert proc.returncode == 2 and proc.stdout == ""
-    assert (
-        proc.stderr
-        == "dcs-gcs waypoints: error: number of waypoints m must be an integer >= 1, got -3\n"
+    assert proc.stderr == (
+        "dcs-gcs waypoints: error: argument -m: expected an integer >= 1, got '-3' "
+        "(see dcs-gcs waypoints --help)\n"
     )
 
 

@@ -35,7 +35,7 @@ def test_form_validates_saves_and_loads(tui, tmp_path):
         assert m.has_class("invalid") and app.query_one("#spec-error").display
         m.value = "0"
         await pilot.pause()
-        assert "planner.m must be an integer >= 1" in form.error
+        assert "planner.m must be an integer from 1 to 20" in form.error
         # saving an invalid form is refused with a message, nothing written
         app.query_one("#plan-map").focus()
         await pilot.press("s")
