@@ -30,7 +30,7 @@ import numpy as np
 
 from dcs_gcs import __version__, jsonfile
 from dcs_gcs.errors import SpecError, shown
-from dcs_gcs.spec import MissionSpec, read_typed, type_problem
+from dcs_gcs.spec import MAX_MAGNITUDE, MissionSpec, read_typed, type_problem
 
 SCHEMA_VERSION = 2
 #: Versions :meth:`Plan.from_dict` reads.
@@ -421,8 +421,8 @@ class _Reader:
             out = np.array(flat, dtype=kind)
         except OverflowError:
             self.fail(key, what, value)
-        if kind is float and not np.all(np.isfinite(out)):
-            self.fail(key, what, value)
+        if kind is float and not np.all(np.abs(out) <= MAX_MAGNITUDE):  # NaN fails too
+            self.fail(key, f"{what} of magnitude <= {MAX_MAGNITUDE:g}", value)
         if kind is int and flat and max(abs(v) for v in flat) > MAX_NODES:
             self.fail(key, f"{what} of at most {MAX_NODES}", value)
         if low is not None and out.size and out.min() < low:
@@ -445,11 +445,11 @@ class _Reader:
         if not np.all(np.diff(t) > 0):
             self.fail("trajectory.t", "strictly increasing times", need["t"])
         geo = spec.geo
-        if geo.to_seconds(t[-1] - t[0]) > MAX_DURATION:
+        if t[-1] - t[0] > MAX_DURATION / geo.time_scale:  # divided: no overflow
             self.fail("trajectory.t", f"a span of at most {MAX_DURATION:g} s", need["t"])
-        if np.abs(xy).max() * geo.length_scale > MAX_DISTANCE:
+        if np.abs(xy).max() > MAX_DISTANCE / geo.length_scale:
             self.fail("trajectory.xy", f"points within {MAX_DISTANCE:g} m of the origin", xy)
-        if np.abs(velocity).max() * geo.speed_scale > MAX_SPEED:
+        if np.abs(velocity).max() > MAX_SPEED / geo.speed_scale:
             self.fail("trajectory.velocity", f"speeds of at most {MAX_SPEED:g} m/s", velocity)
         raw_nodes = self.need(data, "waypoint_nodes", "trajectory.")
         nodes = self.array(raw_nodes, "trajectory.waypoint_nodes", kind=int, rows=m + 2)

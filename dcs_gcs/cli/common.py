@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from dcs_gcs import jsonfile
+from dcs_gcs.spec import MAX_MAGNITUDE, MissionSpec, read_typed, type_problem
 
 #: What FLOW may be, for every command's help.
 FLOW_HELP = (
@@ -152,14 +153,12 @@ def integer(low: int | None = None, high: int | None = None) -> Callable[[str], 
 #: The longest ``--timeout`` (s): what a command waiting for a vehicle may wait.
 MAX_TIMEOUT = 60.0
 #: Any finite number of a spec's size (an element of a list option such as ``--start``).
-FINITE = number(None, None)
+FINITE = number(-MAX_MAGNITUDE, MAX_MAGNITUDE)
 
 
 def spec_value(section: str, key: str) -> Callable[[str], Any]:
     """An option type for the spec key ``section.key``: its type (an integer, or a finite
     number) and its rule, as the spec file would be checked."""
-    from dcs_gcs.spec import MissionSpec, read_typed, type_problem
-
     kind = type(getattr(MissionSpec(), section))
     f = next(f for f in dataclasses.fields(kind) if f.name == key)
     hint = typing.get_type_hints(kind)[key]

@@ -6,13 +6,13 @@ keeps the reference between reconstructions and writes the files.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dcs_gcs import jsonfile
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.progress import ProgressFn, report
@@ -123,7 +123,7 @@ def reconstruct(
             track_y=track.y,
         )
         result = ReconstructionResult(rep, files, float(sigma), source)
-        Path(files["summary"]).write_text(json.dumps(result.summary(), indent=1) + "\n")
+        Path(files["summary"]).write_text(jsonfile.dumps(result.summary(), indent=1) + "\n")
     except OSError as exc:
         raise DcsError(f"{out}: cannot write the results ({exc.strerror or exc})") from None
     report(progress, 5, 5, "done")

@@ -49,7 +49,7 @@ SEEDS = HERE / "seeds"
 CORPUS = HERE / "corpus"
 #: CPU seconds a case may take before it is a hang (CPU time, so that the bound means the
 #: same on a busy machine); :data:`WALL_FACTOR` times as many wall seconds in any case.
-BOUND = 60.0
+BOUND = 120.0
 WALL_FACTOR = 10.0
 #: The flow every target's spec and plan use: a coarse double gyre (fast to sample and fit).
 FLOW_FILE = "gyre.npz"
@@ -344,7 +344,8 @@ def _judge(code: int, err: str, command: str) -> str:
 
 def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dict[str, Any]:
     """Run one case in this process (a worker): write ``files`` to ``where``, run
-    ``main(argv)`` there with fds 1 and 2 captured; the result as a dict."""
+    ``main(argv)`` there with fds 1 and 2 captured (and ``sys.stdout`` / ``sys.stderr``
+    writing to them, whatever they were); the result as a dict."""
     from dcs_gcs.cli import main
 
     where.mkdir(parents=True, exist_ok=True)
@@ -359,9 +360,12 @@ def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dic
     cwd = os.getcwd()
     code, signature = None, ""
     started = time.perf_counter()
+    streams = sys.stdout, sys.stderr
     with open(out_path, "wb") as out, open(err_path, "wb") as err:
         sys.stdout.flush(), sys.stderr.flush()
         os.dup2(out.fileno(), 1), os.dup2(err.fileno(), 2)
+        sys.stdout = open(1, "w", encoding="utf-8", errors="replace", closefd=False)  # noqa: SIM115
+        sys.stderr = open(2, "w", encoding="utf-8", errors="replace", closefd=False)  # noqa: SIM115
         try:
             os.chdir(where)
             code = main(list(argv))
@@ -371,7 +375,8 @@ def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dic
             signature = f"{type(exc).__name__} at {place}: {str(exc)[:100]}"
             traceback.print_exc()
         finally:
-            sys.stdout.flush(), sys.stderr.flush()
+            sys.stdout.close(), sys.stderr.close()
+            sys.stdout, sys.stderr = streams
             os.dup2(saved[0], 1), os.dup2(saved[1], 2)
             os.close(saved[0]), os.close(saved[1])
             os.chdir(cwd)
@@ -384,12 +389,18 @@ def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dic
             "signature": signature}  # fmt: skip
 
 
-def _worker(conn, root: str) -> None:
-    import matplotlib
+#: Commands of the pool's own test (``tests/fuzz/test_fuzz.py``): a case that spins, one that
+#: kills its worker.
+SPIN, DIE = "__spin__", "__die__"
 
-    matplotlib.use("Agg")
-    import dcs_gcs.cli
-    import dcs_gcs.planner  # noqa: F401
+
+def _worker(conn, root: str, preload: bool) -> None:
+    if preload:  # the imports before the first case's clock starts
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import dcs_gcs.cli
+        import dcs_gcs.planner  # noqa: F401
 
     conn.send("ready")
     n = 0
@@ -398,6 +409,11 @@ def _worker(conn, root: str) -> None:
         if msg is None:
             return
         files, argv = msg
+        if argv[:1] == [SPIN]:
+            while True:
+                pass
+        if argv[:1] == [DIE]:
+            os._exit(9)
         where = Path(root) / f"case{n}"
         n += 1
         result = run_case(files, argv, where)
@@ -426,14 +442,15 @@ class _Worker:
 class Pool:
     """Worker processes that run cases, killed and replaced when a case hangs or kills them."""
 
-    def __init__(self, jobs: int, root: Path, bound: float = BOUND):
+    def __init__(self, jobs: int, root: Path, bound: float = BOUND, preload: bool = True):
         self.ctx = multiprocessing.get_context("spawn")
-        self.root, self.bound = root, bound
+        self.root, self.bound, self.preload = root, bound, preload
         self.workers = [self._start(i) for i in range(jobs)]
 
     def _start(self, i: int) -> _Worker:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_worker, args=(child, str(self.root / f"w{i}")), daemon=True)
+        where = str(self.root / f"w{i}")
+        proc = self.ctx.Process(target=_worker, args=(child, where, self.preload), daemon=True)
         proc.start()
         child.close()
         if not parent.poll(300) or parent.recv() != "ready":

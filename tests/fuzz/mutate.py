@@ -138,7 +138,7 @@ def paths(tree: Any, prefix: tuple = ()) -> list[tuple]:
 
 def _get(tree: Any, path: list) -> Any:
     for k in path:
-        tree = tree[k]
+        tree = dict(tree)[k] if isinstance(tree, Dup) else tree[k]
     return tree
 
 
@@ -176,7 +176,8 @@ def apply_tree(tree: Any, ops: list[list[Any]]) -> Any:
     """``tree`` (a deep copy) with the tree operations applied; paths that no longer exist
     are skipped (an earlier operation changed the tree)."""
     tree = json.loads(json.dumps(tree))
-    for op in ops:
+    dups = [op for op in ops if op[0] == "dupkey"]  # last: they turn objects into pair lists
+    for op in [op for op in ops if op[0] != "dupkey"] + dups:
         kind, path = op[0], op[1]
         try:
             parent = _get(tree, path[:-1])
@@ -187,8 +188,8 @@ def apply_tree(tree: Any, ops: list[list[Any]]) -> Any:
                 parent[key] = value_of(op[2])
             elif kind == "delete":
                 del parent[key]
-            elif kind == "dupkey" and isinstance(parent, dict):
-                pairs = Dup(parent.items())
+            elif kind == "dupkey" and isinstance(parent, dict | Dup):
+                pairs = Dup(parent if isinstance(parent, Dup) else parent.items())
                 pairs.append((key, value_of(op[2])))
                 if path[:-1]:
                     _get(tree, path[:-2])[path[-2]] = pairs

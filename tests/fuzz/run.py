@@ -37,6 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     def progress(done: int, total: int, outcome: fuzzer.Outcome) -> None:
         if outcome.failed:
             print(f"[{done}/{total}] {outcome.case.target}: {outcome.signature}", flush=True)
+            print(f"    {fuzzer.corpus_entry(outcome.case, '')[:400]}", flush=True)
         elif done % 250 == 0:
             print(f"[{done}/{total}]", flush=True)
 

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import json
+import math
 import time
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from dcs_gcs.flow import DoubleGyre
@@ -187,3 +191,103 @@ def test_the_sensor_noise_the_vehicle_reports():
             msg.var_horiz = 0.0
         silent.add(msg)
     assert len(silent) == 40 and silent.sensor_noise() == 0.0
+
+
+# --------------------------------------------------------------------------- properties
+FLOAT32 = st.floats(width=32)  # what a MAVLink float field can carry: NaN and inf among them
+INT32 = st.integers(-(2**31), 2**31 - 1)
+UINT32 = st.integers(0, 2**32 - 1)
+UINT64 = st.integers(0, 2**64 - 1)
+WIND = st.builds(
+    mavlink.MAVLink_wind_cov_message, UINT64, FLOAT32, FLOAT32, FLOAT32, FLOAT32,
+    FLOAT32, FLOAT32, FLOAT32, FLOAT32,
+)  # fmt: skip
+GLOBAL = st.builds(
+    mavlink.MAVLink_global_position_int_message,
+    UINT32, INT32, INT32, INT32, INT32, *[st.integers(-(2**15), 2**15 - 1)] * 3,
+    st.integers(0, 2**16 - 1),
+)  # fmt: skip
+LOCAL = st.builds(mavlink.MAVLink_local_position_ned_message, UINT32, *[FLOAT32] * 6)
+
+
+def _from_vehicle(msg):
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=1)
+    return msg
+
+
+@given(st.lists(st.one_of(WIND, GLOBAL, LOCAL), max_size=30), st.booleans())
+def test_any_messages_give_finite_samples_and_track(messages, keep_first):
+    """Whatever the vehicle sends (NaN winds, latitudes beyond the pole, any stamps), the
+    samples and the track are finite, and what was left out is counted."""
+    _, good = vehicle_messages(n_wind=6)
+    extractor = SampleExtractor(GEO, t0=T0)
+    for msg in (good if keep_first else []) + [_from_vehicle(m) for m in messages]:
+        extractor.add(msg)
+    samples, track = extractor.samples(), extractor.track()
+    for array in (samples.t, samples.x, samples.y, samples.u, samples.v, track.t, track.x, track.y):
+        assert np.all(np.isfinite(array))
+    assert len(samples) + extractor.dropped == len(extractor)
+    assert extractor.rejected + len(extractor) + len(extractor._global) + len(
+        extractor._local
+    ) == len(messages) + (len(good) if keep_first else 0)
+    assert np.isfinite(extractor.sensor_noise()) and extractor.sensor_noise() >= 0
+
+
+@given(st.binary(max_size=400), st.integers(0, 2000))
+def test_any_bytes_in_a_log_read_to_the_first_bad_record(tmp_path_factory, junk, cut):
+    """A log with junk spliced in reads without an exception, up to the junk."""
+    packets, _ = vehicle_messages(n_wind=10)
+    data = write_log(tmp_path_factory.getbasetemp(), packets).read_bytes()
+    path = tmp_path_factory.getbasetemp() / "junk.tlog"
+    path.write_bytes(data[:cut] + junk + data[cut:])
+    samples, _ = samples_from_tlog(path, GEO, t0=T0)
+    assert len(samples) <= 10 and np.all(np.isfinite(samples.u))
+
+
+SIDECAR_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=4),
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=3), inner, max_size=2)
+    ),
+    max_leaves=6,
+)
+
+
+@given(
+    st.dictionaries(
+        st.sampled_from(["mode", "via", "start_time", "end_time", "t0", "speedup", "other"]),
+        SIDECAR_VALUES,
+    )
+    | SIDECAR_VALUES
+)
+def test_any_sidecar_is_read_typed_or_refused_by_name(tmp_path_factory, value):
+    from dcs_gcs.errors import DcsError
+    from dcs_gcs.link.fly import SIDECAR_KEYS, read_sidecar, sidecar_path
+
+    log = tmp_path_factory.getbasetemp() / "flight.tlog"
+    side = sidecar_path(log)
+    side.write_text(json.dumps(value))
+    try:
+        data = read_sidecar(log)
+    except DcsError as exc:
+        assert str(exc).startswith(f"{side}: ") and "\n" not in str(exc)
+        return
+    assert set(data) == set(SIDECAR_KEYS)
+    for key in ("start_time", "end_time", "t0", "speedup"):
+        assert data[key] is None or (isinstance(data[key], float) and math.isfinite(data[key]))
+    assert all(data[k] is None or isinstance(data[k], str) for k in ("mode", "via", "aborted"))
+    assert data["start_time"] is None or data["start_time"] >= 0
+
+
+def test_impossible_values_are_left_out_and_counted():
+    _, msgs = vehicle_messages(n_wind=10)
+    bad = [
+        mavlink.MAVLink_wind_cov_message(500_000, math.nan, 1.0, 0, 0.01, 0, 10, 0, 0),
+        mavlink.MAVLink_wind_cov_message(600_000, 1.0, math.inf, 0, 0.01, 0, 10, 0, 0),
+        mavlink.MAVLink_global_position_int_message(700, 2_000_000_000, 0, 0, 0, 0, 0, 0, 0),
+        mavlink.MAVLink_local_position_ned_message(800, math.nan, 0, 0, 0, 0, 0),
+    ]
+    extractor = SampleExtractor(GEO, t0=T0)
+    for msg in [*msgs, *map(_from_vehicle, bad)]:
+        extractor.add(msg)
+    assert extractor.rejected == 4 and len(extractor.samples()) == 10
