@@ -29,6 +29,7 @@ from typing import Any
 from dcs_gcs.cli.common import add_json_flag, add_link_arguments, emit, integer, number, spec_value
 from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.progress import ProgressBar
+from dcs_gcs.spec import MAX_MAGNITUDE
 from sitl.options import SENSOR_NOISE
 
 MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
@@ -296,7 +297,7 @@ def _time_origin(text: str) -> float | str:
         value = float(text)
     except ValueError:
         raise DcsError(f"--time-origin {text!r}: expected boot, start or seconds") from None
-    if not math.isfinite(value):
+    if not (math.isfinite(value) and abs(value) <= MAX_MAGNITUDE):
         raise DcsError(f"--time-origin {text!r}: expected a finite number of seconds")
     return value
 

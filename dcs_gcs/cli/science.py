@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 from dcs_gcs.cli.common import (
+    FINITE,
     add_flow_argument,
     add_flow_options,
     add_json_flag,
@@ -145,11 +146,11 @@ def _keep_out(values: list[str]) -> list[list[float]]:
     boxes = []
     for text in values:
         try:
-            box = [float(v) for v in text.split(",")]
-        except ValueError:
+            box = [FINITE(v) for v in text.split(",")]
+        except argparse.ArgumentTypeError:
             box = []
         if len(box) != 4:
-            raise DcsError(f"--keep-out {text!r}: expected four numbers XMIN,XMAX,YMIN,YMAX")
+            raise DcsError(f"--keep-out {text!r}: expected four finite numbers XMIN,XMAX,YMIN,YMAX")
         boxes.append(box)
     return boxes
 

@@ -299,18 +299,19 @@ TARGETS: dict[str, Target] = {
 }
 
 
-def generate(seeds: Seeds, count: int, seed: int, targets: list[str]) -> list[Case]:
-    """``count`` cases, each target its share (:attr:`Target.weight`), from RNG ``seed``."""
+def generate(seeds: Seeds, count: int, seed: int, targets: list[str]) -> list[dict[str, Any]]:
+    """``count`` entries (``{"target": ..., "recipe": ...}``, what :func:`replay` builds a
+    case from), each target its share (:attr:`Target.weight`), from RNG ``seed``."""
     rng = random.Random(seed)
     weights = [TARGETS[t].weight for t in targets]
     share = [round(count * w / sum(weights)) for w in weights]
     share[-1] += count - sum(share)
-    cases = []
+    entries = []
     for name, n in zip(targets, share, strict=True):
         target = TARGETS[name]
-        cases += [target.case(seeds, target.recipe(rng, seeds)) for _ in range(n)]
-    rng.shuffle(cases)
-    return cases
+        entries += [{"target": name, "recipe": target.recipe(rng, seeds)} for _ in range(n)]
+    rng.shuffle(entries)
+    return entries
 
 
 def replay(seeds: Seeds, entry: dict[str, Any]) -> Case:
@@ -457,16 +458,24 @@ class Pool:
             raise RuntimeError("a fuzz worker did not start")
         return _Worker(proc, parent)
 
-    def run(self, cases: list[Case], on_outcome: Callable[[Outcome], None]) -> None:
-        pending = list(reversed(cases))
+    def run(
+        self,
+        entries: list[Any],
+        build: Callable[[Any], Case],
+        on_outcome: Callable[[Outcome], None],
+    ) -> None:
+        """Run the case ``build(entry)`` of each entry (built when a worker is free, its files
+        let go once sent)."""
+        pending = list(reversed(entries))
         while pending or any(w.case is not None for w in self.workers):
             for w in self.workers:
                 if w.case is None and pending:
-                    w.case = pending.pop()
+                    w.case = build(pending.pop())
                     files = {
                         k: str(v) if isinstance(v, Path) else v for k, v in w.case.files.items()
                     }
                     w.conn.send((files, w.case.argv))
+                    w.case.files = {}
                     w.wall, w.cpu = time.monotonic(), _cpu(w.proc.pid)
             ready = wait([w.conn for w in self.workers if w.case is not None], timeout=1.0)
             for i, w in enumerate(self.workers):
@@ -576,18 +585,18 @@ def fuzz(
     root = Path(tempfile.mkdtemp(prefix="dcs-fuzz-"))
     try:
         seeds = Seeds(root)
-        cases = [replay(seeds, e) for e in load_corpus()] if corpus else []
-        cases += generate(seeds, count, seed, targets or sorted(TARGETS))
+        entries = load_corpus() if corpus else []
+        entries += generate(seeds, count, seed, targets or sorted(TARGETS))
         outcomes: list[Outcome] = []
 
         def collect(outcome: Outcome) -> None:
             outcomes.append(outcome)
             if progress is not None:
-                progress(len(outcomes), len(cases), outcome)
+                progress(len(outcomes), len(entries), outcome)
 
         pool = Pool(jobs, root, bound)
         try:
-            pool.run(cases, collect)
+            pool.run(entries, lambda entry: replay(seeds, entry), collect)
         finally:
             pool.close()
         return Report(outcomes, time.perf_counter() - started)

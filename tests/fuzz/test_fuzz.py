@@ -39,10 +39,10 @@ def test_the_corpus_replays_without_a_failure(seeds, tmp_path):
 
 
 def test_a_sample_of_every_target(seeds, tmp_path):
-    cases = fuzzer.generate(seeds, SAMPLE, seed=0, targets=["plan", "sidecar", "spec", "tlog"])
-    assert {c.target for c in cases} == {"plan", "sidecar", "spec", "tlog"}
+    entries = fuzzer.generate(seeds, SAMPLE, seed=0, targets=["plan", "sidecar", "spec", "tlog"])
+    assert {e["target"] for e in entries} == {"plan", "sidecar", "spec", "tlog"}
     kinds = []
-    for i, case in enumerate(cases):
+    for i, case in enumerate(fuzzer.replay(seeds, e) for e in entries):
         result = _run(case, tmp_path / f"s{i}")
         assert result["kind"] in ("ok", "refused"), (case.recipe, result["stderr"])
         kinds.append(result["kind"])
@@ -87,7 +87,7 @@ def test_a_hang_and_a_crash_are_caught_by_the_pool(tmp_path):
             fuzzer.Case("cli", {}, {}, [fuzzer.DIE]),
             fuzzer.Case("cli", {}, {}, ["--version"]),
         ]
-        pool.run(cases, outcomes.append)
+        pool.run(cases, lambda case: case, outcomes.append)
     finally:
         pool.close()
     assert [o.kind for o in outcomes] == ["ok", "hang", "crash", "ok"]
