@@ -112,3 +112,42 @@ def test_live_reconstruction_fuses_new_samples_only(reference, plan):
     estimate, report = live.update(s)
     assert live.fused == len(s) and report.samples == len(s)
     np.testing.assert_allclose(estimate.theta, path.estimate.theta, rtol=1e-6, atol=1e-9)
+
+
+def _part(samples: FlowSamples, keep: np.ndarray) -> FlowSamples:
+    return FlowSamples(
+        *(np.asarray(a)[keep] for a in (samples.t, samples.x, samples.y, samples.u, samples.v))
+    )
+
+
+def test_a_flight_cut_short_is_reviewed_with_a_warning(reference, plan):
+    """A log that covers part of the planned span (the flight was cut short) gives an error
+    far above the plan's: the review says so, with its coverage."""
+    path = reconstruct_path(plan, reference, 0.05)
+    whole = review_flight(plan, Flight(path.samples, path.track, 0.0), reference=reference)
+    assert whole.coverage == pytest.approx(1.0) and whole.warnings == []
+    early = path.samples.t <= 1.2  # a fifth of the 6-unit plan
+    cut = review_flight(
+        plan, Flight(_part(path.samples, early), path.track, 0.0), reference=reference
+    )
+    assert cut.coverage == pytest.approx(0.2, abs=0.02)
+    share = f"cover {100 * cut.coverage:.0f} % of the planned time span"
+    assert len(cut.warnings) == 1 and share in cut.warnings[0]
+    assert "a flight cut short" in cut.warnings[0] and f"{cut.ratio:.3g}x" in cut.warnings[0]
+    assert cut.to_dict()["warnings"] == cut.warnings and cut.to_dict()["coverage"] == cut.coverage
+
+
+def test_samples_off_the_plans_clock_and_left_out_are_warned(reference, plan):
+    path = reconstruct_path(plan, reference, 0.05)
+    s = path.samples
+    late = FlowSamples(s.t + 100.0, s.x, s.y, s.u, s.v)  # the wrong --t0
+    review = review_flight(plan, Flight(late, path.track, 0.0), reference=reference)
+    assert any("samples lie outside the planned time span" in w for w in review.warnings)
+    flight = Flight(s, path.track, 0.0)
+    flight.dropped, flight.rejected = 3, 2
+    review = review_flight(plan, flight, reference=reference)
+    assert review.warnings == [
+        "3 flow samples without a position fix were left out",
+        "2 messages with values that cannot be real (not finite, latitude or longitude out "
+        "of range) were left out",
+    ]

@@ -212,6 +212,8 @@ class ReconstructView(Vertical):
             f"reconstruction from {event.source}: {r.samples} samples, error {r.error:.4g} "
             f"(floor {r.floor:.4g}, ratio {r.ratio:.2f}){planned}"
         )
+        for text in review.warnings if review is not None else []:
+            self.app.say(f"warning: {text}", severity="warning")
         if self.time == 0.0:
             self.time = float(r.times[0])
         self.draw()
