@@ -36,7 +36,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.errors import DcsError, FlowDataError, make_directory
 from dcs_gcs.flow import FlowField, FlowSamples, Snapshots, Track, load_flow, sample
 from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.pod import POD
@@ -64,6 +64,9 @@ POD_SEED = 0
 DEFAULT_NOISE = 0.01
 #: Where the noise sigma came from (the second value :func:`noise_sigma` returns).
 NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
+#: A flow whose RMS speed is below this (domain velocity units) has nothing to sense (its 1 %
+#: noise would underflow the solvers' squares).
+MIN_RMS = 1e-9
 #: Figures :func:`review_flight` writes.
 FIGURES = ("reconstruction.png", "error.png", "comparison.png")
 #: A flight whose samples cover less of the planned time span than this was cut short: its
@@ -182,6 +185,11 @@ class Reference:
         pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
         model = temporal_model(pod, snapshots, flow)
+        if not model.velocity_rms_ > MIN_RMS:
+            raise FlowDataError(
+                f"{flow.source}: the flow's RMS speed is {model.velocity_rms_:.3g}: there is "
+                "nothing to sense"
+            )
         report(progress, 3, 3, "reference ready")
         return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
 

@@ -12,8 +12,9 @@ costs read as unknown.
 
 Reading checks every value a later stage uses (:meth:`Plan.from_dict`): types, shapes,
 finite numbers, an ``order`` that is a permutation, strictly increasing times, and positions,
-speeds and times a vehicle on Earth can have (:data:`MAX_DISTANCE`, :data:`MAX_SPEED`,
-:data:`MAX_DURATION`); an error names the file and the key. The file itself is strict JSON
+speeds (at the nodes and between them) and times a vehicle on Earth can have
+(:data:`MAX_DISTANCE`, :data:`MAX_SPEED`, :data:`MAX_DURATION`); an error names the file and
+the key. The file itself is strict JSON
 (:mod:`dcs_gcs.jsonfile`); writing turns non-finite numbers into null.
 """
 
@@ -37,7 +38,7 @@ SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 #: The farthest a plan's point may be from the geo origin (m): half the Earth's circumference.
 MAX_DISTANCE = 2.0e7
-#: The largest ground speed a plan may have at a node (m/s).
+#: The largest ground speed a plan may have at a node, or between two (m/s).
 MAX_SPEED = 1.0e4
 #: The longest a plan's trajectory may last (s): 11.6 days.
 MAX_DURATION = 1.0e6
@@ -451,6 +452,15 @@ class _Reader:
             self.fail("trajectory.xy", f"points within {MAX_DISTANCE:g} m of the origin", xy)
         if np.abs(velocity).max() > MAX_SPEED / geo.speed_scale:
             self.fail("trajectory.velocity", f"speeds of at most {MAX_SPEED:g} m/s", velocity)
+        chord = np.hypot(*np.diff(xy, axis=0).T) / np.diff(t)  # between nodes: no overflow here
+        if chord.max() > MAX_SPEED / geo.speed_scale:
+            i = int(np.argmax(chord))
+            self.fail(
+                "trajectory.xy",
+                f"nodes a vehicle can fly between at {MAX_SPEED:g} m/s (nodes {i} and {i + 1}: "
+                f"{chord[i] * geo.speed_scale:.3g} m/s)",
+                xy,
+            )
         raw_nodes = self.need(data, "waypoint_nodes", "trajectory.")
         nodes = self.array(raw_nodes, "trajectory.waypoint_nodes", kind=int, rows=m + 2)
         if nodes[0] != 0 or nodes[-1] != n - 1 or np.any(np.diff(nodes) <= 0):

@@ -99,6 +99,9 @@ LIMITS = {
     "nlp_nodes": 200,
     "fence_vertices": 1000,
 }
+#: The fastest and the most accelerating vehicle a spec may describe (m/s, m/s^2), in
+#: metres and seconds through the geo frame's scales.
+MAX_VEHICLE = {"v_max": 1000.0, "a_max": 1000.0}
 #: Smallest ``mission.spacing`` (m): closer path items lie within a GNSS fix's noise.
 MIN_SPACING = 0.5
 #: Largest spec file read (bytes).
@@ -135,9 +138,17 @@ class FlowSpec:
     """
 
     source: str = "double-gyre"
-    A: float | None = None
-    epsilon: float | None = None
-    omega: float | None = field(default=None, metadata=_POSITIVE)
+    A: float | None = field(
+        default=None,
+        metadata=rule("a number with 1e-06 <= |A| <= 1e+06", lambda v: 1e-6 <= abs(v) <= 1e6),
+    )
+    epsilon: float | None = field(default=None, metadata=_between(-10, 10))
+    omega: float | None = field(
+        default=None,
+        metadata=rule(
+            "a number > 0 and <= 100 (6 snapshots a period at the least)", lambda v: 0 < v <= 100
+        ),
+    )
     depth: float | None = field(default=None, metadata=_option("depth"))
     depth_method: str = field(default="nearest", metadata=_option("depth_method"))
     time: list[str] = field(default_factory=list, metadata=_option("time"))
@@ -197,7 +208,12 @@ class PlannerSpec:
     ordering: str = field(default="search", metadata=_one_of(ORDERINGS))
     candidates: int = field(default=3, metadata=_count(1, "candidates"))
     modes: int = field(default=0, metadata=_count(0, "modes"))
-    noise: float = field(default=0.0, metadata=_NON_NEGATIVE)
+    noise: float = field(
+        default=0.0,
+        metadata=rule(
+            "0 (1 % of the flow's RMS speed) or a number >= 1e-09", lambda v: v == 0 or v >= 1e-9
+        ),
+    )
     seed: int = field(
         default=0, metadata=rule("an integer from 0 to 2**63 - 1", lambda v: 0 <= v < 2**63)
     )
@@ -361,6 +377,16 @@ class MissionSpec:
                 found = f.metadata.get("rule") or GEO_RULES.get(f.name if section == "geo" else "")
                 key = f"{section}.{f.name}"
                 _check(getattr(table, f.name), hints[f.name], found, key, where)
+        t, geo = self.trajectory, self.geo
+        for key, value, unit, scale in (
+            ("v_max", t.v_max, "m/s", geo.speed_scale),
+            ("a_max", t.a_max, "m/s^2", geo.length_scale / geo.time_scale**2),
+        ):
+            if value is not None and value * scale > MAX_VEHICLE[key]:
+                raise SpecError(
+                    f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
+                    f"geo frame's scales, more than any vehicle's {MAX_VEHICLE[key]:g} {unit}"
+                )
         m, nodes = self.planner.m, self.trajectory.nodes
         if (m + 1) * nodes > LIMITS["nlp_nodes"]:
             raise SpecError(

@@ -19,6 +19,7 @@ from dcs_gcs.analysis import (
     reconstruct_path,
     review_flight,
 )
+from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow import DoubleGyre, FlowSamples, Track, sample
 from dcs_gcs.plan import Plan, Trajectory
 from dcs_gcs.spec import MissionSpec
@@ -118,6 +119,12 @@ def _part(samples: FlowSamples, keep: np.ndarray) -> FlowSamples:
     return FlowSamples(
         *(np.asarray(a)[keep] for a in (samples.t, samples.x, samples.y, samples.u, samples.v))
     )
+
+
+def test_a_flow_with_nothing_to_sense_is_refused():
+    """A vanishing flow (1 % of its RMS speed would underflow the E term's squares)."""
+    with pytest.raises(FlowDataError, match=r"^double-gyre\(A=1e-12, .*there is nothing to sense"):
+        Reference.fit(DoubleGyre(A=1e-12, dt=0.1))
 
 
 def test_a_flight_cut_short_is_reviewed_with_a_warning(reference, plan):

@@ -273,6 +273,7 @@ def test_any_bytes_are_a_plan_or_an_error(tmp_path_factory, raw):
         (lambda d: d["trajectory"]["xy"].pop(), "trajectory.xy must be a list of 9 rows"),
         (lambda d: d["trajectory"]["t"].__setitem__(4, math.inf), "trajectory.t must be"),
         (lambda d: d["trajectory"]["xy"][2].__setitem__(1, 1e6), "within 2e+07 m of the origin"),
+        (lambda d: d["trajectory"]["xy"][2].__setitem__(1, 1e4), "nodes 1 and 2: 4e+05 m/s"),
         (
             lambda d: d["trajectory"].update(t=[i * 2e4 for i in range(9)]),
             "span of at most 1e+06 s",

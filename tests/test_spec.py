@@ -111,7 +111,7 @@ def test_types_come_from_the_field_hints(tmp_path):
     [
         ("planner", "m", 2.5, "planner.m must be an integer from 1 to 20, got 2.5"),
         ("planner", "seed", "7", "planner.seed must be an integer from 0 to 2**63 - 1, got '7'"),
-        ("flow", "A", "x", "flow.A must be a number, got 'x'"),
+        ("flow", "A", "x", "flow.A must be a number with 1e-06 <= |A| <= 1e+06, got 'x'"),
         ("trajectory", "weights", [1, "x", 1], "trajectory.weights must be [a1, a2, a3]"),
         ("trajectory", "rest_at_ends", 1, "trajectory.rest_at_ends must be true or false"),
         ("planner", "keep_out", [[0, 1, 0, 1], [1, 1, 0, 1]], "planner.keep_out[1] must be"),
@@ -234,7 +234,13 @@ def test_a_valid_spec_survives_save_and_load(tmp_path_factory, data):
     [
         ("[planner]\nseed = -1\n", "planner.seed must be an integer from 0 to 2**63 - 1, got -1"),
         ("[trajectory]\nt0 = nan\n", "trajectory.t0: expected a finite number"),
-        ("[flow]\nomega = 0.0\n", "flow.omega must be a number > 0, got 0.0"),
+        ("[flow]\nomega = 0.0\n", "flow.omega must be a number > 0 and <= 100"),
+        ("[flow]\nomega = 1e12\n", "flow.omega must be a number > 0 and <= 100"),
+        ("[flow]\nA = 0.0\n", "flow.A must be a number with 1e-06 <= |A| <= 1e+06, got 0.0"),
+        ("[flow]\nepsilon = 1e12\n", "flow.epsilon must be a number from -10 to 10"),
+        ("[planner]\nnoise = 1e-320\n", "planner.noise must be 0 (1 % of the flow's RMS speed)"),
+        ("[trajectory]\nv_max = 1e12\n", "v_max = 1e+12 is 1e+13 m/s with the geo frame's"),
+        ("[trajectory]\na_max = 20\n[geo]\ntime_scale = 0.01\n", "is 2e+07 m/s^2 with the"),
         ("[trajectory]\nnodes = 100000\n", "trajectory.nodes must be an integer from 2 to 40"),
         ("[planner]\nc2 = 1000000000\n", "planner.c2 must be an integer from 1 to 100"),
         ("[trajectory]\nv_max = inf\n", "trajectory.v_max: expected a finite number"),

@@ -25,7 +25,7 @@ SPECS = {
     "flat_keep_out": ("[planner]\nkeep_out = [0.5, 0.7, 0.2, 0.4]\n", "planner.keep_out: expected"),
     "seed": ("[planner]\nseed = -1\n", "planner.seed must be an integer from 0"),
     "t0": ("[trajectory]\nt0 = nan\n", "trajectory.t0: expected a finite number"),
-    "omega": ("[flow]\nomega = 0.0\n", "flow.omega must be a number > 0, got 0.0"),
+    "omega": ("[flow]\nomega = 0.0\n", "flow.omega must be a number > 0 and <= 100"),
     "nodes": ("[trajectory]\nnodes = 100000\n", "trajectory.nodes must be an integer from 2 to 40"),
     "c2": ("[planner]\nc2 = 1000000000\n", "planner.c2 must be an integer from 1 to 100"),
     "v_max": ("[trajectory]\nv_max = inf\n", "trajectory.v_max: expected a finite number"),
