@@ -39,7 +39,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.errors import DcsError, FlowDataError, make_directory
 from dcs_gcs.flow import FlowField, FlowSamples, Snapshots, Track, load_flow, sample
 from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.pod import POD
@@ -47,6 +47,7 @@ from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.reconstruct import (
     SAMPLE_DT,
     KalmanReconstructor,
+    ModelWarning,
     MovingEstimate,
     ReconstructionReport,
     TemporalModel,
@@ -68,8 +69,19 @@ POD_SEED = 0
 DEFAULT_NOISE = 0.01
 #: Where the noise sigma came from (the second value :func:`noise_sigma` returns).
 NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
+#: A flow whose RMS speed is below this (domain velocity units) has nothing to sense (its 1 %
+#: noise would underflow the solvers' squares).
+MIN_RMS = 1e-9
 #: Figures :func:`review_flight` writes.
 FIGURES = ("reconstruction.png", "error.png", "comparison.png")
+#: A flight whose samples cover less of the planned time span than this was cut short: its
+#: reconstruction is not the plan's (:func:`flight_warnings`).
+MIN_COVERAGE = 0.9
+#: More of a flight's samples than this outside the planned time span: a clock mismatch.
+MAX_OUTSIDE = 0.25
+#: The most samples the planned path of a review is sampled at (a long plan at a flight's
+#: sampling rate is sampled more coarsely).
+MAX_PATH_SAMPLES = 100_000
 
 
 # --------------------------------------------------------------------------- the chain
@@ -206,6 +218,11 @@ class Reference:
         pod = fit_pod(snapshots, modes)
         report(progress, 2, 3, "fitting the temporal model")
         model = temporal_model(pod, snapshots, flow, period, design)
+        if not model.velocity_rms_ > MIN_RMS:
+            raise FlowDataError(
+                f"{flow.source}: the flow's RMS speed is {model.velocity_rms_:.3g}: there is "
+                "nothing to sense"
+            )
         report(progress, 3, 3, "reference ready")
         return cls(flow, snapshots, pod, model, noise_sigma(model, noise)[0])
 
@@ -291,7 +308,8 @@ class FlightData(Protocol):
     """What :func:`review_flight` needs of a flight (as
     :func:`dcs_gcs.link.flight_log.read_flight` reads it from a log): the flow ``samples``
     in flow time, the ``track`` in plan-aligned time, the sensor's reported ``noise``
-    (domain velocity units, 0 if none), and the clock mapping used (``t0``, ``time_origin``)."""
+    (domain velocity units, 0 if none), and the clock mapping used (``t0``, ``time_origin``);
+    optionally ``dropped`` samples and ``rejected`` messages left out, for the warnings."""
 
     samples: FlowSamples
     track: Track
@@ -309,7 +327,9 @@ class FlightReview:
     (domain velocity units) and ``noise_source`` where it came from (:data:`NOISE_SOURCES`);
     ``figures`` written PNG paths; ``report`` / ``planned_report`` the two
     :class:`~dcs_gcs.reconstruct.ReconstructionReport`; ``estimate`` the flown samples'
-    :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display).
+    :class:`~dcs_gcs.reconstruct.MovingEstimate` (the field, for display); ``coverage`` the
+    fraction of the planned time span the samples cover; ``warnings`` why a figure may not be
+    trusted: the flight's (:func:`flight_warnings`), then the flown samples' report's.
     """
 
     samples: int
@@ -328,6 +348,8 @@ class FlightReview:
     report: Any = None
     planned_report: Any = None
     estimate: Any = None
+    coverage: float = 1.0
+    warnings: list[ModelWarning] = field(default_factory=list)
 
     @property
     def ratio(self) -> float:
@@ -350,13 +372,63 @@ class FlightReview:
             "noise_source": self.noise_source,
             "t0": self.t0,
             "time_origin": self.time_origin,
+            "coverage": self.coverage,
+            "warnings": [w.to_dict() for w in self.warnings],
             "figures": list(self.figures),
             # the flown samples' predicted error (floor and bias included), the sampled
-            # window's figures and the warnings (dcs_gcs.reconstruct.diagnostics)
+            # window's figures (dcs_gcs.reconstruct.diagnostics)
             "predicted": None if self.report is None else self.report.predicted,
             "window": None if self.report is None else self.report.window,
-            "warnings": [] if self.report is None else [w.to_dict() for w in self.report.warnings],
         }
+
+
+def coverage(plan: Plan, t: np.ndarray) -> float:
+    """The fraction of the plan's time span that samples at flow times ``t`` cover (from the
+    first to the last of them within the span)."""
+    t0, t1 = float(plan.trajectory.t[0]), float(plan.trajectory.t[-1])
+    inside = t[(t >= t0) & (t <= t1)]
+    return float((inside.max() - inside.min()) / (t1 - t0)) if inside.size > 1 else 0.0
+
+
+def flight_warnings(plan: Plan, flight: FlightData, review: FlightReview) -> list[ModelWarning]:
+    """Why the figures of ``review`` may not be what they seem: a flight cut short (samples
+    covering less than :data:`MIN_COVERAGE` of the planned time span), samples outside the
+    planned span (a clock mismatch: ``--t0``, ``--time-origin``), samples or messages left out
+    (no position fix; values that cannot be real); codes ``cut-short``, ``outside-plan``,
+    ``samples-dropped``, ``messages-rejected``."""
+    out = []
+    t = np.asarray(flight.samples.t, dtype=float)
+    t0, t1 = float(plan.trajectory.t[0]), float(plan.trajectory.t[-1])
+    if review.coverage < MIN_COVERAGE:
+        text = (
+            f"the samples cover {100 * review.coverage:.0f} % of the planned time span "
+            f"(flow time {t.min():.4g} to {t.max():.4g}, the plan {t0:.4g} to {t1:.4g}): "
+            "a flight cut short"
+        )
+        if review.floor > 0:
+            text += (
+                f", whose error ({review.ratio:.3g}x the floor) is not the plan's "
+                f"({review.planned_error / review.floor:.3g}x)"
+            )
+        out.append(ModelWarning("cut-short", text, {"coverage": review.coverage}))
+    outside = int(np.count_nonzero((t < t0) | (t > t1)))
+    if outside > MAX_OUTSIDE * t.size:
+        text = (
+            f"{outside} of {t.size} samples lie outside the planned time span "
+            f"({t0:.4g} to {t1:.4g}): check the clock (--t0, --time-origin)"
+        )
+        out.append(ModelWarning("outside-plan", text, {"samples": outside, "span": [t0, t1]}))
+    dropped, rejected = getattr(flight, "dropped", 0), getattr(flight, "rejected", 0)
+    if dropped:
+        text = f"{dropped} flow samples without a position fix were left out"
+        out.append(ModelWarning("samples-dropped", text, {"samples": dropped}))
+    if rejected:
+        text = (
+            f"{rejected} messages with values that cannot be real (not finite, latitude or "
+            "longitude out of range) were left out"
+        )
+        out.append(ModelWarning("messages-rejected", text, {"messages": rejected}))
+    return out
 
 
 def review_flight(
@@ -380,7 +452,8 @@ def review_flight(
     est_f = ref.estimate(flown, sigma)
     rep_f = est_f.report(ref.snapshots)
     dt = float(np.median(np.diff(flown.t))) if len(flown) > 1 else SAMPLE_DT
-    planned = reconstruct_path(plan, ref, max(dt, 1e-3), sigma)
+    dt = max(dt, 1e-3, plan.trajectory.duration / MAX_PATH_SAMPLES)
+    planned = reconstruct_path(plan, ref, dt, sigma)
     report(progress, 2, 4, "track offset")
     t_off, dist = track_offset(plan, flight.track)
     review = FlightReview(
@@ -399,7 +472,9 @@ def review_flight(
         report=rep_f,
         planned_report=planned.report,
         estimate=est_f,
+        coverage=coverage(plan, np.asarray(flown.t, dtype=float)),
     )
+    review.warnings = flight_warnings(plan, flight, review) + list(rep_f.warnings)
     if outdir is not None:
         report(progress, 3, 4, "figures")
         review.figures = _write_figures(

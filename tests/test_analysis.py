@@ -19,6 +19,7 @@ from dcs_gcs.analysis import (
     reconstruct_path,
     review_flight,
 )
+from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow import DoubleGyre, FlowSamples, Track, sample
 from dcs_gcs.plan import Plan, Trajectory
 from dcs_gcs.reconstruct import KalmanReconstructor
@@ -116,3 +117,50 @@ def test_live_reconstruction_fuses_new_samples_only(reference, plan):
     once = KalmanReconstructor(reference.model, reference.sigma).update(s.t, s.x, s.y, s.u, s.v)
     np.testing.assert_allclose(estimate.theta, once.estimate.theta, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(estimate.state, once.estimate.state, rtol=1e-6, atol=1e-9)
+
+
+def _part(samples: FlowSamples, keep: np.ndarray) -> FlowSamples:
+    return FlowSamples(
+        *(np.asarray(a)[keep] for a in (samples.t, samples.x, samples.y, samples.u, samples.v))
+    )
+
+
+def test_a_flow_with_nothing_to_sense_is_refused():
+    """A vanishing flow (1 % of its RMS speed would underflow the E term's squares)."""
+    with pytest.raises(FlowDataError, match=r"^double-gyre\(A=1e-12, .*there is nothing to sense"):
+        Reference.fit(DoubleGyre(A=1e-12, dt=0.1))
+
+
+def test_a_flight_cut_short_is_reviewed_with_a_warning(reference, plan):
+    """A log that covers part of the planned span (the flight was cut short) gives an error
+    far above the plan's: the review says so, with its coverage."""
+    path = reconstruct_path(plan, reference, 0.05)
+    whole = review_flight(plan, Flight(path.samples, path.track, 0.0), reference=reference)
+    assert whole.coverage == pytest.approx(1.0) and whole.warnings == []
+    early = path.samples.t <= 1.2  # a fifth of the 6-unit plan
+    cut = review_flight(
+        plan, Flight(_part(path.samples, early), path.track, 0.0), reference=reference
+    )
+    assert cut.coverage == pytest.approx(0.2, abs=0.02)
+    share = f"cover {100 * cut.coverage:.0f} % of the planned time span"
+    flight = [w for w in cut.warnings if w.code == "cut-short"]
+    assert len(flight) == 1 and share in flight[0].message
+    assert "a flight cut short" in flight[0].message and f"{cut.ratio:.3g}x" in flight[0].message
+    assert cut.to_dict()["warnings"] == [w.to_dict() for w in cut.warnings]
+    assert cut.to_dict()["coverage"] == cut.coverage
+
+
+def test_samples_off_the_plans_clock_and_left_out_are_warned(reference, plan):
+    path = reconstruct_path(plan, reference, 0.05)
+    s = path.samples
+    late = FlowSamples(s.t + 100.0, s.x, s.y, s.u, s.v)  # the wrong --t0
+    review = review_flight(plan, Flight(late, path.track, 0.0), reference=reference)
+    assert any("samples lie outside the planned time span" in w.message for w in review.warnings)
+    flight = Flight(s, path.track, 0.0)
+    flight.dropped, flight.rejected = 3, 2
+    review = review_flight(plan, flight, reference=reference)
+    assert [w.message for w in review.warnings if w.code != "outside-record"][:2] == [
+        "3 flow samples without a position fix were left out",
+        "2 messages with values that cannot be real (not finite, latitude or longitude out "
+        "of range) were left out",
+    ]
