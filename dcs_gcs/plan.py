@@ -6,9 +6,12 @@ and between nodes position is the cubic Hermite interpolant of those values. Tha
 interpolant *is* the trajectory: costs, constraints and the vehicle's setpoints all refer
 to it.
 
-Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
-``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
-costs read as unknown.
+Schema: version 3 adds the plan's flow clock (``clock``: the flow's epoch, the UTC moment
+of flow time 0, and ``time_scale``; with them the UTC of the start ``start_utc`` and the
+plan's flow-time ``window``; see :mod:`dcs_gcs.flow.clock`). Version 2 saves the costs of an
+ordering whose trajectory could not be computed as ``null``; versions 1 and 2 still load
+(without an epoch: a relative-time plan), version 1's failed orderings' zero costs read as
+unknown.
 """
 
 from __future__ import annotations
@@ -24,11 +27,12 @@ import numpy as np
 
 from dcs_gcs import __version__
 from dcs_gcs.errors import SpecError
+from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.spec import MissionSpec
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Versions :meth:`Plan.from_dict` reads.
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 
 
 @dataclass
@@ -208,7 +212,8 @@ class Plan:
     indices; ``order`` the visiting order (0-based indices into ``waypoints``); ``costs`` the
     :class:`Costs` of the chosen trajectory (a mapping is taken too); ``selection`` the waypoint
     method's report (``method``, ``error``, ``pod_floor``, ``modes``, ...); ``solver`` the
-    NLP statistics.
+    NLP statistics; ``clock`` the flow-time <-> UTC mapping of the plan's flow (default: no
+    epoch, the spec's ``geo.time_scale``).
     """
 
     spec: MissionSpec
@@ -221,11 +226,30 @@ class Plan:
     selection: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    clock: FlowClock | None = None
 
     def __post_init__(self) -> None:
         self.waypoints = np.asarray(self.waypoints, dtype=float).reshape(-1, 2)
         self.indices = np.asarray(self.indices, dtype=int)
         self.costs = Costs.of(self.costs)
+        if self.clock is None:
+            self.clock = FlowClock(None, float(self.spec.geo.time_scale))
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """The flow-time span the trajectory was optimised for, ``(t0, t0 + D)``."""
+        return float(self.trajectory.t[0]), float(self.trajectory.t[-1])
+
+    @property
+    def schedule(self) -> np.ndarray:
+        """(m + 2,) planned flow times at the start, each sensing waypoint in visiting order,
+        and the goal."""
+        return self.trajectory.t[self.trajectory.waypoint_nodes].copy()
+
+    @property
+    def start_utc(self) -> str | None:
+        """ISO 8601 UTC of the plan's start ``t0`` (None without an epoch)."""
+        return self.clock.utc_text(self.window[0])
 
     @property
     def ordered_waypoints(self) -> np.ndarray:
@@ -261,6 +285,12 @@ class Plan:
             "selection": _jsonable(self.selection),
             "solver": _jsonable(self.solver),
             "seconds": float(self.seconds),
+            "clock": {
+                **self.clock.to_dict(),
+                "t0": self.window[0],
+                "start_utc": self.start_utc,
+                "window": list(self.window),
+            },
         }
 
     @classmethod
@@ -274,7 +304,7 @@ class Plan:
                 f"(expected one of {', '.join(map(str, READABLE_VERSIONS))})"
             )
         try:
-            return cls(
+            plan = cls(
                 spec=MissionSpec.from_dict(data["spec"], where=f"{where}: spec"),
                 waypoints=data["waypoints"],
                 indices=data["indices"],
@@ -285,11 +315,18 @@ class Plan:
                 selection=data.get("selection", {}),
                 solver=data.get("solver", {}),
                 seconds=float(data.get("seconds", 0.0)),
+                clock=FlowClock.from_dict(data["clock"]) if "clock" in data else None,
             )
         except KeyError as exc:
             raise SpecError(f"{where}: missing field {exc}") from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, AttributeError) as exc:
             raise SpecError(f"{where}: malformed plan ({exc})") from None
+        if not math.isclose(plan.clock.time_scale, plan.spec.geo.time_scale, rel_tol=1e-9):
+            raise SpecError(
+                f"{where}: clock.time_scale {plan.clock.time_scale:g} differs from the spec's "
+                f"geo.time_scale {plan.spec.geo.time_scale:g}"
+            )
+        return plan
 
     def save(self, path: str | Path) -> None:
         """Write the plan as JSON, creating the parent directories."""

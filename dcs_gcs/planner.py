@@ -31,6 +31,7 @@ import numpy as np
 from dcs_gcs.analysis import Reference, reference_flow
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.flow import FlowField, GriddedFlow
+from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.flow.defaults import fit_to_flow
 from dcs_gcs.ordering import LegEstimator, random_orders, search_orders
 from dcs_gcs.plan import Costs, OrderingResult, Plan
@@ -247,6 +248,7 @@ def plan_mission(
             "ordering": ordering_summary([o for o, _ in results], best_o),
         },
         seconds=time.perf_counter() - started,
+        clock=FlowClock.of_flow(ctx.flow, spec.geo.time_scale),
     )
 
 

@@ -11,7 +11,7 @@ A spec has five tables, every key optional (defaults below)::
                   speed_limit, nodes
     [geo]         lat, lon, alt, length_scale, time_scale, crs
     [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot, vehicle,
-                  confirm, fence, fence_margin, fence_vertices
+                  confirm, fence, fence_margin, fence_vertices, start_tolerance
 
 Each key is a dataclass field: its type hint is the type a file must give (``int``, ``float``
 (an integer is taken as a number), ``bool``, ``str``, ``list[float]``, ``list[list[float]]``,
@@ -230,6 +230,10 @@ class MissionParams:
     mission (:mod:`dcs_gcs.mission.fence`): the domain grown by ``fence_margin`` metres,
     the keep-out boxes, and the land of a gridded flow in at most ``fence_vertices``
     polygon vertices.
+
+    ``start_tolerance`` (seconds, default 5): how far the vehicle's flow time at the start
+    may be from the plan's ``t0`` (``fly``, the TUI's go key and ``dcs fly`` refuse beyond
+    it and offer to wait for the scheduled start or to re-time the plan).
     """
 
     altitude: float = 10.0
@@ -244,6 +248,9 @@ class MissionParams:
         default=5.0, metadata=rule("a number >= 0 (metres)", lambda v: math.isfinite(v) and v >= 0)
     )
     fence_vertices: int = field(default=64, metadata=_at_least(3))
+    start_tolerance: float = field(
+        default=5.0, metadata=rule("a number >= 0 (seconds)", lambda v: math.isfinite(v) and v >= 0)
+    )
 
 
 @dataclass

@@ -5,6 +5,11 @@ After opening its socket it prints one line ``dcs-sitl ready KEY=VALUE ...`` on 
 ``--duration``, and prints a summary line on stderr. Bad input is one line
 ``dcs-sitl: error: MESSAGE`` on stderr and exit code 2.
 
+The vehicle's flow clock is held at ``--flow-t0`` until the mission or the offboard stream
+starts (``--flow-clock free``: it runs from boot) and is reported on the wire
+(:mod:`dcs_gcs.flow.clock`: NAMED_VALUE_FLOAT ``FLOW_T``, ``FLOW_RATE``, NAMED_VALUE_INT
+``FLOW_EPOCH``, SYSTEM_TIME).
+
 The process shows as ``dcs-sitl ...`` in ``ps`` (however it was started, e.g. ``python3 -m
 sitl``), and with ``--parent-pid PID`` it stops as soon as process PID ends, however that
 ends (:mod:`sitl.lifeline`; :class:`sitl.launcher.SitlProcess` passes its own pid).
@@ -19,6 +24,7 @@ import signal
 import sys
 
 from dcs_gcs.errors import DcsError
+from sitl.clock import FLOW_CLOCK_MODES
 from sitl.link import LinkConfigError, parse_signing_key
 from sitl.mission_server import FAULTS
 from sitl.modes import AUTOPILOTS, MAV_TYPES
@@ -96,8 +102,29 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("X", "Y"),
         help="start and home position in domain units (default 0.1 0.1)",
     )
-    world.add_argument("--t0", type=float, default=0.0, help="flow time at start (default 0)")
     clock = p.add_argument_group("clock")
+    clock.add_argument(
+        "--flow-t0",
+        "--t0",
+        dest="t0",
+        type=float,
+        default=0.0,
+        metavar="T",
+        help="flow time the vehicle's flow clock starts from (default 0; inside the record)",
+    )
+    clock.add_argument(
+        "--flow-clock",
+        choices=FLOW_CLOCK_MODES,
+        default="held",
+        help="held (default): the flow waits at --flow-t0, and the disarmed vehicle at its "
+        "start, until the mission or the offboard stream starts; free: runs from boot",
+    )
+    clock.add_argument(
+        "--epoch",
+        metavar="UTC",
+        help="UTC (ISO 8601) of flow time 0 (default: the flow file's own, if it has one); "
+        "SYSTEM_TIME then starts at the UTC of --flow-t0",
+    )
     clock.add_argument("--speedup", type=float, default=1.0, help="simulation speed factor")
     clock.add_argument(
         "--link-clock",
@@ -198,6 +225,8 @@ def config_from_args(args: argparse.Namespace, flow):
         frame=frame,
         start=tuple(args.start),
         t0=args.t0,
+        flow_clock=args.flow_clock,
+        epoch=args.epoch,
         speedup=args.speedup,
         link_clock=args.link_clock,
         lockstep=args.lockstep,
@@ -245,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{READY_PREFIX} sysid={cfg.sysid} compid={cfg.compid} autopilot={cfg.autopilot} "
         f"vehicle={cfg.vehicle} connect={cfg.connect} local={host}:{port} "
-        f"speedup={cfg.speedup:g} dt={vehicle.clock.dt:g}",
+        f"speedup={cfg.speedup:g} dt={vehicle.clock.dt:g} flow_t0={cfg.t0:g} "
+        f"flow_clock={cfg.flow_clock}",
         flush=True,
     )
     try:

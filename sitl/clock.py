@@ -103,3 +103,53 @@ class Pacer:
         if time.monotonic() - self.deadline(sim_now) > MAX_LAG:
             self.slips += 1
             self.anchor(sim_now)
+
+
+#: How the vehicle's flow clock starts: ``held`` (frozen at its t0 until the mission or the
+#: offboard stream starts) or ``free`` (running from boot).
+FLOW_CLOCK_MODES = ("held", "free")
+
+
+class FlowClock:
+    """The vehicle's flow clock: the flow time of each simulation second.
+
+    ``held`` (the default): flow time ``t0`` until :meth:`release` at simulation second
+    ``s_r``, then ``t0 + (s - s_r) / time_scale``, so that connecting and uploading cost no
+    flow time; ``free``: ``t0 + s / time_scale`` from boot. ``epoch`` is the UTC (Unix
+    seconds) of flow time 0 in the vehicle's world, or None.
+    """
+
+    def __init__(
+        self, t0: float, time_scale: float, mode: str = "held", epoch: float | None = None
+    ):
+        if mode not in FLOW_CLOCK_MODES:
+            raise ValueError(f"flow clock must be one of {FLOW_CLOCK_MODES}, got {mode!r}")
+        if not time_scale > 0:
+            raise ValueError(f"time scale must be positive, got {time_scale}")
+        self.t0 = float(t0)
+        self.time_scale = float(time_scale)
+        self.mode = mode
+        self.epoch = epoch
+        self.released_at: float | None = 0.0 if mode == "free" else None
+
+    @property
+    def held(self) -> bool:
+        return self.released_at is None
+
+    @property
+    def rate(self) -> float:
+        """Flow-time units per simulation second (0 while held)."""
+        return 0.0 if self.held else 1.0 / self.time_scale
+
+    def flow_time(self, sim_t: float) -> float:
+        """Flow time at simulation second ``sim_t``."""
+        if self.released_at is None or sim_t <= self.released_at:
+            return self.t0
+        return self.t0 + (sim_t - self.released_at) / self.time_scale
+
+    def release(self, sim_t: float) -> bool:
+        """Start a held clock at simulation second ``sim_t``; False if it runs already."""
+        if not self.held:
+            return False
+        self.released_at = float(sim_t)
+        return True

@@ -4,7 +4,8 @@ The vehicle's ground velocity is the flow at its position and time plus its own 
 through the water, which the controller commands and which is limited in speed and
 acceleration. Positions are local NED metres about the geographic origin (the domain point
 (0, 0)); all conversions to domain units go through :class:`dcs_gcs.geo.GeoFrame`. Flow
-time is ``t0 + sim_seconds / time_scale``.
+time is the flow clock's (:class:`sitl.clock.FlowClock`; by default ``t0 + sim_seconds /
+time_scale``).
 
 Each step holds the own velocity constant and integrates the position with classical RK4
 over the flow, so an unpropelled vehicle follows the flow's trajectories to RK4 accuracy.
@@ -19,6 +20,7 @@ import numpy as np
 
 from dcs_gcs.flow import FlowField
 from dcs_gcs.geo import GeoFrame
+from sitl.clock import FlowClock
 
 #: Yaw slew rate when tracking a yaw setpoint, rad/s.
 YAW_RATE_MAX = math.radians(90.0)
@@ -63,10 +65,11 @@ class VehicleModel:
     flow : the flow field (domain units).
     frame : geographic origin and scales.
     position : (3,) initial NED position, metres.
-    t0 : flow time at simulation time 0.
+    t0 : flow time at simulation time 0 (a free-running clock; see ``clock``).
     limits : controller limits (shared, edited in place by parameters).
     vertical : ``"surface"`` (z stays 0), ``"air"`` (z <= 0, above ground) or ``"water"``
         (z >= 0, below the surface).
+    clock : the flow clock (default: free-running from ``t0``).
     """
 
     def __init__(
@@ -77,12 +80,14 @@ class VehicleModel:
         t0: float = 0.0,
         limits: Limits | None = None,
         vertical: str = "surface",
+        clock: FlowClock | None = None,
     ):
         if vertical not in ("surface", "air", "water"):
             raise ValueError(f"vertical must be surface, air or water, got {vertical!r}")
         self.flow = flow
         self.frame = frame
-        self.t0 = float(t0)
+        self.clock = clock or FlowClock(t0, frame.time_scale, "free")
+        self.t0 = self.clock.t0
         self.limits = limits or Limits()
         self.vertical = vertical
         self.position = np.array(position, dtype=float).reshape(3)
@@ -96,7 +101,7 @@ class VehicleModel:
     # flow --------------------------------------------------------------------------
     def flow_time(self, sim_t: float) -> float:
         """Flow time at simulation time ``sim_t`` seconds."""
-        return self.t0 + float(self.frame.to_flow_time(sim_t))
+        return self.clock.flow_time(sim_t)
 
     def flow_ned(self, north: float, east: float, sim_t: float) -> tuple[float, float]:
         """Flow at a NED position and simulation time, as NED ``(v_north, v_east)`` m/s."""
@@ -106,10 +111,14 @@ class VehicleModel:
         return float(vn), float(ve)
 
     # dynamics ----------------------------------------------------------------------
-    def step(self, sim_t: float, dt: float, setpoint: Setpoint | None) -> None:
-        """Advance from ``sim_t`` by ``dt`` seconds tracking ``setpoint`` (None: no thrust)."""
+    def step(
+        self, sim_t: float, dt: float, setpoint: Setpoint | None, moored: bool = False
+    ) -> None:
+        """Advance from ``sim_t`` by ``dt`` seconds tracking ``setpoint`` (None: no thrust);
+        ``moored``: the flow does not carry it (it keeps station while the flow waits)."""
+        flow_ned = _still if moored else self.flow_ned
         n, e = float(self.position[0]), float(self.position[1])
-        f1 = self.flow_ned(n, e, sim_t)
+        f1 = flow_ned(n, e, sim_t)
         desired = self._desired_own_velocity(setpoint, f1)
         change = desired - self.own_velocity
         limit = self.limits.max_accel * dt
@@ -121,11 +130,11 @@ class VehicleModel:
 
         half = 0.5 * dt
         k1 = (f1[0] + on, f1[1] + oe)
-        f2 = self.flow_ned(n + half * k1[0], e + half * k1[1], sim_t + half)
+        f2 = flow_ned(n + half * k1[0], e + half * k1[1], sim_t + half)
         k2 = (f2[0] + on, f2[1] + oe)
-        f3 = self.flow_ned(n + half * k2[0], e + half * k2[1], sim_t + half)
+        f3 = flow_ned(n + half * k2[0], e + half * k2[1], sim_t + half)
         k3 = (f3[0] + on, f3[1] + oe)
-        f4 = self.flow_ned(n + dt * k3[0], e + dt * k3[1], sim_t + dt)
+        f4 = flow_ned(n + dt * k3[0], e + dt * k3[1], sim_t + dt)
         k4 = (f4[0] + on, f4[1] + oe)
         dn = dt / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         de = dt / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
@@ -192,3 +201,8 @@ class VehicleModel:
         turn = max(-YAW_RATE_MAX * dt, min(YAW_RATE_MAX * dt, delta))
         self.yaw = math.remainder(self.yaw + turn, 2 * math.pi)
         self.yaw_rate = turn / dt
+
+
+def _still(north: float, east: float, sim_t: float) -> tuple[float, float]:
+    """No flow (a moored vehicle)."""
+    return 0.0, 0.0

@@ -67,11 +67,12 @@ def vehicle_arguments(
     seed: int = 0,
     flow_options: Mapping[str, Any] | None = None,
     vehicle: str = "boat",
+    epoch: str | None = None,
 ) -> list[str]:
     """``dcs-sitl`` options (without ``--connect``): the flow (with ``--flow-option KEY=JSON``
     for each of a flow file's ``flow_options``: depth, time window, ...), geography,
-    autopilot, vehicle, start point and flow time, clock, seed and ``--param NAME=VALUE`` for
-    each of ``params``."""
+    autopilot, vehicle, start point, the flow clock (held at ``t0``; ``epoch`` the UTC of
+    flow time 0, if known), clock, seed and ``--param NAME=VALUE`` for each of ``params``."""
     options = [
         arg
         for key, value in (flow_options or {}).items()
@@ -82,8 +83,10 @@ def vehicle_arguments(
         *("--lat", repr(geo.lat), "--lon", repr(geo.lon), "--alt", repr(geo.alt)),
         *("--length-scale", repr(geo.length_scale), "--time-scale", repr(geo.time_scale)),
         *("--start", repr(float(start[0])), repr(float(start[1]))),
-        *("--t0", repr(float(t0)), "--speedup", f"{speedup:g}", "--seed", str(seed)),
+        *("--flow-t0", repr(float(t0)), "--speedup", f"{speedup:g}", "--seed", str(seed)),
     ]
+    if epoch is not None:
+        argv += ["--epoch", epoch]
     for name, value in params.items():
         argv += ["--param", f"{name}={value:.6g}"]
     return argv

@@ -20,6 +20,11 @@ DO_FENCE_ENABLE turned it off, and healthy unless breached (MAVProxy says "fence
 when that bit clears). BATTERY_STATUS carries the pack (4 cells, energy and charge used,
 time remaining, charge state); FENCE_STATUS the breach count, time and state, sent only
 while a fence is stored.
+
+The flow clock (:mod:`dcs_gcs.flow.clock`): the NAMED_VALUE_FLOAT stream is the pair
+``FLOW_T`` (flow time) and ``FLOW_RATE`` (flow-time units per vehicle second, 0 while the
+clock is held), followed by NAMED_VALUE_INT ``FLOW_EPOCH`` (UTC of flow time 0, Unix
+seconds) when the vehicle knows it; SYSTEM_TIME carries the vehicle's UTC.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from dcs_gcs.flow.clock import FLOW_EPOCH, FLOW_RATE, FLOW_TIME
 from sitl.battery import CELLS, BatteryReading
 
 M = mavlink
@@ -49,6 +55,7 @@ DEFAULT_RATES: dict[int, float] = {
     M.MAVLINK_MSG_ID_WIND_COV: 10.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     M.MAVLINK_MSG_ID_FENCE_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 1.0,
     M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
 }
@@ -183,6 +190,9 @@ class Snapshot:
     fence_present: bool = False
     fence_enabled: bool = True
     fence: FenceState = FenceState()
+    flow_time: float = 0.0  #: the flow clock's time now
+    flow_rate: float = 0.0  #: flow-time units per second (0: held)
+    flow_epoch: float | None = None  #: UTC (Unix seconds) of flow time 0
 
     @property
     def time_boot_ms(self) -> int:
@@ -191,7 +201,8 @@ class Snapshot:
 
 def build(msg_id: int, s: Snapshot):
     """The telemetry message ``msg_id`` for snapshot ``s`` (KeyError if not a stream; None
-    if the vehicle has nothing to say, e.g. FENCE_STATUS without a fence)."""
+    if the vehicle has nothing to say, e.g. FENCE_STATUS without a fence; a tuple of
+    messages for the flow clock's NAMED_VALUE_FLOAT stream)."""
     return _BUILDERS[msg_id](s)
 
 
@@ -315,6 +326,19 @@ def _wind_cov(s: Snapshot):
     )
 
 
+def _flow_clock(s: Snapshot) -> tuple:
+    out = (
+        M.MAVLink_named_value_float_message(s.time_boot_ms, FLOW_TIME.encode(), s.flow_time),
+        M.MAVLink_named_value_float_message(s.time_boot_ms, FLOW_RATE.encode(), s.flow_rate),
+    )
+    if s.flow_epoch is not None and abs(s.flow_epoch) < 2**31:
+        epoch = M.MAVLink_named_value_int_message(
+            s.time_boot_ms, FLOW_EPOCH.encode(), round(s.flow_epoch)
+        )
+        out += (epoch,)
+    return out
+
+
 def _autopilot_version(s: Snapshot):
     version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # 1.15.0 release, PX4-style packing
     return M.MAVLink_autopilot_version_message(
@@ -338,5 +362,6 @@ _BUILDERS = {
     M.MAVLINK_MSG_ID_WIND_COV: _wind_cov,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: _battery_status,
     M.MAVLINK_MSG_ID_FENCE_STATUS: _fence_status,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: _flow_clock,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: _autopilot_version,
 }

@@ -20,6 +20,17 @@ stepped by the caller, or with ``link_clock="sim"`` they run on simulation time 
 else (deterministic tests; fast protocol-timeout tests at a speed-up). Everything else (hold
 times, telemetry rates, latency, the physics) is simulation time.
 
+Flow clock (:class:`sitl.clock.FlowClock`): by default *held*: the flow is frozen at its
+``t0`` and a disarmed vehicle keeps station at its start (no drift), until the vehicle is
+armed in its mission or offboard mode (the mission or the offboard stream starts); then
+flow time runs at one unit per ``time_scale`` simulation seconds. ``flow_clock="free"``
+runs it from boot (a late start). The vehicle reports it once a second and at the moment
+it starts: NAMED_VALUE_FLOAT ``FLOW_T`` (flow time) and ``FLOW_RATE`` (flow-time units per
+second of ``time_boot_ms``; 0 while held), NAMED_VALUE_INT ``FLOW_EPOCH`` (the UTC of flow
+time 0 in Unix seconds, when known: ``epoch`` or the flow file's own), and SYSTEM_TIME,
+whose UTC is then ``epoch + t0 * time_scale`` at boot (else the wall clock at boot) plus
+the simulation time (:mod:`dcs_gcs.flow.clock`).
+
 Home is the start position at the origin's altitude (set at boot, moved only by
 DO_SET_HOME). The local NED origin is the geographic origin, the domain point (0, 0).
 
@@ -52,10 +63,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from dcs_gcs.flow import FlowField, load_flow
+from dcs_gcs.flow import FlowField, GriddedFlow, load_flow
+from dcs_gcs.flow.clock import flow_epoch, parse_utc
 from dcs_gcs.geo import GeoFrame
 from sitl.battery import Battery
-from sitl.clock import Pacer, SimClock, physics_step
+from sitl.clock import FlowClock, Pacer, SimClock, physics_step
 from sitl.fence import Fence, FenceError, Region
 from sitl.link import Link
 from sitl.mission_runner import MissionRunner, MissionState, nearest
@@ -91,7 +103,11 @@ class SitlConfig:
     flow: str = "double-gyre"
     frame: GeoFrame | None = None  #: None: GeoFrame() defaults, or a gridded flow's origin
     start: tuple[float, float] = (0.1, 0.1)  #: domain units
-    t0: float = 0.0  #: flow time at simulation time 0
+    t0: float = 0.0  #: flow time the flow clock starts from
+    #: "held" (frozen at t0 until the mission or the offboard stream starts) or "free"
+    flow_clock: str = "held"
+    #: UTC (ISO 8601) of flow time 0 (None: the flow file's own, if it has one)
+    epoch: str | None = None
     speedup: float = 1.0
     lockstep: bool = False
     #: clock of the link-guarding timeouts when free-running: "wall" or "sim"
@@ -153,11 +169,18 @@ class Vehicle:
         self.vertical = VERTICAL[cfg.vehicle]
         self.rng = np.random.default_rng(cfg.seed)
         self.clock = SimClock(dt)
+        self.flow_clock = self._flow_clock(cfg)
         self.limits = Limits()
         self._apply()
         north, east = (float(v) for v in self.frame.domain_to_ned(*cfg.start))
         self.model = VehicleModel(
-            self.flow, self.frame, np.array([north, east, 0.0]), cfg.t0, self.limits, self.vertical
+            self.flow,
+            self.frame,
+            np.array([north, east, 0.0]),
+            cfg.t0,
+            self.limits,
+            self.vertical,
+            clock=self.flow_clock,
         )
         self._set_home(np.array([north, east, 0.0]))
         try:
@@ -206,7 +229,9 @@ class Vehicle:
         self._land_point: np.ndarray | None = None
         self._warned: set[str] = set()
         self._after_ack: list = []
-        self._unix_start_usec = int(time.time() * 1e6)
+        epoch = self.flow_clock.epoch
+        boot_utc = time.time() if epoch is None else epoch + cfg.t0 * self.frame.time_scale
+        self._unix_start_usec = round(boot_utc * 1e6)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._busy = 0.0
@@ -235,6 +260,24 @@ class Vehicle:
             M.MAV_CMD_DO_FENCE_ENABLE: self._cmd_fence_enable,
         }
 
+    def _flow_clock(self, cfg: SitlConfig) -> FlowClock:
+        """The flow clock of the options: ``t0`` inside a finite record, the epoch given or
+        the flow file's own."""
+        flow = self.flow
+        if isinstance(flow, GriddedFlow) and flow.period is None:
+            first, last = float(flow.t[0]), float(flow.t[-1])
+            if not first <= cfg.t0 <= last:
+                raise SitlError(
+                    f"flow time t0 = {cfg.t0:g} is outside the flow record [{first:g}, "
+                    f"{last:g}] (use --flow-t0 T)"
+                )
+        try:
+            given = cfg.epoch if cfg.epoch is not None else flow_epoch(flow)
+            epoch = None if given is None else parse_utc(given)
+            return FlowClock(cfg.t0, self.frame.time_scale, cfg.flow_clock, epoch)
+        except ValueError as exc:
+            raise SitlError(str(exc)) from None
+
     # public state ------------------------------------------------------------------
     @property
     def sim_time(self) -> float:
@@ -243,6 +286,7 @@ class Vehicle:
 
     @property
     def flow_time(self) -> float:
+        """The flow time now (the flow clock's)."""
         return self.model.flow_time(self.clock.now)
 
     @property
@@ -280,8 +324,10 @@ class Vehicle:
         now = self.clock.now
         self._service(now)
         self._supervise()
+        self._watch_flow_clock(now)
         setpoint = self._guidance(now) if self.armed and not self.battery.empty else None
-        self.model.step(now, self.clock.dt, setpoint)
+        moored = self.flow_clock.held and not self.armed  # the flow waits: so does it
+        self.model.step(now, self.clock.dt, setpoint, moored)
         self._draw_battery(self.clock.dt)
         self._watch_fence()
         self.clock.tick()
@@ -622,7 +668,7 @@ class Vehicle:
         msg = build(msg_id, self.snapshot())
         if msg is None:  # e.g. FENCE_STATUS without a fence
             return M.MAV_RESULT_DENIED
-        self._after_ack.append(msg)
+        self._after_ack.extend(msg if isinstance(msg, tuple) else (msg,))
         return M.MAV_RESULT_ACCEPTED
 
     def _cmd_set_interval(self, p, frame) -> int:
@@ -792,6 +838,14 @@ class Vehicle:
             self._link_lost = True
             self.failsafe(self.params["SIM_DLL_ACT"], "GCS link lost")
 
+    def _watch_flow_clock(self, now: float) -> None:
+        """Start a held flow clock when the mission or the offboard stream starts (armed in
+        the mission or offboard mode), and say so at once."""
+        starts = self.mode.behaviour in (Behaviour.MISSION, Behaviour.OFFBOARD)
+        if self.armed and starts and self.flow_clock.release(now):
+            self.statustext(M.MAV_SEVERITY_INFO, f"Flow clock started at t={self.flow_time:.6g}")
+            self._send_built(build(M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, self.snapshot()))
+
     # guidance ----------------------------------------------------------------------
     def _guidance(self, now: float) -> Setpoint | None:
         behaviour = self.mode.behaviour
@@ -901,6 +955,9 @@ class Vehicle:
             fence_present=bool(self.fence),
             fence_enabled=self.fence_enabled,
             fence=self.fence_state,
+            flow_time=self.flow_time,
+            flow_rate=self.flow_clock.rate,
+            flow_epoch=self.flow_clock.epoch,
         )
 
     def _telemetry(self, now: float) -> None:
@@ -909,7 +966,11 @@ class Vehicle:
             return
         snap = self.snapshot()
         for msg_id in due:
-            msg = build(msg_id, snap)
+            self._send_built(build(msg_id, snap))
+
+    def _send_built(self, built) -> None:
+        """Send what :func:`sitl.telemetry.build` made: a message, several, or none."""
+        for msg in built if isinstance(built, tuple) else (built,):
             if msg is not None:
                 self._send(msg)
 

@@ -37,21 +37,22 @@ def sitl_arguments(
     """``dcs-sitl`` options (without ``--connect``) and the parameters among them.
 
     The spec gives the flow (a file's options passed on), geography, autopilot, vehicle kind,
-    start, start time and the vehicle's limits, fitted to the flow where unset
-    (:func:`vehicle_limits`: the plan is made to fit the vehicle, not the other way
-    round). With a plan, the vehicle starts where the trajectory does and measures the flow
-    with Gaussian noise of ``noise`` times the flow's RMS speed (``flow`` is loaded from
-    the spec when not given).
+    start, the flow time its flow clock is held at until the flight starts (``--flow-t0``;
+    with a plan, the plan's ``t0`` and its epoch) and the vehicle's limits, fitted to the
+    flow where unset (:func:`vehicle_limits`: the plan is made to fit the vehicle, not the
+    other way round). With a plan, the vehicle starts where the trajectory does and
+    measures the flow with Gaussian noise of ``noise`` times the flow's RMS speed (``flow``
+    is loaded from the spec when not given).
     """
     if spec.flow.double_gyre_params():
         raise DcsError("the SITL flies the default double gyre or a flow file only")
     flow = flow or spec.flow.open()
     spec = fitted(spec, flow)  # a flow file's geography, start and limits
-    start, t0 = spec.trajectory.start, spec.trajectory.t0
+    start, t0, epoch = spec.trajectory.start, spec.trajectory.t0, None
     params = vehicle_limits(spec, flow)
     if plan is not None:
         traj = plan.trajectory
-        start, t0 = traj.xy[0], traj.t[0]
+        start, t0, epoch = traj.xy[0], traj.t[0], plan.clock.epoch
         params["SIM_FLOW_NOISE"] = sensor_noise(flow, spec.geo, noise)
     argv = vehicle_arguments(
         spec.flow.source,
@@ -63,5 +64,6 @@ def sitl_arguments(
         params=params,
         speedup=speedup,
         flow_options=spec.flow.file_options(),
+        epoch=epoch,
     )
     return argv, params

@@ -78,7 +78,7 @@ def test_discovery_within_two_seconds():
 
 def test_telemetry_position_changes_as_the_vehicle_drifts():
     async def scenario():
-        async with connected(speedup=10.0) as (system, vehicle, _):
+        async with connected(speedup=10.0, flow_clock="free") as (system, vehicle, _):
             telemetry = TelemetryAsync(system)
             first = await _valid_position(telemetry)
             await asyncio.sleep(1.0)  # 10 s of simulation

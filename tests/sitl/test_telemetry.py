@@ -53,7 +53,8 @@ def test_set_message_interval_changes_the_rate_in_simulation_time(bench):
     assert bench.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 12345, 1000) == M.MAV_RESULT_DENIED
 
 
-def test_position_changes_as_the_vehicle_drifts(bench):
+def test_position_changes_as_the_vehicle_drifts(bench_factory):
+    bench = bench_factory(flow_clock="free")  # the flow runs from boot: a disarmed boat drifts
     bench.run(1.0)
     first = bench.gcs.take("GLOBAL_POSITION_INT")[-1]
     bench.run(20.0)
@@ -64,7 +65,7 @@ def test_position_changes_as_the_vehicle_drifts(bench):
 
 def test_wind_cov_is_the_flow_at_the_reported_position(bench_factory):
     """Noise off: WIND_COV equals the flow at LOCAL_POSITION_NED's point and time (1e-6)."""
-    b = bench_factory(t0=3.0)
+    b = bench_factory(t0=3.0, flow_clock="free")
     frame, flow = GeoFrame(), DoubleGyre()
     b.run(30.0)
     winds = {w.time_usec // 1000: w for w in b.gcs.take("WIND_COV")}
@@ -84,7 +85,7 @@ def test_wind_cov_is_the_flow_at_the_reported_position(bench_factory):
 
 def test_wind_cov_noise_has_the_configured_variance(bench_factory):
     sigma = 0.2
-    b = bench_factory(params={"SIM_FLOW_NOISE": sigma}, seed=3)
+    b = bench_factory(params={"SIM_FLOW_NOISE": sigma}, seed=3, flow_clock="free")
     frame, flow = GeoFrame(), DoubleGyre()
     b.run(100.0)
     winds = {w.time_usec // 1000: w for w in b.gcs.take("WIND_COV")}

@@ -36,7 +36,7 @@ def _rk4_track(flow, start, t0, t1, dt=1e-3):
 
 
 def test_drift_matches_independent_rk4_after_five_flow_time_units(bench_factory):
-    b = bench_factory(t0=1.5)
+    b = bench_factory(t0=1.5, flow_clock="free")
     frame = GeoFrame()
     b.run(5 * frame.time_scale)
     b.gcs.clear()
@@ -134,7 +134,8 @@ def test_system_time_is_the_simulation_clock(bench):
     assert st.time_unix_usec > 1.6e15
 
 
-def test_hold_keeps_station_against_the_flow(bench):
+def test_hold_keeps_station_against_the_flow(bench_factory):
+    bench = bench_factory(flow_clock="free")
     v = bench.vehicle
     assert bench.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     start = v.model.position.copy()
