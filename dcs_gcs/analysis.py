@@ -25,6 +25,11 @@ samples that arrive one at a time. :func:`review_flight` reconstructs the field 
 samples and from samples along the planned path at the same rate and noise (the paper's
 Fig. 8 experiment), with the track's offset from the plan; reading a log is the link's part
 (:func:`dcs_gcs.link.flight_log.read_flight`).
+
+Flow time (:func:`screen_samples`): a flight's samples are checked against the plan's window
+(the flow time the trajectory was optimised for: samples outside it are flagged, a late or
+early flight) and against the flow record (a finite record without a period: outside it the
+vehicle measured no recorded flow, so those samples are left out unless asked, and counted).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dcs_gcs.errors import DcsError, make_directory
-from dcs_gcs.flow import FlowField, FlowSamples, Snapshots, Track, load_flow, sample
+from dcs_gcs.flow import FlowField, FlowSamples, GriddedFlow, Snapshots, Track, load_flow, sample
 from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn, report
@@ -255,6 +260,107 @@ def reference_key(source: str, params: dict[str, float] | None = None) -> tuple:
 
 
 # --------------------------------------------------------------------------- a flight
+def flow_record(flow: FlowField) -> tuple[float, float] | None:
+    """The flow-time span of a finite record (a gridded flow without a period), else None
+    (analytic and periodic flows have no end)."""
+    if isinstance(flow, GriddedFlow) and flow.period is None:
+        return float(flow.t[0]), float(flow.t[-1])
+    return None
+
+
+@dataclass(frozen=True)
+class SampleScreen:
+    """A flight's samples against the plan's window and the flow record (see
+    :func:`screen_samples`): ``total`` samples in flow-time span ``flow_window``,
+    ``outside_plan`` of them outside ``plan_window`` (by more than the start tolerance),
+    ``outside_record`` outside ``record``
+    (None: no end), ``left_out`` of those left out, ``held`` left out earlier because the
+    vehicle's flow clock was held."""
+
+    total: int
+    flow_window: tuple[float, float] | None
+    plan_window: tuple[float, float]
+    record: tuple[float, float] | None
+    outside_plan: int
+    outside_record: int
+    left_out: int
+    held: int = 0
+
+    def warnings(self) -> list[str]:
+        """What the operator must know of these samples' times, one sentence each."""
+        out = []
+        p0, p1 = self.plan_window
+        flown = (
+            "" if self.flow_window is None else
+            f" (the flight's flow window is {self.flow_window[0]:.6g}-{self.flow_window[1]:.6g})"
+        )  # fmt: skip
+        if self.outside_plan:
+            share = 100.0 * self.outside_plan / max(self.total, 1)
+            out.append(
+                f"{self.outside_plan} of {self.total} samples ({share:.0f} %) are outside the "
+                f"plan's flow window {p0:.6g}-{p1:.6g}{flown}: the trajectory was optimised for "
+                "another flow time, so the errors are not the plan's"
+            )
+        if self.outside_record:
+            r0, r1 = self.record
+            what = "left out" if self.left_out else "kept (asked)"
+            out.append(
+                f"{self.outside_record} samples are outside the flow record {r0:.6g}-{r1:.6g} "
+                f"and {what}: no recorded flow there (the built-in SITL holds the record's "
+                "end value)"
+            )
+        return out
+
+    def notes(self) -> list[str]:
+        """What was left out as expected (not a warning)."""
+        if not self.held:
+            return []
+        return [
+            f"{self.held} samples from before the start (the vehicle's flow clock held) left out"
+        ]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "total": self.total,
+            "flow_window": None if self.flow_window is None else list(self.flow_window),
+            "plan_window": list(self.plan_window),
+            "record": None if self.record is None else list(self.record),
+            "outside_plan": self.outside_plan,
+            "outside_record": self.outside_record,
+            "left_out": self.left_out,
+            "held": self.held,
+        }
+
+
+def screen_samples(
+    samples: FlowSamples,
+    plan_window: tuple[float, float],
+    flow: FlowField,
+    *,
+    keep_outside_record: bool = False,
+    held: int = 0,
+    tolerance: float = 0.0,
+) -> tuple[FlowSamples, SampleScreen]:
+    """The samples to reconstruct from, and their :class:`SampleScreen`: those outside the
+    flow record (:func:`flow_record`) left out unless ``keep_outside_record``; those more
+    than ``tolerance`` (flow time) outside the plan's window flagged, kept. ``held`` counts
+    samples the link left out."""
+    t = samples.t
+    tol = float(tolerance) + 1e-9 * max(1.0, abs(plan_window[1]))
+    outside_plan = (t < plan_window[0] - tol) | (t > plan_window[1] + tol)
+    record = flow_record(flow)
+    outside_record = np.zeros(t.shape, dtype=bool)
+    if record is not None:
+        outside_record = (t < record[0]) | (t > record[1])
+    window = (float(t.min()), float(t.max())) if t.size else None
+    drop = outside_record if not keep_outside_record else np.zeros(t.shape, dtype=bool)
+    screen = SampleScreen(
+        int(t.size), window, (float(plan_window[0]), float(plan_window[1])), record,
+        int(outside_plan.sum()), int(outside_record.sum()), int(drop.sum()), int(held),
+    )  # fmt: skip
+    return (samples.where(~drop) if drop.any() else samples), screen
+
+
 class FlightData(Protocol):
     """What :func:`review_flight` needs of a flight (as
     :func:`dcs_gcs.link.flight_log.read_flight` reads it from a log): the flow ``samples``
@@ -296,6 +402,16 @@ class FlightReview:
     report: Any = None
     planned_report: Any = None
     estimate: Any = None
+    screen: SampleScreen | None = None
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the flight's flow times mean for these figures (:meth:`SampleScreen.warnings`)."""
+        return [] if self.screen is None else self.screen.warnings()
+
+    @property
+    def notes(self) -> list[str]:
+        return [] if self.screen is None else self.screen.notes()
 
     @property
     def ratio(self) -> float:
@@ -319,6 +435,9 @@ class FlightReview:
             "t0": self.t0,
             "time_origin": self.time_origin,
             "figures": list(self.figures),
+            "times": None if self.screen is None else self.screen.to_dict(),
+            "warnings": self.warnings,
+            "notes": self.notes,
         }
 
 
@@ -329,17 +448,29 @@ def review_flight(
     reference: Reference | None = None,
     outdir: str | Path | None = None,
     progress: ProgressFn | None = None,
+    keep_outside_record: bool = False,
 ) -> FlightReview:
     """Reconstruct the field from the flight's samples and from the planned path's samples
     taken at the same rate with the same noise (:func:`noise_sigma` of the sensor's report),
     both scored against the reference of the plan's flow (``reference``, built when not
-    given); with ``outdir``, write :data:`FIGURES` there."""
+    given); with ``outdir``, write :data:`FIGURES` there. The flight's samples are screened
+    first (:func:`screen_samples`: outside the flow record left out unless
+    ``keep_outside_record``; the review's :attr:`~FlightReview.warnings` say so)."""
     started = time.perf_counter()
     report(progress, 0, 4, "reference")
     ref = reference or Reference.build(plan.spec)
     sigma, source = noise_sigma(ref.model, plan.spec.planner.noise, flight.noise)
     report(progress, 1, 4, "reconstruct")
-    flown = flight.samples
+    flown, screen = screen_samples(
+        flight.samples,
+        plan.window,
+        ref.flow,
+        keep_outside_record=keep_outside_record,
+        held=getattr(flight, "held", 0),
+        tolerance=plan.spec.mission.start_tolerance / plan.spec.geo.time_scale,
+    )
+    if not len(flown):
+        raise DcsError(f"no flow samples left to reconstruct from: {'; '.join(screen.warnings())}")
     est_f = ref.estimate(flown, sigma)
     rep_f = est_f.report(ref.snapshots)
     dt = float(np.median(np.diff(flown.t))) if len(flown) > 1 else SAMPLE_DT
@@ -362,6 +493,7 @@ def review_flight(
         report=rep_f,
         planned_report=planned.report,
         estimate=est_f,
+        screen=screen,
     )
     if outdir is not None:
         report(progress, 3, 4, "figures")

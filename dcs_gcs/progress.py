@@ -24,13 +24,21 @@ def report(progress: ProgressFn | None, done: int, total: int, label: str = "") 
 class ProgressBar:
     """A one-line text progress bar on stderr, for the CLI.
 
-    Draws only on a terminal (or when ``force``); redraws at most every 0.1 s.
+    Draws only on a terminal (or when ``force``); redraws at most every 0.1 s; ``width``
+    characters of bar, ``label_width`` of label.
     Use as a context manager and pass the instance as a ``progress`` callback.
     """
 
-    def __init__(self, stream: TextIO | None = None, width: int = 30, force: bool = False):
+    def __init__(
+        self,
+        stream: TextIO | None = None,
+        width: int = 30,
+        force: bool = False,
+        label_width: int = 30,
+    ):
         self.stream = stream or sys.stderr
         self.width = width
+        self.label_width = label_width
         self.enabled = force or self.stream.isatty()
         self._last = 0.0
         self._start = time.perf_counter()
@@ -47,7 +55,8 @@ class ProgressBar:
         filled = round(frac * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
         elapsed = now - self._start
-        self.stream.write(f"\r[{bar}] {done}/{total} {label[:30]:<30} {elapsed:6.1f}s")
+        w = self.label_width
+        self.stream.write(f"\r[{bar}] {done}/{total} {label[:w]:<{w}} {elapsed:6.1f}s")
         self.stream.flush()
         self._drawn = True
 

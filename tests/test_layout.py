@@ -17,6 +17,7 @@ ROOT = Path(__file__).parents[1]
 SCIENCE = {
     "errors", "progress", "geo", "spec", "plan", "flow", "pod", "reconstruct", "sensing",
     "trajectory", "ordering", "planner", "planner_process", "analysis", "sweep", "viz",
+    "retime",
 }  # fmt: skip
 FRONT_ENDS = {"cli", "tui", "mavproxy"}
 #: Third-party libraries of the vehicle link and of the user interfaces.

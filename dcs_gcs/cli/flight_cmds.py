@@ -3,7 +3,10 @@
 ``fly`` flies a plan on a vehicle (mission or offboard, pymavlink or MAVSDK) and records
 the link to a ``.tlog``, after the operator confirms on a terminal what it is about to do
 (``--yes`` or ``mission.confirm = false`` for scripts; without a terminal and without
-either it refuses with exit code 2 and sends nothing); ``reconstruct`` rebuilds the flow
+either it refuses with exit code 2 and sends nothing); a start off the plan's flow time
+(:mod:`dcs_gcs.link.flow_clock`) is refused with exit code 4 unless ``--off-schedule``
+(or the operator, asked on a terminal) says to wait, to re-time the plan
+(:func:`dcs_gcs.retime.retime_plan`) or to go anyway; ``reconstruct`` rebuilds the flow
 from such a log, next to the reconstruction from the planned path (the paper's Fig. 8);
 ``demo`` does everything on the built-in double gyre: plan, start ``dcs-sitl`` as a child
 process, fly, reconstruct, summarise (its own simulated vehicle: no confirmation). SIGTERM
@@ -34,6 +37,11 @@ from sitl.options import SENSOR_NOISE
 MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
 VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
 DEMO_SPEEDUP = 20.0
+#: What ``fly`` does when the start is off the plan's flow time.
+OFF_SCHEDULE = ("ask", "refuse", "wait", "retime", "go")
+#: Wall seconds a re-timed plan starts after the check, on a clock that runs (re-timing and
+#: uploading take that long at most).
+RETIME_MARGIN = 20.0
 #: Seconds the clean-up after Ctrl-C / SIGTERM may take before the process ends anyway.
 CLEANUP_GRACE = 10.0
 
@@ -65,6 +73,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="do not upload the geofence (the mission is still checked against it)",
     )
     f.add_argument(
+        "--off-schedule",
+        choices=OFF_SCHEDULE,
+        default="ask",
+        help="when the flow time at the start is off the plan's t0 by more than "
+        "mission.start_tolerance: ask (on a terminal; else refuse, exit 4), refuse, wait "
+        "(an early start on a running clock: count down to the scheduled start), retime "
+        "(re-solve the plan for the flow time at the start, upload, go) or go (fly off "
+        "schedule, flagged)",
+    )
+    f.add_argument(
+        "--start-tolerance",
+        type=float,
+        metavar="S",
+        help="seconds the start may be off the plan's t0 (default mission.start_tolerance)",
+    )
+    f.add_argument(
         "--rate", type=float, default=20.0, help="offboard setpoints per vehicle second (20)"
     )
     f.add_argument(
@@ -80,7 +104,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "from the planned path's samples, side by side (the paper's Fig. 8).",
     )
     r.add_argument("log", metavar="LOG.tlog")
-    r.add_argument("--plan", required=True, metavar="DIR/plan.json", help="the flown plan")
+    r.add_argument(
+        "--plan",
+        metavar="DIR/plan.json",
+        help="the flown plan (default: the re-timed plan the log's LOG.json names)",
+    )
     r.add_argument(
         "-o", "--output", metavar="DIR", help="figure directory (default: the log's directory)"
     )
@@ -89,10 +117,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     r.add_argument(
         "--time-origin",
-        default="boot",
-        metavar="boot|start|SECONDS",
-        help="vehicle time of t0: boot (its clock's zero: the built-in SITL, default), "
-        "start (when the flight began) or seconds",
+        default="auto",
+        metavar="auto|boot|start|SECONDS",
+        help="flow time of the samples: auto (default: the vehicle's flow clock in the log, "
+        "else its UTC and the plan's epoch, else the flight's start as t0), or the vehicle "
+        "time of t0: boot (its clock's zero), start (when the flight began) or seconds",
+    )
+    r.add_argument(
+        "--keep-outside-record",
+        action="store_true",
+        help="keep the samples outside a finite flow record (left out by default)",
     )
     add_json_flag(r)
     r.set_defaults(func=cmd_reconstruct)
@@ -174,6 +208,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
     plan = load_plan(args.plan)
     confirm = operator_confirmation(args.yes or not plan.spec.mission.confirm, "fly")
+    tolerance = args.start_tolerance
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
+        raise DcsError(f"--start-tolerance must be a number of seconds >= 0, got {tolerance}")
     base = Path(args.plan)
     log = None
     if not args.no_log:
@@ -181,7 +218,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             Path(args.log) if args.log else (base if base.is_dir() else base.parent) / "flight.tlog"
         )
         _check_writable(log)
-    with interrupt_handling(), ProgressBar() as bar:
+    with interrupt_handling(), ProgressBar(width=16, label_width=46) as bar:
         result = fly(
             plan,
             args.connect,
@@ -198,9 +235,70 @@ def cmd_fly(args: argparse.Namespace) -> int:
             baud=args.baud,
             fence=False if args.no_fence else None,
             confirm=confirm,
+            schedule=off_schedule(args.off_schedule, plan, bar),
+            start_tolerance=tolerance,
         )
     emit(args, result.to_dict(), _flight_text(result))
     return 0
+
+
+def off_schedule(action: str, plan: Any, progress: Any = None) -> Callable[[Any], Any]:
+    """``fly``'s ``schedule(check)``: what to do with a start off the plan's flow time
+    (:data:`OFF_SCHEDULE`; ``ask`` asks on a terminal and refuses without one). Says what it
+    does on stderr; re-timing prints the new plan's costs."""
+
+    def say(text: str) -> None:
+        print(f"\ndcs-gcs fly: {text}", file=sys.stderr, flush=True)
+
+    def decide(check: Any) -> Any:
+        say(f"off schedule: {check.describe()}")
+        for note in check.notes:
+            say(f"note: {note}")
+        choice = action
+        if choice == "ask":
+            choice = _ask_schedule(check)
+        if choice == "wait" and not check.can_wait:
+            say("waiting cannot help: the vehicle's clock does not run toward t0")
+            return None
+        if choice == "wait":
+            say(f"waiting {check.wait_seconds:.1f} s (vehicle time) for the scheduled start")
+            return "wait"
+        if choice == "go":
+            say("flying off schedule as asked (flagged in the log and by reconstruct)")
+            return "go"
+        if choice == "retime":
+            return _retime(plan, check.retime_target(RETIME_MARGIN), say, progress)
+        return None
+
+    return decide
+
+
+def _ask_schedule(check: Any) -> str:
+    """The operator's choice on a terminal (refuse without one)."""
+    if not (sys.stdin.isatty() and sys.stderr.isatty()):
+        return "refuse"
+    keys = {"r": "retime", "g": "go", "n": "refuse", "": "refuse"}
+    if check.can_wait:
+        keys["w"] = "wait"
+    offer = (
+        "[w]ait for the scheduled start, " if check.can_wait else ""
+    ) + "[r]e-time the plan, [g]o anyway, [N]o? "
+    sys.stderr.write(offer)
+    sys.stderr.flush()
+    return keys.get(sys.stdin.readline().strip().lower()[:1], "refuse")
+
+
+def _retime(plan: Any, t0: float, say: Callable[[str], None], progress: Any) -> Any:
+    from dcs_gcs.retime import retime_plan
+
+    say(f"re-timing the plan from t0 = {plan.window[0]:.6g} to {t0:.6g} ...")
+    new = retime_plan(plan, t0, progress=progress)
+    old = plan.costs
+    say(
+        f"re-timed in {new.solver['retime_seconds']:.1f} s: {new.costs.line()} (was "
+        f"{old.line()}); flying it"
+    )
+    return new
 
 
 def operator_confirmation(assume_yes: bool, command: str) -> Callable[[str, list[str]], bool]:
@@ -265,6 +363,7 @@ def _flight_text(r: Any) -> str:
             f"  fence: {f['items']} items ({f['polygons']} polygons) in {f['seconds']:.3f} s, "
             + ("verified" if f["verified"] else "not verified"),
         )
+    lines += _schedule_lines(r)
     if r.aborted:
         lines.append(f"  aborted: {r.aborted} (vehicle left in HOLD)")
     if r.log is not None:
@@ -272,8 +371,48 @@ def _flight_text(r: Any) -> str:
     return "\n".join(lines)
 
 
+def _schedule_lines(r: Any) -> list[str]:
+    """The flight's flow clock: the start check and what was done, the flow window beside
+    the plan's, the arrivals against the schedule, the epoch."""
+    out = []
+    sched = r.schedule or {}
+    check = sched.get("check")
+    if check:
+        action = sched.get("action", "on time")
+        offset = check["offset"]
+        said = {
+            "on time": f"on time ({offset:+.1f} s, tolerance {check['tolerance']:g} s)",
+            "wait": f"{-offset:.1f} s early: waited for the scheduled start",
+            "go": f"OFF SCHEDULE: {abs(offset):.1f} s {'late' if offset > 0 else 'early'}, "
+            "flown anyway",
+            "retime": "",
+        }[action]
+        if action == "retime":
+            rt = sched["retimed"]
+            said = (
+                f"{abs(offset):.1f} s {'late' if offset > 0 else 'early'}: plan re-timed from "
+                f"t0 = {rt['from_t0']:.6g} to {rt['to_t0']:.6g} (D {rt['costs']['D']:.4g}, "
+                f"F {rt['costs']['F']:.4g}, J {rt['costs']['J']:.4g}, {rt['seconds']:.1f} s)"
+            )
+        out.append(f"  start: {said} by {check['source']} clock")
+    if r.plan is not None and r.flow_window is not None:
+        (f0, f1), (p0, p1) = r.flow_window, r.plan.window
+        out.append(f"  flow time flown {f0:.6g}-{f1:.6g} (plan {p0:.6g}-{p1:.6g})")
+    if r.arrivals:
+        worst = max(r.arrivals, key=lambda a: abs(a.behind))
+        out.append(f"  first sensing {r.arrivals[0].text()}")
+        if len(r.arrivals) > 1:
+            out.append(f"  largest offset: {worst.text()}")
+    if r.epoch:
+        source = r.clock.get("epoch_source") or "flow"
+        out.append(f"  epoch (flow time 0): {r.epoch} ({source})")
+    return out
+
+
 # --------------------------------------------------------------------------- reconstruct
 def _time_origin(text: str) -> float | str:
+    if text == "auto":
+        return "auto"
     if text == "boot":
         return 0.0
     if text == "start":
@@ -281,7 +420,7 @@ def _time_origin(text: str) -> float | str:
     try:
         value = float(text)
     except ValueError:
-        raise DcsError(f"--time-origin {text!r}: expected boot, start or seconds") from None
+        raise DcsError(f"--time-origin {text!r}: expected auto, boot, start or seconds") from None
     if not math.isfinite(value):
         raise DcsError(f"--time-origin {text!r}: expected a finite number of seconds")
     return value
@@ -289,21 +428,54 @@ def _time_origin(text: str) -> float | str:
 
 def cmd_reconstruct(args: argparse.Namespace) -> int:
     from dcs_gcs.analysis import review_flight
-    from dcs_gcs.cli.mission_cmds import load_plan
     from dcs_gcs.link.flight_log import read_flight
 
-    plan = load_plan(args.plan)
     origin = _time_origin(args.time_origin)
+    plan, note = _reviewed_plan(args.log, args.plan)
     outdir = Path(args.output) if args.output else Path(args.log).parent
     flight = read_flight(args.log, plan, t0=args.t0, time_origin=origin)
     with ProgressBar() as bar:
-        review = review_flight(plan, flight, outdir=outdir, progress=bar)
-    emit(args, review.to_dict(), _review_text(review))
+        review = review_flight(
+            plan, flight, outdir=outdir, progress=bar, keep_outside_record=args.keep_outside_record
+        )
+    data = {**review.to_dict(), "clock": flight.mapping, "plan_t0": plan.window[0]}
+    emit(args, data, _review_text(review, flight, plan, note))
     return 0
 
 
-def _review_text(r: Any) -> str:
-    lines = [
+def _reviewed_plan(log: str, given: str | None) -> tuple[Any, str]:
+    """The plan to review a log against, and a note: the re-timed plan the flight flew (its
+    sidecar names it) unless another is given; ``--plan`` is needed otherwise."""
+    from dcs_gcs.cli.mission_cmds import load_plan
+    from dcs_gcs.link.flight_log import flown_plan
+
+    flown = flown_plan(log) if Path(log).is_file() else None
+    if given is None:
+        if flown is None:
+            raise DcsError(f"{log}: the log names no flown plan: give --plan DIR/plan.json")
+        return flown, f"plan: the re-timed plan the flight flew (t0 = {flown.window[0]:.6g})"
+    plan = load_plan(given)
+    if flown is not None and abs(flown.window[0] - plan.window[0]) > 1e-9:
+        return plan, (
+            f"warning: the flight flew a plan re-timed to t0 = {flown.window[0]:.6g} (the "
+            f"log's {Path(log).name}.plan.json), reviewed against --plan with t0 = "
+            f"{plan.window[0]:.6g} as asked"
+        )
+    return plan, ""
+
+
+def _review_text(r: Any, flight: Any = None, plan: Any = None, note: str = "") -> str:
+    from dcs_gcs.link.flight_log import MAPPING_TEXT
+
+    lines = [note] if note else []
+    if flight is not None and plan is not None and r.screen is not None:
+        sc = r.screen
+        flown = "-" if sc.flow_window is None else "{:.6g}-{:.6g}".format(*sc.flow_window)
+        lines.append(
+            f"flow time: flight {flown}, plan {plan.window[0]:.6g}-{plan.window[1]:.6g} "
+            f"({MAPPING_TEXT[flight.mapping]})"
+        )
+    lines += [
         f"{r.samples} flow samples: reconstruction error {r.error:.4g} "
         f"(floor {r.floor:.4g}, {r.ratio:.2f}x)",
         f"planned path ({r.planned_samples} samples): error {r.planned_error:.4g} "
@@ -314,6 +486,7 @@ def _review_text(r: Any) -> str:
         lines.append(
             f"track offset from plan: mean {r.offset_mean:.2f} m, max {r.offset_max:.2f} m"
         )
+    lines += r.notes + [f"warning: {w}" for w in r.warnings]
     lines += [f"wrote {p}" for p in r.figures]
     lines.append(f"{r.seconds:.1f} s")
     return "\n".join(lines)
@@ -406,7 +579,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             sitl.stop()
         # 4. reconstruct
         _stage(4, total, "reconstructing")
-        flown = read_flight(log, plan, t0=float(plan.trajectory.t[0]), time_origin=0.0)
+        flown = read_flight(log, plan)
         with ProgressBar() as bar:
             review = review_flight(plan, flown, reference=reference, outdir=out, progress=bar)
     summary = {
@@ -455,6 +628,8 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
             f"  track offset from plan: mean {review.offset_mean:.2f} m, "
             f"max {review.offset_max:.2f} m"
         )
+    lines += _schedule_lines(flight)
+    lines += [f"  {n}" for n in review.notes] + [f"warning: {w}" for w in review.warnings]
     lines.append(
         f"reconstruction error {review.error:.4g} vs floor {review.floor:.4g} "
         f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "

@@ -31,6 +31,11 @@ class FlowSamples:
         """(N, 2) sample positions."""
         return np.column_stack([self.x, self.y])
 
+    def where(self, keep: np.ndarray) -> FlowSamples:
+        """The samples where the boolean (N,) ``keep`` is true."""
+        keep = np.asarray(keep, dtype=bool)
+        return FlowSamples(self.t[keep], self.x[keep], self.y[keep], self.u[keep], self.v[keep])
+
 
 @dataclass
 class Track:

@@ -2,33 +2,48 @@
 the sensor reported, on the clock the reconstruction needs (:func:`dcs_gcs.analysis.review_flight`
 takes what :func:`read_flight` returns).
 
-Times: the flown samples' flow time is ``t0 + (s - time_origin) / time_scale`` for vehicle
-seconds ``s``; ``t0`` defaults to the plan's first time. ``time_origin=0`` (the default)
-takes the vehicle's boot as that moment, which is the built-in SITL's clock (started with
-``--t0`` the plan's first time, as ``dcs-gcs demo`` does); ``time_origin="start"`` takes
-the moment the flight began (:func:`dcs_gcs.link.fly.flight_start`), i.e. a vehicle that
-started on the planned time. The track is always in plan-aligned time (its offset from the
-plan is measured at equal plan times).
+Times (``time_origin``): ``"auto"`` (the default) takes the flow-time mapping the log carries:
+the vehicle's own flow clock (its NAMED_VALUE_FLOAT ``FLOW_T`` / ``FLOW_RATE`` messages are in
+the log; samples taken while it was held are left out and counted), else the vehicle's UTC
+through the plan's epoch, else the start of the flight as the plan's ``t0`` (``LOG.json``,
+:func:`dcs_gcs.link.fly.flight_start`), else the vehicle's boot. ``time_origin=0`` (boot),
+``"start"`` or a number of vehicle seconds forces ``t0 + (s - time_origin) / time_scale``
+(``t0`` default: the plan's first time). The track is always in plan-aligned time (its
+offset from the plan is measured at equal plan times). A flight re-timed at its start flew
+the plan ``LOG.plan.json`` its sidecar names (:func:`flown_plan`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from dcs_gcs.errors import DcsError
 from dcs_gcs.flow import FlowSamples, Track
-from dcs_gcs.link.fly import flight_start
+from dcs_gcs.link.fly import flight_start, sidecar_path
 from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
 from dcs_gcs.link.tlog import read_tlog
 from dcs_gcs.plan import Plan
+
+#: What :attr:`FlightLog.mapping` may say, for people.
+MAPPING_TEXT = {
+    "vehicle": "the vehicle's flow clock",
+    "utc": "the vehicle's UTC and the plan's epoch",
+    "start": "the flight's start as the plan's t0",
+    "origin": "t0 + (s - time_origin) / time_scale",
+    "boot": "the vehicle's boot as the plan's t0 (no flow clock in the log)",
+}
 
 
 @dataclass
 class FlightLog:
     """A flight read from a log (see the module docstring): ``samples`` in flow time,
     ``track`` in plan-aligned time, ``noise`` the sensor's reported 1-STD noise in domain
-    velocity units (0: it reported none), and the clock mapping ``t0``, ``time_origin``."""
+    velocity units (0: it reported none), the clock mapping ``t0``, ``time_origin`` and
+    ``mapping`` (a key of :data:`MAPPING_TEXT`), ``held`` samples left out because the
+    vehicle's flow clock was held, and ``sidecar`` (``LOG.json``, empty without one)."""
 
     path: Path
     samples: FlowSamples
@@ -36,6 +51,27 @@ class FlightLog:
     noise: float
     t0: float
     time_origin: float
+    mapping: str = "origin"
+    held: int = 0
+    sidecar: dict[str, Any] = field(default_factory=dict)
+
+
+def read_sidecar(log: str | Path) -> dict[str, Any]:
+    """``LOG.json`` as a dict (empty when missing or unreadable)."""
+    side = sidecar_path(log)
+    try:
+        data = json.loads(side.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def flown_plan(log: str | Path) -> Plan | None:
+    """The plan a re-timed flight flew (``LOG.plan.json``, named by its sidecar), or None."""
+    name = read_sidecar(log).get("plan_file")
+    if not isinstance(name, str):
+        return None
+    return Plan.load(Path(log).with_name(name))
 
 
 def read_flight(
@@ -43,7 +79,7 @@ def read_flight(
     plan: Plan,
     *,
     t0: float | None = None,
-    time_origin: float | str = 0.0,
+    time_origin: float | str = "auto",
     source: tuple[int, int] = (1, 1),
 ) -> FlightLog:
     """The flight in ``log`` of vehicle ``source`` flying ``plan``; an unreadable log, one
@@ -52,7 +88,8 @@ def read_flight(
     path = Path(log)
     if not path.is_file():
         raise DcsError(f"{path}: no such log file")
-    extractor = SampleExtractor(plan.spec.geo, source=source)
+    plan_t0 = float(plan.trajectory.t[0])
+    extractor = SampleExtractor(plan.spec.geo, t0=plan_t0, source=source, clock=plan.clock)
     try:
         for _, msg in read_tlog(path):
             if msg.get_type() in SAMPLE_MESSAGES:
@@ -61,19 +98,39 @@ def read_flight(
         raise DcsError(f"{path}: cannot read ({exc.strerror})") from None
     if not len(extractor):
         raise DcsError(f"{path}: no flow samples (WIND_COV) from vehicle {source[0]}:{source[1]}")
-    plan_t0 = float(plan.trajectory.t[0])
     start = flight_start(path, source)
-    extractor.t0, extractor.time_origin = plan_t0, (start if start is not None else 0.0)
-    track = extractor.track()
+    track = extractor.aligned_track(start if start is not None else 0.0)
     extractor.t0 = plan_t0 if t0 is None else float(t0)
-    if time_origin == "start":
-        if start is None:
+    mapping = "origin"
+    if time_origin == "auto" and t0 is None:
+        mapping = extractor.mapping_used
+        if mapping == "origin":
+            mapping = "start" if start is not None else "boot"
+            extractor.time_origin = start if start is not None else 0.0
+    elif time_origin in ("auto", "start"):
+        if start is None and time_origin == "start":
             raise DcsError(f"{path}: the flight's start is not in the log (no {path}.json)")
+        extractor.time_origin = start if start is not None else 0.0
     else:
         extractor.time_origin = float(time_origin)
+    if mapping in ("origin", "start", "boot"):
+        extractor.mapping = "origin"
     samples = extractor.samples()
+    if not len(samples) and extractor.held:
+        raise DcsError(
+            f"{path}: no flow sample of a flight: all {extractor.held} with a position fix were "
+            "taken while the vehicle's flow clock was held (the flight never started)"
+        )
     if not len(samples):
         raise DcsError(f"{path}: no flow sample has a position fix")
     return FlightLog(
-        path, samples, track, extractor.sensor_noise(), extractor.t0, extractor.time_origin
+        path,
+        samples,
+        track,
+        extractor.sensor_noise(),
+        extractor.t0,
+        extractor.time_origin,
+        mapping,
+        extractor.held,
+        read_sidecar(path),
     )

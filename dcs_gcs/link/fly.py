@@ -5,12 +5,23 @@ it goes), then in ``mode="mission"`` uploads the plan's mission (verified by dow
 arms, starts it and follows MISSION_CURRENT / MISSION_ITEM_REACHED (pymavlink) or MAVSDK's
 mission progress until the last item is reached; in ``mode="offboard"`` it runs the
 :class:`~dcs_gcs.link.offboard.OffboardStreamer`. The vehicle is left in HOLD at the end
-and on an operator stop. Flow samples and the track are collected live, in flow time
-``t0 + s / time_scale`` for vehicle seconds ``s`` since boot, ``t0`` the plan's first time
-(the built-in SITL's clock when started with ``--t0`` that time). The track's offset from
-the plan is measured in plan-aligned time: the vehicle second at which the plan's first
-time was flown (``start_time``: when a mission's start item was reached, or when offboard
+and on an operator stop. Flow samples and the track are collected live, in flow time by the
+vehicle's flow clock (:mod:`dcs_gcs.link.samples`; a vehicle without one: UTC for a plan
+with an epoch, else ``t0 + s / time_scale`` from its boot). The track's offset from the
+plan is measured in plan-aligned time: the vehicle second at which the plan's first time
+was flown (``start_time``: when a mission's start item was reached, or when offboard
 following began) is flow time ``t0``.
+
+**Start on time** (:mod:`dcs_gcs.link.flow_clock`): before anything is sent, and again just
+before the start on a clock that runs, the flow time at the start is checked against the
+plan's ``t0`` (``start_tolerance`` seconds, default ``mission.start_tolerance``). Off
+schedule, ``schedule(check)`` decides: ``"wait"`` (early on a running clock: count down to
+the scheduled start), a :class:`~dcs_gcs.plan.Plan` (the plan re-timed to the flow time at
+the start: flown instead), ``"go"`` (fly off schedule, flagged); anything else, or no
+``schedule``, raises :class:`~dcs_gcs.link.flow_clock.OffSchedule` (exit code 4) with the
+offset. The result and the sidecar say which (``schedule``), the flight's flow window, its
+epoch (a plan without one gets the UTC of its start) and each sensing waypoint's arrival
+against the plan's schedule; the progress line shows the flow time and the last arrival.
 
 Before anything is sent, the plan's mission is built for the vehicle that answered (a
 copter's HEARTBEAT type gets the NAV_TAKEOFF) and checked against the plan's geofence
@@ -20,8 +31,9 @@ land or the domain's edge raises :class:`~dcs_gcs.mission.fence.FenceViolation`)
 nothing sent); then the fence is uploaded and verified (unless ``fence=False`` or
 ``mission.fence = false``), in both modes.
 
-Next to the log, ``LOG.json`` records the flight (mode, backend, ``start_time``, result)
-for ``dcs-gcs reconstruct``; :func:`flight_start` finds the start in a log without it.
+Next to the log, ``LOG.json`` records the flight (mode, backend, ``start_time``, result,
+the flow clock: its source, the rate breakpoints, the epoch, the schedule) for ``dcs-gcs
+reconstruct``; :func:`flight_start` finds the start in a log without it.
 
 A vehicle that stops answering raises :class:`~dcs_gcs.link.offboard.VehicleLost` (a
 :class:`~dcs_gcs.errors.LinkError` naming the link and the vehicle) after HOLD was tried;
@@ -49,6 +61,7 @@ from dcs_gcs.errors import Cancelled, LinkError
 from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.link.commands import PymavlinkControl, is_armed, is_mode
 from dcs_gcs.link.connection import MavConnection, mavlink, mavutil, parse_target
+from dcs_gcs.link.flow_clock import FlightClock, OffSchedule, StartCheck, check_start
 from dcs_gcs.link.mission_client import MissionClient
 from dcs_gcs.link.offboard import (
     DEFAULT_RATE,
@@ -70,6 +83,12 @@ MISSION_SLACK = 60.0
 _MISSION_COMPLETE = 5  # MISSION_CURRENT.mission_state
 #: A logged setpoint's own stamp is the vehicle's clock if within this of the vehicle's.
 SETPOINT_CLOCK_TOLERANCE = 2.0
+#: Wall seconds from the last start check to the vehicle's start (arming, mode, start).
+START_LEAD = 0.3
+#: Vehicle seconds ``fly`` waits for the vehicle's flow clock (it sends it once a second).
+FLOW_CLOCK_WAIT = 1.5
+#: What ``schedule(check)`` may answer (besides a re-timed Plan).
+SCHEDULE_ACTIONS = ("wait", "go", "refuse")
 
 
 @dataclass
@@ -104,6 +123,12 @@ class FlightResult:
     states: list[str] = field(default_factory=list)
     fence: dict[str, Any] | None = None
     warnings: list[str] = field(default_factory=list)
+    plan: Plan | None = None
+    schedule: dict[str, Any] = field(default_factory=dict)
+    flow_window: tuple[float, float] | None = None
+    arrivals: list[Any] = field(default_factory=list)
+    epoch: str | None = None
+    clock: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -125,6 +150,11 @@ class FlightResult:
             "offset_max": self.offset_max,
             "fence": self.fence,
             "warnings": list(self.warnings),
+            "schedule": dict(self.schedule),
+            "flow_window": None if self.flow_window is None else list(self.flow_window),
+            "plan_window": None if self.plan is None else list(self.plan.window),
+            "arrivals": [a.to_dict() for a in self.arrivals],
+            "epoch": self.epoch,
         }
 
 
@@ -247,7 +277,7 @@ def confirm_text(mission: Any, plan: Plan, conn: MavConnection, mode: str, arm: 
 
 def _fly_mission(
     conn, control, clock, plan, result, mission, *, arm, attempts, progress, stop,
-    heartbeat_timeout,
+    heartbeat_timeout, before_start,
 ):  # fmt: skip
     items = mission.items
     result.items = len(items)
@@ -264,6 +294,7 @@ def _fly_mission(
                 items, home_item=mission.has_home_item, progress=stage
             )
         result.upload = up.to_dict()
+        before_start()
         if arm and not is_armed(conn.last_heartbeat):
             control.arm()
         watch.started = True
@@ -319,10 +350,19 @@ def _check(conn: MavConnection, stop: threading.Event, timeout: float = HEARTBEA
         )
 
 
-def _stage(progress: ProgressFn | None, name: str) -> ProgressFn | None:
+def _stage(
+    progress: ProgressFn | None, name: str, flight: FlightClock | None = None
+) -> ProgressFn | None:
+    """``progress`` with labels ``name: label`` (and the flow clock's line, with ``flight``)."""
     if progress is None:
         return None
-    return lambda done, total, label: progress(done, total, f"{name}: {label}")
+    if flight is None:
+        return lambda done, total, label: progress(done, total, f"{name}: {label}")
+
+    def staged(done: int, total: int, label: str) -> None:
+        progress(done, total, f"{label} | {flight.status().line()}")
+
+    return staged
 
 
 # --------------------------------------------------------------------------- fly
@@ -345,6 +385,8 @@ def fly(
     baud: int | None = None,
     fence: bool | None = None,
     confirm: Callable[[str, list[str]], bool] | None = None,
+    schedule: Callable[[StartCheck], Plan | str | None] | None = None,
+    start_tolerance: float | None = None,
 ) -> FlightResult:
     """Fly ``plan`` on the vehicle at ``url`` (see the module docstring).
 
@@ -354,7 +396,8 @@ def fly(
     for the vehicle; ``rate`` offboard setpoints per vehicle second; ``attempts`` of the
     upload after transient failures; ``fence`` upload the geofence (None:
     ``mission.fence``); ``confirm(summary, warnings) -> bool`` asked before anything is
-    sent to the vehicle.
+    sent to the vehicle; ``schedule(check)`` decides an off-schedule start and
+    ``start_tolerance`` (seconds) is how far off counts (see "Start on time" above).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -381,8 +424,12 @@ def fly(
     )
     conn.open()
     clock = VehicleClock().attach(conn)
-    extractor = SampleExtractor(plan.spec.geo, t0=float(plan.trajectory.t[0]), source=target)
+    extractor = SampleExtractor(
+        plan.spec.geo, t0=float(plan.trajectory.t[0]), source=target, clock=plan.clock
+    )
     recorder = SampleRecorder(conn, extractor).start()
+    flight = FlightClock(plan, source=target)
+    conn.add_listener(flight.add)
     control: Any = None
     try:
         if via == "mavsdk":  # MAVSDK speaks first (a listening vehicle learns us from it)
@@ -395,8 +442,20 @@ def fly(
         if not clock.wait_ready(timeout):
             raise VehicleLost(f"{conn.url}: the vehicle sends no time-stamped telemetry")
         mission = _checked_mission(plan, conn.last_heartbeat, fence, result)
+        _ask_flow_clock(conn, control, clock, flight)
+        gate = _StartGate(plan, flight, clock, result, schedule, start_tolerance, stop)
+        retimed = gate.first()
+        if retimed is not None:
+            plan, result.warnings = retimed, []
+            mission = _checked_mission(plan, conn.last_heartbeat, fence, result)
+            flight.set_plan(plan)
+            extractor.t0, extractor.clock.plan_clock = plan.window[0], plan.clock
+        result.plan = plan
+        if mode == "mission":
+            flight.set_plan(plan, mission)
         if confirm is not None and not confirm(
-            confirm_text(mission, plan, conn, mode, arm), list(result.warnings)
+            confirm_text(mission, plan, conn, mode, arm) + f"; {gate.summary()}",
+            list(result.warnings),
         ):
             raise Cancelled("not confirmed: nothing was sent to the vehicle")
         try:
@@ -412,9 +471,10 @@ def fly(
                     mission,
                     arm=arm,
                     attempts=attempts,
-                    progress=progress,
+                    progress=_stage(progress, "mission", flight),
                     stop=stop,
                     heartbeat_timeout=heartbeat_timeout,
+                    before_start=lambda: gate.last(START_LEAD * clock.rate, progress),
                 )
             else:
                 streamer = OffboardStreamer(
@@ -425,9 +485,10 @@ def fly(
                     arm=arm,
                     heartbeat_timeout=heartbeat_timeout,
                     stop_event=stop,
-                    progress=_stage(progress, "offboard"),
+                    progress=_stage(progress, "offboard", flight),
                     clock=clock,
                 )
+                gate.last(streamer.prestream + START_LEAD * clock.rate, progress)
                 try:
                     off = streamer.run()
                 finally:
@@ -448,23 +509,156 @@ def fly(
                 control.hold(quick=True)  # it may still hear us
         raise
     finally:
+        conn.remove_listener(flight.add)
         recorder.stop()
         clock.detach()
         if control is not None:
             control.close()
         conn.close()
         result.seconds = time.perf_counter() - t_wall
+        _flight_clock(result, plan, flight, extractor)
         if log_path is not None:
             _write_sidecar(log_path, plan, result)
     result.samples, result.track = extractor.samples(), extractor.track()
     if result.start_time is not None:
-        extractor.time_origin = result.start_time  # plan-aligned, for the offset
-        _, dist = track_offset(plan, extractor.track())
+        _, dist = track_offset(plan, extractor.aligned_track(result.start_time))
     else:
         dist = np.zeros(0)
     if dist.size:
         result.offset_mean, result.offset_max = float(dist.mean()), float(dist.max())
     return result
+
+
+def _ask_flow_clock(conn: MavConnection, control, clock: VehicleClock, flight: FlightClock):
+    """Wait a little for the vehicle's flow clock (sent once a second; the pymavlink backend
+    asks for it at once, REQUEST_MESSAGE NAMED_VALUE_FLOAT): a vehicle without one says
+    nothing."""
+    if control.name == "pymavlink":
+        conn.mav.command_long_send(
+            *conn.target, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, 0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+    until = clock.now() + FLOW_CLOCK_WAIT
+    deadline = time.monotonic() + FLOW_CLOCK_WAIT + 1.0
+    while not flight.clock.reported.wait(0.02):
+        if clock.now() > until or time.monotonic() > deadline:
+            return
+
+
+class _StartGate:
+    """The start checks of one flight (see the module docstring, "Start on time")."""
+
+    def __init__(self, plan, flight, clock, result, schedule, tolerance, stop):
+        self.plan, self.flight, self.clock, self.result = plan, flight, clock, result
+        self.schedule, self.tolerance, self.stop = schedule, tolerance, stop
+        self.action = "on time"
+        self.check: StartCheck | None = None
+
+    def _check(self, lead: float) -> StartCheck:
+        return check_start(
+            self.plan,
+            self.flight.clock,
+            lead=lead,
+            tolerance=self.tolerance,
+            speedup=self.clock.rate,
+        )
+
+    def first(self) -> Plan | None:
+        """The check before anything is sent; a re-timed plan to fly instead, or None."""
+        self.check = check = self._check(0.0)
+        if check.on_time:
+            self._record()
+            return None
+        decision = self.schedule(check) if self.schedule is not None else None
+        if isinstance(decision, Plan):
+            old = self.plan
+            self.plan = decision
+            self.check = again = self._check(0.0)
+            if not (again.on_time or again.can_wait):
+                raise OffSchedule(again, "the re-timed plan is off schedule too")
+            self.action = "retime"
+            self.result.schedule["retimed"] = {
+                "from_t0": old.window[0],
+                "to_t0": decision.window[0],
+                "offset": check.offset,
+                "costs": decision.costs.to_dict(),
+                "seconds": float(decision.solver.get("retime_seconds", 0.0)),
+            }
+            self._record(check)
+            return decision
+        if decision == "wait" and check.can_wait:
+            self.action = "wait"
+        elif decision == "go":
+            self.action = "go"
+            self.result.warnings.append(f"flying off schedule: {check.describe()}")
+        else:
+            raise OffSchedule(check)
+        self._record(check)
+        return None
+
+    def last(self, lead: float, progress: ProgressFn | None) -> None:
+        """Just before the start on a running clock: count down to an early start (when
+        waiting was chosen or the first check was on time), refuse one that slipped late."""
+        check = self._check(lead)
+        if check.held or check.source == "start" or self.action == "go":
+            return
+        if check.can_wait and self.action in ("wait", "on time", "retime"):
+            self._wait(lead, progress)
+            check = self._check(lead)
+        if not check.on_time and not check.early:
+            raise OffSchedule(check, "the start slipped during the upload")
+        self.result.schedule["at_start"] = check.to_dict()
+
+    def _wait(self, lead: float, progress: ProgressFn | None) -> None:
+        while True:
+            check = self._check(lead)
+            left = check.wait_seconds
+            if left <= 0:
+                return
+            if self.stop.is_set():
+                raise Cancelled("stopped by the operator while waiting for the start")
+            wall = left / max(self.clock.rate, 1e-9)
+            report(progress, 0, 1, f"start in {wall:.1f} s (flow t {check.at_start:.6g})")
+            time.sleep(min(0.05, wall))
+
+    def _record(self, first: StartCheck | None = None) -> None:
+        self.result.schedule.update(
+            action=self.action, check=(first or self.check).to_dict(), t0=self.plan.window[0]
+        )
+
+    def summary(self) -> str:
+        """For the confirmation: the start check and the action."""
+        text = self.check.describe()
+        if self.action == "retime":
+            r = self.result.schedule["retimed"]
+            text = f"plan re-timed from t0 = {r['from_t0']:.6g} to {r['to_t0']:.6g}; {text}"
+        elif self.action != "on time":
+            text += f"; {self.action}"
+        return text
+
+
+def _flight_clock(result: FlightResult, plan: Plan, flight: FlightClock, extractor) -> None:
+    """The flight's flow clock into the result: window, arrivals, epoch, mapping."""
+    status = flight.status()
+    result.arrivals = list(status.arrivals)
+    vclock = flight.clock
+    mapping = extractor.mapping_used
+    result.clock = {"mapping": mapping, "breakpoints": vclock.breakpoints()}
+    times = []
+    for s in (result.start_time, result.end_time):
+        if s is not None:
+            t = flight.flow_time_at(s)
+            times.append(t if t is not None else None)
+    if len(times) == 2 and None not in times:
+        result.flow_window = (float(times[0]), float(times[1]))
+    epoch = plan.clock
+    if not epoch.has_epoch and result.start_time is not None:
+        unix = vclock.utc_at(result.start_time)
+        if unix is not None:
+            start_t = times[0] if times and times[0] is not None else plan.window[0]
+            epoch = epoch.started_at(start_t, unix)
+    result.epoch = epoch.epoch
+    result.clock["epoch_source"] = epoch.source
 
 
 def _checked_mission(plan: Plan, heartbeat: Any, fence: bool | None, result: FlightResult):
@@ -482,6 +676,12 @@ def _checked_mission(plan: Plan, heartbeat: Any, fence: bool | None, result: Fli
     return mission
 
 
+def flown_plan_path(log: str | Path) -> Path:
+    """``LOG.plan.json``: the plan a flight flew when it was re-timed at the start."""
+    log = Path(log)
+    return log.with_name(log.name + ".plan.json")
+
+
 def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
     data = {
         "mode": result.mode,
@@ -491,8 +691,18 @@ def _write_sidecar(log: Path, plan: Plan, result: FlightResult) -> None:
         "t0": float(plan.trajectory.t[0]),
         "speedup": result.speedup,
         "aborted": result.aborted,
+        "plan_window": list(plan.window),
+        "flow_window": None if result.flow_window is None else list(result.flow_window),
+        "epoch": result.epoch,
+        "time_scale": plan.clock.time_scale,
+        "schedule": result.schedule,
+        "arrivals": [a.to_dict() for a in result.arrivals],
+        "flow_clock": result.clock,
     }
     with contextlib.suppress(OSError):  # the log itself is what matters
+        if result.schedule.get("action") == "retime":
+            plan.save(flown_plan_path(log))
+            data["plan_file"] = flown_plan_path(log).name
         sidecar_path(log).write_text(json.dumps(data, indent=1), encoding="utf-8")
 
 

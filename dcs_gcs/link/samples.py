@@ -9,10 +9,20 @@ them into :class:`~dcs_gcs.flow.FlowSamples` (the reconstructor's input) and a
 as the MAVLink message defines it) is kept too (:meth:`SampleExtractor.sensor_noise`).
 
 Time: every stamp is the *vehicle's* clock (``WIND_COV.time_usec``, ``time_boot_ms``),
-assumed to be one clock, in seconds since the vehicle started. The vehicle's clock reads
-``time_origin`` seconds (default 0: its start) at flow time ``t0`` (the plan's
-``spec.trajectory.t0``), so a stamp ``s`` is flow time ``t0 + (s - time_origin) /
-time_scale``. Pass the ``time_origin`` you know when the vehicle did not start at ``t0``.
+assumed to be one clock, in seconds since the vehicle started. Its flow time (``mapping``):
+
+- ``"vehicle"``: the vehicle's own flow clock (NAMED_VALUE_FLOAT ``FLOW_T``/``FLOW_RATE``,
+  :class:`~dcs_gcs.link.flow_clock.VehicleFlowClock`), converted to the plan's flow time
+  through the epochs (``clock``, the plan's :class:`~dcs_gcs.flow.clock.FlowClock`); samples
+  taken while that clock was *held* (the built-in SITL before the flight starts: the flow
+  frozen, the vehicle moored) are no measurements of a moving flow and are left out
+  (``held`` counts them);
+- ``"utc"``: the vehicle's UTC (SYSTEM_TIME) through the plan's epoch;
+- ``"origin"``: the vehicle's clock reads ``time_origin`` seconds (default 0: its start) at
+  flow time ``t0`` (the plan's ``spec.trajectory.t0``), so a stamp ``s`` is flow time
+  ``t0 + (s - time_origin) / time_scale``;
+- ``"auto"`` (default): the first of these the messages allow
+  (:attr:`SampleExtractor.mapping_used`).
 
 Position of a sample: linear interpolation between the position fixes around its time
 stamp, or, after the last fix, the last fix moved on by its velocity if it is at most
@@ -27,12 +37,16 @@ from typing import Any
 
 import numpy as np
 
+from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.flow.measurements import FlowSamples, Track
 from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.flow_clock import CLOCK_MESSAGES, VehicleFlowClock
 from dcs_gcs.link.pump import MessagePump
 from dcs_gcs.link.tlog import read_tlog
 
-SAMPLE_MESSAGES = ("WIND_COV", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+SAMPLE_MESSAGES = ("WIND_COV", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", *CLOCK_MESSAGES)
+#: How stamps become flow time (see the module docstring).
+MAPPINGS = ("auto", "vehicle", "utc", "origin")
 
 
 class SampleExtractor:
@@ -40,7 +54,8 @@ class SampleExtractor:
 
     ``source`` is the (system, component) whose messages count (None: any); ``position`` is
     ``"auto"`` (GLOBAL_POSITION_INT if any arrived, else LOCAL_POSITION_NED), ``"global"`` or
-    ``"local"``.
+    ``"local"``; ``clock`` the plan's flow clock and ``mapping`` how stamps become flow time
+    (see the module docstring).
     """
 
     def __init__(
@@ -52,20 +67,27 @@ class SampleExtractor:
         source: tuple[int, int] | None = (1, 1),
         position: str = "auto",
         max_age: float = 1.0,
+        clock: FlowClock | None = None,
+        mapping: str = "auto",
     ):
         if position not in ("auto", "global", "local"):
             raise ValueError(f"position must be auto, global or local, got {position!r}")
+        if mapping not in MAPPINGS:
+            raise ValueError(f"mapping must be one of {MAPPINGS}, got {mapping!r}")
         self.geo = geo
         self.t0 = float(t0)
         self.time_origin = float(time_origin)
         self.source = source
         self.position = position
         self.max_age = float(max_age)
+        self.mapping = mapping
+        self.clock = VehicleFlowClock(clock or FlowClock(None, geo.time_scale), source)
         self._wind: list[tuple[float, float, float]] = []
         self._noise: list[float] = []
         self._global: list[tuple[float, float, float, float, float]] = []
         self._local: list[tuple[float, float, float, float, float]] = []
         self.dropped = 0
+        self.held = 0
 
     def add(self, msg: Any) -> None:
         """Take one message (others than WIND_COV and the position messages are ignored)."""
@@ -74,7 +96,9 @@ class SampleExtractor:
         ):
             return
         kind = msg.get_type()
-        if kind == "WIND_COV":
+        if kind in CLOCK_MESSAGES:
+            self.clock.add(msg)
+        elif kind == "WIND_COV":
             self._wind.append((msg.time_usec * 1e-6, msg.wind_x, msg.wind_y))
             self._noise.append(msg.var_horiz)
         elif kind == "GLOBAL_POSITION_INT":
@@ -94,9 +118,37 @@ class SampleExtractor:
         median = float(np.median(noise)) if noise.size else 0.0
         return median / self.geo.speed_scale if median > 0 else 0.0
 
+    @property
+    def mapping_used(self) -> str:
+        """The mapping in force: ``mapping``, or for ``"auto"`` the vehicle's flow clock if it
+        reported one, else UTC if the plan has an epoch and the vehicle a SYSTEM_TIME, else
+        the time origin."""
+        if self.mapping != "auto":
+            return self.mapping
+        if self.clock.known:
+            return "vehicle"
+        if self.clock.plan_clock.has_epoch and self.clock.has_utc:
+            return "utc"
+        return "origin"
+
+    def _times(self, seconds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Flow time of vehicle ``seconds`` and whether the vehicle's flow clock was held."""
+        s = np.asarray(seconds, dtype=float)
+        mapping = self.mapping_used
+        if mapping == "vehicle":
+            return self.clock.flow_times(s)
+        held = np.zeros(s.shape, dtype=bool)
+        if mapping == "utc":
+            pc = self.clock.plan_clock
+            unix = np.array([self.clock.utc_at(float(v)) for v in s.ravel()], dtype=float)
+            if np.isnan(unix).any() or not pc.has_epoch:
+                raise ValueError("UTC flow times need the plan's epoch and SYSTEM_TIME")
+            return (unix.reshape(s.shape) - pc.epoch_seconds) / pc.time_scale, held
+        return self.t0 + self.geo.to_flow_time(s - self.time_origin), held
+
     def flow_time(self, seconds: np.ndarray) -> np.ndarray:
         """Vehicle seconds -> flow time (see the module docstring)."""
-        return self.t0 + self.geo.to_flow_time(np.asarray(seconds, dtype=float) - self.time_origin)
+        return self._times(seconds)[0]
 
     def _fixes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Position fixes as (seconds, north, east, v_north, v_east), sorted, one per stamp."""
@@ -112,9 +164,19 @@ class SampleExtractor:
         return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
 
     def track(self) -> Track:
+        """The fixes in flow time (the mapping in force)."""
         s, north, east, _, _ = self._fixes()
         x, y = self.geo.ned_to_domain(north, east)
         return Track(self.flow_time(s), np.asarray(x, float), np.asarray(y, float))
+
+    def aligned_track(self, start: float) -> Track:
+        """The fixes in plan-aligned time: vehicle second ``start`` (when the flight began)
+        is the plan's ``t0``, whatever the flow clock said (to measure the offset from the
+        plan at equal plan times)."""
+        s, north, east, _, _ = self._fixes()
+        x, y = self.geo.ned_to_domain(north, east)
+        t = self.t0 + self.geo.to_flow_time(s - start)
+        return Track(t, np.asarray(x, float), np.asarray(y, float))
 
     def samples(self) -> FlowSamples:
         wind = np.array(self._wind, dtype=float).reshape(-1, 3)
@@ -136,12 +198,15 @@ class SampleExtractor:
             dt = ws[after] - s[-1]
             n_pos[after] = north[-1] + vn[-1] * dt
             e_pos[after] = east[-1] + ve[-1] * dt
+        t, held = self._times(ws)
         ok = ~np.isnan(n_pos)
         self.dropped = int(ws.size - ok.sum())
+        self.held = int((ok & held).sum())
+        ok &= ~held
         x, y = self.geo.ned_to_domain(n_pos[ok], e_pos[ok])
         u, v = self.geo.ned_to_flow(wind[ok, 1], wind[ok, 2])
         return FlowSamples(
-            self.flow_time(ws[ok]),
+            t[ok],
             np.asarray(x, float),
             np.asarray(y, float),
             np.asarray(u, float),
@@ -157,11 +222,19 @@ def samples_from_tlog(
     time_origin: float = 0.0,
     source: tuple[int, int] | None = (1, 1),
     position: str = "auto",
+    clock: FlowClock | None = None,
+    mapping: str = "auto",
 ) -> tuple[FlowSamples, Track]:
     """Flow samples and track from a ``.tlog`` (a log cut off mid-record is read up to its
     last complete record)."""
     extractor = SampleExtractor(
-        geo, t0=t0, time_origin=time_origin, source=source, position=position
+        geo,
+        t0=t0,
+        time_origin=time_origin,
+        source=source,
+        position=position,
+        clock=clock,
+        mapping=mapping,
     )
     for _, msg in read_tlog(path):
         if msg.get_type() in SAMPLE_MESSAGES:

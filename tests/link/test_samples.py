@@ -163,7 +163,8 @@ def test_sitl_flow_sensor_round_trip(tmp_path):
     log_path = tmp_path / "sitl.tlog"
     with MavConnection("udpin:127.0.0.1:0", tlog=log_path) as conn:
         args = ["--connect", f"udpout:127.0.0.1:{conn.local_port}", "--speedup", "10"]
-        with SitlProcess([*args, "--t0", "3.0", "--start", "0.6", "0.4"]):
+        free = ("--flow-clock", "free")  # the flow runs from boot: the disarmed boat drifts
+        with SitlProcess([*args, *free, "--flow-t0", "3.0", "--start", "0.6", "0.4"]):
             conn.wait_heartbeat(10.0)
             time.sleep(1.0)  # about 10 simulated seconds of telemetry
     samples, track = samples_from_tlog(log_path, GEO, t0=3.0)
