@@ -39,9 +39,6 @@ VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
 DEMO_SPEEDUP = 20.0
 #: What ``fly`` does when the start is off the plan's flow time.
 OFF_SCHEDULE = ("ask", "refuse", "wait", "retime", "go")
-#: Wall seconds a re-timed plan starts after the check, on a clock that runs (re-timing and
-#: uploading take that long at most).
-RETIME_MARGIN = 20.0
 #: Seconds the clean-up after Ctrl-C / SIGTERM may take before the process ends anyway.
 CLEANUP_GRACE = 10.0
 
@@ -267,6 +264,8 @@ def off_schedule(action: str, plan: Any, progress: Any = None) -> Callable[[Any]
             say("flying off schedule as asked (flagged in the log and by reconstruct)")
             return "go"
         if choice == "retime":
+            from dcs_gcs.link.flow_clock import RETIME_MARGIN
+
             return _retime(plan, check.retime_target(RETIME_MARGIN), say, progress)
         return None
 

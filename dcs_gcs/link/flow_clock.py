@@ -29,12 +29,16 @@ import numpy as np
 
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.flow.clock import FLOW_EPOCH, FLOW_RATE, FLOW_TIME, FlowClock
+from dcs_gcs.link.offboard import VehicleClock
 from dcs_gcs.plan import Plan
 
 #: Messages the flow clock is read from.
 CLOCK_MESSAGES = ("NAMED_VALUE_FLOAT", "NAMED_VALUE_INT", "SYSTEM_TIME")
 #: Where the flow time at the start comes from (:attr:`StartCheck.source`).
 CLOCK_SOURCES = ("vehicle", "utc", "start")
+#: Wall seconds after the check a re-timed plan starts on a clock that runs (re-timing and
+#: uploading take at most that long; a held clock starts where it is held).
+RETIME_MARGIN = 20.0
 
 
 def _name(msg: Any) -> str:
@@ -64,6 +68,7 @@ class VehicleFlowClock:
         self.epoch: float | None = None  # the vehicle's, Unix seconds of its flow time 0
         self.latest_stamp: float | None = None  # the vehicle's latest time_boot_ms, s
         self.reported = threading.Event()  # set at the first report
+        self.vehicle_clock = VehicleClock()  # its time_boot_ms against the wall clock
 
     def add(self, msg: Any) -> None:
         """Take one message (others than the vehicle's clock messages only stamp the time)."""
@@ -75,6 +80,7 @@ class VehicleFlowClock:
         with self._lock:
             if stamp is not None:
                 self.latest_stamp = stamp * 1e-3
+                self.vehicle_clock.add(self.latest_stamp)
             if kind == "NAMED_VALUE_FLOAT":
                 name = _name(msg)
                 if name in (FLOW_TIME, FLOW_RATE):
@@ -103,6 +109,11 @@ class VehicleFlowClock:
         """Whether the vehicle reports a flow clock."""
         with self._lock:
             return bool(self._reports)
+
+    @property
+    def speedup(self) -> float:
+        """Vehicle seconds per wall second (1.0 until it can be told)."""
+        return self.vehicle_clock.rate if self.vehicle_clock.ready else 1.0
 
     @property
     def has_utc(self) -> bool:
@@ -281,7 +292,7 @@ def check_start(
     lead: float = 0.0,
     tolerance: float | None = None,
     now: float | None = None,
-    speedup: float = 1.0,
+    speedup: float | None = None,
 ) -> StartCheck:
     """Whether a flight of ``plan`` that starts ``lead`` vehicle seconds from now (vehicle
     second ``now``; default its latest stamp) starts on the plan's time.
@@ -291,7 +302,7 @@ def check_start(
     SYSTEM_TIME, else this computer's clock); a plan without an epoch on a vehicle without
     a flow clock starts on time by definition (its epoch is the moment of the start).
     ``tolerance`` seconds (default ``mission.start_tolerance``); ``speedup`` the vehicle
-    clock's rate against the wall clock.
+    clock's rate against the wall clock (default: as measured from its stamps).
     """
     t0 = plan.window[0]
     pc = plan.clock
@@ -320,7 +331,7 @@ def check_start(
     offset = (at_start - t0) * pc.time_scale
     return StartCheck(
         t0, at_start, offset, tol, source, held, rate, pc.time_scale, pc.utc_text(at_start),
-        tuple(notes), float(speedup),
+        tuple(notes), float(clock.speedup if speedup is None else speedup),
     )  # fmt: skip
 
 

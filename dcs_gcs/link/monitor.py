@@ -12,7 +12,10 @@ What an operator watches is there too: ground speed and heading (GLOBAL_POSITION
 battery (SYS_STATUS, BATTERY_STATUS), GPS fix (GPS_RAW_INT), geofence (SYS_STATUS's
 MAV_SYS_STATUS_GEOFENCE bits, FENCE_STATUS), the latest STATUSTEXT, and, once the mission
 is known (:meth:`LinkMonitor.set_mission`), the distance to the current item and the time
-to reach it at the speed the vehicle closes on it now.
+to reach it at the speed the vehicle closes on it now; and the flow clock
+(:class:`~dcs_gcs.link.flow_clock.FlightClock`, :attr:`VehicleStatus.clock`): the vehicle's
+flow time, the plan's window (:meth:`LinkMonitor.set_plan`) and how far ahead or behind
+schedule it was at the last sensing waypoint reached.
 """
 
 from __future__ import annotations
@@ -21,12 +24,13 @@ import collections
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from dcs_gcs.geo import GeoFrame
+from dcs_gcs.link.flow_clock import FlightClock, FlowClockStatus
 from dcs_gcs.link.pump import MessagePump
 
 #: Sequence gaps at least this large are taken as reordered or repeated packets, not loss.
@@ -81,6 +85,8 @@ class VehicleStatus:
     distance_to_item: float | None = None  #: m, straight line to the current mission item
     eta_to_item: float | None = None  #: s, distance over the speed closing on it (None: not)
     statustext: str | None = None  #: the latest STATUSTEXT, with its severity
+    #: flow time, plan window, schedule
+    clock: FlowClockStatus = field(default_factory=FlowClockStatus)
 
     @property
     def loss(self) -> float:
@@ -125,12 +131,19 @@ class LinkMonitor:
         self._items: dict[int, tuple[float, float]] = {}
         self.received = 0
         self.lost = 0
+        self.flight = FlightClock(source=(system, component))
+
+    def set_plan(self, plan: Any, mission: Any = None) -> None:
+        """The plan flown (and its mission when flown as one), for the flow clock's window
+        and schedule (:class:`~dcs_gcs.link.flow_clock.FlightClock`); arrivals start afresh."""
+        self.flight.set_plan(plan, mission)
 
     def add(self, msg: Any, now: float | None = None) -> None:
         """Take one received message (others than the vehicle's are ignored)."""
         if msg.get_srcSystem() != self.system or msg.get_type() == "BAD_DATA":
             return
         now = self.clock() if now is None else now
+        self.flight.add(msg)
         with self._lock:
             self.received += 1
             self._times.append(now)
@@ -194,6 +207,7 @@ class LinkMonitor:
         extra = _operator_view(latest, pos, seq, items, self.geo)
         return VehicleStatus(
             **extra,
+            clock=self.flight.status(),
             alive=hb is not None and age <= self.heartbeat_timeout,
             heartbeat_age=age if hb is not None else float("inf"),
             mode=mode,

@@ -105,6 +105,16 @@ class VehicleView(Vertical):
             super().__init__()
             self.result, self.mission = result, mission
 
+    class Retimed(Message):
+        """The plan re-timed for an off-schedule start (flow clock)."""
+
+        def __init__(self, plan: Any) -> None:
+            super().__init__()
+            self.plan = plan
+
+    class StartNow(Message):
+        """The scheduled start came (flow clock: the wait is over)."""
+
     class Failed(Message):
         """A link operation failed; ``what`` names it, ``error`` is the operator's line."""
 
@@ -132,6 +142,8 @@ class VehicleView(Vertical):
         self._drawn: tuple[Any, Any] = (None, None)
         self._handoff = threading.Lock()
         self._closing = False
+        self.start_wait: threading.Event | None = None  # set: stop waiting for the start
+        self.go_after_upload = False  # a re-timed plan: upload it, then go
 
     def compose(self) -> ComposeResult:
         with Horizontal():
@@ -333,7 +345,14 @@ class VehicleView(Vertical):
         system, component = self.conn.target
         self.monitor = LinkMonitor(spec.geo, system=system, component=component)
         self.monitor_thread = MonitorThread(self.conn, self.monitor).start()
-        extractor = SampleExtractor(spec.geo, t0=spec.trajectory.t0, source=self.conn.target)
+        plan = self.app.current_plan()
+        extractor = SampleExtractor(
+            spec.geo,
+            t0=spec.trajectory.t0,
+            source=self.conn.target,
+            clock=None if plan is None else plan.clock,
+        )
+        self.monitor.set_plan(plan)
         self.recorder = SampleRecorder(self.conn, extractor).start()
         log = f"log: {self.tlog.name}" if self.tlog else "log: off"
         self.query_one("#vehicle-link", Static).update(f"link: {self.conn.url}\n{log}")
@@ -416,6 +435,9 @@ class VehicleView(Vertical):
         self.say(
             f"uploaded {r.items} mission items in {r.seconds:.3f} s ({r.retries} retries, {check})"
         )
+        if self.go_after_upload:  # a re-timed plan (flow clock): on to the start
+            self.go_after_upload = False
+            self.action_go()
 
     def on_vehicle_view_failed(self, event: Failed) -> None:
         self.busy.discard({"SITL": "sitl"}.get(event.what, event.what))
@@ -424,6 +446,7 @@ class VehicleView(Vertical):
         elif event.what == "connect":
             self._show_log_state("failed")
         elif event.what in ("upload", "stream"):
+            self.go_after_upload = False
             self.query_one("#vehicle-progress", ProgressBar).update(total=1, progress=0)
             self.query_one("#vehicle-mission", Static).update(event.error)
         self.say(event.error, severity="error")
@@ -450,6 +473,20 @@ class VehicleView(Vertical):
         control = self._control()
         if control is None:
             return
+        if self.way == "offboard" and plan is None:
+            self.say("nothing to stream: compute a plan first", severity="warning")
+            return
+        if self.way == "mission" and self.uploaded is None:
+            self.say("upload the mission first (u)", severity="warning")
+            return
+        if plan is not None and not self._start_on_time(plan):
+            return
+        self._go(plan, control)
+
+    def _go(self, plan: Any, control: Any) -> None:
+        """Arm and start the mission, or stream the plan (the start check passed)."""
+        if self.monitor is not None and plan is not None:
+            self.monitor.set_plan(plan, self.mission if self.way == "mission" else None)
         if self.way == "offboard":
             if plan is None:
                 self.say("nothing to stream: compute a plan first", severity="warning")
@@ -465,12 +502,92 @@ class VehicleView(Vertical):
             self.say("streaming the plan offboard")
             self._stream(self.conn, plan, control, self.stream_stop)
             return
-        if self.uploaded is None:
-            self.say("upload the mission first (u)", severity="warning")
-            return
         self._command("start", lambda c: (c.arm(), c.start_mission()), control)
 
+    # ------------------------------------------------------------------ start on time
+    def _start_on_time(self, plan: Any) -> bool:
+        """The go key's flow-clock check: True to go now; off schedule, ask (wait, re-time,
+        go anyway, cancel) and return False."""
+        from dcs_gcs.link.flow_clock import check_start
+
+        if self.monitor is None:
+            return True
+        check = check_start(plan, self.monitor.flight.clock)
+        if check.on_time:
+            self.say(f"start: {check.describe()}")
+            return True
+        from dcs_gcs.tui.screens.schedule import ScheduleScreen
+
+        self.say(f"off schedule: {check.describe()}", severity="warning")
+        self.app.push_screen(ScheduleScreen(check), lambda c: self._off_schedule(c, check, plan))
+        return False
+
+    def _off_schedule(self, choice: str | None, check: Any, plan: Any) -> None:
+        from dcs_gcs.link.flow_clock import RETIME_MARGIN
+
+        control = self._control()
+        if choice is None or control is None:
+            self.say("not started: off schedule (g asks again)", severity="warning")
+        elif choice == "go":
+            self.say("going off schedule (flagged in the log)", severity="warning")
+            self._go(plan, control)
+        elif choice == "wait":
+            self.start_wait = threading.Event()
+            self.say(f"waiting {check.wait_seconds:.1f} s (vehicle time) for the start (h stops)")
+            self._wait_for_start(plan, self.start_wait)
+        else:
+            t0 = check.retime_target(RETIME_MARGIN)
+            self.say(f"re-timing the plan from t0 = {plan.window[0]:.6g} to {t0:.6g} ...")
+            self._retime(plan, t0)
+
+    @work(thread=True, group="start")
+    def _wait_for_start(self, plan: Any, stop: threading.Event) -> None:
+        from dcs_gcs.link.flow_clock import check_start
+
+        while not stop.wait(0.05):
+            check = check_start(plan, self.monitor.flight.clock)
+            if check.wait_seconds <= 0:
+                self.post_message(self.StartNow())
+                return
+
+    def on_vehicle_view_start_now(self, event: StartNow) -> None:
+        self.start_wait = None
+        self.action_go()
+
+    @work(thread=True, group="start")
+    def _retime(self, plan: Any, t0: float) -> None:
+        from dcs_gcs.retime import retime_plan
+
+        data = self.app.flow_data
+        same = data is not None and data.source == plan.spec.flow.source
+        reference = data.reference(plan.spec.planner.noise) if same else None
+        try:
+            new = retime_plan(plan, t0, reference=reference)
+        except DcsError as exc:
+            self.post_message(self.Failed("retime", f"re-timing failed: {exc}"))
+            return
+        self.post_message(self.Retimed(new))
+
+    def on_vehicle_view_retimed(self, event: Retimed) -> None:
+        from dcs_gcs.tui.views.plan import PlanView
+
+        new = event.plan
+        self.say(
+            f"re-timed in {new.solver['retime_seconds']:.1f} s to t0 = {new.window[0]:.6g}: "
+            f"{new.costs.line()}"
+        )
+        self.app.query_one(PlanView).show_plan(new)
+        if self.way == "mission":
+            self.go_after_upload = True
+            self.action_upload()
+        else:
+            self.action_go()
+
     def action_hold(self) -> None:
+        if self.start_wait is not None:
+            self.start_wait.set()
+            self.start_wait = None
+            self.say("stopped waiting for the start")
         if self.stream_stop is not None and "stream" in self.busy:
             self.stream_stop.set()  # the streamer switches to HOLD itself
             self.say("stopping the stream (HOLD)")
@@ -548,7 +665,8 @@ class VehicleView(Vertical):
                 f"heartbeat {beat} {'[green]alive[/]' if s.alive else '[b red]LOST[/]'}\n"
                 f"mode {s.mode}  {'[b]ARMED[/]' if s.armed else 'disarmed'}\n"
                 f"pos {pos}\nitem {item}\n"
-                f"{s.rate:.0f} msg/s  loss {100 * s.loss:.1f} %"
+                f"{s.rate:.0f} msg/s  loss {100 * s.loss:.1f} %\n"
+                f"{s.clock.line()}"  # the flow clock
             )
         if text != self._status_text:  # an update re-lays out the panel: only on change
             self._status_text = text

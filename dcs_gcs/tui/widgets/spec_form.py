@@ -79,6 +79,7 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("mission", "fence", "fence"),
     Field("mission", "fence_margin", "fence m"),
     Field("mission", "fence_vertices", "fence vtx"),
+    Field("mission", "start_tolerance", "start tol s"),
     Field("flow", "A", "gyre A"),
     Field("flow", "epsilon", "gyre eps"),
     Field("flow", "omega", "gyre omega"),
