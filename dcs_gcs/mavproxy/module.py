@@ -4,7 +4,11 @@ Everything runs in MAVProxy's main-loop thread except the planner and the recons
 which run as :class:`~dcs_gcs.mavproxy.jobs.Job` threads whose news :meth:`idle_task` prints.
 Uploads go through MAVProxy's wp module (:mod:`~dcs_gcs.mavproxy.upload`); the start of a
 flight is a non-blocking command sequence on the master link (:mod:`~dcs_gcs.mavproxy.flight`);
-flow samples come from ``mavlink_packet`` into a :class:`~dcs_gcs.link.samples.SampleExtractor`.
+flow samples come from ``mavlink_packet`` into a :class:`~dcs_gcs.link.samples.SampleExtractor`,
+and the vehicle's flow clock into a :class:`~dcs_gcs.link.flow_clock.FlightClock`: ``dcs fly``
+checks the start against the plan's ``t0`` (off schedule it refuses and offers ``dcs fly
+wait``, ``dcs fly retime`` (a background re-timing, then upload and start) or ``dcs fly
+go``), ``dcs status`` shows the flow time, the plan's window and the schedule.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from MAVProxy.modules.lib import mp_module
 from pymavlink import mavutil
 
 from dcs_gcs.errors import DcsError, LinkError
+from dcs_gcs.link.flow_clock import RETIME_MARGIN, FlightClock, check_start
 from dcs_gcs.link.samples import SAMPLE_MESSAGES, SampleExtractor
 from dcs_gcs.mavproxy import work
 from dcs_gcs.mavproxy.flight import FlightError, MissionProgress, StartSequence, start_steps
@@ -77,7 +82,11 @@ class DcsModule(mp_module.MPModule):
             "fence": SubCommand(
                 self.cmd_fence, "", "upload the plan's geofence (fence module; fence list)"
             ),
-            "fly": SubCommand(self.cmd_fly, "", "arm, mission mode, start the mission"),
+            "fly": SubCommand(
+                self.cmd_fly,
+                "[wait|retime|go]",
+                "arm, mission mode, start (on the plan's flow time; else wait, retime or go)",
+            ),
             "record": SubCommand(
                 self.cmd_record, "on [TIME_ORIGIN_S] | off", "record WIND_COV flow samples"
             ),
@@ -97,6 +106,10 @@ class DcsModule(mp_module.MPModule):
         self.uploading = None  # the Mission of the upload in progress
         self.plan_job: Job | None = None
         self.recon_job: Job | None = None
+        self.retime_job: Job | None = None
+        self.flight_clock = FlightClock()
+        self.waiting_start = False  # dcs fly wait: start when the flow clock reaches t0
+        self.fly_after_upload = False  # dcs fly retime: start once the new plan is uploaded
         self.recon_result = None
         self.reference_cache: dict = {}
         self.upload_watch: UploadWatch | None = None
@@ -119,7 +132,8 @@ class DcsModule(mp_module.MPModule):
 
     def _completions(self) -> list[str]:
         return [
-            "<cancel|fly|help|reconstruct|show|status|upload>",
+            "<cancel|help|reconstruct|show|status|upload>",
+            "<fly> <wait|retime|go>",
             "<plan|load|save> (FILENAME)",
             "<record> <on|off>",
         ]
@@ -198,7 +212,16 @@ class DcsModule(mp_module.MPModule):
 
     def cmd_cancel(self, args: list[str]) -> None:
         self._nargs(args, "cancel", 0, 0)
-        jobs = [j for j in (self.plan_job, self.recon_job) if j is not None and j.running]
+        jobs = [
+            j
+            for j in (self.plan_job, self.recon_job, self.retime_job)
+            if j is not None and j.running
+        ]
+        if self.waiting_start or self.fly_after_upload:
+            self.waiting_start = self.fly_after_upload = False
+            self.say_line("dcs cancel: the start is called off")
+            if not jobs:
+                return
         if not jobs:
             raise DcsError("nothing to cancel (no planning or reconstruction running)")
         for job in jobs:
@@ -209,6 +232,7 @@ class DcsModule(mp_module.MPModule):
         plan, mission = result
         self.plan, self.mission, self.uploaded = plan, mission, None
         self.spec = plan.spec
+        self.flight_clock.set_plan(plan)
         c = plan.costs
         self.say_line(
             f"dcs plan: done in {self.plan_job.elapsed:.1f} s: {len(plan.order)} waypoints, "
@@ -280,6 +304,7 @@ class DcsModule(mp_module.MPModule):
         mission = plan_to_mission(plan)
         self.plan, self.mission, self.uploaded = plan, mission, None
         self.spec, self.spec_source = plan.spec, args[0]
+        self.flight_clock.set_plan(plan)
         self.say_line(
             f"dcs load: {args[0]}: {len(plan.order)} waypoints, {len(mission)} mission items"
         )
@@ -343,6 +368,9 @@ class DcsModule(mp_module.MPModule):
                 f"{now - watch.started:.1f} s (sensing waypoints at seq "
                 f"{' '.join(map(str, self.uploaded.sensing_seq))}; wp list shows them)"
             )
+            if self.fly_after_upload:  # dcs fly retime: on to the start
+                self.fly_after_upload = False
+                self.cmd_dcs(["fly"])
 
     def _upload_again(self, reason: str, now: float) -> None:
         """A transient failure: stop serving requests now, start again after a pause."""
@@ -366,13 +394,48 @@ class DcsModule(mp_module.MPModule):
         hand_to_wp(wp, self.uploading, mavutil.mavlink)
 
     def cmd_fly(self, args: list[str]) -> None:
-        self._nargs(args, "fly", 0, 0)
+        self._nargs(args, "fly [wait|retime|go]", 0, 1)
+        choice = args[0] if args else ""
+        if choice not in ("", "wait", "retime", "go"):
+            raise UsageError("usage: dcs fly [wait|retime|go]")
         self.need_plan()
         if self.uploaded is None or self.uploaded is not self.mission:
             raise DcsError("upload the plan first (dcs upload)")
         self.need_vehicle()
         if self.starter is not None:
             raise DcsError("the start sequence is already running")
+        if self.retime_job is not None and self.retime_job.running:
+            raise DcsError("the plan is being re-timed (dcs cancel stops it)")
+        check = check_start(self.plan, self.flight_clock.clock)
+        if not check.on_time and choice != "go":
+            if choice == "wait" and check.can_wait:
+                self.waiting_start = True
+                self.say_line(
+                    f"dcs fly: waiting {check.wait_seconds:.1f} s (vehicle time) for the "
+                    f"scheduled start ({check.describe()}); dcs cancel stops"
+                )
+                return
+            if choice == "retime":
+                t0 = check.retime_target(RETIME_MARGIN)
+                self.retime_job = Job(
+                    "retime", work.retime, self.plan, t0, self.reference_cache
+                ).start()
+                self.say_line(
+                    f"dcs fly: off schedule ({check.describe()}); re-timing the plan to "
+                    f"t0 = {t0:.6g} in the background, then upload and start"
+                )
+                return
+            offer = ("dcs fly wait, " if check.can_wait else "") + "dcs fly retime or dcs fly go"
+            raise DcsError(f"off schedule: {check.describe()}; not started: {offer}")
+        if choice == "go" and not check.on_time:
+            self.say_line(f"dcs fly: flying off schedule as asked: {check.describe()}")
+        else:
+            self.say_line(f"dcs fly: start {check.describe()}")
+        self._start()
+
+    def _start(self) -> None:
+        """The start sequence (arm, mission mode, MISSION_START)."""
+        self.waiting_start = False
         autopilot = self.vehicle.autopilot or self.mission.autopilot
         steps = start_steps(self.master, mavutil.mavlink, autopilot)
         self.starter = StartSequence(steps, time.monotonic(), mavutil.mavlink)
@@ -394,6 +457,7 @@ class DcsModule(mp_module.MPModule):
                 mission = self.uploaded
                 self.flight = MissionProgress(len(mission), mission.sensing_seq)
                 self.flight_started = now
+                self.flight_clock.set_plan(self.plan, mission)
                 hint = "" if self.recording else "; dcs record on to sample the flow"
                 self.say_line(f"dcs fly: mission started ({len(mission)} items){hint}")
         elif self.flight is not None and kind != "COMMAND_ACK":
@@ -408,11 +472,27 @@ class DcsModule(mp_module.MPModule):
         f = self.flight
         if event[0] == "sensing":
             _, k, seq = event
-            self.say_line(f"dcs: sensing waypoint {k}/{len(f.sensing)} reached (item {seq})")
+            arrivals = self.flight_clock.status().arrivals
+            when = f"; {arrivals[k - 1].text()}" if len(arrivals) >= k else ""
+            self.say_line(f"dcs: sensing waypoint {k}/{len(f.sensing)} reached (item {seq}){when}")
         else:
             elapsed = now - self.flight_started
             self.say_line(f"dcs: mission complete ({f.count} items, {elapsed:.1f} s)")
             self.flight = None
+
+    def _retime_done(self, result: Any) -> None:
+        plan, mission = result
+        old = self.plan
+        self.plan, self.mission, self.uploaded = plan, mission, None
+        self.spec = plan.spec
+        self.flight_clock.set_plan(plan)
+        self.say_line(
+            f"dcs fly: plan re-timed from t0 = {old.window[0]:.6g} to {plan.window[0]:.6g} in "
+            f"{plan.solver['retime_seconds']:.1f} s: {plan.costs.line('DEFJ', sep=' ')}; "
+            "uploading it, then starting"
+        )
+        self.fly_after_upload = True
+        self.cmd_dcs(["upload"])
 
     # ------------------------------------------------------------------ recording
     def cmd_record(self, args: list[str]) -> None:
@@ -429,12 +509,21 @@ class DcsModule(mp_module.MPModule):
                     raise UsageError(f"TIME_ORIGIN_S must be a number, got {args[1]!r}") from None
             spec = self.current_spec()
             self.extractor = SampleExtractor(
-                spec.geo, t0=spec.trajectory.t0, time_origin=origin, source=None
+                spec.geo,
+                t0=spec.trajectory.t0,
+                time_origin=origin,
+                source=None,
+                clock=None if self.plan is None else self.plan.clock,
+                mapping="origin" if len(args) == 2 else "auto",
             )
             self.recording, self.record_started, self.warned_no_wind = True, time.monotonic(), False
+            clock = (
+                f"vehicle clock {origin:g} s = flow time {spec.trajectory.t0:g}"
+                if len(args) == 2
+                else "in the vehicle's flow time when it reports one"
+            )
             self.say_line(
-                f"dcs record: recording WIND_COV flow samples (vehicle clock {origin:g} s = "
-                f"flow time {spec.trajectory.t0:g}); dcs record off stops"
+                f"dcs record: recording WIND_COV flow samples ({clock}); dcs record off stops"
             )
         elif args[0] == "off":
             self._nargs(args, usage, 1, 1)
@@ -464,7 +553,13 @@ class DcsModule(mp_module.MPModule):
             )
         outdir = args[0] if args else (self.logdir or ".")
         spec = self.current_spec()
-        reconstruct = functools.partial(work.reconstruct, noise=self.extractor.sensor_noise())
+        window = None if self.plan is None else self.plan.window
+        reconstruct = functools.partial(
+            work.reconstruct,
+            noise=self.extractor.sensor_noise(),
+            window=window,
+            held=self.extractor.held,
+        )
         self.recon_job = Job(
             "reconstruct", reconstruct, spec, samples, track, outdir, self.reference_cache
         ).start()
@@ -482,6 +577,14 @@ class DcsModule(mp_module.MPModule):
             + ", ".join(Path(p).name for p in result.files.values())
             + f" in {Path(result.files['figure']).parent}"
         )
+        sc = result.screen
+        if sc is not None and sc.flow_window is not None:
+            self.say_line(
+                f"dcs reconstruct: flow time: flight {sc.flow_window[0]:.6g}-"
+                f"{sc.flow_window[1]:.6g}, plan {sc.plan_window[0]:.6g}-{sc.plan_window[1]:.6g}"
+            )
+            for text in sc.notes() + [f"warning: {w}" for w in sc.warnings()]:
+                self.say_line(f"dcs reconstruct: {text}")
 
     # ------------------------------------------------------------------ status and help
     def cmd_status(self, args: list[str]) -> None:
@@ -513,6 +616,14 @@ class DcsModule(mp_module.MPModule):
                 f"  mission: {len(self.mission)} items, "
                 + ("uploaded" if self.uploaded is self.mission else "not uploaded")
             )
+        if self.vehicle.last_heartbeat is not None or self.plan is not None:
+            clock = self.flight_clock.status()
+            utc = f" ({clock.utc})" if clock.utc else ""
+            lines.append(f"  clock: {clock.line()}{utc}")
+        if self.waiting_start:
+            lines.append("  flight: waiting for the scheduled start (dcs cancel stops)")
+        if self.retime_job is not None and self.retime_job.running:
+            lines.append(f"  flight: re-timing the plan ({self.retime_job.elapsed:.0f} s)")
         if self.starter is not None:
             lines.append(f"  flight: starting ({', '.join(self.starter.accepted) or 'sent'})")
         elif self.flight is not None:
@@ -565,6 +676,10 @@ class DcsModule(mp_module.MPModule):
             return
         if self.vehicle.last_heartbeat is None or src != (self.vehicle.sysid, self.vehicle.compid):
             return
+        if self.flight_clock.source != src:  # the vehicle's identity, from its heartbeat
+            plan = self.flight_clock.plan
+            self.flight_clock = FlightClock(plan, source=src)
+        self.flight_clock.add(msg)
         if self.recording and kind in SAMPLE_MESSAGES:
             self.extractor.add(msg)
         if self.upload_watch is not None and kind.startswith("MISSION_"):
@@ -583,6 +698,13 @@ class DcsModule(mp_module.MPModule):
             self._drain(self.plan_job, "plan", self._plan_done)
         if self.recon_job is not None:
             self._drain(self.recon_job, "reconstruct", self._recon_done)
+        if self.retime_job is not None:
+            self._drain(self.retime_job, "fly", self._retime_done)
+        waited = self.waiting_start and self.plan is not None
+        if waited and check_start(self.plan, self.flight_clock.clock).wait_seconds <= 0:
+            self.waiting_start = False
+            self.say_line("dcs fly: the scheduled start")
+            self.cmd_dcs(["fly"])  # checked again: on time now
         if self.upload_watch is not None and self.upload_watch.restart_due(now):
             self._restart_upload(now)
         if self.upload_watch is not None:
@@ -647,7 +769,7 @@ class DcsModule(mp_module.MPModule):
             self.console.error(f"dcs: internal error in {where}: {one_line(text)}")
 
     def unload(self) -> None:
-        for job in (self.plan_job, self.recon_job):
+        for job in (self.plan_job, self.recon_job, self.retime_job):
             if job is not None and job.running:
                 job.cancel()
         self.remove_command("dcs")

@@ -1,11 +1,13 @@
-"""The library calls the ``dcs`` command runs on its worker threads: planning and
-reconstruction. Nothing here knows MAVProxy; both take a ``progress`` callback. The science
-is :mod:`dcs_gcs.analysis`'s (the flow's reference, the noise rule, the estimate); this module
-keeps the reference between reconstructions and writes the files.
+"""The library calls the ``dcs`` command runs on its worker threads: planning, re-timing a
+plan for an off-schedule start, and reconstruction. Nothing here knows MAVProxy; each takes a
+``progress`` callback. The science is :mod:`dcs_gcs.analysis`'s (the flow's reference, the
+noise rule, the estimate); this module keeps the reference between reconstructions (and
+re-timings) and writes the files.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,12 +51,15 @@ class ReconstructionResult:
     files: dict[str, str] = field(default_factory=dict)
     sigma: float = 0.0
     noise_source: str = ""
+    screen: Any = None  #: the samples' times (:class:`dcs_gcs.analysis.SampleScreen`)
 
     def summary(self) -> dict[str, Any]:
         out = self.report.summary()
         out["sigma"] = self.sigma
         out["noise_source"] = self.noise_source
         out["files"] = dict(self.files)
+        out["times"] = None if self.screen is None else self.screen.to_dict()
+        out["warnings"] = [] if self.screen is None else self.screen.warnings()
         return out
 
 
@@ -76,6 +81,20 @@ def reference_for(spec: MissionSpec, cache: dict, progress: ProgressFn | None):
     return reference
 
 
+def retime(plan, t0: float, cache: dict, *, progress: ProgressFn | None = None):
+    """``plan`` re-timed to ``t0`` (:func:`dcs_gcs.retime.retime_plan`) on the kept reference
+    of its flow (with the spec's noise); returns ``(plan, mission)``."""
+    from dcs_gcs.analysis import noise_sigma
+    from dcs_gcs.mission import plan_to_mission
+    from dcs_gcs.retime import retime_plan
+
+    spec = plan.spec
+    ref = reference_for(spec, cache, progress)
+    ref = dataclasses.replace(ref, sigma=noise_sigma(ref.model, spec.planner.noise)[0])
+    new = retime_plan(plan, t0, reference=ref, progress=progress)
+    return new, plan_to_mission(new)
+
+
 def reconstruct(
     spec: MissionSpec,
     samples: FlowSamples,
@@ -85,20 +104,30 @@ def reconstruct(
     *,
     noise: float = 0.0,
     progress: ProgressFn | None = None,
+    window: tuple[float, float] | None = None,
+    held: int = 0,
 ) -> ReconstructionResult:
     """Reconstruct the whole field from ``samples`` and compare it with the spec's flow.
 
     The estimate is the reference's MAP (ridge) fit for the noise of
     :func:`~dcs_gcs.analysis.noise_sigma`: ``noise`` (the sensor's reported noise, domain
     velocity units) if positive, else ``spec.planner.noise``, else 1 % of the reference's
-    RMS velocity. Writes the figures, the samples and a JSON summary (:data:`OUTPUT_FILES`)
-    into ``outdir``.
+    RMS velocity. The samples are screened (:func:`dcs_gcs.analysis.screen_samples`: outside
+    the plan's flow-time ``window`` flagged, outside a finite flow record left out; ``held``
+    samples the recorder left out). Writes the figures, the samples and a JSON summary
+    (:data:`OUTPUT_FILES`) into ``outdir``.
     """
-    from dcs_gcs.analysis import noise_sigma
+    from dcs_gcs.analysis import noise_sigma, screen_samples
     from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
     out = make_directory(outdir)
     ref = reference_for(spec, cache, progress)
+    if window is None:
+        window = (float(samples.t.min()), float(samples.t.max()))
+    tolerance = spec.mission.start_tolerance / spec.geo.time_scale
+    samples, screen = screen_samples(samples, window, ref.flow, held=held, tolerance=tolerance)
+    if not len(samples):
+        raise DcsError(f"no samples left to reconstruct from: {'; '.join(screen.warnings())}")
     sigma, source = noise_sigma(ref.model, spec.planner.noise, noise)
     report(progress, 3, 5, f"estimating from {len(samples)} samples")
     s = samples
@@ -122,7 +151,7 @@ def reconstruct(
             track_x=track.x,
             track_y=track.y,
         )
-        result = ReconstructionResult(rep, files, float(sigma), source)
+        result = ReconstructionResult(rep, files, float(sigma), source, screen)
         Path(files["summary"]).write_text(json.dumps(result.summary(), indent=1) + "\n")
     except OSError as exc:
         raise DcsError(f"{out}: cannot write the results ({exc.strerror or exc})") from None

@@ -137,11 +137,12 @@ class ReconstructView(Vertical):
     @work(thread=True, exclusive=True, group="reconstruct")
     def _review(self, path: Path, plan: Any) -> None:
         from dcs_gcs.analysis import review_flight
-        from dcs_gcs.link.flight_log import read_flight
+        from dcs_gcs.link.flight_log import flown_plan, read_flight
         from dcs_gcs.tui.views.flow import load_flow_data
 
         flow = plan.spec.flow
         try:
+            plan = flown_plan(path) or plan  # a flight re-timed at its start flew that one
             flight = read_flight(path, plan)
             data = load_flow_data(flow.source, flow.load_params())  # cached, shared
             review = review_flight(plan, flight, reference=data.reference(plan.spec.planner.noise))
@@ -200,6 +201,12 @@ class ReconstructView(Vertical):
             lines.append(f"planned path {review.planned_error:.4g}")
             if review.offset_mean is not None:
                 lines.append(f"offset {review.offset_mean:.1f} m (max {review.offset_max:.1f})")
+            sc = review.screen  # the flow clock: the flight's flow window beside the plan's
+            if sc is not None and sc.flow_window is not None:
+                lines.append(f"flow t {sc.flow_window[0]:.4g}-{sc.flow_window[1]:.4g}")
+                lines.append(f"plan t {sc.plan_window[0]:.4g}-{sc.plan_window[1]:.4g}")
+            for text in review.warnings:
+                self.app.say(f"{Path(event.source).name}: {text}", severity="warning")
         self.query_one("#recon-summary", Static).update("\n".join(lines))
         series = np.asarray(r.error_over_time)
         step = max(1, series.size // 60)
