@@ -5,6 +5,7 @@ import pytest
 
 from dcs_gcs.errors import SpecError
 from dcs_gcs.flow import Track
+from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.plan import Costs, OrderingResult, Plan, Trajectory, track_offset
 from dcs_gcs.spec import MissionSpec
 
@@ -130,7 +131,7 @@ def test_failed_orderings_are_saved_with_null_costs(tmp_path):
     path = tmp_path / "plan.json"
     plan.save(path)
     saved = json.loads(path.read_text())  # strict JSON: no NaN
-    assert saved["schema_version"] == 2
+    assert saved["schema_version"] == 3
     assert [saved["orderings"][1][k] for k in "DEFJ"] == [None] * 4
     back = Plan.load(path)
     assert back.orderings[1].costs == Costs() and back.orderings[0].costs == plan.costs
@@ -173,3 +174,45 @@ def test_waypoints_are_numbered_in_visiting_order():
     plan = _plan()  # order [1, 0]: the second selected waypoint is visited first
     assert plan.visit_numbers.tolist() == [2, 1]
     assert plan.order_text() == "1-2" and plan.order_text([0, 1]) == "2-1"
+
+
+def test_the_plan_keeps_its_flow_clock(tmp_path):
+    """Schema 3: the epoch and time scale, with the UTC of t0 and the window for readers."""
+    plan = _plan()
+    assert not plan.clock.has_epoch and plan.clock.time_scale == plan.spec.geo.time_scale
+    plan.clock = FlowClock("2016-02-01T06:00:00Z", plan.spec.geo.time_scale, "flow")
+    path = tmp_path / "plan.json"
+    plan.save(path)
+    saved = json.loads(path.read_text())["clock"]
+    t0, t1 = plan.window
+    assert saved["window"] == [t0, t1] and saved["t0"] == t0 == plan.schedule[0]
+    assert saved["start_utc"] == plan.start_utc == "2016-02-01T06:00:00Z"  # t0 = 0
+    assert Plan.load(path).clock == plan.clock
+    assert plan.schedule.tolist() == plan.trajectory.t[[0, 4, 8]].tolist()
+
+
+def test_a_version_2_plan_loads_as_a_relative_time_plan(tmp_path):
+    data = _plan().to_dict()
+    data["schema_version"] = 2
+    del data["clock"]
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    back = Plan.load(path)
+    assert not back.clock.has_epoch and back.start_utc is None
+
+
+@pytest.mark.parametrize(
+    "clock, message",
+    [
+        ({"epoch": "soon", "time_scale": 10.0}, "'soon' is not an ISO 8601 UTC time"),
+        ({"epoch": None, "time_scale": 3.0}, "clock.time_scale 3 differs from the spec's"),
+        ({"epoch": None, "time_scale": -1}, "time_scale must be > 0"),
+    ],
+)
+def test_a_bad_clock_is_named(tmp_path, clock, message):
+    data = _plan().to_dict()
+    data["clock"] = clock
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SpecError, match=message):
+        Plan.load(path)

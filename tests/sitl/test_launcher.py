@@ -69,6 +69,7 @@ def test_duration_ends_the_process_by_itself():
         (["--start", "9", "9"], "outside the flow domain"),
         (["--param", "SIM_WARP=1"], "unknown parameter"),
         (["--time-scale", "-1"], "must be positive"),
+        (["--epoch", "tomorrow"], "'tomorrow' is not an ISO 8601 UTC time"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_code_2(args, message, capsys):
@@ -120,6 +121,8 @@ def test_parser_defaults_match_the_design():
     assert args.connect == "udpout:127.0.0.1:14540"
     assert (args.sysid, args.compid, args.autopilot, args.vehicle) == (1, 1, "px4", "boat")
     assert tuple(args.start) == (0.1, 0.1) and args.t0 == 0.0 and args.speedup == 1.0
+    assert args.flow_clock == "held" and args.epoch is None
+    assert build_parser().parse_args(["--t0", "2.5"]).t0 == 2.5  # the former name
 
 
 def test_in_process_vehicle_thread_runs_and_stops():
