@@ -46,7 +46,10 @@ def retime_plan(
     if not np.isfinite(t0):
         raise InfeasibleError(f"cannot re-time to t0 = {t0}")
     spec = copy.deepcopy(plan.spec)
+    traj = plan.trajectory
     spec.trajectory.t0 = t0
+    spec.trajectory.start = traj.xy[0].tolist()  # the plan's own ends (a spec may omit them)
+    spec.trajectory.goal = traj.xy[-1].tolist()
     report(progress, 0, 3, "reference")
     ref = reference if reference is not None else build_reference(spec)
     left = record_left(ref.flow, t0)
@@ -57,7 +60,6 @@ def retime_plan(
         )
     report(progress, 1, 3, "building the trajectory problem")
     optimizer = make_optimizer(spec, ref, len(plan.order))
-    traj = plan.trajectory
     leg_times = np.diff(traj.t[traj.waypoint_nodes])
     report(progress, 2, 3, f"re-solving for t0 = {t0:.6g}")
     result = solve_order(optimizer, spec, plan.waypoints, list(plan.order), leg_times)

@@ -336,6 +336,8 @@ def check_start(
 
 
 # --------------------------------------------------------------------------- the flight
+_ACTIVE = 3  # MISSION_CURRENT.mission_state MISSION_STATE_ACTIVE
+
 @dataclass(frozen=True)
 class Arrival:
     """A sensing waypoint reached: its visit number (1-based), the planned and the actual
@@ -398,8 +400,9 @@ class FlightClock:
 
     Feed it every message from the vehicle (:meth:`add`); :meth:`set_plan` gives the plan
     (and, flying a mission, its :class:`~dcs_gcs.mission.items.Mission`: sensing waypoints
-    are reached when the vehicle says so, MISSION_ITEM_REACHED; without one, when it comes
-    within the spec's acceptance radius of the next). Thread-safe.
+    are reached when the vehicle says so, MISSION_ITEM_REACHED, or when an active mission's
+    MISSION_CURRENT has moved past them (a REACHED lost on a busy link); without one, when it
+    comes within the spec's acceptance radius of the next). Thread-safe.
     """
 
     def __init__(
@@ -431,6 +434,14 @@ class FlightClock:
             with self._lock:
                 if msg.seq in self._sensing:
                     self._arrive(self._sensing.index(msg.seq))
+        elif kind == "MISSION_CURRENT" and getattr(msg, "mission_state", 0) == _ACTIVE:
+            with self._lock:
+                k = len(self.arrivals)
+                while k < len(self._sensing) and msg.seq > self._sensing[k]:
+                    self._arrive(k)
+                    if len(self.arrivals) == k:
+                        break
+                    k += 1
         elif kind == "GLOBAL_POSITION_INT":
             with self._lock:
                 if self.plan is not None and not self._sensing:

@@ -132,6 +132,13 @@ def test_arrivals_against_the_schedule(plan_factory):
     assert "wp 1: 3.0 s behind" in status.line() and "plan 0-" in status.line()
     flight.add(sent(mavlink.MAVLink_mission_item_reached_message(mission.sensing_seq[2])))
     assert len(flight.status().arrivals) == 1  # in visiting order only
+    # a lost REACHED: an active mission's MISSION_CURRENT past the waypoint tells it too
+    past = mission.sensing_seq[1] + 1
+    idle = mavlink.MAVLink_mission_current_message(past, len(mission), 1, 0)  # not active
+    flight.add(sent(idle))
+    assert len(flight.status().arrivals) == 1
+    flight.add(sent(mavlink.MAVLink_mission_current_message(past, len(mission), 3, 0)))
+    assert [a.waypoint for a in flight.status().arrivals] == [1, 2]
 
 
 def test_offboard_arrivals_by_proximity(plan_factory):
