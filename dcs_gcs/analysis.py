@@ -28,6 +28,11 @@ samples that arrive one at a time. :func:`review_flight` reconstructs the field 
 samples and from samples along the planned path at the same rate and noise (the paper's
 Fig. 8 experiment), with the track's offset from the plan; reading a log is the link's part
 (:func:`dcs_gcs.link.flight_log.read_flight`).
+
+Flow time (:func:`screen_samples`): a flight's samples are checked against the plan's window
+(the flow time the trajectory was optimised for: samples outside it are flagged, a late or
+early flight) and against the flow record (a finite record without a period: outside it the
+vehicle measured no recorded flow, so those samples are left out unless asked, and counted).
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dcs_gcs.errors import DcsError, FlowDataError, make_directory
-from dcs_gcs.flow import FlowField, FlowSamples, Snapshots, Track, load_flow, sample
+from dcs_gcs.flow import FlowField, FlowSamples, GriddedFlow, Snapshots, Track, load_flow, sample
 from dcs_gcs.plan import Plan, track_offset
 from dcs_gcs.pod import POD
 from dcs_gcs.progress import ProgressFn, report
@@ -77,8 +82,6 @@ FIGURES = ("reconstruction.png", "error.png", "comparison.png")
 #: A flight whose samples cover less of the planned time span than this was cut short: its
 #: reconstruction is not the plan's (:func:`flight_warnings`).
 MIN_COVERAGE = 0.9
-#: More of a flight's samples than this outside the planned time span: a clock mismatch.
-MAX_OUTSIDE = 0.25
 #: The most samples the planned path of a review is sampled at (a long plan at a flight's
 #: sampling rate is sampled more coarsely).
 MAX_PATH_SAMPLES = 100_000
@@ -304,6 +307,112 @@ def reference_key(source: str, params: dict[str, float] | None = None) -> tuple:
 
 
 # --------------------------------------------------------------------------- a flight
+def flow_record(flow: FlowField) -> tuple[float, float] | None:
+    """The flow-time span of a finite record (a gridded flow without a period), else None
+    (analytic and periodic flows have no end)."""
+    if isinstance(flow, GriddedFlow) and flow.period is None:
+        return float(flow.t[0]), float(flow.t[-1])
+    return None
+
+
+@dataclass(frozen=True)
+class SampleScreen:
+    """A flight's samples against the plan's window and the flow record (see
+    :func:`screen_samples`): ``total`` samples in flow-time span ``flow_window``,
+    ``outside_plan`` of them outside ``plan_window`` (by more than the start tolerance),
+    ``outside_record`` outside ``record``
+    (None: no end), ``left_out`` of those left out, ``held`` left out earlier because the
+    vehicle's flow clock was held."""
+
+    total: int
+    flow_window: tuple[float, float] | None
+    plan_window: tuple[float, float]
+    record: tuple[float, float] | None
+    outside_plan: int
+    outside_record: int
+    left_out: int
+    held: int = 0
+
+    def warnings(self) -> list[ModelWarning]:
+        """What the operator must know of these samples' times: ``outside-plan``,
+        ``outside-flow-record``."""
+        out = []
+        p0, p1 = self.plan_window
+        flown = (
+            "" if self.flow_window is None else
+            f" (the flight's flow window is {self.flow_window[0]:.6g}-{self.flow_window[1]:.6g})"
+        )  # fmt: skip
+        if self.outside_plan:
+            share = 100.0 * self.outside_plan / max(self.total, 1)
+            text = (
+                f"{self.outside_plan} of {self.total} samples ({share:.0f} %) are outside the "
+                f"plan's flow window {p0:.6g}-{p1:.6g}{flown}: the trajectory was optimised for "
+                "another flow time, so the errors are not the plan's (check the clock: --t0, "
+                "--time-origin)"
+            )
+            out.append(ModelWarning("outside-plan", text, {"samples": self.outside_plan}))
+        if self.outside_record:
+            r0, r1 = self.record
+            what = "left out" if self.left_out else "kept (asked)"
+            text = (
+                f"{self.outside_record} samples are outside the flow record {r0:.6g}-{r1:.6g} "
+                f"and {what}: no recorded flow there (the built-in SITL holds the record's "
+                "end value)"
+            )
+            data = {"samples": self.outside_record, "left_out": self.left_out}
+            out.append(ModelWarning("outside-flow-record", text, data))
+        return out
+
+    def notes(self) -> list[str]:
+        """What was left out as expected (not a warning)."""
+        if not self.held:
+            return []
+        return [
+            f"{self.held} samples from before the start (the vehicle's flow clock held) left out"
+        ]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "total": self.total,
+            "flow_window": None if self.flow_window is None else list(self.flow_window),
+            "plan_window": list(self.plan_window),
+            "record": None if self.record is None else list(self.record),
+            "outside_plan": self.outside_plan,
+            "outside_record": self.outside_record,
+            "left_out": self.left_out,
+            "held": self.held,
+        }
+
+
+def screen_samples(
+    samples: FlowSamples,
+    plan_window: tuple[float, float],
+    flow: FlowField,
+    *,
+    keep_outside_record: bool = False,
+    held: int = 0,
+    tolerance: float = 0.0,
+) -> tuple[FlowSamples, SampleScreen]:
+    """The samples to reconstruct from, and their :class:`SampleScreen`: those outside the
+    flow record (:func:`flow_record`) left out unless ``keep_outside_record``; those more
+    than ``tolerance`` (flow time) outside the plan's window flagged, kept. ``held`` counts
+    samples the link left out."""
+    t = samples.t
+    tol = float(tolerance) + 1e-9 * max(1.0, abs(plan_window[1]))
+    outside_plan = (t < plan_window[0] - tol) | (t > plan_window[1] + tol)
+    record = flow_record(flow)
+    outside_record = np.zeros(t.shape, dtype=bool)
+    if record is not None:
+        outside_record = (t < record[0]) | (t > record[1])
+    window = (float(t.min()), float(t.max())) if t.size else None
+    drop = outside_record if not keep_outside_record else np.zeros(t.shape, dtype=bool)
+    screen = SampleScreen(
+        int(t.size), window, (float(plan_window[0]), float(plan_window[1])), record,
+        int(outside_plan.sum()), int(outside_record.sum()), int(drop.sum()), int(held),
+    )  # fmt: skip
+    return (samples.where(~drop) if drop.any() else samples), screen
+
+
 class FlightData(Protocol):
     """What :func:`review_flight` needs of a flight (as
     :func:`dcs_gcs.link.flight_log.read_flight` reads it from a log): the flow ``samples``
@@ -350,6 +459,12 @@ class FlightReview:
     estimate: Any = None
     coverage: float = 1.0
     warnings: list[ModelWarning] = field(default_factory=list)
+    screen: SampleScreen | None = None
+
+    @property
+    def notes(self) -> list[str]:
+        """What was left out as expected (:meth:`SampleScreen.notes`), not a warning."""
+        return [] if self.screen is None else self.screen.notes()
 
     @property
     def ratio(self) -> float:
@@ -375,6 +490,8 @@ class FlightReview:
             "coverage": self.coverage,
             "warnings": [w.to_dict() for w in self.warnings],
             "figures": list(self.figures),
+            "times": None if self.screen is None else self.screen.to_dict(),
+            "notes": self.notes,
             # the flown samples' predicted error (floor and bias included), the sampled
             # window's figures (dcs_gcs.reconstruct.diagnostics)
             "predicted": None if self.report is None else self.report.predicted,
@@ -392,10 +509,10 @@ def coverage(plan: Plan, t: np.ndarray) -> float:
 
 def flight_warnings(plan: Plan, flight: FlightData, review: FlightReview) -> list[ModelWarning]:
     """Why the figures of ``review`` may not be what they seem: a flight cut short (samples
-    covering less than :data:`MIN_COVERAGE` of the planned time span), samples outside the
-    planned span (a clock mismatch: ``--t0``, ``--time-origin``), samples or messages left out
-    (no position fix; values that cannot be real); codes ``cut-short``, ``outside-plan``,
-    ``samples-dropped``, ``messages-rejected``."""
+    covering less than :data:`MIN_COVERAGE` of the planned time span), samples or messages
+    left out (no position fix; values that cannot be real); codes ``cut-short``,
+    ``samples-dropped``, ``messages-rejected``. Samples off the plan's clock are the
+    :class:`SampleScreen`'s."""
     out = []
     t = np.asarray(flight.samples.t, dtype=float)
     t0, t1 = float(plan.trajectory.t[0]), float(plan.trajectory.t[-1])
@@ -411,13 +528,6 @@ def flight_warnings(plan: Plan, flight: FlightData, review: FlightReview) -> lis
                 f"({review.planned_error / review.floor:.3g}x)"
             )
         out.append(ModelWarning("cut-short", text, {"coverage": review.coverage}))
-    outside = int(np.count_nonzero((t < t0) | (t > t1)))
-    if outside > MAX_OUTSIDE * t.size:
-        text = (
-            f"{outside} of {t.size} samples lie outside the planned time span "
-            f"({t0:.4g} to {t1:.4g}): check the clock (--t0, --time-origin)"
-        )
-        out.append(ModelWarning("outside-plan", text, {"samples": outside, "span": [t0, t1]}))
     dropped, rejected = getattr(flight, "dropped", 0), getattr(flight, "rejected", 0)
     if dropped:
         text = f"{dropped} flow samples without a position fix were left out"
@@ -438,17 +548,30 @@ def review_flight(
     reference: Reference | None = None,
     outdir: str | Path | None = None,
     progress: ProgressFn | None = None,
+    keep_outside_record: bool = False,
 ) -> FlightReview:
     """Reconstruct the field from the flight's samples and from the planned path's samples
     taken at the same rate with the same noise (:func:`noise_sigma` of the sensor's report),
     both scored against the reference of the plan's flow (``reference``, built when not
-    given); with ``outdir``, write :data:`FIGURES` there."""
+    given); with ``outdir``, write :data:`FIGURES` there. The flight's samples are screened
+    first (:func:`screen_samples`: outside the flow record left out unless
+    ``keep_outside_record``; the review's :attr:`~FlightReview.warnings` say so)."""
     started = time.perf_counter()
     report(progress, 0, 4, "reference")
     ref = reference or Reference.build(plan.spec)
     sigma, source = noise_sigma(ref.model, plan.spec.planner.noise, flight.noise)
     report(progress, 1, 4, "reconstruct")
-    flown = flight.samples
+    flown, screen = screen_samples(
+        flight.samples,
+        plan.window,
+        ref.flow,
+        keep_outside_record=keep_outside_record,
+        held=getattr(flight, "held", 0),
+        tolerance=plan.spec.mission.start_tolerance / plan.spec.geo.time_scale,
+    )
+    if not len(flown):
+        why = "; ".join(w.message for w in screen.warnings())
+        raise DcsError(f"no flow samples left to reconstruct from: {why}")
     est_f = ref.estimate(flown, sigma)
     rep_f = est_f.report(ref.snapshots)
     dt = float(np.median(np.diff(flown.t))) if len(flown) > 1 else SAMPLE_DT
@@ -473,8 +596,10 @@ def review_flight(
         planned_report=planned.report,
         estimate=est_f,
         coverage=coverage(plan, np.asarray(flown.t, dtype=float)),
+        screen=screen,
     )
-    review.warnings = flight_warnings(plan, flight, review) + list(rep_f.warnings)
+    review.warnings = screen.warnings() + flight_warnings(plan, flight, review)
+    review.warnings += rep_f.warnings
     if outdir is not None:
         report(progress, 3, 4, "figures")
         review.figures = _write_figures(

@@ -6,15 +6,18 @@ and between nodes position is the cubic Hermite interpolant of those values (the
 :mod:`dcs_gcs.hermite`). That interpolant *is* the trajectory: costs, constraints and the
 vehicle's setpoints all refer to it.
 
-Schema: version 2 saves the costs of an ordering whose trajectory could not be computed as
-``null``; version 1 (which saved them as ``0.0``) still loads, its failed orderings' zero
-costs read as unknown.
+Schema: version 3 adds the plan's flow clock (``clock``: the flow's epoch, the UTC moment
+of flow time 0, and ``time_scale``; with them the UTC of the start ``start_utc`` and the
+plan's flow-time ``window``; see :mod:`dcs_gcs.flow.clock`). Version 2 saves the costs of an
+ordering whose trajectory could not be computed as ``null``; versions 1 and 2 still load
+(without an epoch: a relative-time plan), version 1's failed orderings' zero costs read as
+unknown.
 
 Reading checks every value a later stage uses (:meth:`Plan.from_dict`): types, shapes,
 finite numbers, an ``order`` that is a permutation, strictly increasing times, and positions,
 speeds (at the nodes and between them) and times a vehicle on Earth can have
-(:data:`MAX_DISTANCE`, :data:`MAX_SPEED`, :data:`MAX_DURATION`); an error names the file and
-the key. The file itself is strict JSON
+(:data:`MAX_DISTANCE`, :data:`MAX_SPEED`, :data:`MAX_DURATION`), a flow clock whose time
+scale is the spec's; an error names the file and the key. The file itself is strict JSON
 (:mod:`dcs_gcs.jsonfile`); writing turns non-finite numbers into null.
 """
 
@@ -31,12 +34,13 @@ import numpy as np
 
 from dcs_gcs import __version__, jsonfile
 from dcs_gcs.errors import SpecError, shown
+from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.hermite import hermite
 from dcs_gcs.spec import MAX_MAGNITUDE, MissionSpec, read_typed, type_problem
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Versions :meth:`Plan.from_dict` reads.
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 #: The farthest a plan's point may be from the geo origin (m): half the Earth's circumference.
 MAX_DISTANCE = 2.0e7
 #: The largest ground speed a plan may have at a node, or between two (m/s).
@@ -218,7 +222,8 @@ class Plan:
     indices; ``order`` the visiting order (0-based indices into ``waypoints``); ``costs`` the
     :class:`Costs` of the chosen trajectory (a mapping is taken too); ``selection`` the waypoint
     method's report (``method``, ``error``, ``pod_floor``, ``modes``, ...); ``solver`` the
-    NLP statistics.
+    NLP statistics; ``clock`` the flow-time <-> UTC mapping of the plan's flow (default: no
+    epoch, the spec's ``geo.time_scale``).
     """
 
     spec: MissionSpec
@@ -231,11 +236,30 @@ class Plan:
     selection: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    clock: FlowClock | None = None
 
     def __post_init__(self) -> None:
         self.waypoints = np.asarray(self.waypoints, dtype=float).reshape(-1, 2)
         self.indices = np.asarray(self.indices, dtype=int)
         self.costs = Costs.of(self.costs)
+        if self.clock is None:
+            self.clock = FlowClock(None, float(self.spec.geo.time_scale))
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """The flow-time span the trajectory was optimised for, ``(t0, t0 + D)``."""
+        return float(self.trajectory.t[0]), float(self.trajectory.t[-1])
+
+    @property
+    def schedule(self) -> np.ndarray:
+        """(m + 2,) planned flow times at the start, each sensing waypoint in visiting order,
+        and the goal."""
+        return self.trajectory.t[self.trajectory.waypoint_nodes].copy()
+
+    @property
+    def start_utc(self) -> str | None:
+        """ISO 8601 UTC of the plan's start ``t0`` (None without an epoch)."""
+        return self.clock.utc_text(self.window[0])
 
     @property
     def warnings(self) -> list[dict[str, Any]]:
@@ -278,6 +302,12 @@ class Plan:
             "selection": jsonfile.plain(self.selection),
             "solver": jsonfile.plain(self.solver),
             "seconds": float(self.seconds),
+            "clock": {
+                **self.clock.to_dict(),
+                "t0": self.window[0],
+                "start_utc": self.start_utc,
+                "window": list(self.window),
+            },
         }
 
     @classmethod
@@ -312,6 +342,7 @@ class Plan:
                 selection[key] = r.shaped(selection[key], shape, f"selection.{key}")
         solver = r.table(data.get("solver", {}), "solver")
         seconds = r.typed(data.get("seconds", 0.0), float, "seconds")
+        clock = r.clock(data["clock"], spec) if "clock" in data else None
         return cls(
             spec=spec,
             waypoints=waypoints,
@@ -323,6 +354,7 @@ class Plan:
             selection=selection,
             solver=solver,
             seconds=seconds,
+            clock=clock,
         )
 
     def save(self, path: str | Path) -> None:
@@ -394,6 +426,23 @@ class _Reader:
             return read_typed(value, hint)
         except ValueError as exc:
             raise SpecError(f"{self.where}: {key}: {type_problem(exc, hint, value)}") from None
+
+    def clock(self, value: Any, spec: MissionSpec) -> FlowClock:
+        """The plan's flow clock: an ISO 8601 UTC epoch or null, the spec's time scale."""
+        table = self.table(value, "clock")
+        epoch = self.typed(table.get("epoch"), str | None, "clock.epoch")
+        scale = self.typed(table.get("time_scale", 1.0), float, "clock.time_scale")
+        source = self.typed(table.get("source", ""), str | None, "clock.source") or ""
+        try:
+            clock = FlowClock(epoch, scale, source)
+        except ValueError as exc:
+            raise SpecError(f"{self.where}: clock: {exc}") from None
+        if not math.isclose(scale, spec.geo.time_scale, rel_tol=1e-9):
+            raise SpecError(
+                f"{self.where}: clock.time_scale {scale:g} differs from the spec's "
+                f"geo.time_scale {spec.geo.time_scale:g}"
+            )
+        return clock
 
     def shaped(self, value: Any, shape: Any, key: str) -> Any:
         """``value`` of ``shape`` (see :data:`SELECTION_KEYS`), every number finite."""

@@ -25,11 +25,12 @@ def report(progress: ProgressFn | None, done: float, total: int, label: str = ""
 class ProgressBar:
     """A one-line text progress bar on stderr, for the CLI.
 
-    Draws only on a terminal (or when ``force``); redraws at most every 0.1 s. With
-    ``lines``, a stream that is not a terminal gets a line per step instead (when the whole
-    part of ``done`` changes) and one every ``every`` seconds in between, so that piped
-    output of long work shows it is alive. ``done`` may be fractional (progress within a
-    step). Use as a context manager and pass the instance as a ``progress`` callback.
+    Draws only on a terminal (or when ``force``); redraws at most every 0.1 s; ``width``
+    characters of bar, ``label_width`` of label. With ``lines``, a stream that is not a
+    terminal gets a line per step instead (when the whole part of ``done`` changes) and one
+    every ``every`` seconds in between, so that piped output of long work shows it is alive.
+    ``done`` may be fractional (progress within a step). Use as a context manager and pass
+    the instance as a ``progress`` callback.
     """
 
     def __init__(
@@ -39,9 +40,11 @@ class ProgressBar:
         force: bool = False,
         lines: bool = False,
         every: float = 10.0,
+        label_width: int = 30,
     ):
         self.stream = stream or sys.stderr
         self.width = width
+        self.label_width = label_width
         self.enabled = force or self.stream.isatty()
         self.lines = lines and not self.enabled
         self.every = every
@@ -68,7 +71,8 @@ class ProgressBar:
         frac = 0.0 if total <= 0 else min(1.0, done / total)
         filled = round(frac * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
-        self.stream.write(f"\r[{bar}] {int(done)}/{total} {label[:30]:<30} {elapsed:6.1f}s")
+        w = self.label_width
+        self.stream.write(f"\r[{bar}] {int(done)}/{total} {label[:w]:<{w}} {elapsed:6.1f}s")
         self.stream.flush()
         self._drawn = True
 

@@ -12,7 +12,7 @@ A spec has five tables, every key optional (defaults below)::
                   speed_limit, nodes
     [geo]         lat, lon, alt, length_scale, time_scale, crs
     [mission]     altitude, acceptance_radius, hold_time, spacing, autopilot, vehicle,
-                  confirm, fence, fence_margin, fence_vertices
+                  confirm, fence, fence_margin, fence_vertices, start_tolerance
 
 Each key is a dataclass field: its type hint is the type a file must give (``int``, ``float``
 (an integer is taken as a number), ``bool``, ``str``, ``list[float]``, ``list[list[float]]``,
@@ -309,6 +309,10 @@ class MissionParams:
     mission (:mod:`dcs_gcs.mission.fence`): the domain grown by ``fence_margin`` metres,
     the keep-out boxes, and the land of a gridded flow in at most ``fence_vertices``
     polygon vertices.
+
+    ``start_tolerance`` (seconds, default 5): how far the vehicle's flow time at the start
+    may be from the plan's ``t0`` (``fly``, the TUI's go key and ``dcs fly`` refuse beyond
+    it and offer to wait for the scheduled start or to re-time the plan).
     """
 
     altitude: float = field(default=10.0, metadata=_between(-1000, 100_000, "m"))
@@ -323,6 +327,7 @@ class MissionParams:
     fence: bool = True
     fence_margin: float = field(default=5.0, metadata=_between(0, 100_000, "m"))
     fence_vertices: int = field(default=64, metadata=_count(3, "fence_vertices"))
+    start_tolerance: float = field(default=5.0, metadata=_between(0, 86_400, "s"))
 
 
 @dataclass

@@ -17,7 +17,7 @@ ROOT = Path(__file__).parents[1]
 SCIENCE = {
     "errors", "progress", "jsonfile", "geo", "spec", "plan", "flow", "pod", "reconstruct",
     "sensing", "trajectory", "ordering", "planner", "planner_process", "analysis", "sweep", "viz",
-    "hermite", "interrupt",
+    "hermite", "interrupt", "retime",
 }  # fmt: skip
 FRONT_ENDS = {"cli", "tui", "mavproxy"}
 #: Third-party libraries of the vehicle link and of the user interfaces.

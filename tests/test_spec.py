@@ -70,11 +70,17 @@ def test_partial_file_keeps_defaults(tmp_path):
         ('[flow]\nsource = "f.nc"\nload = "later"\n', "flow.load must be one of"),
         ("[flow]\ndepth = 10\n", "flow.depth applies to flow files only"),
         ('[geo]\ncrs = "+proj=nonsense"\n', "geo.crs is not a projection pyproj knows"),
-        ("[planner]\nc2 = 0\nordering = 'shuffle'\n", "planner.c2 must be an integer from 1 to 100 (or 0"),
+        (
+            "[planner]\nc2 = 0\nordering = 'shuffle'\n",
+            "planner.c2 must be an integer from 1 to 100 (or 0",
+        ),
         ("[planner]\nc2 = -1\n", "planner.c2 must be an integer from 1 to 100 (or 0 with ordering"),
         ("[planner]\nmax_iterations = -5\n", "planner.max_iterations must be an integer >= 0"),
         ("[planner]\nmax_iterations = 2.5\n", "planner.max_iterations: expected an integer"),
-        ("[planner]\nmax_seconds_per_order = nan\n", "planner.max_seconds_per_order: expected a finite"),
+        (
+            "[planner]\nmax_seconds_per_order = nan\n",
+            "planner.max_seconds_per_order: expected a finite",
+        ),
         ("[planner]\nmax_seconds_per_order = -1\n", "planner.max_seconds_per_order must be"),
     ],
 )
