@@ -373,6 +373,30 @@ def review_flight(
     return review
 
 
+def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[list[str], dict]:
+    """``waypoints.png``, ``trajectory.png`` and ``reconstruction.png`` (the field from the
+    planned path's samples) of ``plan`` in ``outdir``; returns their paths and the path's
+    reconstruction (``error``, ``floor``, ``ratio``, ``noise``)."""
+    from dcs_gcs.viz.reconstruction import reconstruction_figure
+    from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
+
+    out = make_directory(outdir)
+    paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
+    path = reconstruct_path(plan, reference)
+    s, rep = path.samples, path.report
+    when = float(min(s.t[-1], reference.snapshots.t[-1]))
+    try:
+        plot_waypoints(reference.snapshots, plan, paths[0])
+        plot_trajectory(reference.flow, plan, paths[1])
+        reconstruction_figure(
+            reference.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2]
+        )
+    except OSError as exc:
+        raise DcsError(f"{out}: cannot write a figure ({exc.strerror})") from None
+    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": path.sigma}
+    return [str(p) for p in paths], recon
+
+
 def _write_figures(
     outdir: Path,
     snaps: Snapshots,

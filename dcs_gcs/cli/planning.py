@@ -155,7 +155,7 @@ def build_spec(args: argparse.Namespace):
 def cmd_plan(args: argparse.Namespace) -> int:
     import time
 
-    from dcs_gcs.analysis import reference_flow
+    from dcs_gcs.analysis import plan_figures, reference_flow
     from dcs_gcs.flow.defaults import fit_to_flow
     from dcs_gcs.planner import build_reference, plan_mission
 
@@ -173,7 +173,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     figures: list[str] = []
     recon: dict[str, Any] | None = None
     if not args.no_figures:
-        figures, recon = _figures(plan, ctx, out)
+        figures, recon = plan_figures(plan, ctx, out)
     c = plan.costs
     data = {
         "plan": str(plan_path),
@@ -227,23 +227,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     lines.append(f"{data['seconds']:.1f} s")
     emit(args, data, "\n".join(lines))
     return 0
-
-
-def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
-    """waypoints.png, trajectory.png and reconstruction.png (from the path's samples)."""
-    from dcs_gcs.analysis import reconstruct_path
-    from dcs_gcs.viz.reconstruction import reconstruction_figure
-    from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
-
-    paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
-    plot_waypoints(ctx.snapshots, plan, paths[0])
-    plot_trajectory(ctx.flow, plan, paths[1])
-    path = reconstruct_path(plan, ctx)
-    s, rep = path.samples, path.report
-    when = float(min(s.t[-1], ctx.snapshots.t[-1]))
-    reconstruction_figure(ctx.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2])
-    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": path.sigma}
-    return [str(p) for p in paths], recon
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

@@ -20,6 +20,18 @@ def register(subparsers) -> None:
         metavar="FLOW",
         help=f"{FLOW_HELP} (default: the spec's flow source)",
     )
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="do not ask before arming, RTL, or disconnecting or quitting while armed "
+        "(scripts; or mission.confirm = false in the spec)",
+    )
+    p.add_argument(
+        "--via",
+        choices=("pymavlink", "mavsdk"),
+        default="pymavlink",
+        help="backend of the Vehicle view's commands and uploads (default: pymavlink)",
+    )
     add_flow_options(p)
     p.set_defaults(func=run)
 
@@ -27,5 +39,11 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from dcs_gcs.tui.app import DcsApp
 
-    DcsApp(spec_path=args.spec, flow=args.flow, flow_options=flow_options(args)).run()
+    DcsApp(
+        spec_path=args.spec,
+        flow=args.flow,
+        flow_options=flow_options(args),
+        confirm=not args.yes,
+        via=args.via,
+    ).run()
     return 0

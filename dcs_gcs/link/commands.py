@@ -205,6 +205,10 @@ class PymavlinkControl:
         """Switch to HOLD (``quick``: one short try, for a vehicle that may be gone)."""
         self.set_mode("hold", quick=quick)
 
+    def return_to_launch(self) -> None:
+        """NAV_RETURN_TO_LAUNCH (the vehicle switches to its RTL mode)."""
+        self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
     def start_mission(self) -> None:
         """MISSION_START from the first item (the vehicle switches to its mission mode)."""
         self.command(mavlink.MAV_CMD_MISSION_START, 0, 0)

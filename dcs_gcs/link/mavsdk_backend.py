@@ -527,6 +527,10 @@ class MavsdkLink:
                 return
         self._action("hold")
 
+    def return_to_launch(self) -> None:
+        """RTL (MAVSDK's ``return_to_launch``)."""
+        self._action("return_to_launch")
+
     def start_mission(self) -> None:
         from mavsdk.plugins.mission_raw import MissionRawError
 

@@ -10,7 +10,8 @@ counted from the gaps in the MAVLink sequence numbers of each of its components.
 
 What an operator watches is there too: ground speed and heading (GLOBAL_POSITION_INT),
 battery (SYS_STATUS, BATTERY_STATUS), GPS fix (GPS_RAW_INT), geofence (SYS_STATUS's
-MAV_SYS_STATUS_GEOFENCE bits, FENCE_STATUS), the latest STATUSTEXT, and, once the mission
+MAV_SYS_STATUS_GEOFENCE bits, FENCE_STATUS), the latest STATUSTEXT, home (HOME_POSITION,
+where an RTL goes), and, once the mission
 is known (:meth:`LinkMonitor.set_mission`), the distance to the current item and the time
 to reach it at the speed the vehicle closes on it now.
 """
@@ -81,6 +82,7 @@ class VehicleStatus:
     distance_to_item: float | None = None  #: m, straight line to the current mission item
     eta_to_item: float | None = None  #: s, distance over the speed closing on it (None: not)
     statustext: str | None = None  #: the latest STATUSTEXT, with its severity
+    home: tuple[float, float] | None = None  #: lat, lon degrees of HOME_POSITION
 
     @property
     def loss(self) -> float:
@@ -214,7 +216,9 @@ class LinkMonitor:
 
 
 #: Messages kept (latest of each) for the operator's view.
-_WATCHED = frozenset({"SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "FENCE_STATUS", "STATUSTEXT"})
+_WATCHED = frozenset(
+    {"SYS_STATUS", "BATTERY_STATUS", "GPS_RAW_INT", "FENCE_STATUS", "STATUSTEXT", "HOME_POSITION"}
+)
 
 
 def _enum_name(enum: str, value: int, prefix: str) -> str | None:
@@ -258,6 +262,9 @@ def _operator_view(latest: dict[str, Any], pos: Any, seq, items, geo: GeoFrame) 
     if fence is not None:
         out["fence_breaches"] = int(fence.breach_count)
         out["fence_breached"] = out.get("fence_breached", False) or bool(fence.breach_status)
+    home = latest.get("HOME_POSITION")
+    if home is not None:
+        out["home"] = (home.latitude * 1e-7, home.longitude * 1e-7)
     text = latest.get("STATUSTEXT")
     if text is not None:
         severity = _enum_name("MAV_SEVERITY", text.severity, "MAV_SEVERITY_") or "?"

@@ -1,10 +1,15 @@
-"""The operator's terminal UI: Flow, Plan, Vehicle and Reconstruct views over the library.
+"""The operator's terminal UI: Flow, Plan, Vehicle, Reconstruct and Sweep views over the
+library.
 
 Every view is a thin layer over the same library calls as the CLI. Long work (loading a
 flow, planning, the SITL, the vehicle link, commands, uploads, streams, reconstruction)
 runs in thread workers, which talk to the UI only by posting messages (``post_message`` is
 thread-safe), never by touching widgets; live vehicle state is read by UI timers from the
 library's thread-safe monitor and sample recorder.
+
+Whatever arms, moves or abandons a vehicle asks first (:meth:`DcsApp.ask`), unless the app
+was started with ``confirm=False`` (``dcs-gcs tui --yes``) or the spec says
+``mission.confirm = false``.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import copy
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import ClassVar
 
@@ -23,6 +29,7 @@ from textual.widgets import Footer, RichLog, TabbedContent, TabPane, Tabs
 from dcs_gcs.tui.views.flow import FlowView
 from dcs_gcs.tui.views.plan import PlanView, fitted_spec
 from dcs_gcs.tui.views.reconstruct import ReconstructView
+from dcs_gcs.tui.views.sweep import SweepView
 from dcs_gcs.tui.views.vehicle import VehicleView
 
 #: (tab id, title, view class), in tab order; the digit keys 1.. select them.
@@ -31,6 +38,7 @@ VIEWS = (
     ("plan", "Plan", PlanView),
     ("vehicle", "Vehicle", VehicleView),
     ("reconstruct", "Reconstruct", ReconstructView),
+    ("sweep", "Sweep", SweepView),
 )
 
 _SEVERITY_STYLE = {"information": "", "warning": "yellow", "error": "bold red"}
@@ -49,10 +57,17 @@ class DcsApp(App[None]):
         Directory of the file pickers and of relative output paths (default: the cwd).
     timestamps
         Prefix log lines with the wall-clock time (off for reproducible screenshots).
+    confirm
+        Ask before arming, RTL, and disconnecting or quitting while armed (False:
+        ``--yes``, for scripted use; the spec's ``mission.confirm = false`` does the same).
+    via
+        Backend of the Vehicle view's commands and uploads: ``pymavlink`` or ``mavsdk``.
     """
 
     CSS_PATH = "app.tcss"
     TITLE = "dcs-gcs"
+    #: Below 30 rows the log panel shrinks and the Plan view's table too (80 x 24 fits).
+    VERTICAL_BREAKPOINTS: ClassVar[list[tuple[int, str]]] = [(0, "-short"), (30, "-tall")]
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("f1,question_mark", "help", "Help", tooltip="Show every key"),
         *[
@@ -61,7 +76,9 @@ class DcsApp(App[None]):
         ],
         Binding("ctrl+l", "toggle_log", "Log", show=False, tooltip="Show or hide the log panel"),
         Binding("escape", "leave_input", "Leave field", show=False),
-        Binding("ctrl+q", "quit", "Quit", tooltip="Quit (stops the SITL and the link)"),
+        Binding(
+            "ctrl+q", "quit", "Quit", tooltip="Quit (stops the SITL and the link; asks if armed)"
+        ),
     ]
 
     def __init__(
@@ -72,8 +89,12 @@ class DcsApp(App[None]):
         flow_options: dict | None = None,
         workdir: str | Path | None = None,
         timestamps: bool = True,
+        confirm: bool = True,
+        via: str = "pymavlink",
     ) -> None:
         super().__init__()
+        self.confirm = confirm
+        self.via = via
         self.spec_path = Path(spec_path) if spec_path else None
         self.initial_flow = flow
         self.initial_flow_options = dict(flow_options or {})
@@ -131,12 +152,54 @@ class DcsApp(App[None]):
         """The flow file keys (depth, time window, bbox, ...) of the Plan form's spec."""
         return self.query_one(PlanView).form.spec.flow.file_options()
 
-    def current_spec(self):
+    def current_spec(self, flow=None):
         """The spec of the current plan, else the Plan form's last valid spec (with the
-        defaults that fit the loaded flow, as a plan on it will have them)."""
+        defaults that fit ``flow``, default the loaded flow, as a plan on it will have them)."""
         plan = self.current_plan()
         spec = plan.spec if plan is not None else self.query_one(PlanView).form.spec
-        return spec if self.flow_data is None else fitted_spec(spec, self.flow_data.flow)
+        flow = flow if flow is not None else getattr(self.flow_data, "flow", None)
+        return spec if flow is None else fitted_spec(spec, flow)
+
+    # ------------------------------------------------------------------ confirmations
+    def confirmations(self) -> bool:
+        """Whether to ask before arming and the like (``confirm`` and ``mission.confirm``)."""
+        return self.confirm and self.current_spec().mission.confirm
+
+    def ask(
+        self,
+        question: str,
+        consequence: str,
+        then: Callable[[], None],
+        *,
+        warnings: list[str] | None = None,
+        yes: str = "Yes",
+        always: bool = False,
+    ) -> None:
+        """Run ``then()`` once the operator confirms ``question``; at once when
+        confirmations are off (unless ``always``). A cancel is logged."""
+        from dcs_gcs.tui.screens.confirm import ConfirmScreen
+
+        if not always and not self.confirmations():
+            then()
+            return
+        if isinstance(self.screen, ConfirmScreen):
+            return  # one question at a time
+
+        def answered(ok: bool | None) -> None:
+            if ok:
+                then()
+            else:
+                self.say(f"{question.rstrip('?')}: cancelled")
+
+        self.push_screen(ConfirmScreen(question, consequence, warnings, yes), answered)
+
+    async def action_quit(self) -> None:
+        """Quit; while the vehicle is armed, after the operator confirms."""
+        consequence = self.query_one(VehicleView).leaving_consequence("quit")
+        if consequence is None:
+            self.exit()
+        else:
+            self.ask("Quit while the vehicle is armed?", consequence, self.exit, yes="Quit")
 
     # ------------------------------------------------------------------ actions
     def active_view(self):

@@ -140,6 +140,7 @@ def test_operator_view_from_the_sitl_battery_gps_fence_and_time_to_the_item():
         assert s.fence_breaches == 0
         assert 0.5 < s.ground_speed < 10 and 0 <= s.heading < 360
         assert s.distance_to_item > 0 and s.eta_to_item is not None
+        assert s.home == pytest.approx((vehicle.home_lat, vehicle.home_lon), abs=1e-7)
         target, eta, start = s.mission_seq, s.eta_to_item, now
         radius = plan.spec.mission.acceptance_radius
         for _ in range(round(60 / vehicle.clock.dt)):  # until that item is reached

@@ -36,7 +36,8 @@ def binding_rows(groups: list[tuple[str, list[Binding]]]) -> list[tuple[str, str
 
 
 class HelpScreen(ModalScreen[None]):
-    """A scrollable list of every key; any of escape, q, F1 or ? closes it."""
+    """A scrollable list of every key (focused: the arrow keys, page up/down, home and end
+    scroll it); any of escape, q, F1 or ? closes it."""
 
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape,q,f1,question_mark", "close", "Close")]
 
@@ -46,7 +47,8 @@ class HelpScreen(ModalScreen[None]):
 
     def compose(self) -> ComposeResult:
         with VerticalScroll(id="help"):
-            yield Label("dcs-gcs keys (Esc closes)", classes="heading")
+            yield Label("dcs-gcs keys", classes="heading")
+            yield Label("↑ ↓ PgUp PgDn scroll  ·  Esc closes", classes="hint", id="help-hint")
             group = None
             lines: list[Text] = []
             for g, keys, text in self.rows:
@@ -59,6 +61,9 @@ class HelpScreen(ModalScreen[None]):
                 lines.append(Text.assemble((f"{keys:<14}", "bold"), "  ", text))
             if lines:
                 yield Static(Text("\n").join(lines), classes="help-group")
+
+    def on_mount(self) -> None:
+        self.query_one("#help", VerticalScroll).focus()
 
     def action_close(self) -> None:
         self.dismiss(None)

@@ -1,4 +1,5 @@
-"""A modal file picker: a directory tree filtered by suffix, and a path input."""
+"""A modal file picker: a path input (focused: type a path and press enter) above a
+directory tree filtered by suffix (tab to it; enter opens a file or a folder)."""
 
 from __future__ import annotations
 
@@ -27,7 +28,12 @@ class _FilteredTree(DirectoryTree):
 
 
 class FilePicker(ModalScreen[Path | None]):
-    """Pick a file with one of ``suffixes`` under ``root``; dismisses with the path or None."""
+    """Pick a file with one of ``suffixes`` under ``root``; dismisses with the path or None.
+
+    The path input has the focus, so that typing a path works at once; a relative path is
+    taken from ``root``, and a folder's path shows that folder in the tree. The tree shows
+    no root node (enter there folded the whole tree away).
+    """
 
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
 
@@ -40,21 +46,37 @@ class FilePicker(ModalScreen[Path | None]):
     def compose(self) -> ComposeResult:
         with Vertical(id="picker"):
             yield Label(f"{self.title_text} ({', '.join(self.suffixes)})", classes="heading")
-            yield Input(placeholder="path (enter to open)", id="picker-path", compact=True)
-            yield _FilteredTree(self.root, self.suffixes, id="picker-tree")
-            yield Label("enter: open  escape: cancel", classes="hint")
+            yield Input(
+                placeholder="type a path and press enter",
+                id="picker-path",
+                compact=True,
+                select_on_focus=False,
+            )
+            tree = _FilteredTree(self.root, self.suffixes, id="picker-tree")
+            tree.show_root = False
+            yield tree
+            yield Label(
+                "type a path + enter, or tab to the tree: arrows, enter opens  ·  esc cancels",
+                classes="hint",
+            )
 
     def on_mount(self) -> None:
-        self.query_one("#picker-tree").focus()
+        self.query_one("#picker-path", Input).focus()
 
     def on_directory_tree_file_selected(self, event: DirectoryTree.FileSelected) -> None:
         self.dismiss(Path(event.path))
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         text = event.value.strip()
-        if text:
-            path = Path(text).expanduser()
-            self.dismiss(path if path.is_absolute() else self.root / path)
+        if not text:
+            return
+        path = Path(text).expanduser()
+        path = path if path.is_absolute() else self.root / path
+        if path.is_dir():  # browse there
+            self.query_one("#picker-tree", DirectoryTree).path = path
+            event.input.value = ""
+            return
+        self.dismiss(path)
 
     def action_cancel(self) -> None:
         self.dismiss(None)

@@ -98,8 +98,9 @@ _CACHE_SIZE = 3
 _CACHE_LOCK = threading.Lock()
 
 
-def draw_flow(view_map: FieldMap, data: FlowData, t: float) -> None:
-    """Speed as colour and flow arrows at time ``t`` on ``view_map``."""
+def draw_flow(view_map: FieldMap, data: FlowData, t: float, length_scale: float) -> None:
+    """Speed as colour and flow arrows at time ``t`` on ``view_map`` (``length_scale``
+    metres per domain unit, for the axes)."""
     x, y, u, v = data.at(t)
     view_map.set_field(
         x,
@@ -111,6 +112,7 @@ def draw_flow(view_map: FieldMap, data: FlowData, t: float) -> None:
         vmin=0.0,
         vmax=data.speed_max,
         bounds=data.flow.bounds,
+        length_scale=length_scale,
     )
 
 
@@ -150,7 +152,10 @@ class FlowView(Vertical):
             with Vertical(id="flow-side", classes="side"):
                 yield Label("Flow source", classes="heading")
                 yield Input(
-                    placeholder="double-gyre or a .npz / .nc path", id="flow-path", compact=True
+                    placeholder="double-gyre or a .npz / .nc path",
+                    id="flow-path",
+                    compact=True,
+                    select_on_focus=False,
                 )
                 yield Static("no flow", id="flow-info")
                 yield Label("POD energy per mode (log)", classes="heading")
@@ -238,5 +243,5 @@ class FlowView(Vertical):
     def show_time(self, t: float) -> None:
         self.time = t
         fmap = self.query_one("#flow-map", FieldMap)
-        draw_flow(fmap, self.data, t)
+        draw_flow(fmap, self.data, t, self.app.current_spec(self.data.flow).geo.length_scale)
         fmap.set_caption(f"t = {t:.2f}")

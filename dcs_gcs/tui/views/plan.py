@@ -66,7 +66,9 @@ class PlanView(Vertical):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("p", "plan", "Plan", tooltip="Compute waypoints and trajectory (Algorithm 1)"),
         Binding("x", "cancel", "Cancel", tooltip="Cancel the planning in progress"),
-        Binding("e", "export", "Export", tooltip="Export plan.json, .plan and .waypoints"),
+        Binding(
+            "e", "export", "Export", tooltip="Export plan.json, .plan, .waypoints and the figures"
+        ),
         Binding("l", "load", "Load", tooltip="Load a mission spec (.toml) or a plan (plan.json)"),
         Binding("s", "save_spec", "Save", tooltip="Save the form to the spec file (TOML)"),
     ]
@@ -75,6 +77,13 @@ class PlanView(Vertical):
         def __init__(self, done: int, total: int, label: str) -> None:
             super().__init__()
             self.done, self.total, self.label = done, total, label
+
+    class FiguresDone(Message):
+        """The plan's figures were written (``paths``), or failed (``error``)."""
+
+        def __init__(self, paths: list[str], error: str = "") -> None:
+            super().__init__()
+            self.paths, self.error = paths, error
 
     class Finished(Message):
         """Planning ended: ``plan`` on success, else ``error`` (``cancelled`` if asked)."""
@@ -94,10 +103,12 @@ class PlanView(Vertical):
             with Vertical(id="plan-left", classes="side"):
                 with Horizontal(classes="field"):
                     yield Label("spec file", classes="field-label")
-                    yield Input("mission.toml", id="plan-spec-path", compact=True)
+                    yield Input(
+                        "mission.toml", id="plan-spec-path", compact=True, select_on_focus=False
+                    )
                 with Horizontal(classes="field"):
                     yield Label("export to", classes="field-label")
-                    yield Input("out", id="plan-out", compact=True)
+                    yield Input("out", id="plan-out", compact=True, select_on_focus=False)
                 yield SpecForm(id="plan-form")
             with Vertical(id="plan-main"):
                 with Horizontal(id="plan-status-row"):
@@ -196,7 +207,7 @@ class PlanView(Vertical):
             return
         spec = fitted_spec(self.form.spec, data.flow)
         t0 = spec.trajectory.t0
-        draw_flow(self.fmap, data, t0)
+        draw_flow(self.fmap, data, t0, spec.geo.length_scale)
         same = self.plan is not None and fitted_spec(self.plan.spec, data.flow) == spec
         shown = self.plan if same else None
         self.fmap.set_overlays(*plan_overlays(spec, shown))
@@ -326,5 +337,27 @@ class PlanView(Vertical):
             return
         self.app.say(
             f"exported {out / 'plan.json'}, mission.plan, mission.waypoints "
-            f"({len(mission)} mission items)"
+            f"({len(mission)} mission items); drawing the figures ..."
         )
+        self._figures(self.plan, out)
+
+    @work(thread=True, group="figures")
+    def _figures(self, plan: Plan, out: Path) -> None:
+        """waypoints.png, trajectory.png and reconstruction.png, as ``dcs-gcs plan`` does."""
+        from dcs_gcs.analysis import plan_figures
+        from dcs_gcs.tui.views.flow import load_flow_data
+
+        flow = plan.spec.flow
+        try:
+            data = load_flow_data(flow.source, flow.load_params())  # cached, shared
+            paths, _ = plan_figures(plan, data.reference(plan.spec.planner.noise), out)
+        except (DcsError, OSError, ValueError) as exc:
+            self.post_message(self.FiguresDone([], f"figures not written: {exc}"))
+            return
+        self.post_message(self.FiguresDone(paths))
+
+    def on_plan_view_figures_done(self, event: FiguresDone) -> None:
+        if event.error:
+            self.app.say(event.error, severity="error")
+        else:
+            self.app.say("wrote " + ", ".join(Path(p).name for p in event.paths))

@@ -8,6 +8,9 @@ plan.json`` does (flown and planned-path errors, the track's offset). Both use t
 reference of the Flow view's cache and the analysis's noise rule (the sensor's reported
 noise, else the spec's, else 1 %). Shown: the reconstructed field at a chosen time, the error
 map (RMS over time), and the relative full-field error over time beside the model's floor.
+The export key writes the figures as PNG into the Plan view's export folder: a log's
+review as ``dcs-gcs reconstruct`` draws them (in a folder named after the log, so that the
+plan's own ``reconstruction.png`` stays), the live estimate's field and error in ``live/``.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class ReconstructView(Vertical):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("k", "live", "Live", tooltip="Reconstruct from the live samples (Kalman), on/off"),
         Binding("o", "open", "Open log", tooltip="Review a recorded .tlog against the plan"),
+        Binding("e", "export", "Export", tooltip="Write the figures (PNG) to the export folder"),
         Binding("left_square_bracket", "step(-1)", "t-", tooltip="Earlier time"),
         Binding("right_square_bracket", "step(1)", "t+", tooltip="Later time"),
     ]
@@ -46,11 +50,24 @@ class ReconstructView(Vertical):
         """A reconstruction; ``review`` is the FlightReview of a log (None when live)."""
 
         def __init__(
-            self, source: str, estimate: Any, report: Any, samples: Any, review: Any = None
+            self,
+            source: str,
+            estimate: Any,
+            report: Any,
+            samples: Any,
+            review: Any = None,
+            flight: Any = None,
         ) -> None:
             super().__init__()
             self.source, self.estimate, self.report = source, estimate, report
-            self.samples, self.review = samples, review
+            self.samples, self.review, self.flight = samples, review, flight
+
+    class Exported(Message):
+        """Figures written (``paths``), or ``error``."""
+
+        def __init__(self, paths: list[str], error: str = "") -> None:
+            super().__init__()
+            self.paths, self.error = paths, error
 
     class Failed(Message):
         def __init__(self, error: str) -> None:
@@ -67,6 +84,7 @@ class ReconstructView(Vertical):
         self.samples = None
         self.source = ""
         self.review = None  # the FlightReview of a log
+        self.flight = None  # the FlightLog it reviewed
         self._live: Any = None  # (FlowData, LiveReconstruction) of the live samples
 
     def compose(self) -> ComposeResult:
@@ -149,7 +167,7 @@ class ReconstructView(Vertical):
             self.post_message(self.Failed(f"review of {path} failed: {exc}"))
             return
         self.post_message(
-            self.Done(str(path), review.estimate, review.report, flight.samples, review)
+            self.Done(str(path), review.estimate, review.report, flight.samples, review, flight)
         )
 
     def _start(self, source: str, samples: Any, noise: float) -> None:
@@ -186,7 +204,7 @@ class ReconstructView(Vertical):
     def on_reconstruct_view_done(self, event: Done) -> None:
         self.running = False
         self.estimate, self.report, self.samples = event.estimate, event.report, event.samples
-        self.source, self.review = event.source, event.review
+        self.source, self.review, self.flight = event.source, event.review, event.flight
         r, review = event.report, event.review
         lines = [
             Path(event.source).name,
@@ -216,6 +234,61 @@ class ReconstructView(Vertical):
             self.time = float(r.times[0])
         self.draw()
 
+    def action_export(self) -> None:
+        if self.report is None:
+            self.app.say("nothing to export: k for live samples, o for a log", severity="warning")
+            return
+        out = self.app.query_one("#plan-view").out_dir()
+        if self.review is not None:
+            plan = self.app.current_plan()
+            if plan is None:
+                self.app.say("the review's plan is gone: load it again", severity="warning")
+                return
+            folder = out / Path(self.source).stem
+            self._export_review(plan, self.flight, folder)
+        else:
+            folder = out / "live"
+            self._export_live(folder, self.time)
+        self.app.say(f"writing the figures to {folder} ...")
+
+    @work(thread=True, group="export")
+    def _export_review(self, plan: Any, flight: Any, folder: Path) -> None:
+        from dcs_gcs.analysis import review_flight
+        from dcs_gcs.tui.views.flow import load_flow_data
+
+        flow = plan.spec.flow
+        try:
+            data = load_flow_data(flow.source, flow.load_params())
+            reference = data.reference(plan.spec.planner.noise)
+            review = review_flight(plan, flight, reference=reference, outdir=folder)
+        except (DcsError, OSError, ValueError) as exc:
+            self.post_message(self.Exported([], f"figures not written: {exc}"))
+            return
+        self.post_message(self.Exported(review.figures))
+
+    @work(thread=True, group="export")
+    def _export_live(self, folder: Path, time: float) -> None:
+        from dcs_gcs.errors import make_directory
+        from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
+
+        data, s = self.app.flow_data, self.samples
+        paths = [folder / "reconstruction.png", folder / "error.png"]
+        try:
+            make_directory(folder)
+            track = (s.t, s.x, s.y)
+            reconstruction_figure(data.snapshots, self.estimate, time, track, path=paths[0])
+            error_figure({"live samples": self.report}, path=paths[1])
+        except (DcsError, OSError, ValueError) as exc:
+            self.post_message(self.Exported([], f"figures not written: {exc}"))
+            return
+        self.post_message(self.Exported([str(p) for p in paths]))
+
+    def on_reconstruct_view_exported(self, event: Exported) -> None:
+        if event.error:
+            self.app.say(event.error, severity="error")
+        else:
+            self.app.say("wrote " + ", ".join(event.paths))
+
     def action_step(self, direction: int) -> None:
         if self.report is None:
             self.app.say("no reconstruction yet: k for live samples, o for a log")
@@ -238,13 +311,28 @@ class ReconstructView(Vertical):
         u, v = u[0], v[0]
         data = self.app.flow_data
         vmax = data.speed_max if data is not None else None
+        spec = self.app.current_spec()
+        scale = spec.geo.length_scale
         fmap = self.query_one("#recon-map", FieldMap)
-        fmap.set_field(x, y, np.hypot(u, v), u, v, label="|u|", vmin=0.0, vmax=vmax, bounds=bounds)
+        fmap.set_field(
+            x,
+            y,
+            np.hypot(u, v),
+            u,
+            v,
+            label="|u|",
+            vmin=0.0,
+            vmax=vmax,
+            bounds=bounds,
+            length_scale=scale,
+        )
         fmap.set_caption(f"t = {self.time:.2f}")
         emap = self.query_one("#recon-error", FieldMap)
-        emap.set_field(x, y, self.report.error_map, label="err", vmin=0.0, bounds=bounds)
+        emap.set_field(
+            x, y, self.report.error_map, label="err", vmin=0.0, bounds=bounds, length_scale=scale
+        )
         emap.set_caption("RMS")
-        markers, _ = plan_overlays(self.app.current_spec(), self.app.current_plan())
+        markers, _ = plan_overlays(spec, self.app.current_plan())
         pts = np.column_stack([self.samples.x, self.samples.y]) if len(self.samples) else None
         paths = [Polyline(pts, "·", SAMPLE_STYLE)] if pts is not None else []
         fmap.set_overlays(markers, paths)

@@ -5,6 +5,11 @@ pixel as foreground and the bottom pixel as background), so pixels are roughly s
 the domain keeps its aspect ratio. Arrows show the flow direction on a sparse lattice;
 paths (trajectories, tracks) and labelled markers (waypoints, start, goal, vehicle) are
 drawn over the map in domain coordinates.
+
+Axes: tick labels in domain units on a gutter left of the map (y) and a row below it (x);
+with a length scale (metres per domain unit) the x ticks are also given in metres, on a
+second row when the map leaves one free, else as the scale in the legend. Domains in metres
+(scale 1) get metre ticks (``km`` above 1000 m). Ticks are matplotlib's ``MaxNLocator``.
 """
 
 from __future__ import annotations
@@ -26,6 +31,9 @@ ARROWS = "→↗↑↖←↙↓↘"
 _NAN_RGB = (58, 58, 58)
 #: Polylines with more vertices are thinned before drawing.
 _MAX_VERTICES = 500
+#: Cells per x tick label and rows per y tick label, at most.
+_X_TICK_CELLS = 9
+_Y_TICK_ROWS = 3
 
 
 @dataclass(frozen=True)
@@ -83,8 +91,12 @@ class FieldMap(Widget, can_focus=True):
     last line is a legend: the scalar's name, its colour ramp and range, and ``caption``.
     """
 
-    def __init__(self, *, name: str | None = None, id: str | None = None, classes: str = ""):
+    def __init__(
+        self, *, axes: bool = True, name: str | None = None, id: str | None = None, classes=""
+    ):
         super().__init__(name=name, id=id, classes=classes)
+        self.axes = axes
+        self.length_scale: float | None = None
         self.bounds: Bounds | None = None
         self.label = ""
         self.caption = ""
@@ -93,6 +105,8 @@ class FieldMap(Widget, can_focus=True):
         self.paths: list[Polyline] = []
         self._data: tuple[np.ndarray, ...] | None = None
         self._strips: list[Strip] | None = None
+        self._base: tuple | None = None  # (layout, top, bottom, avg, arrow glyphs)
+        self._gutter_width: tuple = (None, 0)
         self._chars: list[str] = []
         self._layout = (0, 0, 0)  # map width, map height (cells), left pad
 
@@ -109,8 +123,10 @@ class FieldMap(Widget, can_focus=True):
         vmin: float | None = None,
         vmax: float | None = None,
         bounds: Bounds | None = None,
+        length_scale: float | None = None,
     ) -> None:
-        """Show ``scalar`` (ny, nx) on axes ``x`` (nx,), ``y`` (ny,); arrows from ``u``, ``v``."""
+        """Show ``scalar`` (ny, nx) on axes ``x`` (nx,), ``y`` (ny,); arrows from ``u``, ``v``;
+        ``length_scale`` metres per domain unit (None: ticks in domain units only)."""
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         scalar = np.asarray(scalar, dtype=float)
@@ -120,8 +136,10 @@ class FieldMap(Widget, can_focus=True):
         self.scalar_range = (lo, hi if hi > lo else lo + 1e-12)
         self.bounds = bounds or Bounds(float(x[0]), float(x[-1]), float(y[0]), float(y[-1]))
         self.label = label
+        self.length_scale = length_scale
         arrows = None if u is None or v is None else (np.asarray(u), np.asarray(v))
         self._data = (x, y, scalar, *(arrows or ()))
+        self._base = None
         self._invalidate()
 
     def set_overlays(
@@ -137,7 +155,7 @@ class FieldMap(Widget, can_focus=True):
         self._invalidate()
 
     def clear(self) -> None:
-        self._data = None
+        self._data = self._base = None
         self.bounds = None
         self.markers, self.paths = [], []
         self._invalidate()
@@ -151,16 +169,32 @@ class FieldMap(Widget, can_focus=True):
         self.refresh()
 
     # ------------------------------------------------------------------ geometry
+    def _gutter(self) -> int:
+        """Width of the y tick labels' gutter (0 without axes): the widest label of any
+        tick density the map may use."""
+        if not self.axes or self.bounds is None:
+            return 0
+        key = (self.bounds, self.length_scale)
+        if self._gutter_width[0] != key:
+            b = self.bounds
+            labels = [self._tick_label(v) for n in (2, 4, 8) for v in _ticks(b.ymin, b.ymax, n)]
+            self._gutter_width = (key, max(map(len, labels), default=0) + 1)
+        return self._gutter_width[1]
+
+    def _axis_rows(self) -> int:
+        return 1 if self.axes else 0
+
     def map_size(self, size: Size | None = None) -> tuple[int, int, int]:
-        """Map width and height in cells and the left padding, for widget ``size``."""
+        """Map width and height in cells and its left offset, for widget ``size``."""
         size = size or self.size
-        w, h = size.width, max(size.height - 1, 0)
+        gutter = self._gutter()
+        w, h = size.width - gutter, max(size.height - 1 - self._axis_rows(), 0)
         if self.bounds is None or w <= 0 or h <= 0:
             return 0, 0, 0
         aspect = self.bounds.width / self.bounds.height
         width = min(w, max(1, round(2 * h * aspect)))
         height = min(h, max(1, round(width / (2 * aspect))))
-        return width, height, (w - width) // 2
+        return width, height, gutter + (w - width) // 2
 
     def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
         """(column, row) of domain point (x, y) within the map, or None if outside it."""
@@ -195,6 +229,44 @@ class FieldMap(Widget, can_focus=True):
             message = "no field loaded" if self._data is None else ""
             self._strips = [Strip([Segment(message.center(total_w), Style(dim=True))])]
             return self._strips
+        top, bottom, avg, arrow_glyphs = self._base_layer(width, height)
+        glyphs = dict(arrow_glyphs)
+        self._overlay_glyphs(glyphs, width, height)
+        y_labels = self._y_labels(height)
+        gutter = self._gutter()
+        strips, chars = [], []
+        for row in range(height):
+            label = y_labels.get(row, "")
+            segments = [Segment(f"{label:>{gutter - 1}} ".rjust(pad) if gutter else " " * pad)]
+            line = []
+            for col in range(width):
+                if (col, row) in glyphs:
+                    text, style = glyphs[(col, row)]
+                    bg = style.bgcolor or _color(avg[row, col])
+                    segments.append(Segment(text, Style.combine([Style(bgcolor=bg), style])))
+                    line.append(text)
+                else:
+                    style = Style(color=_color(top[row, col]), bgcolor=_color(bottom[row, col]))
+                    segments.append(Segment("▀", style))
+                    line.append(" ")
+            strips.append(Strip(segments).simplify())
+            chars.append("".join(line))
+        scale_note = ""
+        if self.axes:
+            rows = self._x_axis(width, pad, total_w)
+            spare = self.size.height - 1 - height - len(rows)
+            if len(rows) > 1 and spare < 1:
+                rows, scale_note = rows[:1], f"  1 = {_metres(self.length_scale)}"
+            strips += [Strip([Segment(r, Style(dim=True))]) for r in rows]
+        strips.append(self._legend(total_w, scale_note))
+        self._strips, self._chars = strips, chars
+        return strips
+
+    def _base_layer(self, width: int, height: int):
+        """The field's pixel colours and arrow glyphs at this map size (kept until the
+        field or the size changes: overlays change far more often)."""
+        if self._base is not None and self._base[0] == (width, height):
+            return self._base[1:]
         b = self.bounds
         x, y, scalar, *arrows = self._data
         px = b.xmin + (np.arange(width) + 0.5) / width * b.width
@@ -209,27 +281,39 @@ class FieldMap(Widget, can_focus=True):
         glyphs: dict[tuple[int, int], tuple[str, Style]] = {}
         if arrows:
             self._arrow_glyphs(glyphs, x, y, arrows, width, height, avg)
-        self._overlay_glyphs(glyphs, width, height)
-        strips, chars = [], []
-        blank = Segment(" " * pad) if pad else None
-        for row in range(height):
-            segments = [blank] if blank else []
-            line = []
-            for col in range(width):
-                if (col, row) in glyphs:
-                    text, style = glyphs[(col, row)]
-                    bg = style.bgcolor or _color(avg[row, col])
-                    segments.append(Segment(text, Style.combine([Style(bgcolor=bg), style])))
-                    line.append(text)
-                else:
-                    style = Style(color=_color(top[row, col]), bgcolor=_color(bottom[row, col]))
-                    segments.append(Segment("▀", style))
-                    line.append(" ")
-            strips.append(Strip(segments).simplify())
-            chars.append("".join(line))
-        strips.append(self._legend(total_w))
-        self._strips, self._chars = strips, chars
-        return strips
+        self._base = ((width, height), top, bottom, avg, glyphs)
+        return self._base[1:]
+
+    # ------------------------------------------------------------------ axes
+    def _metric(self) -> bool:
+        """Domain units are metres."""
+        return self.length_scale == 1.0
+
+    def _tick_label(self, value: float) -> str:
+        return _metres(value) if self._metric() else f"{value:g}"
+
+    def _y_labels(self, height: int) -> dict[int, str]:
+        """Row -> y tick label."""
+        b = self.bounds
+        if not self.axes or height < 2:
+            return {}
+        out = {}
+        for v in _ticks(b.ymin, b.ymax, max(2, height // _Y_TICK_ROWS)):
+            row = min(int((b.ymax - v) / b.height * height), height - 1)
+            out.setdefault(row, self._tick_label(v))
+        return out
+
+    def _x_axis(self, width: int, pad: int, total_w: int) -> list[str]:
+        """The x tick row in domain units, and one in metres when a length scale is set
+        (the domain row's labels are metres already when the domain is)."""
+        b = self.bounds
+        ticks = _ticks(b.xmin, b.xmax, max(2, width // _X_TICK_CELLS))
+        cols = [pad + min(int((v - b.xmin) / b.width * width), width - 1) for v in ticks]
+        rows = [_label_row(cols, [self._tick_label(v) for v in ticks], total_w)]
+        if self.length_scale is not None and not self._metric():
+            metres = [_metres(v * self.length_scale) for v in ticks]
+            rows.append(_label_row(cols, metres, total_w))
+        return rows
 
     def _arrow_glyphs(self, glyphs, x, y, arrows, width, height, avg) -> None:
         b = self.bounds
@@ -280,10 +364,13 @@ class FieldMap(Widget, can_focus=True):
                 if col + k < width:
                     glyphs[(col + k, row)] = (ch, style)
 
-    def _legend(self, total_w: int) -> Strip:
-        """`` label lo ▮▮▮ hi  caption``: the ramp shrinks, then the caption goes, to fit."""
+    def _legend(self, total_w: int, note: str = "") -> Strip:
+        """`` label lo ▮▮▮ hi  caption``: the ramp shrinks, then the caption goes, to fit;
+        ``note`` (the length scale) goes after the caption."""
         lo, hi = self.scalar_range
-        head, tail, caption = f" {self.label} {lo:.3g} ", f" {hi:.3g}", f"  {self.caption}"
+        head, tail = f" {self.label} {lo:.3g} ", f" {hi:.3g}"
+        caption = f"  {self.caption}" if self.caption else ""
+        caption += note
         room = total_w - len(head) - len(tail)
         if room - len(caption) < 4:
             caption = ""
@@ -293,6 +380,36 @@ class FieldMap(Widget, can_focus=True):
             for c in _lut()[np.linspace(0, 255, n).astype(int)]
         ]
         return Strip([Segment(head), *ramp, Segment(tail + caption)]).crop(0, total_w)
+
+
+def _ticks(lo: float, hi: float, n: int) -> list[float]:
+    """At most about ``n`` round tick values within [lo, hi]."""
+    from matplotlib.ticker import MaxNLocator
+
+    span = hi - lo
+    values = MaxNLocator(nbins=n, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    return [float(v) + 0.0 for v in values if lo - 1e-9 * span <= v <= hi + 1e-9 * span]
+
+
+def _metres(value: float) -> str:
+    """``50 m``, ``1.5 km``."""
+    if abs(value) >= 1000:
+        return f"{value / 1000:g} km"
+    return f"{value:.3g} m"
+
+
+def _label_row(cols: list[int], labels: list[str], total_w: int) -> str:
+    """``labels`` centred at ``cols`` on one row, each kept only if it does not touch the
+    previous one or run off the row."""
+    row = [" "] * total_w
+    end = -1
+    for col, text in zip(cols, labels, strict=True):
+        start = max(0, min(col - len(text) // 2, total_w - len(text)))
+        if start <= end + 1:
+            continue
+        row[start : start + len(text)] = text
+        end = start + len(text) - 1
+    return "".join(row)
 
 
 def _color(rgb) -> str:

@@ -3,7 +3,9 @@
 Each field's text is read as a TOML value (``5``, ``0.7``, ``[0.1, 0.1]``; a bare
 ``0.1, 0.1`` is taken as a list), so the form accepts exactly what a spec file accepts and
 :meth:`MissionSpec.from_dict` reports the errors, which the form shows next to the field
-that caused them.
+that caused them. Tabbing into a field puts the cursor at its end without selecting its
+text (a key typed next edits the value, it does not replace it); the focused field's
+label and box are highlighted.
 """
 
 from __future__ import annotations
@@ -186,7 +188,11 @@ class SpecForm(VerticalScroll):
                     )
                 else:
                     yield Input(
-                        format_value(value), placeholder="auto", id=f.widget_id, compact=True
+                        format_value(value),
+                        placeholder="auto",
+                        id=f.widget_id,
+                        compact=True,
+                        select_on_focus=False,  # tabbing in must not let a key replace it
                     )
 
     # ------------------------------------------------------------------ data

@@ -15,7 +15,8 @@ def test_double_gyre_loads_and_time_steps(tui):
         assert fmap.has_field and fmap.caption == "t = 0.00"
         rows = fmap.text_lines()
         # clockwise left gyre at t = 0: eastward along the top, westward along the bottom
-        assert "→" in rows[1] and "←" in rows[-1]
+        # (arrows on every other row)
+        assert "→" in rows[1] and "←" in rows[-2] + rows[-1]
         assert sum(ch in ARROWS for row in rows for ch in row) >= 20
         assert "1250 locations" in str(app.query_one("#flow-info").render())
         spectrum = app.query_one("#flow-spectrum").data
