@@ -18,7 +18,8 @@ INTERVAL = 0.1
 
 class PostedProgress:
     """A ``progress(done, total, label)`` callback that posts ``make(done, total, label)``
-    to ``target`` (a widget) at most every ``interval`` seconds, and always at the end of a
+    to ``target`` (a widget) at most every ``interval`` seconds (default :data:`INTERVAL`,
+    read when it is made), and always at the end of a
     stage (``done >= total``), so that the last state is always shown. Thread-safe as far as
     one worker calls it (``post_message`` is)."""
 
@@ -26,12 +27,12 @@ class PostedProgress:
         self,
         target,
         make: Callable[[float, int, str], Message],
-        interval: float = INTERVAL,
+        interval: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.target = target
         self.make = make
-        self.interval = interval
+        self.interval = INTERVAL if interval is None else interval
         self.clock = clock
         self.posted = 0
         self._last = -float("inf")

@@ -1,9 +1,11 @@
 """The operator's whole mission through the TUI, driven by keys with Textual's pilot.
 
-Load the built-in double gyre, plan m = 5 (keys handled while the planner runs), export,
-start the built-in SITL from the app, connect (recording a .tlog), upload, fly the mission
-at a speed-up to its end, reconstruct the field from the live samples and from the log,
-and read the error in the UI. Quitting stops the SITL.
+Load the built-in double gyre, plan m = 5 (keys handled while the planner runs), export
+(with the figures), start the built-in SITL from the app, connect (recording a .tlog),
+upload (progress posted a bounded number of times), confirm the start, fly the mission at a
+speed-up to its end (then HOLD, no more samples), reconstruct the field from the live
+samples and from the log, export the figures, and read the error in the UI. Quitting while
+armed asks first; quitting stops the SITL.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import time
 
 from dcs_gcs.plan import Plan
+from dcs_gcs.tui.progress import INTERVAL
+from dcs_gcs.tui.screens.confirm import ConfirmScreen
 from dcs_gcs.tui.views.vehicle import VehicleView
 from sitl.launcher import free_udp_port
 
@@ -81,6 +85,9 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         assert Plan.load(tmp_path / "out" / "plan.json").order == plan.order
         assert (tmp_path / "out" / "mission.plan").exists()
         assert (tmp_path / "out" / "mission.waypoints").exists()
+        await tui.until(pilot, lambda: "wrote waypoints.png" in tui.log_text(app), 60, "figures")
+        for name in ("waypoints.png", "trajectory.png", "reconstruction.png"):
+            assert (tmp_path / "out" / name).read_bytes()[:4] == b"\x89PNG"
 
         # ---- Vehicle: SITL from the app, connect, upload, fly to the end
         await pilot.press("3")
@@ -95,21 +102,29 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         tlog = vehicle.tlog
         assert tlog.parent == tmp_path / "logs"  # recording is on by default, named in the UI
         assert tlog.name in str(app.query_one("#vehicle-link").render())
+        messages.clear()
         await pilot.press("u")
         await tui.until(pilot, lambda: vehicle.uploaded is not None, timeout=30, what="upload")
         n_items = len(vehicle.mission)
-        # item-by-item progress reached the UI: every item sent, then every item read back
-        steps = [(m.done, m.label) for m in messages if isinstance(m, VehicleView.UploadProgress)]
-        sent = [done for done, label in steps if label.startswith("upload item")]
-        read = [done for done, label in steps if label.startswith("download item")]
-        assert sorted(set(sent)) == list(range(1, n_items + 1)), steps
-        assert sorted(set(read)) == list(range(1, n_items + 1)), steps
+        fence = vehicle.fence
+        assert fence is not None and len(fence) >= 1  # the fence went first
+        # progress reached the UI at the end of each stage (fence and mission, each sent and
+        # read back), and otherwise at most every INTERVAL s: not once per item
+        posted = {id(m): m for m in messages if isinstance(m, VehicleView.UploadProgress)}
+        steps = [(m.done, m.total) for m in posted.values()]  # once each, not as it bubbles
+        ends = [done for done, total in steps if done >= total]
+        assert ends == [fence.vertex_count, fence.vertex_count, n_items, n_items], steps
+        seconds = vehicle.uploaded.seconds + 1.0  # the fence's transfer took far less
+        assert len(steps) <= 4 + 2 + seconds / INTERVAL < 2 * n_items, (len(steps), seconds)
         bar = app.query_one("#vehicle-progress")
         assert bar.total == n_items and bar.progress == n_items
         assert f"uploaded {n_items} items, verified" in str(
             app.query_one("#vehicle-mission").render()
         )
-        await pilot.press("g")
+        await pilot.press("g")  # asks first: what it arms and starts
+        assert isinstance(app.screen, ConfirmScreen)
+        assert "ARM it and start the uploaded mission" in app.screen.consequence
+        await pilot.press("y")
         await tui.until(pilot, lambda: "start: accepted" in tui.log_text(app), what="start")
         await tui.until(pilot, lambda: (vehicle.monitor.status().mission_seq or 0) >= 3, 30)
         await pilot.press("h")  # pause ...
@@ -123,6 +138,26 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         )
         status = vehicle.monitor.status()
         assert status.mission_state == "COMPLETE" and status.alive
+        # then HOLD, as the CLI leaves it, and no more flow samples
+        log_has = lambda text: lambda: text in tui.log_text(app)  # noqa: E731
+        await tui.until(pilot, log_has("hold after the mission: accepted"), what="HOLD")
+        await tui.until(pilot, lambda: vehicle.monitor.status().mode == "LOITER", what="HOLD")
+        assert "flow sampling stopped (mission complete)" in tui.log_text(app)
+        kept, heard = len(vehicle.recorder.samples()), vehicle.monitor.received
+        await tui.until(pilot, lambda: vehicle.monitor.received > heard + 200, what="telemetry")
+        assert len(vehicle.recorder.samples()) == kept
+        # the Vehicle view's operator lines
+        shown = str(app.query_one("#vehicle-status").render())
+        for text in ("speed", "hdg", "next item", "battery", "GPS 3D", "fence on"):
+            assert text in shown, (text, shown)
+        # quitting while armed asks first, naming the consequence; n keeps the app
+        assert vehicle.monitor.status().armed
+        await pilot.press("ctrl+q")
+        assert isinstance(app.screen, ConfirmScreen)
+        assert "ARMED in LOITER" in app.screen.consequence
+        assert "quitting stops the SITL and the link" in app.screen.consequence
+        await pilot.press("n")
+        assert not isinstance(app.screen, ConfirmScreen) and app.is_running
         goal = plan.spec.trajectory.goal
         track = vehicle.recorder.track()
         radius = plan.spec.mission.acceptance_radius / plan.spec.geo.length_scale
@@ -142,7 +177,15 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         assert f"error {report.error:.4g}" in summary and f"floor {report.floor:.4g}" in summary
         assert app.query_one("#recon-map").has_field and app.query_one("#recon-error").has_field
         assert len(app.query_one("#recon-over-time").data) > 10
-        await pilot.press("3", "c")  # disconnect: the log is closed
+        await pilot.press("e")  # the live estimate's figures
+        live = tmp_path / "out" / "live"
+        await tui.until(pilot, lambda: (live / "error.png").exists(), 60, "live figures")
+        assert (live / "reconstruction.png").exists()
+        await pilot.press("3", "c")  # disconnect from an armed vehicle: asked first
+        assert isinstance(app.screen, ConfirmScreen)
+        assert "disconnecting closes the link" in app.screen.consequence
+        await pilot.press("y")
+        assert vehicle.conn is None
         assert tlog.stat().st_size > 10_000
         await pilot.press("4")
         recon.open_log(tlog)  # as `dcs-gcs reconstruct LOG --plan plan.json`
@@ -155,6 +198,10 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         assert f"planned path {review.planned_error:.4g}" in summary
         # the offset from the plan in plan-aligned time (large here: the flight was paused)
         assert f"offset {review.offset_mean:.1f} m" in summary
+        await pilot.press("e")  # the review's figures, beside (not over) the plan's
+        folder = tmp_path / "out" / tlog.stem
+        await tui.until(pilot, lambda: (folder / "comparison.png").exists(), 60, "figures")
+        assert {p.name for p in folder.iterdir()} >= {"reconstruction.png", "error.png"}
 
     tui.run(tui.app(), scenario, messages=messages)
     assert not pid_alive(seen["pid"]), "quitting the app stops the SITL"

@@ -229,7 +229,7 @@ class FieldMap(Widget, can_focus=True):
             message = "no field loaded" if self._data is None else ""
             self._strips = [Strip([Segment(message.center(total_w), Style(dim=True))])]
             return self._strips
-        top, bottom, avg, arrow_glyphs = self._base_layer(width, height)
+        cells, avg, arrow_glyphs = self._base_layer(width, height)
         glyphs = dict(arrow_glyphs)
         self._overlay_glyphs(glyphs, width, height)
         y_labels = self._y_labels(height)
@@ -242,12 +242,11 @@ class FieldMap(Widget, can_focus=True):
             for col in range(width):
                 if (col, row) in glyphs:
                     text, style = glyphs[(col, row)]
-                    bg = style.bgcolor or _color(avg[row, col])
+                    bg = style.bgcolor or avg[row][col]
                     segments.append(Segment(text, Style.combine([Style(bgcolor=bg), style])))
                     line.append(text)
                 else:
-                    style = Style(color=_color(top[row, col]), bgcolor=_color(bottom[row, col]))
-                    segments.append(Segment("▀", style))
+                    segments.append(Segment("▀", cells[row][col]))
                     line.append(" ")
             strips.append(Strip(segments).simplify())
             chars.append("".join(line))
@@ -263,8 +262,9 @@ class FieldMap(Widget, can_focus=True):
         return strips
 
     def _base_layer(self, width: int, height: int):
-        """The field's pixel colours and arrow glyphs at this map size (kept until the
-        field or the size changes: overlays change far more often)."""
+        """The field's cell styles (upper and lower pixel), mean cell colours and arrow
+        glyphs at this map size (kept until the field or the size changes: overlays change
+        far more often)."""
         if self._base is not None and self._base[0] == (width, height):
             return self._base[1:]
         b = self.bounds
@@ -281,7 +281,12 @@ class FieldMap(Widget, can_focus=True):
         glyphs: dict[tuple[int, int], tuple[str, Style]] = {}
         if arrows:
             self._arrow_glyphs(glyphs, x, y, arrows, width, height, avg)
-        self._base = ((width, height), top, bottom, avg, glyphs)
+        cells = [
+            [Style(color=_color(t), bgcolor=_color(b)) for t, b in zip(trow, brow, strict=True)]
+            for trow, brow in zip(top, bottom, strict=True)
+        ]
+        colours = [[_color(c) for c in row] for row in avg]
+        self._base = ((width, height), cells, colours, glyphs)
         return self._base[1:]
 
     # ------------------------------------------------------------------ axes
@@ -340,19 +345,24 @@ class FieldMap(Widget, can_focus=True):
                 glyphs[(int(col), int(row))] = (glyph, Style(color=fg))
 
     def _overlay_glyphs(self, glyphs, width, height) -> None:
+        b = self.bounds
         for path in self.paths:
             xy = np.asarray(path.xy, dtype=float).reshape(-1, 2)
             if len(xy) > _MAX_VERTICES:  # long tracks: every k-th vertex and the last
                 xy = np.vstack([xy[:: len(xy) // _MAX_VERTICES + 1], xy[-1:]])
+            pts = _densify(xy, 2 * width / b.width)
+            inside = (
+                (pts[:, 0] >= b.xmin - 1e-9)
+                & (pts[:, 0] <= b.xmax + 1e-9)
+                & (pts[:, 1] >= b.ymin - 1e-9)
+                & (pts[:, 1] <= b.ymax + 1e-9)
+            )
+            pts = pts[inside]
+            cols = np.minimum(((pts[:, 0] - b.xmin) / b.width * width).astype(int), width - 1)
+            rows = np.minimum(((b.ymax - pts[:, 1]) / b.height * height).astype(int), height - 1)
             style = Style.parse(path.style)
-            for k in range(len(xy)):
-                seg = xy[k : k + 2]
-                n = 1 if len(seg) < 2 else 2 + int(np.hypot(*(seg[1] - seg[0])) * width * 2)
-                pts = seg if n == 1 else seg[0] + np.linspace(0, 1, n)[:, None] * (seg[1] - seg[0])
-                for px, py in pts:
-                    cell = self.cell_of(px, py)
-                    if cell is not None:
-                        glyphs[cell] = (path.glyph, style)
+            for cell in set(zip(cols.tolist(), rows.tolist(), strict=True)):
+                glyphs[cell] = (path.glyph, style)
         for marker in self.markers:
             cell = self.cell_of(marker.x, marker.y)
             if cell is None:
@@ -380,6 +390,19 @@ class FieldMap(Widget, can_focus=True):
             for c in _lut()[np.linspace(0, 255, n).astype(int)]
         ]
         return Strip([Segment(head), *ramp, Segment(tail + caption)]).crop(0, total_w)
+
+
+def _densify(xy: np.ndarray, per_unit: float) -> np.ndarray:
+    """The vertices of polyline ``xy`` (k, 2) and points between them, ``per_unit`` per
+    domain unit of each segment's length (at least its two ends)."""
+    if len(xy) < 2:
+        return xy
+    seg = np.diff(xy, axis=0)
+    counts = 2 + (np.hypot(seg[:, 0], seg[:, 1]) * per_unit).astype(int)
+    which = np.repeat(np.arange(len(seg)), counts)
+    starts = np.cumsum(counts) - counts
+    frac = (np.arange(counts.sum()) - starts[which]) / (counts[which] - 1)
+    return xy[which] + frac[:, None] * seg[which]
 
 
 def _ticks(lo: float, hi: float, n: int) -> list[float]:
