@@ -1,7 +1,15 @@
-"""The Vehicle view against real UDP links: a silent URL, the built-in SITL, named errors."""
+"""The Vehicle view against real UDP links: a silent URL, the built-in SITL, named errors,
+the confirmations, the RTL's fence check, MAVSDK."""
 
 from __future__ import annotations
 
+import asyncio
+import time
+
+from dcs_gcs.link.commands import is_armed
+from dcs_gcs.link.connection import mavlink
+from dcs_gcs.tui.screens.confirm import ConfirmScreen
+from dcs_gcs.tui.screens.pick import FilePicker
 from sitl.launcher import SitlProcess, free_udp_port
 
 
@@ -123,9 +131,10 @@ def test_offboard_stream_then_return_to_launch(tui, tmp_path):
             app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
             await pilot.press("escape", "c")
             await tui.until(pilot, lambda: view.monitor is not None, what="the link")
-            await pilot.press("u")
-            assert "nothing to upload in offboard mode" in tui.log_text(app)
-            await pilot.press("g")
+            await pilot.press("u")  # offboard: the geofence only
+            await tui.until(pilot, lambda: view.fence is not None, what="the fence upload")
+            assert view.uploaded is None and "uploaded the fence" in tui.log_text(app)
+            await pilot.press("g", "y")
             await tui.until(pilot, lambda: "offboard stream done" in tui.log_text(app), 40)
             result = view.stream_result
             assert result.setpoints > 20 and result.aborted is None
@@ -136,7 +145,141 @@ def test_offboard_stream_then_return_to_launch(tui, tmp_path):
             await pilot.press("r")
             assert "resume continues a mission" in tui.log_text(app)
             await pilot.press("R")
+            assert isinstance(app.screen, ConfirmScreen)
+            await pilot.press("y")
             await tui.until(pilot, lambda: "return: accepted" in tui.log_text(app), what="RTL")
             await tui.until(pilot, lambda: view.monitor.status().mode == "RTL", what="RTL mode")
 
         tui.run(tui.app(), scenario)
+
+
+def _settled(app, view):
+    """A condition: no command is in flight and a heartbeat came after both (so the state it
+    reports follows every key pressed before)."""
+    since = time.monotonic()
+
+    def condition() -> bool:
+        if any(w.group == "command" and not w.is_finished for w in app.workers):
+            return False
+        return time.monotonic() - view.monitor.status().heartbeat_age > since
+
+    return condition
+
+
+def test_nothing_arms_without_a_confirmation_and_rtl_is_checked_against_the_fence(tui, tmp_path):
+    """Connected to a SITL with the mission uploaded: every other key of the view leaves the
+    vehicle disarmed; g asks (n: nothing happens; y: armed and started); with confirmations
+    off (--yes) g starts at once. An RTL whose straight line home crosses a keep-out box asks
+    with the box named (and is refused without a question when confirmations are off); a
+    clear way home asks plainly and returns."""
+    plan = tui.hand_made_plan(tmp_path / "plan.json")
+    plan.spec.planner.keep_out = [[0.6, 0.8, 0.0, 0.2]]  # clear of the plan's path
+    plan.save(tmp_path / "plan.json")
+    geo = plan.spec.geo
+    port = free_udp_port()
+    args = ["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "2"]
+    with SitlProcess(args):
+
+        async def scenario(app, pilot):
+            await tui.flow_loaded(app, pilot)
+            view = app.query_one("#vehicle-view")
+            await pilot.press("3", "l")  # a plan loaded from the Vehicle view
+            assert isinstance(app.screen, FilePicker)
+            assert app.focused is app.screen.query_one("#picker-path")
+            await pilot.press(*"plan.json", "enter")
+            assert app.current_plan() is not None and "plan loaded" in tui.log_text(app)
+            app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+            await pilot.press("escape", "c")
+            await tui.until(pilot, lambda: view.monitor is not None, what="the link")
+            await pilot.press("u")
+            await tui.until(pilot, lambda: view.uploaded is not None, 30, what="the upload")
+            assert view.fence is not None and "keep-out 1" in [p.name for p in view.fence.polygons]
+
+            # home moved across the keep-out box: the straight way back (from where the
+            # vehicle has drifted) runs through the box's centre
+            s = view.monitor.status()
+            y_home = s.y + (0.1 - s.y) * (1.0 - s.x) / (0.7 - s.x)
+            lat, lon = (float(v) for v in geo.domain_to_geodetic(1.0, y_home))
+            home = mavlink.MAV_CMD_DO_SET_HOME
+            await asyncio.to_thread(view.control.command, home, 0, 0, 0, 0, lat, lon, 0)
+
+            def home_moved() -> bool:
+                h = view.monitor.status().home
+                return h is not None and abs(h[1] - lon) < 5e-5  # COMMAND_LONG: float32
+
+            await tui.until(pilot, home_moved, what="the new home")
+            await pilot.press("R")
+            assert isinstance(app.screen, ConfirmScreen)
+            assert app.screen.question == "Return to launch across the fence?"
+            assert any("keep-out 1" in w for w in app.screen.warnings)
+            await pilot.press("n")
+            assert "Return to launch across the fence: cancelled" in tui.log_text(app)
+            app.confirm = False  # --yes: refused, not asked
+            await pilot.press("R")
+            assert not isinstance(app.screen, ConfirmScreen)
+            assert "RTL refused: the straight line home crosses the geofence" in tui.log_text(app)
+            app.confirm = True
+
+            # no other key arms: each view key, the log toggles, help, escape
+            for key in ("u", "m", "m", "v", "h", "r", "L", "L", "ctrl+l", "ctrl+l"):
+                await pilot.press(key)
+            await pilot.press("f1", "escape", "escape")
+            await tui.until(pilot, lambda: "upload" not in view.busy, what="the upload")
+            await tui.until(pilot, _settled(app, view), what="a heartbeat")
+            assert not view.monitor.status().armed and not is_armed(view.conn.last_heartbeat)
+            await pilot.press("g")
+            assert isinstance(app.screen, ConfirmScreen)
+            assert app.focused is app.screen.query_one("#confirm-no")  # enter cancels
+            await pilot.press("enter")
+            await tui.until(pilot, _settled(app, view), what="a heartbeat")
+            assert not view.monitor.status().armed
+            assert "Arm and start: cancelled" in tui.log_text(app)
+            app.confirm = False  # --yes: g starts at once
+            await pilot.press("g")
+            assert not isinstance(app.screen, ConfirmScreen)
+            await tui.until(pilot, lambda: "start: accepted" in tui.log_text(app), what="start")
+            await tui.until(pilot, lambda: view.monitor.status().armed, what="armed")
+            app.confirm = True
+
+            # home back under the vehicle: a plain question, then RTL
+            await asyncio.to_thread(view.control.command, home, 1)
+            await tui.until(pilot, lambda: not home_moved(), what="home back")
+            await pilot.press("R")
+            assert app.screen.question == "Return to launch?"
+            await pilot.press("y")
+            await tui.until(pilot, lambda: view.monitor.status().mode == "RTL", what="RTL")
+
+        tui.run(tui.app(), scenario)
+
+
+def test_mavsdk_backend_uploads_and_commands(tui, tmp_path):
+    """``via="mavsdk"`` (``dcs-gcs tui --via mavsdk``): MAVSDK bridged on the view's link
+    uploads the fence and the mission (verified) and holds the vehicle; the log records its
+    traffic."""
+    tui.hand_made_plan(tmp_path / "plan.json")
+    port = free_udp_port()
+    with SitlProcess(["--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5"]):
+
+        async def scenario(app, pilot):
+            await tui.flow_loaded(app, pilot)
+            assert app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+            await pilot.press("3")
+            view = app.query_one("#vehicle-view")
+            assert "via mavsdk" in str(app.query_one("#vehicle-way").render())
+            app.query_one("#vehicle-url").value = f"udpin:127.0.0.1:{port}"
+            await pilot.press("escape", "c")
+            await tui.until(pilot, lambda: view.control is not None, 30, what="the link")
+            assert view.control.name == "mavsdk"
+            assert "(mavsdk)" in str(app.query_one("#vehicle-link").render())
+            await pilot.press("v")  # no change of backend while connected
+            assert view.via == "mavsdk" and "disconnect first" in tui.log_text(app)
+            await pilot.press("u")
+            await tui.until(pilot, lambda: view.uploaded is not None, 60, what="the upload")
+            assert view.uploaded.verified and view.fence is not None
+            await pilot.press("h")
+            await tui.until(pilot, lambda: "hold: accepted" in tui.log_text(app), what="hold")
+            await pilot.press("c")
+            assert view.conn is None
+            assert view.tlog.stat().st_size > 1000
+
+        tui.run(tui.app(via="mavsdk"), scenario)
