@@ -10,4 +10,6 @@ def test_tui_command_parses_its_options():
     args = build_parser().parse_args(["tui", "--spec", "m.toml", "--flow", "f.npz"])
     assert args.func is run and args.spec == "m.toml" and args.flow == "f.npz"
     args = build_parser().parse_args(["tui"])
-    assert args.spec is None and args.flow is None
+    assert args.spec is None and args.flow is None and not args.yes and args.via == "pymavlink"
+    args = build_parser().parse_args(["tui", "--yes", "--via", "mavsdk"])
+    assert args.yes and args.via == "mavsdk"
