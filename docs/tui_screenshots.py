@@ -3,9 +3,10 @@
     python docs/tui_screenshots.py [OUTDIR]      # default: docs/
 
 Plans m = 5 on the built-in double gyre with the default spec, starts the built-in SITL,
-connects, uploads, flies the mission at a speed-up, reconstructs from the live samples,
-and saves ``tui-flow.svg``, ``tui-plan.svg``, ``tui-vehicle.svg``, ``tui-reconstruct.svg``
-and ``tui-help.svg`` (100 x 30 cells). Takes about a minute.
+connects, uploads, confirms the start, flies the mission at a speed-up, reconstructs from
+the live samples, runs a small sweep, and saves ``tui-flow.svg``, ``tui-plan.svg``,
+``tui-confirm.svg``, ``tui-vehicle.svg``, ``tui-reconstruct.svg``, ``tui-sweep.svg`` and
+``tui-help.svg`` (100 x 30 cells). Takes a few minutes.
 """
 
 from __future__ import annotations
@@ -57,7 +58,10 @@ async def main(outdir: Path) -> None:
         await _until(pilot, lambda: vehicle.monitor is not None, 30, "the link")
         await pilot.press("u")
         await _until(pilot, lambda: vehicle.uploaded is not None, 60, "the upload")
-        await pilot.press("g")
+        await pilot.press("g")  # asks first
+        await pilot.pause(0.3)
+        shot("confirm")
+        await pilot.press("y")
         await _until(pilot, lambda: vehicle.mission_state == "COMPLETE", 300, "the flight")
         await pilot.pause(1.0)
         shot("vehicle")
@@ -67,6 +71,14 @@ async def main(outdir: Path) -> None:
         await pilot.press("k", "right_square_bracket")
         await pilot.pause(0.5)
         shot("reconstruct")
+        await pilot.press("5")
+        sweep = app.query_one("#sweep-view")
+        for wid, text in {"sweep-m-max": "4", "sweep-sets": "2", "sweep-shuffles": "2"}.items():
+            app.query_one(f"#{wid}").value = text
+        await pilot.press("escape", "s")
+        await _until(pilot, lambda: not sweep.running, 600, "the sweep")
+        await pilot.pause(0.5)
+        shot("sweep")
         await pilot.press("f1")
         await pilot.pause()
         shot("help")

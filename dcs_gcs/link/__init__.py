@@ -44,17 +44,19 @@ Public API (import from the submodules; this package imports nothing itself):
 
 :mod:`dcs_gcs.link.commands`
     ``PymavlinkControl(conn)``: ``arm()``, ``hold(quick=False)``, ``start_mission()``,
-    ``start_offboard()``, ``send_setpoint(Setpoint)``, ``set_mode("mission" | "hold" |
-    "offboard")``, ``command(MAV_CMD, *params)``; ``Setpoint`` (local NED position and
-    velocity, ``time_boot_ms``); ``is_mode(heartbeat, kind)``, ``is_armed(heartbeat)``.
-    Errors: ``CommandDenied`` (``.result``), ``CommandTimeout``, ``ModeUnavailable``.
+    ``return_to_launch()``, ``start_offboard()``, ``send_setpoint(Setpoint)``,
+    ``set_mode("mission" | "hold" | "offboard")``, ``command(MAV_CMD, *params)``;
+    ``Setpoint`` (local NED position and velocity, ``time_boot_ms``); ``is_mode(heartbeat,
+    kind)``, ``is_armed(heartbeat)``. Errors: ``CommandDenied`` (``.result``),
+    ``CommandTimeout``, ``ModeUnavailable``.
 :mod:`dcs_gcs.link.mavsdk_backend`
     ``MavsdkLink(url | conn=MavConnection, *, target=(1, 1), timeout=5.0)``: the same
-    controls as ``PymavlinkControl`` plus ``upload(items, *, verify=True, home_item=False,
-    attempts=1, progress=None) -> UploadResult``, ``download()``, ``clear()``,
-    ``mission_progress()``, ``mission_finished()``, ``upload_fence(items, *, attempts=1)
-    -> UploadResult`` (MissionRaw's geofence transfer), ``close()``. Errors: the mission
-    client's named errors, ``MavsdkUnsupported`` (signing, components other than 1).
+    controls as ``PymavlinkControl`` (``return_to_launch()`` too) plus ``upload(items, *,
+    verify=True, home_item=False, attempts=1, progress=None) -> UploadResult``,
+    ``download()``, ``clear()``, ``mission_progress()``, ``mission_finished()``,
+    ``upload_fence(items, *, attempts=1) -> UploadResult`` (MissionRaw's geofence
+    transfer), ``close()``. Errors: the mission client's named errors,
+    ``MavsdkUnsupported`` (signing, components other than 1).
 :mod:`dcs_gcs.link.offboard`
     ``OffboardStreamer(conn, plan, control=None, *, rate=20.0, prestream=1.0, arm=True,
     heartbeat_timeout=3.0, stop_event=None, progress=None, clock=None, frame=None).run()
@@ -76,7 +78,8 @@ Public API (import from the submodules; this package imports nothing itself):
 :mod:`dcs_gcs.link.monitor`
     ``LinkMonitor(geo, ...)``: ``add(msg)``, ``set_mission(items)``, ``status() ->
     VehicleStatus`` (mode, armed, position, link quality, ground speed, heading, battery,
-    GPS, geofence, latest STATUSTEXT, distance and time to the current item).
+    GPS, geofence, latest STATUSTEXT, home (HOME_POSITION), distance and time to the current
+    item).
 
 Every other error is a :class:`dcs_gcs.errors.LinkError` (exit code 3).
 """

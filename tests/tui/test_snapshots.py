@@ -41,8 +41,8 @@ def test_plan_screen(snap_compare, tui, tmp_path, size):
     assert snap_compare(app, terminal_size=size, run_before=run_before)
 
 
-@pytest.mark.parametrize("tab", ["3", "4"])
-def test_vehicle_and_reconstruct_screens(snap_compare, tmp_path, tab):
+@pytest.mark.parametrize("tab", ["3", "4", "5"])
+def test_vehicle_reconstruct_and_sweep_screens(snap_compare, tmp_path, tab):
     app = DcsApp(workdir=tmp_path, timestamps=False)
     assert snap_compare(app, press=[tab], terminal_size=(80, 24), run_before=_flow_loaded)
 
@@ -50,3 +50,38 @@ def test_vehicle_and_reconstruct_screens(snap_compare, tmp_path, tab):
 def test_help_screen(snap_compare, tmp_path):
     app = DcsApp(workdir=tmp_path, timestamps=False)
     assert snap_compare(app, press=["f1"], terminal_size=(80, 24), run_before=_flow_loaded)
+
+
+def test_confirmation_dialog(snap_compare, tmp_path):
+    from dcs_gcs.tui.screens.confirm import ConfirmScreen
+
+    async def run_before(pilot) -> None:
+        await _flow_loaded(pilot)
+        await pilot.press("3")
+        pilot.app.push_screen(
+            ConfirmScreen(
+                "Arm and start?",
+                "PX4 boat 1:1 at udpin:127.0.0.1:14540 (disarmed): ARM it and start the "
+                "uploaded mission (47 items, 40 s planned); it is put in HOLD at the end",
+                ["a leg passes 3 m from keep-out 1 (acceptance radius 5 m)"],
+                yes="Arm and start",
+            )
+        )
+        await pilot.pause()
+
+    app = DcsApp(workdir=tmp_path, timestamps=False)
+    assert snap_compare(app, terminal_size=(80, 24), run_before=run_before)
+
+
+def test_file_dialog(snap_compare, tmp_path):
+    (tmp_path / "flows").mkdir()
+    (tmp_path / "flows" / "gyre.nc").write_bytes(b"")
+    (tmp_path / "flow.npz").write_bytes(b"")
+
+    async def run_before(pilot) -> None:
+        await _flow_loaded(pilot)
+        await pilot.press("o")
+        await pilot.pause(0.3)  # the tree lists the folder in a worker
+
+    app = DcsApp(workdir=tmp_path, timestamps=False)
+    assert snap_compare(app, terminal_size=(80, 24), run_before=run_before)
