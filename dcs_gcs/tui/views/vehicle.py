@@ -670,7 +670,8 @@ class VehicleView(Vertical):
         if mission.fence is not None:
             self.fence = mission.fence
             f = event.fence_result
-            lines.append(f"fence: {len(mission.fence)} polygons, {f.items} items")
+            n = len(mission.fence)
+            lines.append(f"fence: {n} polygon{'s' if n != 1 else ''}, {f.items} items")
             self.say(f"uploaded the {mission.fence.describe()} in {f.seconds:.3f} s")
         bar = self.query_one("#vehicle-progress", ProgressBar)
         if r is not None:
