@@ -203,9 +203,10 @@ class VehicleView(Vertical):
         """``result`` of the mission upload (None: fence only), ``fence`` the fence
         uploaded (None: none) and its ``fence_result``."""
 
-        def __init__(self, result: Any, mission: Any, fence_result: Any = None) -> None:
+        def __init__(self, result: Any, mission: Any, plan: Any, fence_result: Any = None):
             super().__init__()
             self.result, self.mission, self.fence_result = result, mission, fence_result
+            self.plan = plan
 
     class FenceBuilt(Message):
         """The plan's geofence, built for an RTL check (None: it could not be)."""
@@ -234,6 +235,7 @@ class VehicleView(Vertical):
         self.record_log = True
         self.mission = None
         self.uploaded = None  # the UploadResult of the last mission upload
+        self.uploaded_plan = None  # the plan it was made from
         self.fence = None  # the Fence on the vehicle (uploaded), or built for an RTL check
         self.upload_warnings: list[str] = []
         self.busy: set[str] = set()
@@ -648,7 +650,7 @@ class VehicleView(Vertical):
         except DcsError as exc:
             self.post_message(self.Failed("upload", f"upload failed: {type(exc).__name__}: {exc}"))
             return
-        self.post_message(self.UploadDone(result, mission, fence_result))
+        self.post_message(self.UploadDone(result, mission, plan, fence_result))
 
     def on_vehicle_view_upload_progress(self, event: UploadProgress) -> None:
         self.query_one("#vehicle-progress", ProgressBar).update(
@@ -675,7 +677,7 @@ class VehicleView(Vertical):
             self.say(f"uploaded the {mission.fence.describe()} in {f.seconds:.3f} s")
         bar = self.query_one("#vehicle-progress", ProgressBar)
         if r is not None:
-            self.mission, self.uploaded = mission, r
+            self.mission, self.uploaded, self.uploaded_plan = mission, r, event.plan
             if self.monitor is not None:
                 self.monitor.set_mission(mission.items)
             bar.update(total=max(r.items, 1), progress=r.items)
@@ -755,6 +757,9 @@ class VehicleView(Vertical):
         else:
             if self.uploaded is None:
                 self.say("upload the mission first (u)", severity="warning")
+                return
+            if self.uploaded_plan is not plan:
+                self.say("the uploaded mission is another plan's: upload this one (u)", "warning")
                 return
             what = (
                 f"ARM it and start the uploaded mission ({len(self.mission)} items, "

@@ -278,6 +278,11 @@ def test_mavsdk_backend_uploads_and_commands(tui, tmp_path):
             assert view.uploaded.verified and view.fence is not None
             await pilot.press("h")
             await tui.until(pilot, lambda: "hold: accepted" in tui.log_text(app), what="hold")
+            # another plan loaded since the upload: g refuses, nothing asked
+            assert app.query_one("#plan-view").load_plan(tmp_path / "plan.json")
+            await pilot.press("g")
+            assert not isinstance(app.screen, ConfirmScreen)
+            assert "the uploaded mission is another plan's" in tui.log_text(app)
             await pilot.press("c")
             assert view.conn is None
             assert view.tlog.stat().st_size > 1000
