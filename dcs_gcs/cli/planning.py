@@ -216,7 +216,7 @@ def build_spec(args: argparse.Namespace):
 def cmd_plan(args: argparse.Namespace) -> int:
     import time
 
-    from dcs_gcs.analysis import reference_flow
+    from dcs_gcs.analysis import plan_figures, reference_flow
     from dcs_gcs.flow.defaults import fit_to_flow
     from dcs_gcs.planner import build_reference, plan_mission
 
@@ -234,7 +234,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     figures: list[str] = []
     recon: dict[str, Any] | None = None
     if not args.no_figures:
-        figures, recon = _figures(plan, ctx, out)
+        figures, recon = plan_figures(plan, ctx, out)
     c = plan.costs
     data = {
         "plan": str(plan_path),

@@ -21,6 +21,18 @@ def register(subparsers) -> None:
         metavar="FLOW",
         help=f"{FLOW_HELP} (default: the spec's flow source)",
     )
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="do not ask before arming, RTL, or disconnecting or quitting while armed "
+        "(scripts; or mission.confirm = false in the spec)",
+    )
+    p.add_argument(
+        "--via",
+        choices=("pymavlink", "mavsdk"),
+        default="pymavlink",
+        help="backend of the Vehicle view's commands and uploads (default: pymavlink)",
+    )
     add_flow_options(p)
     p.set_defaults(func=run)
 
@@ -31,7 +43,13 @@ def run(args: argparse.Namespace) -> int:
     way out)."""
     from dcs_gcs.tui.app import DcsApp
 
-    app = DcsApp(spec_path=args.spec, flow=args.flow, flow_options=flow_options(args))
+    app = DcsApp(
+        spec_path=args.spec,
+        flow=args.flow,
+        flow_options=flow_options(args),
+        confirm=not args.yes,
+        via=args.via,
+    )
 
     def stop(signum, frame) -> None:
         app.call_later(app.exit, return_code=130)
