@@ -155,7 +155,7 @@ def test_samples_off_the_plans_clock_and_left_out_are_warned(reference, plan):
     s = path.samples
     late = FlowSamples(s.t + 100.0, s.x, s.y, s.u, s.v)  # the wrong --t0
     review = review_flight(plan, Flight(late, path.track, 0.0), reference=reference)
-    assert any("samples lie outside the planned time span" in w.message for w in review.warnings)
+    assert any("are outside the plan's flow window" in w.message for w in review.warnings)
     flight = Flight(s, path.track, 0.0)
     flight.dropped, flight.rejected = 3, 2
     review = review_flight(plan, flight, reference=reference)

@@ -331,7 +331,7 @@ def test_the_plan_keeps_its_flow_clock(tmp_path):
     assert saved["window"] == [t0, t1] and saved["t0"] == t0 == plan.schedule[0]
     assert saved["start_utc"] == plan.start_utc == "2016-02-01T06:00:00Z"  # t0 = 0
     assert Plan.load(path).clock == plan.clock
-    assert plan.schedule.tolist() == plan.trajectory.t[[0, 4, 8]].tolist()
+    assert plan.schedule.tolist() == plan.trajectory.t[[0, 3, 5, 8]].tolist()  # ends, waypoints
 
 
 def test_a_version_2_plan_loads_as_a_relative_time_plan(tmp_path):

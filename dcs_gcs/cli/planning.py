@@ -145,13 +145,13 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-seconds-per-order",
-        type=float,
+        type=spec_value("planner", "max_seconds_per_order"),
         metavar="S",
         help="skip an ordering whose solves take longer (planner.max_seconds_per_order; 0: no cap)",
     )
     p.add_argument(
         "--max-iterations",
-        type=int,
+        type=spec_value("planner", "max_iterations"),
         metavar="N",
         help="skip an ordering whose solves take more IPOPT iterations "
         "(planner.max_iterations; 0: no cap)",
@@ -325,32 +325,6 @@ def ordering_table(plan) -> list[str]:
             f"{outcome}".rstrip()
         )
     return rows
-
-
-def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
-    """waypoints.png, trajectory.png and reconstruction.png (from the path's samples)."""
-    from dcs_gcs.analysis import reconstruct_path
-    from dcs_gcs.viz.reconstruction import reconstruction_figure
-    from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
-
-    paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
-    plot_waypoints(ctx.snapshots, plan, paths[0])
-    plot_trajectory(ctx.flow, plan, paths[1])
-    path = reconstruct_path(plan, ctx)
-    s, rep = path.samples, path.report
-    when = float(min(s.t[-1], ctx.snapshots.t[-1]))
-    reconstruction_figure(ctx.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2])
-    recon = {
-        "error": rep.error,
-        "floor": rep.floor,
-        "ratio": rep.ratio,
-        "predicted": rep.predicted,
-        "window": rep.window,
-        "noise": path.sigma,
-        "text": rep.describe(),
-        "warnings": [w.to_dict() for w in rep.warnings],
-    }
-    return [str(p) for p in paths], recon
 
 
 def expected_error_lines(parts: dict[str, Any] | None) -> list[str]:

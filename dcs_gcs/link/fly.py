@@ -497,7 +497,7 @@ def fly(
             confirm_text(mission, plan, conn, mode, arm) + f"; {gate.summary()}",
             list(result.warnings),
         ):
-            raise Cancelled("not confirmed: nothing was sent to the vehicle")
+            raise Cancelled("not confirmed: nothing was uploaded or commanded")
         try:
             if mission.fence is not None:
                 result.fence = _upload_fence(conn, control, mission.fence, attempts, progress)

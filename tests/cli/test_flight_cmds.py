@@ -65,9 +65,11 @@ def test_fly_records_and_reports(flown, vehicle, capsys):
     log = flown / "flight.tlog"  # the default log next to the plan
     assert log.stat().st_size > 10_000 and sidecar_path(log).is_file()
     code, out, err = run(
-        capsys, "fly", flown, "--connect", vehicle, "--log", flown / "m.tlog", "--json", "-y"
-    )
-    assert code == 0
+        capsys, "fly", flown, "--connect", vehicle, "--log", flown / "m.tlog", "--json", "-y",
+        "--off-schedule", "go",  # the vehicle's flow clock runs since the first flight
+    )  # fmt: skip
+    assert code == 0, err
+    assert "off schedule" in err
     report = json.loads(out)
     assert report["mode"] == "mission" and report["upload"]["verified"]
     assert report["fence"]["verified"] and report["fence"]["items"] == 4  # the domain
@@ -188,11 +190,14 @@ def test_fly_on_a_terminal_asks_and_a_no_sends_nothing(vehicle, tmp_path):
     screen = proc.stdout
     assert "PX4 boat 1:1 at " in screen and "upload 12 mission items and run" in screen
     assert "replace the vehicle's geofence" in screen and "Go ahead? [y/N]" in screen
-    assert "not confirmed: nothing was sent to the vehicle" in screen
+    assert "not confirmed: nothing was uploaded or commanded" in screen
+    from dcs_gcs.link.connection import mavlink
     from dcs_gcs.link.tlog import read_tlog
 
-    sent = {m.get_type() for _, m in read_tlog(tmp_path / "no.tlog") if m.get_srcSystem() != 1}
-    assert "MISSION_COUNT" not in sent and "COMMAND_LONG" not in sent
+    sent = [m for _, m in read_tlog(tmp_path / "no.tlog") if m.get_srcSystem() != 1]
+    assert "MISSION_COUNT" not in {m.get_type() for m in sent}
+    commands = {m.command for m in sent if m.get_type() == "COMMAND_LONG"}
+    assert commands <= {mavlink.MAV_CMD_REQUEST_MESSAGE}  # reading the flow clock only
 
 
 def test_reconstruct_errors_are_one_line(capsys, tmp_path, flown):

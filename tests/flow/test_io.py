@@ -34,7 +34,7 @@ def _assert_same_pod(a: POD, b: POD, k: int = 6):
 
 
 def test_builtin_names():
-    assert set(BUILTIN_FLOWS) == {"double-gyre", "multi-gyre"}
+    assert set(BUILTIN_FLOWS) == {"double-gyre", "multi-gyre", "quasi-periodic"}
     assert load_flow("double-gyre") == DoubleGyre()
     assert load_flow("multi-gyre") == MultiGyre()
     assert load_flow("double-gyre", A=0.2, nx=10).A == 0.2

@@ -30,6 +30,7 @@ import json
 import multiprocessing
 import os
 import random
+import re
 import shutil
 import sys
 import tempfile
@@ -330,12 +331,20 @@ def load_corpus(path: Path = CORPUS) -> list[dict[str, Any]]:
 
 
 # --------------------------------------------------------------------------- the worker
+#: A progress line of long work on a stderr that is not a terminal (``ProgressBar(lines=True)``).
+PROGRESS_LINE = re.compile(r"^\[\d+/\d+\] .* \([\d.]+ s\)$")
+
+
 def _judge(code: int, err: str, command: str) -> str:
     lines = [line for line in err.splitlines() if line.strip()]
     prefix = f"dcs-gcs {command}: "
     warnings = [line for line in lines if line.startswith(prefix + "warning: ")]
     errors = [line for line in lines if line.startswith(prefix + "error: ")]
-    other = [line for line in lines if line not in warnings and line not in errors]
+    other = [
+        line
+        for line in lines
+        if line not in warnings and line not in errors and not PROGRESS_LINE.match(line)
+    ]
     if code == 0:
         return "noisy" if other or errors else "ok"
     if code in (2, 3, 4) and len(errors) == 1 and not other:
