@@ -392,6 +392,31 @@ class MissionSpec:
             raise SpecError(f"{path}: not valid TOML (nested too deeply)") from None
         return cls.from_dict(data, where=str(path))
 
+    @classmethod
+    def for_source(cls, text: str | Path) -> MissionSpec:
+        """The spec a command line's ``SPEC.toml`` or ``FLOW`` names: for a flow
+        (:func:`names_flow`) the defaults with that flow source, else the spec file read by
+        :meth:`load`, its relative flow path taken beside the spec when it is not found from
+        the working directory."""
+        from dcs_gcs.flow.io import BUILTIN_FLOWS
+
+        if names_flow(text):
+            spec = cls()
+            spec.flow.source = str(text)
+            return spec
+        path = Path(text)
+        spec = cls.load(path)
+        source = Path(spec.flow.source)
+        beside = path.parent / source
+        if (
+            spec.flow.source not in BUILTIN_FLOWS
+            and not source.is_absolute()
+            and not source.exists()
+            and beside.exists()
+        ):
+            spec.flow.source = str(beside)
+        return spec
+
     def save(self, path: str | Path) -> None:
         Path(path).write_text(tomli_w.dumps(self.to_dict()), encoding="utf-8")
 
@@ -434,6 +459,24 @@ class MissionSpec:
                 f"{where}: flow.{sorted(options)[0]} applies to flow files only (source is "
                 f"{self.flow.source!r})"
             )
+
+
+def names_flow(text: str | Path) -> bool:
+    """Whether a command line's ``SPEC.toml`` or ``FLOW`` names a flow: a built-in name, a
+    ``.npz`` / NetCDF file, a glob of files, or a path that does not exist and does not end
+    in ``.toml`` (the flow loader then says what is wrong with it); anything else is a
+    spec."""
+    from dcs_gcs.flow.io import BUILTIN_FLOWS, NETCDF_SUFFIXES
+
+    text = str(text)
+    path = Path(text)
+    suffix = path.suffix.lower()
+    return (
+        text in BUILTIN_FLOWS
+        or suffix in (".npz", *NETCDF_SUFFIXES)
+        or (any(c in text for c in "*?[") and not path.exists())
+        or (suffix != ".toml" and not path.exists())
+    )
 
 
 #: The rules of the geo frame's fields (:class:`~dcs_gcs.geo.GeoFrame` checks lat/lon itself).

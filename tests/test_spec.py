@@ -293,3 +293,30 @@ def test_a_spec_file_larger_than_a_megabyte_is_refused(tmp_path):
     path.write_text("# " + "x" * spec_module.MAX_FILE_BYTES)
     with pytest.raises(SpecError, match="larger than 1024 KiB"):
         MissionSpec.load(path)
+
+
+def test_a_command_line_names_a_spec_or_a_flow(tmp_path, monkeypatch):
+    """``SPEC.toml|FLOW``: built-in names, flow files and globs are flows (with the
+    defaults); a .toml or any other existing file is a spec; a missing name that is not a
+    .toml is a flow, so the flow loader says what is wrong with it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mission").write_text("[planner]\nm = 4\n")  # a spec without the suffix
+    for text in ("double-gyre", "ocean.nc", "f.NPZ", "hycom_*.nc", "nothere"):
+        assert spec_module.names_flow(text), text
+        spec = MissionSpec.for_source(text)
+        assert spec.flow.source == text and spec.planner.m == MissionSpec().planner.m
+    for text in ("nothere.toml", "mission"):
+        assert not spec_module.names_flow(text), text
+    assert MissionSpec.for_source("mission").planner.m == 4
+    with pytest.raises(SpecError, match=r"nothere\.toml: no such file"):
+        MissionSpec.for_source("nothere.toml")
+
+
+def test_a_spec_s_relative_flow_file_is_found_beside_it(tmp_path, monkeypatch):
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "flow.npz").write_bytes(b"")
+    (tmp_path / "data" / "m.toml").write_text('[flow]\nsource = "flow.npz"\n')
+    monkeypatch.chdir(tmp_path)
+    assert MissionSpec.for_source("data/m.toml").flow.source == "data/flow.npz"
+    (tmp_path / "flow.npz").write_bytes(b"")  # one in the working directory comes first
+    assert MissionSpec.for_source("data/m.toml").flow.source == "flow.npz"
