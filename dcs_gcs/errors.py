@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import reprlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -63,3 +65,22 @@ def make_directory(path: str | Path) -> Path:
     except OSError as exc:
         raise DcsError(f"{path}: cannot create the output directory ({exc.strerror})") from None
     return path
+
+
+@contextlib.contextmanager
+def output_directory(path: str | Path) -> Iterator[Path]:
+    """:func:`make_directory` for the block's output: should the block fail (an error, an
+    interrupt), the directories it created are removed again if they are still empty, so
+    that a failed command leaves no empty folder behind (one it wrote into is kept)."""
+    path = Path(path)
+    created = [p for p in (path, *path.parents) if not p.exists()]  # the deepest first
+    out = make_directory(path)
+    try:
+        yield out
+    except BaseException:
+        for folder in created:
+            try:
+                folder.rmdir()  # only an empty one
+            except OSError:
+                break
+        raise

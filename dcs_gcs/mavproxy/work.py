@@ -121,7 +121,6 @@ def reconstruct(
     from dcs_gcs.analysis import noise_sigma, screen_samples
     from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
-    out = make_directory(outdir)
     ref = reference_for(spec, cache, progress)
     if window is None:
         window = (float(samples.t.min()), float(samples.t.max()))
@@ -136,6 +135,7 @@ def reconstruct(
     estimate = ref.estimate(s, sigma)
     rep = estimate.report(ref.snapshots)
     report(progress, 4, 5, "writing figures")
+    out = make_directory(outdir)  # only now: a reconstruction that fails leaves no folder
     files = {name: str(out / fname) for name, fname in OUTPUT_FILES.items()}
     middle = float(np.mean(estimate.t_span))
     trk = (track.t, track.x, track.y)
