@@ -613,7 +613,8 @@ def review_flight(
 def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[list[str], dict]:
     """``waypoints.png``, ``trajectory.png`` and ``reconstruction.png`` (the field from the
     planned path's samples) of ``plan`` in ``outdir``; returns their paths and the path's
-    reconstruction (``error``, ``floor``, ``ratio``, ``noise``)."""
+    reconstruction (``error``, ``floor``, ``ratio``, ``predicted``, ``window``, ``noise``,
+    ``text``: its account in words, ``warnings``)."""
     from dcs_gcs.viz.reconstruction import reconstruction_figure
     from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
 
@@ -630,7 +631,16 @@ def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[
         )
     except OSError as exc:
         raise DcsError(f"{out}: cannot write a figure ({exc.strerror})") from None
-    recon = {"error": rep.error, "floor": rep.floor, "ratio": rep.ratio, "noise": path.sigma}
+    recon = {
+        "error": rep.error,
+        "floor": rep.floor,
+        "ratio": rep.ratio,
+        "predicted": rep.predicted,
+        "window": rep.window,
+        "noise": path.sigma,
+        "text": rep.describe(),
+        "warnings": [w.to_dict() for w in rep.warnings],
+    }
     return [str(p) for p in paths], recon
 
 

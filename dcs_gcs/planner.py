@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from dcs_gcs.analysis import Reference, reference_flow
-from dcs_gcs.errors import InfeasibleError
+from dcs_gcs.errors import InfeasibleError, SpecError
 from dcs_gcs.flow import FlowField, GriddedFlow
 from dcs_gcs.flow.clock import FlowClock
 from dcs_gcs.flow.defaults import fit_to_flow
@@ -351,8 +351,8 @@ def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:
     )
     for name in ("start", "goal"):
         x, y = getattr(spec.trajectory, name)
-        if not b.contains(x, y):
-            raise InfeasibleError(
+        if not b.contains(x, y):  # a value the flow rules out: bad input (exit code 2)
+            raise SpecError(
                 f"trajectory.{name} ({x:g}, {y:g}) is outside the domain "
                 f"[{b.xmin:g}, {b.xmax:g}] x [{b.ymin:g}, {b.ymax:g}]"
             )

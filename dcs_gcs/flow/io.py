@@ -99,12 +99,45 @@ def _guard(where, loader, *args, **kwargs):
         raise FlowDataError(f"{where}: {exc}") from None
 
 
+#: The first bytes of a zip archive (a ``.npz`` is one): a file, or an empty archive.
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def _check_zip(path: Path) -> None:
+    """Raise :class:`FlowDataError` when ``path`` is not a zip archive, saying what it looks
+    like (``np.load`` would take it for a pickle and talk of ``allow_pickle``)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(512)
+    except OSError as exc:
+        raise FlowDataError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if head.startswith(ZIP_MAGIC):
+        return
+    if not head:
+        what = "it is empty"
+    elif head.startswith(b"\x93NUMPY"):
+        what = "it is a single .npy array (save the arrays with numpy.savez)"
+    elif head.startswith(b"\x89HDF") or head.startswith(b"CDF"):
+        what = "it is a NetCDF / HDF5 file (name it .nc)"
+    else:
+        try:
+            head.decode("utf-8")
+            text = True
+        except UnicodeDecodeError as exc:  # text cut in the middle of a character is text
+            text = exc.start >= len(head) - 3 and b"\x00" not in head
+        what = "it is text" if text else f"it starts with the bytes {head[:8]!r}"
+    raise FlowDataError(
+        f"{path}: not a .npz file (a zip of arrays x, y, t, u, v written by numpy.savez): {what}"
+    )
+
+
 def load_npz(path: str | Path) -> GriddedFlow:
     """A flow from ``.npz``: 1-D ``x``, ``y``, ``t`` and ``u``, ``v`` shaped (t, y, x).
 
     An optional scalar ``period`` marks the flow as periodic.
     """
     path = Path(path)
+    _check_zip(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}

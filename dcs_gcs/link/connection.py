@@ -179,13 +179,15 @@ def mavlink2_connection(
     """A pymavlink link (``mavutil.mavfile``) that speaks MAVLink 2 with the ``common``
     dialect whatever pymavlink's process-wide dialect is: its encoder/decoder is its own,
     so neither the ``MAVLINK20`` environment variable nor ``mavutil.set_dialect`` is touched.
-    Raises OSError or ValueError when the link cannot be opened."""
+    A ``tcp`` link connects once (pymavlink's retries print ``... sleeping`` on stdout and
+    wait a second each). Raises OSError or ValueError when the link cannot be opened."""
     m = mavutil.mavlink_connection(
         url.pymavlink(),
         baud=url.baud,
         source_system=source_system,
         source_component=source_component,
         autoreconnect=False,
+        retries=0,
     )
     m.mav = _StrictSigning(m, srcSystem=source_system, srcComponent=source_component)
     m.mav.robust_parsing = True
