@@ -342,7 +342,8 @@ def _check_record(spec: MissionSpec, flow: FlowField, candidates) -> None:
 
 
 def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:
-    """Start and goal inside the domain and outside keep-out areas (named errors)."""
+    """Start and goal inside the domain (else bad input, :class:`SpecError`) and outside
+    keep-out areas (else :class:`InfeasibleError`)."""
     from dcs_gcs.trajectory import clearance
 
     b = flow.bounds
