@@ -13,7 +13,14 @@ import importlib
 import sys
 
 from dcs_gcs import __version__, interrupt
-from dcs_gcs.cli.common import OneLineParser
+from dcs_gcs.cli.common import (
+    OneLineParser,
+    UsageFailure,
+    blas_threads,
+    comma_boxes,
+    emit_error,
+    json_requested,
+)
 from dcs_gcs.errors import DcsError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -38,25 +45,41 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; bad input is one line on stderr and a non-zero exit code."""
+    """Run the CLI; bad input is one line on stderr and a non-zero exit code (with
+    ``--json``, also one object ``{"error": ..., "exit": N}`` on stdout). The command runs
+    with one BLAS thread (:func:`~dcs_gcs.cli.common.blas_threads`)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    as_json = json_requested(argv)
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # a bad argument (one line, 2), or --help / --version (0)
+        args = parser.parse_args(comma_boxes(argv))
+    except UsageFailure as exc:  # a bad argument: one line, exit code 2
+        if as_json:
+            emit_error(exc.message, exc.code)
+        return exc.code
+    except SystemExit as exc:  # --help / --version (0)
         return exc.code if isinstance(exc.code, int) else 2
     try:
-        return int(args.func(args) or 0)
+        with blas_threads():
+            return int(args.func(args) or 0)
     except DcsError as exc:
-        print(f"dcs-gcs {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return _failed(args, str(exc), exc.exit_code, as_json)
     except KeyboardInterrupt:
-        print(f"dcs-gcs {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return _failed(args, "interrupted", 130, as_json)
     except Exception:
         if interrupt.requested():  # a native library turned the interrupt into its own error
-            print(f"dcs-gcs {args.command}: interrupted", file=sys.stderr)
-            return 130
+            return _failed(args, "interrupted", 130, as_json)
         raise
+
+
+def _failed(args: argparse.Namespace, message: str, code: int, as_json: bool) -> int:
+    if code == 130:
+        print(f"dcs-gcs {args.command}: {message}", file=sys.stderr)
+    else:
+        print(f"dcs-gcs {args.command}: error: {message}", file=sys.stderr)
+    if as_json:
+        emit_error(message, code)
+    return code
 
 
 if __name__ == "__main__":

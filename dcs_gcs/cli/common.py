@@ -9,14 +9,18 @@ of the spec key the option sets), so a bad number is one line naming the option
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
+import os
 import sys
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from dcs_gcs import jsonfile
+from dcs_gcs.errors import DcsError
+from dcs_gcs.flow.options import AXES, DEPTH_METHODS, LOADS, STAGGERS
 from dcs_gcs.spec import MAX_MAGNITUDE, MissionSpec, read_typed, type_problem
 
 #: What FLOW may be, for every command's help.
@@ -48,31 +52,59 @@ def add_flow_options(parser: argparse.ArgumentParser) -> None:
         "--depth",
         type=spec_value("flow", "depth"),
         metavar="M",
-        help="metres below the surface (surface)",
+        help="metres below the surface (default: the surface level)",
     )
     g.add_argument(
-        "--depth-method", choices=("nearest", "interpolate"), help="level at --depth (nearest)"
+        "--depth-method",
+        choices=DEPTH_METHODS,
+        help="the level at --depth (default: nearest)",
     )
-    g.add_argument("--time", nargs=2, metavar=("START", "END"), help="UTC window, ISO 8601")
     g.add_argument(
-        "--bbox", type=FINITE, nargs=4, metavar=("LON0", "LON1", "LAT0", "LAT1"), help="region"
+        "--time",
+        nargs=2,
+        metavar=("START", "END"),
+        help="UTC window, ISO 8601 (default: the whole record)",
+    )
+    g.add_argument(
+        "--bbox",
+        type=FINITE,
+        nargs=4,
+        metavar=("LON0", "LON1", "LAT0", "LAT1"),
+        help="region (default: the whole grid)",
     )
     for kind, example in (("length", "km"), ("time", "hours"), ("velocity", "cm/s")):
         g.add_argument(
-            f"--{kind}-units", metavar="UNITS", help=f"{kind} units the file lacks (e.g. {example})"
+            f"--{kind}-units",
+            metavar="UNITS",
+            help=f"{kind} units the file lacks (e.g. {example}; default: the file's)",
         )
-    g.add_argument("--velocity", nargs=2, metavar=("U", "V"), help="velocity variable names")
     g.add_argument(
-        "--velocity-axes", choices=("east-north", "grid"), help="what the velocities point along"
+        "--velocity",
+        nargs=2,
+        metavar=("U", "V"),
+        help="velocity variable names (default: found by standard_name, else u and v)",
     )
-    g.add_argument("--stagger", choices=("none", "c"), help="force or forbid C-grid averaging")
+    g.add_argument(
+        "--velocity-axes",
+        choices=AXES,
+        help="what the velocities point along (default: auto, from the file)",
+    )
+    g.add_argument(
+        "--stagger",
+        choices=STAGGERS,
+        help="force (c) or forbid (none) C-grid averaging (default: auto, from the file)",
+    )
     g.add_argument(
         "--resolution",
         type=spec_value("flow", "resolution"),
         metavar="M",
-        help="regridded cell size (data's)",
+        help="regridded cell size in metres (default: 0, the data's own)",
     )
-    g.add_argument("--load", choices=("auto", "eager", "lazy"), help="lazy: dask, out of core")
+    g.add_argument(
+        "--load",
+        choices=LOADS,
+        help="lazy: dask, out of core (default: auto, lazy for a large file)",
+    )
 
 
 def flow_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -91,15 +123,22 @@ def flow_summary(flow) -> list[str]:
     return [f"  {line}" for line in (describe() if describe else [])]
 
 
-def add_flow_argument(parser: argparse.ArgumentParser, positional: bool = True) -> None:
-    """FLOW: ``double-gyre`` (default), ``multi-gyre``, ``quasi-periodic`` or a file."""
-    help_text = f"{FLOW_HELP} (default: double-gyre)"
-    if positional:
-        parser.add_argument(
-            "flow", nargs="?", default="double-gyre", metavar="FLOW", help=help_text
-        )
-    else:
-        parser.add_argument("--flow", default="double-gyre", metavar="FLOW", help=help_text)
+def add_flow_argument(parser: argparse.ArgumentParser) -> None:
+    """``--flow FLOW`` (default ``double-gyre``), the form every command takes; FLOW given
+    positionally is accepted too (the older form of ``modes`` and ``waypoints``).
+    :func:`flow_argument` reads the two."""
+    parser.add_argument(
+        "--flow", dest="flow_option", metavar="FLOW", help=f"{FLOW_HELP} (default: double-gyre)"
+    )
+    parser.add_argument("flow", nargs="?", metavar="FLOW", help="the same as --flow FLOW")
+
+
+def flow_argument(args: argparse.Namespace, default: str | None = "double-gyre") -> str | None:
+    """The FLOW of :func:`add_flow_argument`'s two forms (one line when both are given)."""
+    given = [v for v in (args.flow, args.flow_option) if v is not None]
+    if len(given) > 1:
+        raise DcsError(f"FLOW given twice ({given[0]!r} and --flow {given[1]!r}): give it once")
+    return given[0] if given else default
 
 
 def _bounds(low: float | None, high: float | None, above: bool) -> str:
@@ -183,12 +222,105 @@ def spec_value(section: str, key: str) -> Callable[[str], Any]:
     return parse
 
 
+class UsageFailure(SystemExit):
+    """A bad command line: exit code 2, and the one-line ``message`` (for ``--json``)."""
+
+    def __init__(self, message: str):
+        super().__init__(2)
+        self.message = message
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (``dcs-gcs plan: error:
-    argument -m: ...``, and where to find the usage) with exit code 2."""
+    argument -m: ...``, and where to find the usage) with exit code 2
+    (:class:`UsageFailure`, a ``SystemExit``)."""
 
     def error(self, message: str) -> typing.NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        raise UsageFailure(message)
+
+
+#: The options whose value is a rectangle (four numbers; ``A,B,C,D`` is read as ``A B C D``).
+BOX_OPTIONS = ("--keep-out",)
+
+
+def comma_boxes(argv: list[str]) -> list[str]:
+    """``argv`` with ``--keep-out A,B,C,D`` (and ``--keep-out=A,B,C,D``) written as
+    ``--keep-out A B C D``, the documented form (the comma form is ``waypoints``'s older
+    one, still accepted)."""
+    out: list[str] = []
+    tokens = iter(argv)
+    for token in tokens:
+        if token == "--":
+            out += [token, *tokens]
+            break
+        option, eq, value = token.partition("=")
+        if option in BOX_OPTIONS and not eq:
+            value = next(tokens, None)
+            if value is None:
+                out.append(token)
+                break
+        if option in BOX_OPTIONS and "," in value:
+            out += [option, *value.split(",")]
+        elif option in BOX_OPTIONS and not eq:
+            out += [token, value]
+        else:
+            out.append(token)
+    return out
+
+
+def add_keep_out_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--keep-out XMIN XMAX YMIN YMAX``, repeatable (a list of 4-lists, or None)."""
+    parser.add_argument(
+        "--keep-out",
+        type=FINITE,
+        nargs=4,
+        action="append",
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help=f"{help_text}; repeatable, XMIN,XMAX,YMIN,YMAX is read the same",
+    )
+
+
+def _link_value(parse: Callable[[str], Any], name: str) -> Callable[[str], str]:
+    """An option type that checks the text with ``parse`` (a link parser, imported when
+    the option is given) and keeps it: a bad value is a bad argument (exit code 2)."""
+
+    def check(text: str) -> str:
+        try:
+            parse(text)
+        except DcsError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+
+    check.__name__ = name
+    return check
+
+
+def _url(text: str) -> Any:
+    from dcs_gcs.link.connection import ConnectionUrl
+
+    return ConnectionUrl.parse(text)
+
+
+def _target(text: str) -> Any:
+    from dcs_gcs.link.connection import parse_target
+
+    return parse_target(text)
+
+
+def _signing_key(text: str) -> Any:
+    from dcs_gcs.link.connection import parse_signing_key
+
+    return parse_signing_key(text)
+
+
+CONNECTION_URL = _link_value(_url, "URL")
+TARGET = _link_value(_target, "target")
+SIGNING_KEY = _link_value(_signing_key, "signing key")
+
+
+def add_signing_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--signing-key", type=SIGNING_KEY, metavar="HEX", help=help_text)
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
@@ -196,23 +328,66 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect",
         required=True,
+        type=CONNECTION_URL,
         metavar="URL",
         help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:BAUD] "
-        "(MAVSDK's udpin://HOST:PORT forms too)",
+        "(MAVSDK's udpin://HOST:PORT forms too; required)",
     )
     parser.add_argument(
-        "--target", default="1:1", metavar="SYS[:COMP]", help="the vehicle (default 1:1)"
+        "--target",
+        type=TARGET,
+        default="1:1",
+        metavar="SYS[:COMP]",
+        help="the vehicle (default: 1:1)",
     )
-    parser.add_argument("--signing-key", metavar="HEX", help="MAVLink 2 signing key, 64 hex")
+    add_signing_argument(parser, "MAVLink 2 signing key, 64 hex digits (default: unsigned)")
     parser.add_argument(
-        "--baud", type=integer(50, 10_000_000), help="serial baud rate (default 57600)"
+        "--baud",
+        type=integer(50, 10_000_000),
+        help="serial baud rate (default: the URL's, else 57600)",
     )
     parser.add_argument(
         "--timeout",
         type=number(0, MAX_TIMEOUT, above=True),
         default=5.0,
-        help=f"seconds to wait for the vehicle (5; at most {MAX_TIMEOUT:g})",
+        help=f"seconds to wait for the vehicle (default: 5; at most {MAX_TIMEOUT:g})",
     )
+
+
+def json_requested(argv: list[str]) -> bool:
+    """Whether ``--json`` is among the options of ``argv`` (before a ``--``)."""
+    for token in argv:
+        if token == "--":
+            return False
+        if token == "--json":
+            return True
+    return False
+
+
+def emit_error(message: str, code: int) -> None:
+    """A failure as ``--json`` reports it: one object ``{"error": ..., "exit": N}`` on
+    stdout (the one line on stderr is written too, by the caller)."""
+    sys.stdout.write(jsonfile.dumps({"error": message, "exit": code}) + "\n")
+    sys.stdout.flush()
+
+
+@contextlib.contextmanager
+def blas_threads() -> Iterator[None]:
+    """One BLAS / OpenMP thread within the block: for the libraries loaded now
+    (threadpoolctl), those loaded later and the child processes started (the environment),
+    unless the user set a thread count in the environment (``OMP_NUM_THREADS``,
+    ``OPENBLAS_NUM_THREADS`` or ``MKL_NUM_THREADS``), which is then left as it is. On a few
+    busy cores a BLAS thread pool is several times slower than one thread (the randomised
+    POD of the double gyre: see ``bench/bench_cli.py``)."""
+    from threadpoolctl import threadpool_limits
+
+    from dcs_gcs.planner_process import THREAD_VARS, single_threaded_children
+
+    if any(os.environ.get(var) for var in THREAD_VARS):
+        yield
+        return
+    with single_threaded_children(), threadpool_limits(limits=1):
+        yield
 
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:

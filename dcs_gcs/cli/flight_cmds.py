@@ -32,19 +32,21 @@ from dcs_gcs import interrupt
 from dcs_gcs.cli.common import (
     add_json_flag,
     add_link_arguments,
+    add_signing_argument,
     emit,
     integer,
     number,
     spec_value,
     verification,
 )
-from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.errors import DcsError, output_directory
 from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import MAX_MAGNITUDE
 from sitl.options import SENSOR_NOISE
 
-MODE_HELP = "mission: upload and run it (default); offboard: stream the trajectory as setpoints"
-VIA_HELP = "pymavlink (default) or MAVSDK 4 (no signing)"
+MODE_HELP = "mission: upload and run it; offboard: stream the trajectory as setpoints (default: "
+MODE_HELP += "mission)"
+VIA_HELP = "pymavlink or MAVSDK 4 (no signing) (default: pymavlink)"
 DEMO_SPEEDUP = 20.0
 #: What ``fly`` does when the start is off the plan's flow time.
 OFF_SCHEDULE = ("ask", "refuse", "wait", "retime", "go")
@@ -64,7 +66,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_link_arguments(f)
     f.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
     f.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
-    f.add_argument("--log", metavar="FILE", help="the .tlog to write (default: DIR/flight.tlog)")
+    f.add_argument(
+        "--log", metavar="FILE", help="the .tlog to write (default: the plan's DIR/flight.tlog)"
+    )
     f.add_argument("--no-log", action="store_true", help="record nothing")
     f.add_argument("--no-arm", action="store_true", help="do not arm the vehicle")
     f.add_argument(
@@ -86,25 +90,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "mission.start_tolerance: ask (on a terminal; else refuse, exit 4), refuse, wait "
         "(an early start on a running clock: count down to the scheduled start), retime "
         "(re-solve the plan for the flow time at the start, upload, go) or go (fly off "
-        "schedule, flagged)",
+        "schedule, flagged) (default: ask)",
     )
     f.add_argument(
         "--start-tolerance",
         type=spec_value("mission", "start_tolerance"),
         metavar="S",
-        help="seconds the start may be off the plan's t0 (default mission.start_tolerance)",
+        help="seconds the start may be off the plan's t0 (default: the plan's "
+        "mission.start_tolerance, 5 unless its spec says)",
     )
     f.add_argument(
         "--rate",
         type=number(0, 1000, above=True),
         default=20.0,
-        help="offboard setpoints per vehicle second (20; at most 1000)",
+        help="offboard setpoints per vehicle second (default: 20; at most 1000)",
     )
     f.add_argument(
         "--attempts",
         type=integer(1, 100),
         default=3,
-        help="upload attempts after transient failures (3)",
+        help="upload attempts after transient failures (default: 3)",
     )
     add_json_flag(f)
     f.set_defaults(func=cmd_fly)
@@ -122,9 +127,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the flown plan (default: the re-timed plan the log's LOG.json names)",
     )
     r.add_argument(
-        "-o", "--output", metavar="DIR", help="figure directory (default: the log's directory)"
+        "-o",
+        "--output",
+        metavar="DIR",
+        help="figure directory (default: LOG's folder/LOG-reconstruction, beside the log: a "
+        "plan's own reconstruction.png is never replaced)",
     )
-    r.add_argument("--no-figures", action="store_true", help="write no figures")
+    r.add_argument(
+        "--no-figures", action="store_true", help="write no figures (default: three PNG)"
+    )
     r.add_argument(
         "--t0",
         type=spec_value("trajectory", "t0"),
@@ -153,12 +164,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "process, fly the plan at a speed-up, log it, reconstruct the flow and write the "
         "figures.",
     )
-    d.add_argument("-o", "--output", default="demo-out", metavar="DIR", help="output (demo-out)")
+    d.add_argument(
+        "-o", "--output", default="demo-out", metavar="DIR", help="output (default: demo-out)"
+    )
     d.add_argument(
         "--speedup",
         type=number(0, 1000, above=True),
         default=DEMO_SPEEDUP,
-        help="SITL speed-up (20; at most 1000)",
+        help="SITL speed-up asked for (default: 20; at most 1000); the one achieved is printed",
     )
     d.add_argument("--mode", choices=("mission", "offboard"), default="mission", help=MODE_HELP)
     d.add_argument("--via", choices=("pymavlink", "mavsdk"), default="pymavlink", help=VIA_HELP)
@@ -167,17 +180,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="SPEC.toml",
         help="mission spec (default: the built-in defaults, double gyre, m = 5)",
     )
-    d.add_argument("--plan", metavar="DIR/plan.json", help="fly this plan instead of planning one")
     d.add_argument(
-        "--signing-key",
-        metavar="HEX",
-        help="sign the link (MAVLink 2, 64 hex digits): the SITL and the ground station",
+        "--plan",
+        metavar="DIR/plan.json",
+        help="fly this plan instead of planning one (default: plan one)",
+    )
+    add_signing_argument(
+        d,
+        "sign the link (MAVLink 2, 64 hex digits): the SITL and the ground station (default: "
+        "unsigned)",
     )
     d.add_argument(
         "--noise",
         type=number(0, 10),
         default=SENSOR_NOISE,
-        help="flow-sensor noise as a fraction of the flow's RMS speed (0.01)",
+        help=f"flow-sensor noise as a fraction of the flow's RMS speed (default: {SENSOR_NOISE:g})",
     )
     add_json_flag(d)
     d.set_defaults(func=cmd_demo)
@@ -447,20 +464,26 @@ def cmd_reconstruct(args: argparse.Namespace) -> int:
 
     origin = _time_origin(args.time_origin)
     plan, note = _reviewed_plan(args.log, args.plan)
-    outdir = Path(args.output) if args.output else Path(args.log).parent
     flight = read_flight(args.log, plan, t0=args.t0, time_origin=origin)
-    with ProgressBar() as bar:
+    figures = contextlib.nullcontext(None)
+    if not args.no_figures:
+        figures = output_directory(args.output or reconstruction_folder(args.log))
+    with figures as outdir, ProgressBar() as bar:
         review = review_flight(
-            plan,
-            flight,
-            outdir=None if args.no_figures else outdir,
-            progress=bar,
-            keep_outside_record=args.keep_outside_record,
+            plan, flight, outdir=outdir, progress=bar, keep_outside_record=args.keep_outside_record
         )
     _warn_json(args, review.warnings)
     data = {**review.to_dict(), "clock": flight.mapping, "plan_t0": plan.window[0]}
     emit(args, data, _review_text(review, flight, plan, note))
     return 0
+
+
+def reconstruction_folder(log: str | Path) -> Path:
+    """Where ``reconstruct`` writes its figures by default: ``LOG-reconstruction`` beside
+    the log (``out/flight.tlog`` -> ``out/flight-reconstruction/``), so that they replace
+    neither a plan's own ``reconstruction.png`` nor another flight's."""
+    log = Path(log)
+    return log.parent / f"{log.stem}-reconstruction"
 
 
 def _warn_json(args: argparse.Namespace, warnings: list[Any]) -> None:
@@ -528,15 +551,7 @@ def _stage(n: int, total: int, text: str) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from dcs_gcs.analysis import reference_flow, review_flight
-    from dcs_gcs.cli.mission_cmds import load_plan
-    from dcs_gcs.link.flight_log import read_flight
-    from dcs_gcs.link.fly import fly
-    from dcs_gcs.mission.sitl import sitl_arguments
-    from dcs_gcs.spec import MissionSpec
-    from sitl.launcher import SitlProcess
-    from sitl.vehicle import SitlError
-
+    key = None
     if args.signing_key:
         from dcs_gcs.link.connection import parse_signing_key
         from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
@@ -546,7 +561,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise MavsdkUnsupported(
                 "MAVSDK 4 has no MAVLink 2 signing: use --via pymavlink with --signing-key"
             )
-    out = make_directory(args.output)
+    with output_directory(args.output) as out:
+        return _demo(args, out, key)
+
+
+def _demo(args: argparse.Namespace, out: Path, key: str | None) -> int:
+    from dcs_gcs.analysis import reference_flow, review_flight
+    from dcs_gcs.cli.mission_cmds import load_plan
+    from dcs_gcs.link.flight_log import read_flight
+    from dcs_gcs.link.fly import fly
+    from dcs_gcs.mission.sitl import sitl_arguments
+    from dcs_gcs.spec import MissionSpec
+    from sitl.launcher import SitlProcess
+    from sitl.vehicle import SitlError
+
     started = time.perf_counter()
     total = 4
     children: list[SitlProcess] = []
@@ -573,7 +601,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sitl_args, params = sitl_arguments(
             plan.spec, plan, speedup=args.speedup, noise=args.noise, flow=flow
         )
-        if args.signing_key:
+        if key:
             sitl_args += ["--signing-key", key]
         sitl = SitlProcess(["--connect", "udpin:127.0.0.1:0", *sitl_args])  # it picks a port
         children.append(sitl)
@@ -587,7 +615,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             _stage(
                 2,
                 total,
-                f"dcs-sitl started (pid {sitl.pid}, udp port {port}, x{args.speedup:g})",
+                f"dcs-sitl started (pid {sitl.pid}, udp port {port}, x{args.speedup:g} asked)",
             )
             _stage(3, total, f"flying {args.mode} via {args.via}")
             with ProgressBar() as bar:
@@ -617,6 +645,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             "pid": sitl.pid,
             "address": sitl.info.get("local"),
             "speedup": args.speedup,
+            "speedup_achieved": flight.speedup,
             "params": params,
             "signed": bool(args.signing_key),
         },
@@ -627,6 +656,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _warn_json(args, review.warnings)
     emit(args, summary, _demo_text(plan, flight, review, summary))
     return 0
+
+
+#: An achieved speed-up below this fraction of the one asked for is said as a warning.
+SLOW_SITL = 0.8
+
+
+def speedup_text(achieved: float | None, asked: float) -> str:
+    """``x19.8 (x20 asked)``: the vehicle clock's rate against the wall clock the flight
+    measured, beside the SITL's ``--speedup``; and why when it fell short (a busy machine:
+    the flight's times are then vehicle times, its wall time longer)."""
+    if achieved is None or not math.isfinite(achieved):
+        return f"x{asked:g} asked, achieved not measured"
+    text = f"x{achieved:.3g} achieved of x{asked:g} asked"
+    if achieved < SLOW_SITL * asked:
+        text += ": the SITL could not keep up (a busy machine)"
+    return text
 
 
 def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
@@ -647,8 +692,8 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
     if flight.start_time is not None and flight.end_time is not None:
         span = f"{flight.end_time - flight.start_time:.1f} s of vehicle time "
     lines.append(
-        f"flight ({flight.mode}, SITL x{s['sitl']['speedup']:g}): {span}in "
-        f"{flight.seconds:.1f} s, {review.samples} flow samples"
+        f"flight ({flight.mode}, SITL {speedup_text(flight.speedup, s['sitl']['speedup'])}): "
+        f"{span}in {flight.seconds:.1f} s, {review.samples} flow samples"
     )
     if review.offset_mean is not None:
         lines.append(

@@ -34,13 +34,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Convert DIR/plan.json into mission items and write them to files.",
     )
     p.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
-    p.add_argument("--format", choices=("plan", "wpl", "both"), default="both")
-    p.add_argument("--no-fence", action="store_true", help="export no geofence")
+    p.add_argument(
+        "--format",
+        choices=("plan", "wpl", "both"),
+        default="both",
+        help="plan: QGroundControl's .plan (JSON, with the geofence); wpl: QGC WPL 110 "
+        ".waypoints (MAVProxy's wp load, Mission Planner; the fence as .fence.waypoints); "
+        "both (default: both)",
+    )
+    p.add_argument("--no-fence", action="store_true", help="export no geofence (default: do)")
     p.add_argument(
         "-o",
         "--output",
         metavar="OUT",
-        help="output path without extension, or a directory (default: DIR/mission)",
+        help="output path without extension, or a directory (default: the plan's DIR/mission)",
     )
     add_json_flag(p)
     p.set_defaults(func=cmd_export)
@@ -52,18 +59,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     u.add_argument("plan", metavar="DIR/plan.json", help="a plan file, or its directory")
     add_link_arguments(u)
-    u.add_argument("--tlog", metavar="FILE", help="record the link to a .tlog")
-    u.add_argument("--via", choices=sorted(UPLOADERS), default="pymavlink", help="upload backend")
+    u.add_argument(
+        "--tlog", metavar="FILE", help="record the link to a .tlog (default: record nothing)"
+    )
+    u.add_argument(
+        "--via",
+        choices=sorted(UPLOADERS),
+        default="pymavlink",
+        help="upload backend (default: pymavlink)",
+    )
     u.add_argument(
         "--attempts",
         type=integer(1, 100),
         default=3,
-        help="start a transfer again after a timeout or a vehicle cancel, up to N times (3)",
+        help="start a transfer again after a timeout or a vehicle cancel, up to N times "
+        "(default: 3)",
     )
     u.add_argument(
         "--no-fence",
         action="store_true",
-        help="upload no geofence (the mission is still checked against it)",
+        help="upload no geofence (the mission is still checked against it; default: upload it)",
     )
     add_json_flag(u)
     u.set_defaults(func=cmd_upload)

@@ -18,16 +18,17 @@ from dcs_gcs.cli.common import (
     FLOW_HELP,
     add_flow_options,
     add_json_flag,
+    add_keep_out_argument,
     emit,
     flow_options,
     flow_summary,
     integer,
     spec_value,
 )
-from dcs_gcs.errors import DcsError, make_directory
+from dcs_gcs.errors import DcsError, output_directory
 from dcs_gcs.interrupt import signals_interrupt
 from dcs_gcs.progress import ProgressBar
-from dcs_gcs.spec import METHODS
+from dcs_gcs.spec import METHODS, MissionSpec, names_flow
 
 #: The most waypoint sets per count and worker processes ``sweep`` takes.
 SWEEP_SETS = 1000
@@ -40,22 +41,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="select waypoints and optimise the trajectory through them (Algorithm 1)",
         description="Plan a sensing mission: POD, waypoints, orderings, optimal trajectory. "
         "Writes DIR/plan.json and the figures waypoints.png, trajectory.png and "
-        "reconstruction.png.",
+        "reconstruction.png. Every option left out takes the spec's value (SPEC.toml, or the "
+        "built-in defaults shown).",
     )
     _add_spec_arguments(p)
-    p.add_argument("-m", type=spec_value("planner", "m"), help="number of waypoints")
+    p.add_argument("-m", type=spec_value("planner", "m"), help=_spec_help("waypoints", "m"))
     p.add_argument(
         "--c2",
         type=spec_value("planner", "c2"),
-        help="random orderings tried (the paper's c2; 0: the search's only)",
+        help=_spec_help("random orderings tried (the paper's c2; 0: the search's only)", "c2"),
     )
-    p.add_argument("--ordering", choices=("search", "shuffle"), help="ordering strategy")
+    p.add_argument(
+        "--ordering",
+        choices=("search", "shuffle"),
+        help=_spec_help("ordering strategy", "ordering"),
+    )
     p.add_argument(
         "--candidates",
         type=spec_value("planner", "candidates"),
-        help="orderings of the search solved by the NLP",
+        help=_spec_help("orderings of the search solved by the NLP", "candidates"),
     )
-    p.add_argument("--no-figures", action="store_true", help="write plan.json only")
+    p.add_argument(
+        "--no-figures", action="store_true", help="write plan.json only (default: and figures)"
+    )
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     add_json_flag(p)
     p.set_defaults(func=cmd_plan)
@@ -71,113 +79,208 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "in DIR/sweep.partial.csv; the same command run again resumes from it. Writes "
         "DIR/sweep.csv, sweep.json and sweep.png.",
     )
-    _add_spec_arguments(s)
+    _add_spec_arguments(s, method_default="cs without a spec file")
     m_count = spec_value("planner", "m")
-    s.add_argument("--m-min", type=m_count, default=1, help="smallest waypoint count (1)")
-    s.add_argument("--m-max", type=m_count, default=10, help="largest waypoint count (10)")
+    s.add_argument("--m-min", type=m_count, default=1, help="smallest waypoint count (default: 1)")
+    s.add_argument("--m-max", type=m_count, default=10, help="largest waypoint count (default: 10)")
     s.add_argument(
-        "--sets", type=integer(1, SWEEP_SETS), default=10, help="waypoint sets per count (10)"
+        "--sets",
+        type=integer(1, SWEEP_SETS),
+        default=10,
+        help="waypoint sets per count (default: 10)",
     )
     s.add_argument(
         "--shuffles",
         type=spec_value("planner", "c2"),
         default=7,
-        help="random orderings per set (7)",
+        help="random orderings per set (default: 7)",
     )
     s.add_argument(
         "--jobs",
         type=integer(1, SWEEP_JOBS),
         default=os.cpu_count() or 1,
-        help="worker processes of the local dask cluster (all cores); 1: in this process",
+        help="worker processes of the local dask cluster; 1: in this process "
+        f"(default: the cores, {os.cpu_count() or 1})",
     )
     s.add_argument(
         "--scheduler",
         metavar="tcp://HOST:PORT",
         help="an existing dask scheduler to run on instead of a local cluster "
-        "(default: $DASK_SCHEDULER_ADDRESS when set)",
+        "(default: $DASK_SCHEDULER_ADDRESS when set, else a local cluster)",
     )
     s.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     add_json_flag(s)
     s.set_defaults(func=cmd_sweep)
 
 
-def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("spec", nargs="?", metavar="SPEC.toml", help="mission spec (default: defaults)")
-    p.add_argument("--flow", metavar="FLOW", help=FLOW_HELP)
-    add_flow_options(p)
-    p.add_argument("--method", choices=METHODS, help="waypoint method")
+def _spec_help(text: str, key: str, section: str = "planner", default: str | None = None) -> str:
+    """``text`` with where an option's default comes from: the spec's key, else the built-in
+    default (``default`` where the value is not the field's, e.g. fitted to the flow)."""
+    if default is None:
+        value = getattr(getattr(MissionSpec(), section), key)
+        if isinstance(value, list):
+            default = " ".join(f"{v:g}" for v in value)
+        elif isinstance(value, bool):
+            default = "yes" if value else "no"
+        elif isinstance(value, float | int):
+            default = f"{value:g}"
+        else:
+            default = str(value)
+    return f"{text} (default: the spec's {section}.{key}, else {default})".replace("%", "%%")
+
+
+#: What the flow-dependent defaults are (:func:`dcs_gcs.flow.defaults.fit_to_flow`).
+FITTED = "fitted to the flow: {analytic} on the analytic flows, {file}"
+
+
+def _add_spec_arguments(p: argparse.ArgumentParser, method_default: str | None = None) -> None:
     p.add_argument(
-        "--c1", type=spec_value("planner", "c1"), help="waypoint trials of the randomised methods"
+        "spec",
+        nargs="?",
+        metavar="SPEC.toml|FLOW",
+        help="a mission spec, or a FLOW to plan on with the defaults (the same as --flow "
+        "FLOW) (default: the built-in defaults)",
     )
     p.add_argument(
-        "--seed", type=spec_value("planner", "seed"), help="seed of trials, orderings and noise"
+        "--flow",
+        metavar="FLOW",
+        help=_spec_help(FLOW_HELP, "source", "flow") + "; it replaces the spec's",
+    )
+    add_flow_options(p)
+    method = _spec_help("waypoint method", "method")
+    if method_default:
+        method = method.replace(", else optimal)", f", else optimal; {method_default})")
+    p.add_argument("--method", choices=METHODS, help=method)
+    p.add_argument(
+        "--c1",
+        type=spec_value("planner", "c1"),
+        help=_spec_help("waypoint trials of the randomised methods", "c1"),
+    )
+    p.add_argument(
+        "--seed",
+        type=spec_value("planner", "seed"),
+        help=_spec_help("seed of trials, orderings and noise", "seed"),
     )
     p.add_argument(
         "--noise",
         type=spec_value("planner", "noise"),
-        help="measurement noise sigma (0: 1 %% for E)",
+        help=_spec_help("measurement noise sigma (0: 1 % of the RMS speed for E)", "noise"),
     )
     p.add_argument(
         "--period",
         type=spec_value("flow", "period"),
         metavar="P",
-        help="the flow's period where known (flow time): the temporal model uses its "
-        "harmonics instead of estimating frequencies",
+        help=_spec_help(
+            "the flow's period where known (flow time): the temporal model uses its "
+            "harmonics instead of estimating frequencies",
+            "period",
+            "flow",
+            "the flow's own where it has one (the analytic flows'), else estimated",
+        ),
     )
-    p.add_argument("--start", type=FINITE, nargs=2, metavar=("X", "Y"), help="start g1")
-    p.add_argument("--goal", type=FINITE, nargs=2, metavar=("X", "Y"), help="goal g2")
-    p.add_argument("--vmax", type=spec_value("trajectory", "v_max"), help="speed limit v_max")
-    p.add_argument("--speed-limit", choices=("relative", "ground"), help="what v_max bounds")
+    fitted = FITTED.format
+    for key, what in (("start", "start g1"), ("goal", "goal g2")):
+        p.add_argument(
+            f"--{key}",
+            type=FINITE,
+            nargs=2,
+            metavar=("X", "Y"),
+            help=_spec_help(
+                what,
+                key,
+                "trajectory",
+                fitted(
+                    analytic="(0.1, 0.1)" if key == "start" else "(1.9, 0.9)",
+                    file="on a flow file a water cell at the middle of the domain's "
+                    + ("first" if key == "start" else "last")
+                    + " short side",
+                ),
+            ),
+        )
+    p.add_argument(
+        "--vmax",
+        type=spec_value("trajectory", "v_max"),
+        help=_spec_help(
+            "speed limit v_max",
+            "v_max",
+            "trajectory",
+            fitted(analytic="0.7", file="2 m/s on a flow in metres"),
+        ),
+    )
+    p.add_argument(
+        "--speed-limit",
+        choices=("relative", "ground"),
+        help=_spec_help(
+            "what v_max bounds: the speed through the water or over ground",
+            "speed_limit",
+            "trajectory",
+        ),
+    )
     p.add_argument(
         "--a-max",
         type=spec_value("trajectory", "a_max"),
-        help="acceleration limit over ground a_max",
+        help=_spec_help(
+            "acceleration limit over ground a_max",
+            "a_max",
+            "trajectory",
+            fitted(analytic="2", file="0.5 m/s^2 on a flow in metres"),
+        ),
     )
     p.add_argument(
         "--rest-at-ends",
         action=argparse.BooleanOptionalAction,
-        help="start and end at rest (--no-rest-at-ends: free end velocities)",
+        help=_spec_help(
+            "start and end at rest (--no-rest-at-ends: free end velocities)",
+            "rest_at_ends",
+            "trajectory",
+        ),
     )
-    p.add_argument("--weights", type=FINITE, nargs=3, metavar=("A1", "A2", "A3"), help="J weights")
-    p.add_argument("--t0", type=spec_value("trajectory", "t0"), help="start time in the flow")
     p.add_argument(
-        "--nodes", type=spec_value("trajectory", "nodes"), help="node intervals per segment"
+        "--weights",
+        type=FINITE,
+        nargs=3,
+        metavar=("A1", "A2", "A3"),
+        help=_spec_help("J = A1 D + A2 E + A3 F", "weights", "trajectory"),
+    )
+    p.add_argument(
+        "--t0",
+        type=spec_value("trajectory", "t0"),
+        help=_spec_help("start time in the flow", "t0", "trajectory"),
+    )
+    p.add_argument(
+        "--nodes",
+        type=spec_value("trajectory", "nodes"),
+        help=_spec_help("node intervals per segment", "nodes", "trajectory"),
     )
     p.add_argument(
         "--max-seconds-per-order",
-        type=float,
+        type=spec_value("planner", "max_seconds_per_order"),
         metavar="S",
-        help="skip an ordering whose solves take longer (planner.max_seconds_per_order; 0: no cap)",
+        help=_spec_help(
+            "skip an ordering whose solves take longer (0: no cap)", "max_seconds_per_order"
+        ),
     )
     p.add_argument(
         "--max-iterations",
-        type=int,
+        type=spec_value("planner", "max_iterations"),
         metavar="N",
-        help="skip an ordering whose solves take more IPOPT iterations "
-        "(planner.max_iterations; 0: no cap)",
+        help=_spec_help(
+            "skip an ordering whose solves take more IPOPT iterations (0: no cap)",
+            "max_iterations",
+        ),
     )
-    p.add_argument(
-        "--keep-out",
-        type=FINITE,
-        nargs=4,
-        action="append",
-        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-        help="a keep-out rectangle (repeatable; adds to the spec's)",
+    add_keep_out_argument(
+        p, "a keep-out rectangle, added to the spec's planner.keep_out (default: the spec's only)"
     )
 
 
 def build_spec(args: argparse.Namespace):
-    """The spec file (or the defaults) with the command-line overrides applied."""
-    from dcs_gcs.flow import BUILTIN_FLOWS
-    from dcs_gcs.spec import MissionSpec
-
-    spec = MissionSpec.load(args.spec) if args.spec else MissionSpec()
+    """The spec file (or the defaults, or a FLOW's defaults) with the command-line
+    overrides applied."""
+    spec = MissionSpec.for_source(args.spec) if args.spec else MissionSpec()
     where = args.spec or "command line"
-    if args.spec and spec.flow.source not in BUILTIN_FLOWS:
-        source = Path(spec.flow.source)
-        beside = Path(args.spec).parent / source
-        if not source.is_absolute() and not source.exists() and beside.exists():
-            spec.flow.source = str(beside)
+    if args.spec and args.flow and spec.flow.source == args.spec:
+        raise DcsError(f"FLOW given twice ({args.spec!r} and --flow {args.flow!r}): give it once")
     p, t = spec.planner, spec.trajectory
     overrides = [
         (spec.flow, "source", args.flow),
@@ -222,19 +325,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     spec = build_spec(args)
-    out = make_directory(args.output)
-    with signals_interrupt(), ProgressBar(lines=True) as bar:
-        flow = reference_flow(spec)
-        notes = fit_to_flow(spec, flow)  # said below; the plan's spec keeps them
-        ctx = build_reference(spec, flow)
-        plan = plan_mission(spec, progress=bar, context=ctx)
-    plan.seconds = time.perf_counter() - started  # the whole plan, flow and POD included
-    plan_path = out / "plan.json"
-    plan.save(plan_path)
-    figures: list[str] = []
-    recon: dict[str, Any] | None = None
-    if not args.no_figures:
-        figures, recon = plan_figures(plan, ctx, out)
+    with output_directory(args.output) as out:
+        with signals_interrupt(), ProgressBar(lines=True) as bar:
+            flow = reference_flow(spec)
+            notes = fit_to_flow(spec, flow)  # said below; the plan's spec keeps them
+            ctx = build_reference(spec, flow)
+            plan = plan_mission(spec, progress=bar, context=ctx)
+        plan.seconds = time.perf_counter() - started  # the whole plan, flow and POD included
+        plan_path = out / "plan.json"
+        plan.save(plan_path)
+        figures: list[str] = []
+        recon: dict[str, Any] | None = None
+        if not args.no_figures:
+            figures, recon = plan_figures(plan, ctx, out)
     c = plan.costs
     data = {
         "plan": str(plan_path),
@@ -327,32 +430,6 @@ def ordering_table(plan) -> list[str]:
     return rows
 
 
-def _figures(plan, ctx, out: Path) -> tuple[list[str], dict[str, Any]]:
-    """waypoints.png, trajectory.png and reconstruction.png (from the path's samples)."""
-    from dcs_gcs.analysis import reconstruct_path
-    from dcs_gcs.viz.reconstruction import reconstruction_figure
-    from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
-
-    paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
-    plot_waypoints(ctx.snapshots, plan, paths[0])
-    plot_trajectory(ctx.flow, plan, paths[1])
-    path = reconstruct_path(plan, ctx)
-    s, rep = path.samples, path.report
-    when = float(min(s.t[-1], ctx.snapshots.t[-1]))
-    reconstruction_figure(ctx.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2])
-    recon = {
-        "error": rep.error,
-        "floor": rep.floor,
-        "ratio": rep.ratio,
-        "predicted": rep.predicted,
-        "window": rep.window,
-        "noise": path.sigma,
-        "text": rep.describe(),
-        "warnings": [w.to_dict() for w in rep.warnings],
-    }
-    return [str(p) for p in paths], recon
-
-
 def expected_error_lines(parts: dict[str, Any] | None) -> list[str]:
     """E stated over the record and the sampled window, floor and estimation parts."""
     if not parts:
@@ -370,14 +447,18 @@ def expected_error_lines(parts: dict[str, Any] | None) -> list[str]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from dcs_gcs.sweep import PARTIAL_CSV, run_sweep
-
     spec = build_spec(args)
-    if args.method is None and not args.spec:
+    if args.method is None and (not args.spec or names_flow(args.spec)):
         spec.planner.method = "cs"  # the paper's evaluation draws its sets by cs
     if args.m_min > args.m_max:
         raise DcsError(f"need --m-min <= --m-max, got {args.m_min} and {args.m_max}")
-    out = make_directory(args.output)
+    with output_directory(args.output) as out:
+        return _sweep(args, spec, out)
+
+
+def _sweep(args: argparse.Namespace, spec: Any, out: Path) -> int:
+    from dcs_gcs.sweep import PARTIAL_CSV, run_sweep
+
     try:
         with signals_interrupt(), ProgressBar(lines=True) as bar:
             result = run_sweep(

@@ -7,11 +7,12 @@ import time
 from typing import Any
 
 from dcs_gcs.cli.common import (
-    FINITE,
     add_flow_argument,
     add_flow_options,
     add_json_flag,
+    add_keep_out_argument,
     emit,
+    flow_argument,
     flow_options,
     flow_summary,
     integer,
@@ -31,7 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_flow_argument(p)
     add_flow_options(p)
-    p.add_argument("--exact", action="store_true", help="exact SVD (slow) instead of randomised")
+    p.add_argument(
+        "--exact", action="store_true", help="exact SVD (slow; default: randomised, 50 modes)"
+    )
     add_json_flag(p)
     p.set_defaults(func=cmd_modes)
 
@@ -44,45 +47,49 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_flow_argument(w)
     add_flow_options(w)
-    w.add_argument("-m", type=integer(1), default=5, metavar="M", help="number of waypoints (5)")
+    w.add_argument(
+        "-m", type=integer(1), default=5, metavar="M", help="number of waypoints (default: 5)"
+    )
     w.add_argument(
         "--method",
         default="optimal",
         metavar="METHOD",
-        help="optimal (default: greedy log-det + exchanges), qr (QR pivoting), "
-        "cs (the paper's L1 step), random (best of trials)",
+        help="optimal (greedy log-det + exchanges), qr (QR pivoting), cs (the paper's L1 "
+        "step), random (best of trials) (default: optimal)",
     )
     w.add_argument(
         "--trials",
         type=spec_value("planner", "c1"),
         default=20,
         metavar="N",
-        help="trials of cs/random (20)",
+        help="trials of cs/random (default: 20)",
     )
     w.add_argument(
-        "--seed", type=spec_value("planner", "seed"), default=0, metavar="S", help="random seed (0)"
+        "--seed",
+        type=spec_value("planner", "seed"),
+        default=0,
+        metavar="S",
+        help="random seed (default: 0)",
     )
     w.add_argument(
         "--modes",
         type=integer(1, LIMITS["modes"]),
         metavar="R",
-        help="POD modes (default 2M, capped by rank and noise)",
+        help="POD modes (default: 2M, capped by the modes the POD resolves and by noise)",
     )
     w.add_argument(
         "--noise",
         type=spec_value("planner", "noise"),
         default=0.0,
         metavar="SIGMA",
-        help="measurement noise sigma (0)",
+        help="measurement noise sigma (default: 0)",
     )
+    add_keep_out_argument(w, "a rectangle no waypoint may take (default: none)")
     w.add_argument(
-        "--keep-out",
-        action="append",
-        default=[],
-        metavar="XMIN,XMAX,YMIN,YMAX",
-        help="rectangle no waypoint may take (repeatable)",
+        "--figure",
+        metavar="OUT.png",
+        help="draw the waypoints over the flow at t=0 (default: no figure)",
     )
-    w.add_argument("--figure", metavar="OUT.png", help="draw the waypoints over the flow at t=0")
     add_json_flag(w)
     w.set_defaults(func=cmd_waypoints)
 
@@ -91,7 +98,7 @@ def _snapshots(args: argparse.Namespace, progress: ProgressFn | None):
     from dcs_gcs.flow import load_flow, sample
 
     report(progress, 0, 3, "loading flow")
-    flow = load_flow(args.flow, **flow_options(args))
+    flow = load_flow(flow_argument(args), **flow_options(args))
     report(progress, 1, 3, "sampling")
     return flow, sample(flow)
 
@@ -107,7 +114,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
         try:
             pod = spectrum(snaps, exact=args.exact)
         except DcsError as exc:
-            raise DcsError(f"{args.flow}: {exc}") from None
+            raise DcsError(f"{flow.source}: {exc}") from None
         report(bar, 3, 3, "done")
     pod_seconds = time.perf_counter() - pod_start
     seconds = time.perf_counter() - start
@@ -142,19 +149,6 @@ def cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
-def _keep_out(values: list[str]) -> list[list[float]]:
-    boxes = []
-    for text in values:
-        try:
-            box = [FINITE(v) for v in text.split(",")]
-        except argparse.ArgumentTypeError:
-            box = []
-        if len(box) != 4:
-            raise DcsError(f"--keep-out {text!r}: expected four finite numbers XMIN,XMAX,YMIN,YMAX")
-        boxes.append(box)
-    return boxes
-
-
 def _trials_text(sel: Any) -> str:
     if sel.method == "optimal":
         return f", best of {sel.trials} local optima (greedy start and restarts)"
@@ -182,7 +176,7 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
     from dcs_gcs.sensing import WaypointSelector
 
     start = time.perf_counter()
-    keep_out = _keep_out(args.keep_out)
+    keep_out = [list(box) for box in args.keep_out or []]
     selector = WaypointSelector(
         args.m,
         args.method,
@@ -198,7 +192,7 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
         try:
             pod = fit_pod(snaps, args.modes or 2 * args.m)
         except DcsError as exc:
-            raise DcsError(f"{args.flow}: {exc}") from None
+            raise DcsError(f"{flow.source}: {exc}") from None
         sel = selector.fit(snaps, pod=pod, progress=bar).selection_
     if args.figure:
         from dcs_gcs.viz.flow import plot_selection

@@ -15,7 +15,11 @@ def register(subparsers) -> None:
         description="Keyboard-first terminal UI over the same library calls as the CLI. "
         "Press F1 or ? inside it for every key.",
     )
-    p.add_argument("--spec", metavar="SPEC.toml", help="mission spec to load at start")
+    p.add_argument(
+        "--spec",
+        metavar="SPEC.toml",
+        help="mission spec to load at start (default: the built-in defaults)",
+    )
     p.add_argument(
         "--flow",
         metavar="FLOW",

@@ -50,7 +50,9 @@ def test_demo(tmp_path, pid_alive):
     assert re.search(r"^plan: 5 waypoints in visiting order", text, re.M)
     assert re.search(r"costs D [\d.]+\s+E [\d.e+-]+\s+F [\d.]+", text)
     assert re.search(r"upload via pymavlink: \d+ items in \d+ ms, \d+ retries, verified", text)
-    assert re.search(r"flight \(mission, SITL x20\): [\d.]+ s of vehicle time", text)
+    m = re.search(r"flight \(mission, SITL x([\d.]+) achieved of x20 asked.*\): [\d.]+ s of", text)
+    assert m, text  # the speed-up the flight measured, beside the one asked for
+    assert 0 < float(m.group(1)) <= 20 * 1.2
     for name in ("plan.json", "flight.tlog", "reconstruction.png", "error.png", "comparison.png"):
         assert (out / name).stat().st_size > 0
     assert re.search(r"\[1/4\] planning .*\[2/4\] dcs-sitl started .*\[4/4\]", proc.stderr, re.S)
@@ -82,8 +84,20 @@ def test_demo_json_offboard_signed(tmp_path, pid_alive):
     assert (flight["mode"], flight["offboard"]["states"][-1]) == ("offboard", "Done")
     assert rec["error"] < 3 * rec["floor"] and rec["samples"] > 100
     assert summary["sitl"]["signed"] and not pid_alive(summary["sitl"]["pid"])
+    sitl = summary["sitl"]
+    assert sitl["speedup"] == 20 and sitl["speedup_achieved"] == flight["speedup"] > 0
     records = [m for _, m in read_tlog(tmp_path / "o" / "flight.tlog")]
     assert len(records) > 1000 and all(m.get_msgbuf()[2] & 1 for m in records)  # both ways
+
+
+def test_a_failed_demo_leaves_no_empty_folder(tmp_path):
+    out = tmp_path / "new" / "demo-out"
+    argv = ["demo", "--plan", tmp_path / "missing.json", "-o", out]
+    proc = subprocess.run(
+        [console_script(), *map(str, argv)], capture_output=True, text=True, timeout=30
+    )
+    assert proc.returncode == 2 and "missing.json" in proc.stderr
+    assert not (tmp_path / "new").exists()
 
 
 def test_demo_refuses_signing_via_mavsdk(tmp_path):

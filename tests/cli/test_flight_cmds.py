@@ -97,10 +97,21 @@ def test_reconstruct_from_the_log(flown, capsys):
     # assumes: this SITL's sensor adds none, so no more than that), and the sampled window
     assert r["floor"] <= r["predicted"] and r["error"] <= 1.5 * r["predicted"]
     assert r["window"]["span"][0] < r["window"]["span"][1] and isinstance(r["warnings"], list)
-    code, text, _ = run(capsys, "reconstruct", flown / "flight.tlog", "--plan", flown)
-    assert code == 0 and "flown: error" in text and "sampled window" in text
     for name in ("reconstruction.png", "error.png", "comparison.png"):
         assert (flown / "figs" / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_reconstruct_replaces_no_figure_of_the_plan(flown, capsys):
+    """Without ``-o`` the figures go to LOG-reconstruction beside the log (the plan's
+    folder holds the plan's own reconstruction.png), and the output says where."""
+    (flown / "reconstruction.png").write_bytes(b"the plan's figure")
+    code, text, _ = run(capsys, "reconstruct", flown / "flight.tlog", "--plan", flown)
+    assert code == 0 and "flown: error" in text and "sampled window" in text
+    assert (flown / "reconstruction.png").read_bytes() == b"the plan's figure"
+    folder = flown / "flight-reconstruction"
+    for name in ("reconstruction.png", "error.png", "comparison.png"):
+        assert (folder / name).read_bytes()[:4] == b"\x89PNG"
+        assert f"wrote {folder / name}" in text
 
 
 def test_upload_via_mavsdk(flown, vehicle, capsys):
@@ -122,9 +133,9 @@ def silent_url():
     [
         (("--timeout", "0.3"), 3, "no heartbeat from system 1 component 1 within 0.3 s"),
         (("--via", "mavsdk", "--signing-key", "ab" * 32), 3, "MAVSDK 4 has no MAVLink 2 signing"),
-        (("--signing-key", "xyz"), 3, "signing key must be 64 hex digits"),
+        (("--signing-key", "xyz"), 2, "argument --signing-key: signing key must be 64 hex"),
         (("--log", "/nonexistent/dir/f.tlog"), 2, "does not exist"),
-        (("--connect", "udp-in:1"), 3, "is not a connection URL"),
+        (("--connect", "udp-in:1"), 2, "argument --connect: 'udp-in:1' is not a connection URL"),
     ],
 )
 def test_fly_errors_are_one_line(capsys, tmp_path, silent_url, extra, code, message):
@@ -205,6 +216,7 @@ def test_reconstruct_errors_are_one_line(capsys, tmp_path, flown):
     (tmp_path / "empty.tlog").write_bytes(b"")
     code, _, err = run(capsys, "reconstruct", tmp_path / "empty.tlog", "--plan", flown)
     assert code == 2 and "no flow samples" in err
+    assert not (tmp_path / "empty-reconstruction").exists()  # no empty folder left
 
 
 # ------------------------------------------------------------------ interrupt handling

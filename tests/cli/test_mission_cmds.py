@@ -107,26 +107,27 @@ def test_upload_to_mavsdk_vehicle(capsys, plan_dir):
 
 
 @pytest.mark.parametrize(
-    "extra, message",
+    "extra, code, message",
     [
-        ([], "no heartbeat from system 1 component 1"),
-        (["--target", "1:x"], "expected SYS[:COMP]"),
-        (["--signing-key", "123"], "64 hex digits"),
+        ([], 3, "no heartbeat from system 1 component 1"),
+        (["--target", "1:x"], 2, "argument --target: target '1:x': expected SYS[:COMP]"),
+        (["--signing-key", "123"], 2, "argument --signing-key: signing key must be 64 hex"),
     ],
 )
-def test_upload_link_problems_are_one_line_exit_3(capsys, plan_dir, extra, message):
+def test_upload_link_problems_are_one_line(capsys, plan_dir, extra, code, message):
+    """No vehicle is a link failure (3); a bad target or key is bad input (2)."""
     folder, _ = plan_dir
     port = link_fixtures.free_udp_port()
     argv = ["upload", folder, "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.3", *extra]
-    code, out, err = run(capsys, *argv)
-    assert code == 3 and out == "" and err.count("\n") == 1
+    got, out, err = run(capsys, *argv)
+    assert got == code and out == "" and err.count("\n") == 1
     assert err.startswith("dcs-gcs upload: error: ") and message in err
 
 
 def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
     folder, _ = plan_dir
     code, _, err = run(capsys, "upload", folder, "--connect", "udp-somewhere")
-    assert code == 3 and "is not a connection URL" in err
+    assert code == 2 and "argument --connect: 'udp-somewhere' is not a connection URL" in err
     code, _, err = run(
         capsys, "upload", folder, "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"
     )

@@ -168,10 +168,10 @@ def test_vehicle_limits_from_the_command_line(tmp_path):
     assert (spec.trajectory.a_max, spec.trajectory.rest_at_ends) == (None, True)
 
 
-def test_goal_outside_the_domain_exits_4(tmp_path, capsys):
-    code = main(["plan", "--goal", "2.5", "0.5", "-o", str(tmp_path)])
+def test_goal_outside_the_domain_is_bad_input_exit_2(tmp_path, capsys):
+    code = main(["plan", "--goal", "2.5", "0.5", "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert code == 4
+    assert code == 2 and not (tmp_path / "out").exists()  # no empty folder left
     assert err == (
         "dcs-gcs plan: error: trajectory.goal (2.5, 0.5) is outside the domain [0, 2] x [0, 1]\n"
     )

@@ -103,8 +103,9 @@ def test_waypoints_text_keep_out_and_figure(capsys, small, tmp_path):
         (["--noise", "nan"], "argument --noise: expected a finite number"),
         (["--modes", "0"], "argument --modes: expected an integer >= 1 and <= 100, got '0'"),
         (["--modes", "999"], "argument --modes: expected an integer >= 1 and <= 100"),
-        (["--keep-out", "0,1,0"], "--keep-out '0,1,0': expected four finite numbers"),
-        (["--keep-out", "0,1,0,nan"], "--keep-out '0,1,0,nan': expected four finite numbers"),
+        (["--keep-out", "0,1,0"], "argument --keep-out: expected 4 arguments"),
+        (["--keep-out", "0", "1", "0"], "argument --keep-out: expected 4 arguments"),
+        (["--keep-out", "0,1,0,nan"], "argument --keep-out: expected a finite number"),
         (["--keep-out", "1,0,0,1"], "keep-out rectangle 0 must be"),
         (["--keep-out=-1,3,-1,2"], "outside the keep-out areas"),
         (["--figure", "/nonexistent/dir/w.png"], "--figure /nonexistent/dir/w.png: cannot write"),
@@ -122,15 +123,20 @@ def test_waypoints_bad_input_is_one_line_exit_2(capsys, small, argv, message):
     [
         ("nothere.nc", "nothere.nc: no such file"),
         ("bad.txt", "unknown flow file type '.txt'"),
-        ("bad.npz", "not a readable .npz file"),
+        ("bad.npz", "bad.npz: not a .npz file (a zip of arrays x, y, t, u, v written by "),
+        ("bad.npz", "numpy.savez): it is text"),
+        ("one.npz", "it is a single .npy array (save the arrays with numpy.savez)"),
     ],
 )
 def test_bad_flow_is_one_line_exit_2(capsys, tmp_path, flow, message):
     (tmp_path / "bad.txt").write_text("x")
-    (tmp_path / "bad.npz").write_bytes(b"junk")
+    (tmp_path / "bad.npz").write_text("x,y,u,v\n0.5,0.5,0.1,0.0\n")  # text named .npz
+    np.save(tmp_path / "one.npy", np.zeros(3))
+    (tmp_path / "one.npy").rename(tmp_path / "one.npz")
     for command in ("modes", "waypoints"):
         code, _, err = run(capsys, command, tmp_path / flow)
         assert code == 2 and err.count("\n") == 1 and message in err
+        assert "pickle" not in err
 
 
 def _console_script() -> str:
