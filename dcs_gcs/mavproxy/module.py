@@ -73,7 +73,7 @@ class DcsModule(mp_module.MPModule):
     def __init__(self, mpstate: Any):
         super().__init__(mpstate, NAME, "dcs-gcs mission planner (dcs help)")
         self.subcommands: dict[str, SubCommand] = {
-            "plan": SubCommand(self.cmd_plan, "SPEC.toml", "plan a mission (background)"),
+            "plan": SubCommand(self.cmd_plan, "SPEC.toml|FLOW", "plan a mission (background)"),
             "cancel": SubCommand(self.cmd_cancel, "", "stop planning or reconstruction"),
             "show": SubCommand(self.cmd_show, "", "waypoints, order, D/E/F, mission items"),
             "save": SubCommand(self.cmd_save, "PLAN.json", "save the plan"),
@@ -185,22 +185,22 @@ class DcsModule(mp_module.MPModule):
         if self.plan_job is not None and self.plan_job.running:
             raise DcsError("the plan is still being computed (dcs status shows progress)")
         if self.plan is None:
-            raise DcsError("no plan yet (dcs plan SPEC.toml or dcs load PLAN.json)")
+            raise DcsError("no plan yet (dcs plan SPEC.toml|FLOW or dcs load PLAN.json)")
 
     def current_spec(self):
         """The latest spec: of ``dcs plan`` (even while planning) or of the loaded plan."""
         if self.spec is None:
-            raise DcsError("no mission spec yet (dcs plan SPEC.toml or dcs load PLAN.json)")
+            raise DcsError("no mission spec yet (dcs plan SPEC.toml|FLOW or dcs load PLAN.json)")
         return self.spec
 
     # ------------------------------------------------------------------ plan
     def cmd_plan(self, args: list[str]) -> None:
         from dcs_gcs.spec import MissionSpec
 
-        self._nargs(args, "plan SPEC.toml", 1, 1)
+        self._nargs(args, "plan SPEC.toml|FLOW", 1, 1)
         if self.plan_job is not None and self.plan_job.running:
             raise DcsError("a plan is already being computed (dcs cancel stops it)")
-        spec = MissionSpec.load(args[0])
+        spec = MissionSpec.for_source(args[0])  # a spec file, or a flow with the defaults
         self.spec, self.spec_source = spec, args[0]
         self.plan_job = Job("plan", work.plan, spec).start()
         p = spec.planner

@@ -12,10 +12,14 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from dcs_gcs.flow import DoubleGyre, save_npz
 from dcs_gcs.link.connection import MavConnection
 from dcs_gcs.link.mission_client import MissionClient, compare_missions
 from dcs_gcs.mission import plan_to_mission
@@ -153,6 +157,44 @@ def test_plan_upload_fly_record_reconstruct(mavproxy_factory, sitl_factory, tmp_
     mp.run("dcs fly", r"dcs fly: error: no heartbeat from the vehicle for \d+ s")
     mp.run("dcs status", r"last heartbeat .* ago \(lost\)")
     assert_still_loaded(mp)
+
+
+def test_plan_takes_a_flow_as_well_as_a_spec(mavproxy_factory, tmp_path):
+    """``dcs plan FLOW``: a built-in name or a flow file plans with the defaults on it (as
+    ``dcs-gcs plan FLOW``); a text file named .npz is one line saying so."""
+    flow = tmp_path / "small.npz"
+    save_npz(flow, DoubleGyre(nx=20, ny=10, t_end=10.0, dt=0.1))
+    (tmp_path / "text.npz").write_text("x,y,u,v\n0.5,0.5,0.1,0.0\n")
+    mp = mavproxy_factory(
+        [f"--master=udpin:127.0.0.1:{free_udp_port()}", "--load-module=dcs_gcs.mavproxy"]
+    )
+    mp.wait_for(LOADED, 15)
+    for source in ("double-gyre", str(flow)):
+        start = mp.send(f"dcs plan {source}; dcs cancel")
+        mp.wait_for(rf"dcs plan: planning 'mission': m=5 .* on {re.escape(source)} \(", 5, start)
+        mp.wait_for(r"dcs plan: cancelled after", 30, start)
+    start = mp.send(f"dcs plan {tmp_path / 'text.npz'}")
+    mp.wait_for(r"dcs plan: error: .*text\.npz: not a \.npz file .*: it is text$", 30, start)
+    out = "\n".join(mp.output())
+    assert "not valid TOML" not in out and "pickle" not in out and "Traceback" not in out
+    assert_still_loaded(mp)
+
+
+def test_mavproxy_s_files_are_ignored_by_git():
+    """MAVProxy writes mav.parm, mav.tlog(.raw), way.txt, fence-items.txt into its working
+    directory (``--state-basedir DIR`` moves them); a session in the clone adds nothing."""
+    root = Path(__file__).parents[2]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git clone")
+    names = ["mav.parm", "mav.tlog", "mav.tlog.raw", "way.txt", "fence-items.txt"]
+    names += ["demo-out/plan.json"]
+    proc = subprocess.run(
+        ["git", "-C", str(root), "check-ignore", "--no-index", *names],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert sorted(proc.stdout.split()) == sorted(names)
 
 
 def test_errors_without_a_vehicle_are_one_line(mavproxy_factory, tmp_path, plan_json):
