@@ -103,7 +103,7 @@ def add_flow_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--load",
         choices=LOADS,
-        help="lazy: dask, out of core (default: auto, lazy for a large file)",
+        help="lazy: dask, out of core (default: auto, lazy above 2 GiB of velocities)",
     )
 
 

@@ -44,8 +44,9 @@ from dcs_gcs.progress import ProgressBar
 from dcs_gcs.spec import MAX_MAGNITUDE
 from sitl.options import SENSOR_NOISE
 
-MODE_HELP = "mission: upload and run it; offboard: stream the trajectory as setpoints (default: "
-MODE_HELP += "mission)"
+MODE_HELP = (
+    "mission: upload and run it; offboard: stream the trajectory as setpoints (default: mission)"
+)
 VIA_HELP = "pymavlink or MAVSDK 4 (no signing) (default: pymavlink)"
 DEMO_SPEEDUP = 20.0
 #: What ``fly`` does when the start is off the plan's flow time.
@@ -130,8 +131,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "-o",
         "--output",
         metavar="DIR",
-        help="figure directory (default: LOG's folder/LOG-reconstruction, beside the log: a "
-        "plan's own reconstruction.png is never replaced)",
+        help="figure directory (default: LOG-reconstruction beside the log, out/flight-"
+        "reconstruction for out/flight.tlog: a plan's own reconstruction.png is never replaced)",
     )
     r.add_argument(
         "--no-figures", action="store_true", help="write no figures (default: three PNG)"
@@ -662,16 +663,19 @@ def _demo(args: argparse.Namespace, out: Path, key: str | None) -> int:
 SLOW_SITL = 0.8
 
 
-def speedup_text(achieved: float | None, asked: float) -> str:
-    """``x19.8 (x20 asked)``: the vehicle clock's rate against the wall clock the flight
-    measured, beside the SITL's ``--speedup``; and why when it fell short (a busy machine:
-    the flight's times are then vehicle times, its wall time longer)."""
+def speedup_lines(achieved: float | None, asked: float) -> tuple[str, list[str]]:
+    """``x19.8 of x20 asked``: the vehicle clock's rate against the wall clock that the
+    flight measured, beside the SITL's ``--speedup``; and a warning when it fell short (a
+    busy machine: the vehicle's times hold, the wall time is longer)."""
     if achieved is None or not math.isfinite(achieved):
-        return f"x{asked:g} asked, achieved not measured"
-    text = f"x{achieved:.3g} achieved of x{asked:g} asked"
-    if achieved < SLOW_SITL * asked:
-        text += ": the SITL could not keep up (a busy machine)"
-    return text
+        return f"x{asked:g} asked, achieved not measured", []
+    text = f"x{achieved:.3g} of x{asked:g} asked"
+    if achieved >= SLOW_SITL * asked:
+        return text, []
+    return text, [
+        f"warning: the SITL ran at x{achieved:.3g}, below the x{asked:g} asked (a busy "
+        "machine): the flight's vehicle times hold, its wall time was longer"
+    ]
 
 
 def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
@@ -691,17 +695,19 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
     span = ""
     if flight.start_time is not None and flight.end_time is not None:
         span = f"{flight.end_time - flight.start_time:.1f} s of vehicle time "
+    speedup, slow = speedup_lines(flight.speedup, s["sitl"]["speedup"])
     lines.append(
-        f"flight ({flight.mode}, SITL {speedup_text(flight.speedup, s['sitl']['speedup'])}): "
-        f"{span}in {flight.seconds:.1f} s, {review.samples} flow samples"
+        f"flight ({flight.mode}, SITL {speedup}): {span}in {flight.seconds:.1f} s, "
+        f"{review.samples} flow samples"
     )
+    lines += slow
     if review.offset_mean is not None:
         lines.append(
             f"  track offset from plan: mean {review.offset_mean:.2f} m, "
             f"max {review.offset_max:.2f} m"
         )
     lines += _schedule_lines(flight)
-    lines += [f"  {n}" for n in review.notes] + [f"warning: {w}" for w in review.warnings]
+    lines += [f"  {n}" for n in review.notes]
     lines.append(
         f"reconstruction error {review.error:.4g} vs floor {review.floor:.4g} "
         f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "

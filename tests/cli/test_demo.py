@@ -50,14 +50,29 @@ def test_demo(tmp_path, pid_alive):
     assert re.search(r"^plan: 5 waypoints in visiting order", text, re.M)
     assert re.search(r"costs D [\d.]+\s+E [\d.e+-]+\s+F [\d.]+", text)
     assert re.search(r"upload via pymavlink: \d+ items in \d+ ms, \d+ retries, verified", text)
-    m = re.search(r"flight \(mission, SITL x([\d.]+) achieved of x20 asked.*\): [\d.]+ s of", text)
+    m = re.search(r"flight \(mission, SITL x([\d.]+) of x20 asked\): [\d.]+ s of vehicle", text)
     assert m, text  # the speed-up the flight measured, beside the one asked for
-    assert 0 < float(m.group(1)) <= 20 * 1.2
+    achieved = float(m.group(1))
+    assert 0 < achieved <= 20 * 1.2
+    slow = "warning: the SITL ran at x" in text  # said when it fell short
+    assert slow or achieved > 0.79 * 20
+    assert not slow or achieved < 0.81 * 20
+    assert "warning: warning:" not in text
     for name in ("plan.json", "flight.tlog", "reconstruction.png", "error.png", "comparison.png"):
         assert (out / name).stat().st_size > 0
     assert re.search(r"\[1/4\] planning .*\[2/4\] dcs-sitl started .*\[4/4\]", proc.stderr, re.S)
     pid = int(PID.search(proc.stderr).group(1))
     assert not pid_alive(pid)  # stopped by the demo (an orphan would still be running)
+
+
+def test_the_speed_up_achieved_beside_the_one_asked():
+    from dcs_gcs.cli.flight_cmds import speedup_lines
+
+    assert speedup_lines(19.87, 20.0) == ("x19.9 of x20 asked", [])
+    text, slow = speedup_lines(6.2, 20.0)
+    assert text == "x6.2 of x20 asked" and len(slow) == 1
+    assert slow[0].startswith("warning: the SITL ran at x6.2, below the x20 asked")
+    assert speedup_lines(None, 20.0) == ("x20 asked, achieved not measured", [])
 
 
 def quick_plan(path: Path) -> Path:

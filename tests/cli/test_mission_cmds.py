@@ -150,10 +150,13 @@ def test_mission_size_and_spacing_are_checked_before_anything_is_written(capsys,
     assert "mission.spacing = 0.5 m gives" in err and "more than MAVLink's 65535" in err
     assert str(huge_plan / "plan.json") in err  # names the file
     assert list(huge_plan.iterdir()) == [huge_plan / "plan.json"]  # nothing written
-    close = link_fixtures.make_plan(spacing=0.1)
-    close.save(huge_plan / "close.json")
+    link_fixtures.make_plan().save(huge_plan / "close.json")
+    data = json.loads((huge_plan / "close.json").read_text())
+    data["spec"]["mission"]["spacing"] = 0.1  # below what a plan may say (the spec's rule)
+    (huge_plan / "close.json").write_text(json.dumps(data))
     code, _, err = run(capsys, "export", huge_plan / "close.json")
-    assert code == 2 and "mission.spacing = 0.1 m is below 0.5 m" in err
+    assert code == 2 and err.count("\n") == 1
+    assert "mission.spacing must be a number from 0.5 to 100000 m, got 0.1" in err
 
 
 def test_a_too_big_mission_is_not_sent(capsys, huge_plan):
