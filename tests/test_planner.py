@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dcs_gcs.analysis import Reference
-from dcs_gcs.errors import Cancelled, InfeasibleError
+from dcs_gcs.errors import Cancelled, InfeasibleError, SpecError
 from dcs_gcs.flow import DoubleGyre, GriddedFlow, load_flow, sample, save_npz
 from dcs_gcs.plan import Plan
 from dcs_gcs.planner import build_reference, plan_mission
@@ -118,11 +118,12 @@ def test_cancel_from_the_progress_callback(ctx):
         plan_mission(small_spec(), progress=cancel, context=ctx)
 
 
-def test_start_outside_the_domain_is_named(ctx):
+def test_start_outside_the_domain_is_named_as_bad_input(ctx):
     spec = small_spec()
     spec.trajectory.start = [-0.5, 0.2]
-    with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
+    with pytest.raises(SpecError, match=r"trajectory.start \(-0.5, 0.2\) is outside") as info:
         plan_mission(spec, context=ctx)
+    assert info.value.exit_code == 2
 
 
 def test_a_mission_longer_than_the_record_is_refused_before_the_nlp(tmp_path):

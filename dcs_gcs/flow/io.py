@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -141,7 +142,7 @@ def load_npz(path: str | Path) -> GriddedFlow:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise FlowDataError(f"{path}: not a readable .npz file ({exc})") from None
     missing = [k for k in ("x", "y", "t", "u", "v") if k not in arrays]
     if missing:

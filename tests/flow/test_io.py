@@ -159,6 +159,9 @@ def test_unreadable_and_missing_files(tmp_path):
         load_flow(bad)
     junk = tmp_path / "bad.npz"
     junk.write_bytes(b"garbage")
+    with pytest.raises(FlowDataError, match=r"not a \.npz file \(a zip of arrays .*it is text"):
+        load_flow(junk)
+    junk.write_bytes(b"PK\x03\x04 a broken zip")  # a zip that numpy cannot read
     with pytest.raises(FlowDataError, match=r"not a readable \.npz file"):
         load_flow(junk)
     with pytest.raises(FlowDataError, match="no such file"):
