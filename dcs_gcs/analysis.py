@@ -613,8 +613,8 @@ def review_flight(
 def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[list[str], dict]:
     """``waypoints.png``, ``trajectory.png`` and ``reconstruction.png`` (the field from the
     planned path's samples) of ``plan`` in ``outdir``; returns their paths and the path's
-    reconstruction (``error``, ``floor``, ``ratio``, its ``predicted`` error, the sampled
-    ``window``, ``noise``, a ``text`` line and the ``warnings``)."""
+    reconstruction (``error``, ``floor``, ``ratio``, ``predicted``, ``window``, ``noise``,
+    ``text``: its account in words, ``warnings``)."""
     from dcs_gcs.viz.reconstruction import reconstruction_figure
     from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
 

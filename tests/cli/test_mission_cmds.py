@@ -107,26 +107,27 @@ def test_upload_to_mavsdk_vehicle(capsys, plan_dir):
 
 
 @pytest.mark.parametrize(
-    "extra, message",
+    "extra, code, message",
     [
-        ([], "no heartbeat from system 1 component 1"),
-        (["--target", "1:x"], "expected SYS[:COMP]"),
-        (["--signing-key", "123"], "64 hex digits"),
+        ([], 3, "no heartbeat from system 1 component 1"),
+        (["--target", "1:x"], 2, "argument --target: target '1:x': expected SYS[:COMP]"),
+        (["--signing-key", "123"], 2, "argument --signing-key: signing key must be 64 hex"),
     ],
 )
-def test_upload_link_problems_are_one_line_exit_3(capsys, plan_dir, extra, message):
+def test_upload_link_problems_are_one_line(capsys, plan_dir, extra, code, message):
+    """No vehicle is a link failure (3); a bad target or key is bad input (2)."""
     folder, _ = plan_dir
     port = link_fixtures.free_udp_port()
     argv = ["upload", folder, "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "0.3", *extra]
-    code, out, err = run(capsys, *argv)
-    assert code == 3 and out == "" and err.count("\n") == 1
+    got, out, err = run(capsys, *argv)
+    assert got == code and out == "" and err.count("\n") == 1
     assert err.startswith("dcs-gcs upload: error: ") and message in err
 
 
 def test_upload_bad_url_and_unknown_backend(capsys, plan_dir):
     folder, _ = plan_dir
     code, _, err = run(capsys, "upload", folder, "--connect", "udp-somewhere")
-    assert code == 3 and "is not a connection URL" in err
+    assert code == 2 and "argument --connect: 'udp-somewhere' is not a connection URL" in err
     code, _, err = run(
         capsys, "upload", folder, "--connect", "udpout:127.0.0.1:9", "--via", "carrier-pigeon"
     )
@@ -149,11 +150,13 @@ def test_mission_size_and_spacing_are_checked_before_anything_is_written(capsys,
     assert "mission.spacing = 0.5 m gives" in err and "more than MAVLink's 65535" in err
     assert str(huge_plan / "plan.json") in err  # names the file
     assert list(huge_plan.iterdir()) == [huge_plan / "plan.json"]  # nothing written
-    close = json.loads((huge_plan / "plan.json").read_text())
-    close["spec"]["mission"]["spacing"] = 0.1  # below what a spec may say
-    (huge_plan / "close.json").write_text(json.dumps(close))
+    link_fixtures.make_plan().save(huge_plan / "close.json")
+    data = json.loads((huge_plan / "close.json").read_text())
+    data["spec"]["mission"]["spacing"] = 0.1  # below what a plan may say (the spec's rule)
+    (huge_plan / "close.json").write_text(json.dumps(data))
     code, _, err = run(capsys, "export", huge_plan / "close.json")
-    assert code == 2 and "mission.spacing must be a number from 0.5 to 100000 m, got 0.1" in err
+    assert code == 2 and err.count("\n") == 1
+    assert "mission.spacing must be a number from 0.5 to 100000 m, got 0.1" in err
 
 
 def test_a_too_big_mission_is_not_sent(capsys, huge_plan):
