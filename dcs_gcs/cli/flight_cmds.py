@@ -708,8 +708,10 @@ def _demo_text(plan: Any, flight: Any, review: Any, s: dict) -> str:
         )
     lines += _schedule_lines(flight)
     lines += [f"  {n}" for n in review.notes]
+    predicted = getattr(review.report, "predicted", None)
+    expected = "" if predicted is None else f" (the estimate predicted {predicted:.4g})"
     lines.append(
-        f"reconstruction error {review.error:.4g} vs floor {review.floor:.4g} "
+        f"reconstruction error {review.error:.4g}{expected}, model floor {review.floor:.4g} "
         f"({review.ratio:.2f}x); planned path {review.planned_error:.4g} "
         f"({review.planned_error / review.floor:.2f}x)"
     )

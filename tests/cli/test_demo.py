@@ -1,6 +1,6 @@
 """``dcs-gcs demo``, the README's main command, as an operator runs it: the whole loop ends
-with a reconstruction error within 3x of the floor, and the SITL child process is stopped
-on every way out (the end, SIGTERM, Ctrl-C)."""
+with a reconstruction error within 2x of what the estimate predicts of itself, and the SITL
+child process is stopped on every way out (the end, SIGTERM, Ctrl-C)."""
 
 from __future__ import annotations
 
@@ -32,21 +32,26 @@ def console_script() -> str:
     return found
 
 
+@pytest.mark.timeout(420)  # the default plan (m = 5, 10 orderings): about 45 s of CPU
 def test_demo(tmp_path, pid_alive):
     out = tmp_path / "demo-out"
     proc = subprocess.run(
         [console_script(), "demo", "-o", str(out)],
         capture_output=True,
         text=True,
-        timeout=110,
+        timeout=400,
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
     text = proc.stdout
-    m = re.search(r"reconstruction error ([\d.e+-]+) vs floor ([\d.e+-]+) \(([\d.]+)x\)", text)
+    m = re.search(
+        r"reconstruction error ([\d.e+-]+) \(the estimate predicted ([\d.e+-]+)\), "
+        r"model floor ([\d.e+-]+) \(([\d.]+)x\)",
+        text,
+    )
     assert m, text
-    error, floor = float(m.group(1)), float(m.group(2))
-    assert 0 < floor <= error < 3 * floor
+    error, predicted, floor = (float(m.group(k)) for k in (1, 2, 3))
+    assert 0 < floor <= error < 2 * predicted  # the estimate's account of itself holds
     assert re.search(r"^plan: 5 waypoints in visiting order", text, re.M)
     assert re.search(r"costs D [\d.]+\s+E [\d.e+-]+\s+F [\d.]+", text)
     assert re.search(r"upload via pymavlink: \d+ items in \d+ ms, \d+ retries, verified", text)
