@@ -18,8 +18,10 @@ from typing import Any
 from dcs_gcs.errors import LinkError
 from dcs_gcs.mission import Mission, MissionItem
 
-#: Seconds without a request or ACK from the vehicle before an upload attempt has failed.
-UPLOAD_TIMEOUT = 1.5  # the mission protocol's default timeout
+#: Seconds without a request or ACK from the vehicle before an upload attempt has failed:
+#: the vehicle asks again after the protocol's 1.5 s up to 5 times, and MAVProxy's main loop
+#: (which hands us its packets) can stall for seconds on a busy machine.
+UPLOAD_TIMEOUT = 5.0
 #: Tries of one upload (a vehicle's cancel or silence starts it again).
 UPLOAD_ATTEMPTS = 3
 #: Seconds between a failed attempt and the next: MAVProxy answers every request it reads

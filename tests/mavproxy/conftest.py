@@ -25,6 +25,10 @@ from sitl.launcher import SitlProcess
 HERE = Path(__file__).parent
 
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
+#: MAVProxy's default modules but ftp, terrain and adsb: against a vehicle without MAVFTP
+#: (dcs-sitl) the ftp module's retries stall the main loop for seconds, longer than the
+#: mission protocol's 1.5 s item timeout on a busy machine.
+MODULES = "log,signing,wp,rally,fence,param,relay,tuneopt,arm,mode,misc,cmdlong,battery,output"
 
 
 class MavProxy:
@@ -36,7 +40,7 @@ class MavProxy:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         env.pop("MAVLINK20", None)  # as a user starts it (pymavlink sets it once it saw MAVLink 2)
         self.proc = subprocess.Popen(
-            [sys.executable, str(MAVPROXY), "--no-state", *args],
+            [sys.executable, str(MAVPROXY), "--no-state", f"--default-modules={MODULES}", *args],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
