@@ -57,6 +57,8 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("planner", "noise", "noise"),
     Field("planner", "seed", "seed"),
     Field("planner", "keep_out", "keep-out"),
+    Field("planner", "max_seconds_per_order", "cap s/ord"),
+    Field("planner", "max_iterations", "cap iter"),
     Field("trajectory", "start", "start"),
     Field("trajectory", "goal", "goal"),
     Field("trajectory", "v_max", "v_max"),
