@@ -16,12 +16,15 @@ Steps (the paper's Algorithm 1, with its gaps filled):
    record and the sampled window with its floor and estimation parts (``expected_error``)
    and the ``warnings``.
 2. ``m`` waypoints are selected by ``planner.method`` (``c1`` trials for the randomised
-   methods ``cs`` and ``random``) among the valid cells outside the keep-out areas.
+   methods ``cs`` and ``random``) among the valid cells farther than the keep-out margin
+   (:meth:`~dcs_gcs.spec.MissionSpec.keep_out_margin`, metres) from the keep-out areas and
+   the masked cells.
 3. Orderings: ``c2`` seeded random shuffles (the paper's) and, with
    ``planner.ordering = "search"``, the ``planner.candidates`` best orders of the flow-aware
    search (:mod:`dcs_gcs.ordering`).
 4. Each ordering is optimised by the trajectory NLP (built once, re-solved per ordering;
-   the vehicle's ``v_max`` and ``a_max``, at rest at the ends with ``rest_at_ends``):
+   the vehicle's ``v_max`` and ``a_max``, at rest at the ends with ``rest_at_ends``, the
+   keep-out margin from every box and masked cell, checked densely between the nodes):
    first without ``E`` from straight legs timed by the leg estimate, then, when ``a2 > 0``,
    with ``E`` warm-started from that solution. The trajectory of least ``J`` wins.
    An ordering whose solves reach ``planner.max_seconds_per_order`` or
@@ -52,6 +55,8 @@ from dcs_gcs.trajectory import (
     SolveLimitReached,
     TrajectoryOptimizer,
     TrajectoryResult,
+    clearance,
+    grown,
     masked_boxes,
 )
 
@@ -75,6 +80,17 @@ def keep_out_boxes(spec: MissionSpec) -> list[list[float]]:
     return [list(map(float, b)) for b in spec.planner.keep_out]
 
 
+def keep_out_margin(spec: MissionSpec) -> float:
+    """The keep-out margin in domain units (the spec's metres through the geo frame)."""
+    return spec.keep_out_margin() / spec.geo.length_scale
+
+
+def avoided_boxes(spec: MissionSpec, flow: FlowField) -> np.ndarray:
+    """The boxes ``(K, 4)`` the path avoids: the spec's keep-outs and the flow's masked cells."""
+    user = np.asarray(keep_out_boxes(spec), dtype=float).reshape(-1, 4)
+    return np.vstack([user, masked_boxes(flow)])
+
+
 def make_optimizer(spec: MissionSpec, ctx: Reference, m: int) -> TrajectoryOptimizer:
     """The trajectory NLP for ``m`` waypoints of this spec (not built until first solved)."""
     t = spec.trajectory
@@ -87,6 +103,7 @@ def make_optimizer(spec: MissionSpec, ctx: Reference, m: int) -> TrajectoryOptim
         nodes=t.nodes,
         speed_limit=t.speed_limit,
         keep_out=keep_out_boxes(spec),
+        keep_out_margin=keep_out_margin(spec),
         error_model=ctx.model,
         sigma=ctx.sigma,
         max_duration=record_left(ctx.flow, t.t0),
@@ -102,8 +119,12 @@ def record_left(flow: FlowField, t0: float) -> float | None:
 
 
 def select(spec: MissionSpec, ctx: Reference, seed: int | None = None, progress=None):
-    """Waypoint selection of the spec (``seed`` overrides ``planner.seed``)."""
+    """Waypoint selection of the spec (``seed`` overrides ``planner.seed``), among the
+    candidates farther than the keep-out margin from the keep-out areas and masked cells."""
     p = spec.planner
+    margin = keep_out_margin(spec)
+    boxes = avoided_boxes(spec, ctx.flow) if margin > 0 else np.asarray(keep_out_boxes(spec))
+    mask = grown(boxes, margin) if len(boxes) else None
     return select_waypoints(
         ctx.snapshots,
         p.m,
@@ -113,7 +134,7 @@ def select(spec: MissionSpec, ctx: Reference, seed: int | None = None, progress=
         trials=p.c1,
         noise=p.noise,
         seed=p.seed if seed is None else seed,
-        mask=keep_out_boxes(spec) or None,
+        mask=mask,
         progress=progress,
     )
 
@@ -258,7 +279,8 @@ def plan_mission(
                 "planner.max_seconds_per_order or planner.max_iterations (0: no cap)"
             )
         raise failure or InfeasibleError(
-            "no ordering gave a trajectory that keeps the speed limit and the keep-out areas"
+            "no ordering gave a trajectory that keeps the speed limit and the keep-out margin "
+            f"({spec.keep_out_margin():g} m from the keep-out areas and the masked cells)"
         )
     best_o, best = min(feasible, key=lambda item: item[0].J)
     expected = expected_error_summary(ctx, best.trajectory)
@@ -285,7 +307,7 @@ def plan_mission(
             "iterations": sum(o.iterations for o, _ in results),
             "max_speed_excess": best.excess,
             "max_acceleration": best.acceleration,
-            "min_clearance": best.clearance if np.isfinite(best.clearance) else None,
+            **clearance_summary(spec, best),
             "status": best.status,
             "skipped": len(skipped),
             "ordering": ordering_summary([o for o, _ in results], best_o),
@@ -293,6 +315,14 @@ def plan_mission(
         seconds=time.perf_counter() - started,
         clock=FlowClock.of_flow(ctx.flow, spec.geo.time_scale),
     )
+
+
+def clearance_summary(spec: MissionSpec, result: TrajectoryResult) -> dict[str, Any]:
+    """The plan's ``min_clearance`` (metres: a lower bound of the distance from the whole
+    path to the nearest keep-out box or masked cell, None without any) and the
+    ``keep_out_margin`` (metres) it keeps."""
+    clear = result.clearance * spec.geo.length_scale if np.isfinite(result.clearance) else None
+    return {"min_clearance": clear, "keep_out_margin": spec.keep_out_margin()}
 
 
 def expected_error_summary(ctx: Reference, trajectory) -> dict[str, Any]:
@@ -342,14 +372,13 @@ def _check_record(spec: MissionSpec, flow: FlowField, candidates) -> None:
 
 
 def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:
-    """Start and goal inside the domain (else bad input, :class:`SpecError`) and outside
-    keep-out areas (else :class:`InfeasibleError`)."""
-    from dcs_gcs.trajectory import clearance
-
+    """Start and goal inside the domain (else bad input, :class:`SpecError`), outside
+    keep-out areas and farther than the keep-out margin from them (else
+    :class:`InfeasibleError`)."""
     b = flow.bounds
-    boxes = np.vstack(
-        [np.asarray(keep_out_boxes(spec), dtype=float).reshape(-1, 4), masked_boxes(flow)]
-    )
+    boxes = avoided_boxes(spec, flow)
+    metres = spec.keep_out_margin()
+    scale = spec.geo.length_scale
     for name in ("start", "goal"):
         x, y = getattr(spec.trajectory, name)
         if not b.contains(x, y):  # a value the flow rules out: bad input (exit code 2)
@@ -357,7 +386,14 @@ def _check_endpoints(spec: MissionSpec, flow: FlowField) -> None:
                 f"trajectory.{name} ({x:g}, {y:g}) is outside the domain "
                 f"[{b.xmin:g}, {b.xmax:g}] x [{b.ymin:g}, {b.ymax:g}]"
             )
-        if clearance(np.array([x, y]), boxes) <= 0:
+        clear = float(clearance(np.array([x, y]), boxes))
+        if clear <= 0:
             raise InfeasibleError(
                 f"trajectory.{name} ({x:g}, {y:g}) is inside a keep-out area or a masked cell"
+            )
+        if clear * scale < metres:
+            raise InfeasibleError(
+                f"trajectory.{name} ({x:g}, {y:g}) is {clear * scale:.3g} m from a keep-out "
+                f"area or a masked cell, closer than planner.keep_out_margin = {metres:g} m "
+                "(move it, or lower the margin)"
             )

@@ -21,7 +21,13 @@ import numpy as np
 from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import InfeasibleError
 from dcs_gcs.plan import OrderingResult, Plan
-from dcs_gcs.planner import build_reference, make_optimizer, record_left, solve_order
+from dcs_gcs.planner import (
+    build_reference,
+    clearance_summary,
+    make_optimizer,
+    record_left,
+    solve_order,
+)
 from dcs_gcs.progress import ProgressFn, report
 
 
@@ -94,7 +100,7 @@ def retime_plan(
             "iterations": result.iterations,
             "max_speed_excess": result.excess,
             "max_acceleration": result.acceleration,
-            "min_clearance": result.clearance if np.isfinite(result.clearance) else None,
+            **clearance_summary(spec, result),
             "status": result.status,
             "retimed_from": plan.window[0],
             "retime_seconds": seconds,

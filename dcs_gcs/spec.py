@@ -107,6 +107,10 @@ MAX_VEHICLE = {"v_max": 1000.0, "a_max": 1000.0}
 C2_RULE = f"an integer from 1 to {LIMITS['c2']} (or 0 with ordering = 'search')"
 #: Smallest ``mission.spacing`` (m): closer path items lie within a GNSS fix's noise.
 MIN_SPACING = 0.5
+#: The default ``planner.keep_out_margin`` in acceptance radii: one for the corner a vehicle
+#: cuts when it turns to the next item within the acceptance radius of the current one, one
+#: for its tracking error (of the order of the radius its operator gives it).
+KEEP_OUT_MARGIN_RADII = 2.0
 #: Largest spec file read (bytes).
 MAX_FILE_BYTES = 2**20
 #: Longest string value (a flow file's path, a name).
@@ -214,6 +218,11 @@ class PlannerSpec:
     ``max_seconds_per_order`` (wall seconds) and ``max_iterations`` (IPOPT iterations) cap
     the solves of one ordering (0: no cap); an ordering that reaches a cap is skipped, with
     the reason in the plan, and the plan is the best of the others.
+
+    ``keep_out_margin`` (metres) is how far the planned path (between its nodes too) and the
+    waypoints stay from every keep-out box and masked cell; unset (None) it is
+    :data:`KEEP_OUT_MARGIN_RADII` times ``mission.acceptance_radius``
+    (:meth:`MissionSpec.keep_out_margin`); 0 lets the path touch the boxes.
     """
 
     m: int = field(default=5, metadata=_count(1, "m"))
@@ -247,6 +256,7 @@ class PlannerSpec:
     max_iterations: int = field(
         default=1500, metadata=rule("an integer >= 0 (0: no cap)", lambda v: v >= 0)
     )
+    keep_out_margin: float | None = field(default=None, metadata=_between(0, 100_000, "m"))
 
 
 @dataclass
@@ -340,6 +350,15 @@ class MissionSpec:
     trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
     geo: GeoFrame = field(default_factory=GeoFrame)
     mission: MissionParams = field(default_factory=MissionParams)
+
+    def keep_out_margin(self) -> float:
+        """Metres the path keeps from keep-out boxes and masked cells:
+        ``planner.keep_out_margin``, or :data:`KEEP_OUT_MARGIN_RADII` times
+        ``mission.acceptance_radius`` when it is unset."""
+        margin = self.planner.keep_out_margin
+        if margin is None:
+            return KEEP_OUT_MARGIN_RADII * float(self.mission.acceptance_radius)
+        return float(margin)
 
     # ---------------------------------------------------------------- serialisation
     def to_dict(self) -> dict[str, Any]:

@@ -53,3 +53,19 @@ def processes():
     """``processes(group=PGID)`` or ``processes(parent=PID)``: the live processes of a
     process group or the children of a process (Linux /proc)."""
     return _processes
+
+
+@pytest.fixture(scope="session")
+def gyre_reference():
+    """The planner's reference of a coarse double gyre (dt = 0.1, 20 POD modes, the harmonic
+    model of its period, 1 % noise), built once for the planning tests."""
+    from dcs_gcs.analysis import Reference
+    from dcs_gcs.flow import DoubleGyre, sample
+    from dcs_gcs.pod import POD
+    from dcs_gcs.reconstruct import HarmonicModel
+
+    flow = DoubleGyre(dt=0.1)
+    snaps = sample(flow)
+    pod = POD(20).fit(snaps)
+    model = HarmonicModel().fit(pod, snaps, period=flow.period)
+    return Reference(flow, snaps, pod, model, 0.01 * model.velocity_rms_)

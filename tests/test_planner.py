@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+import shapely
 
 from dcs_gcs.analysis import Reference
 from dcs_gcs.errors import Cancelled, InfeasibleError, SpecError
@@ -17,12 +18,8 @@ from dcs_gcs.spec import MissionSpec
 
 
 @pytest.fixture(scope="module")
-def ctx():
-    flow = DoubleGyre(dt=0.1)
-    snaps = sample(flow)
-    pod = POD(20).fit(snaps)
-    model = HarmonicModel().fit(pod, snaps, period=flow.period)
-    return Reference(flow, snaps, pod, model, 0.01 * model.velocity_rms_)
+def ctx(gyre_reference):
+    return gyre_reference
 
 
 def small_spec(**planner) -> MissionSpec:
@@ -124,6 +121,30 @@ def test_start_outside_the_domain_is_named_as_bad_input(ctx):
     with pytest.raises(SpecError, match=r"trajectory.start \(-0.5, 0.2\) is outside") as info:
         plan_mission(spec, context=ctx)
     assert info.value.exit_code == 2
+
+
+def test_a_start_within_the_keep_out_margin_is_named(ctx):
+    spec = small_spec(keep_out=[[0.2, 0.4, 0.0, 0.3]])  # 10 m from the start (0.1, 0.1)
+    spec.planner.keep_out_margin = 12.0
+    with pytest.raises(InfeasibleError) as info:
+        plan_mission(spec, context=ctx)
+    assert str(info.value) == (
+        "trajectory.start (0.1, 0.1) is 10 m from a keep-out area or a masked cell, closer "
+        "than planner.keep_out_margin = 12 m (move it, or lower the margin)"
+    )
+
+
+def test_waypoints_are_chosen_beyond_the_keep_out_margin(ctx):
+    from dcs_gcs.planner import select
+
+    box = [0.8, 1.2, 0.2, 0.8]  # over the double gyre's most informative middle
+
+    def metres(margin: float) -> np.ndarray:  # from the box, at 100 m per domain unit
+        points = select(small_spec(keep_out=[box], keep_out_margin=margin), ctx).points
+        return 100 * shapely.distance(shapely.points(points), shapely.box(0.8, 0.2, 1.2, 0.8))
+
+    assert metres(20.0).min() > 20.0
+    assert metres(0.0).min() < 20.0  # without the margin a waypoint was that close
 
 
 def test_a_mission_longer_than_the_record_is_refused_before_the_nlp(tmp_path):

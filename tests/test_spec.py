@@ -82,6 +82,7 @@ def test_partial_file_keeps_defaults(tmp_path):
             "planner.max_seconds_per_order: expected a finite",
         ),
         ("[planner]\nmax_seconds_per_order = -1\n", "planner.max_seconds_per_order must be"),
+        ("[planner]\nkeep_out_margin = -1\n", "planner.keep_out_margin must be a number from 0"),
     ],
 )
 def test_bad_specs_name_file_and_key(tmp_path, text, fragment):
@@ -168,6 +169,15 @@ def test_search_only_and_the_caps(tmp_path):
     path.write_text("[planner]\nc2 = 0\nmax_seconds_per_order = 20\nmax_iterations = 0\n")
     p = MissionSpec.load(path).planner
     assert (p.c2, p.ordering, p.max_seconds_per_order, p.max_iterations) == (0, "search", 20.0, 0)
+
+
+def test_the_keep_out_margin_defaults_to_twice_the_acceptance_radius(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text("[mission]\nacceptance_radius = 3\n")
+    spec = MissionSpec.load(path)
+    assert spec.planner.keep_out_margin is None and spec.keep_out_margin() == 6.0
+    path.write_text("[planner]\nkeep_out_margin = 0\n[mission]\nacceptance_radius = 3\n")
+    assert MissionSpec.load(path).keep_out_margin() == 0.0  # the path may touch the boxes
 
 
 # --------------------------------------------------------------------------- properties

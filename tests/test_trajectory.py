@@ -3,6 +3,9 @@ infeasible requests are named, and the NLP is built once and re-solved."""
 
 import numpy as np
 import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dcs_gcs import interrupt
 from dcs_gcs.errors import Cancelled, InfeasibleError
@@ -13,6 +16,7 @@ from dcs_gcs.trajectory import (
     Budget,
     SolveLimitReached,
     TrajectoryOptimizer,
+    clearance,
     energy,
     masked_boxes,
 )
@@ -219,6 +223,66 @@ def test_a_keep_out_reaching_the_domain_edge_leaves_no_gap_along_it(gyre):
     _, pos, _ = dense(res.trajectory, 400)
     under = (pos[:, 0] > box[0]) & (pos[:, 0] < box[1])
     assert pos[under, 1].min() >= box[3] - 1e-6  # it goes over the box
+
+
+def box_distance(pos: np.ndarray, box) -> np.ndarray:
+    """Euclidean distance of points ``(K, 2)`` to a box (shapely; 0 inside)."""
+    return shapely.distance(shapely.points(pos), shapely.box(box[0], box[2], box[1], box[3]))
+
+
+@pytest.mark.parametrize("vehicle", [{}, {"a_max": 2.0, "rest_at_ends": True}])
+def test_the_path_keeps_the_keep_out_margin_between_its_nodes(gyre, vehicle):
+    box, points = [0.8, 1.2, 0.3, 0.7], np.array([[0.5, 0.5], [1.5, 0.5]])
+    opt = TrajectoryOptimizer(gyre, 0, nodes=12, keep_out=[box], keep_out_margin=0.05, **vehicle)
+    res = opt.solve(points, weights=(1.0, 0.0, 1.0))
+    assert res.success
+    _, pos, _ = dense(res.trajectory, 400)
+    passes = box_distance(pos, box).min()
+    assert 0.05 <= res.clearance <= passes  # kept, and reported as a lower bound
+    # without the margin the shortest way hugs the box
+    bare = TrajectoryOptimizer(gyre, 0, nodes=12, keep_out=[box], **vehicle)
+    _, pos, _ = dense(bare.solve(points, weights=(1.0, 0.0, 1.0)).trajectory, 400)
+    assert 0 <= box_distance(pos, box).min() < 0.05
+
+
+@settings(max_examples=50)
+@given(
+    st.lists(st.floats(-1, 1), min_size=12, max_size=12),
+    st.floats(0.1, 0.9),
+    st.floats(0.1, 0.9),
+)
+def test_the_dense_clearance_is_a_lower_bound_between_the_samples(data, bx, by):
+    from dcs_gcs.plan import Trajectory
+    from dcs_gcs.trajectory.optimizer import dense_clearance
+
+    xy, velocity = np.reshape(data[:6], (3, 2)), 3 * np.reshape(data[6:], (3, 2))
+    traj = Trajectory(np.array([0.0, 0.5, 1.0]), xy, velocity, np.array([0, 2]))
+    box = [bx - 0.05, bx + 0.05, by - 0.05, by + 0.05]
+    coarse = dense_clearance(traj, np.array([box]), samples=8)
+    fine = dense(traj, 4000)[1].reshape(2, 4000, 2)
+    outside = np.array([box_distance(f, box).min() for f in fine])
+    inside = [clearance(f, np.array([box])).min() for f in fine]  # negative: the depth
+    assert (coarse <= np.where(outside > 0, outside, inside) + 1e-12).all()
+
+
+def test_points_closer_than_the_margin_are_named(gyre):
+    opt = TrajectoryOptimizer(
+        gyre, 1, nodes=4, keep_out=[[0.9, 1.1, 0.4, 0.6]], keep_out_margin=0.05
+    )
+    with pytest.raises(InfeasibleError, match=r"waypoint 1 \(1.12, 0.5\) is 0.02 from a keep-out"):
+        opt.solve(np.vstack([START, [1.12, 0.5], GOAL]))
+
+
+def test_a_leg_under_a_box_sealed_to_the_edge_starts_over_it(gyre):
+    # straight through the box, the start gave IPOPT a path it could not pull out of it
+    box = [1.4, 1.6, 0.0, 0.35]
+    opt = TrajectoryOptimizer(gyre, 0, nodes=10, keep_out=[box], keep_out_margin=0.02)
+    points = np.array([[1.2, 0.1], [1.8, 0.1]])
+    guess = opt.layout.trajectory(opt.initial_guess(points), points, 0.0)
+    _, pos, _ = dense(guess, 50)
+    assert pos[np.abs(pos[:, 0] - 1.5) < 0.1, 1].min() > 0.35  # the guess goes over the box
+    res = opt.solve(points, weights=(1.0, 0.0, 1.0))
+    assert res.success and res.clearance >= 0.02
 
 
 @pytest.mark.parametrize(

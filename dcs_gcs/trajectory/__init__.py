@@ -9,7 +9,7 @@ from dcs_gcs.trajectory.evaluate import (
 from dcs_gcs.trajectory.monitor import Budget, SolveLimitReached
 from dcs_gcs.trajectory.nlp import ErrorModel
 from dcs_gcs.trajectory.optimizer import TrajectoryOptimizer, TrajectoryResult
-from dcs_gcs.trajectory.regions import clearance, masked_boxes
+from dcs_gcs.trajectory.regions import clearance, grown, masked_boxes
 
 __all__ = [
     "Budget",
@@ -20,6 +20,7 @@ __all__ = [
     "accelerations",
     "clearance",
     "energy",
+    "grown",
     "masked_boxes",
     "quadrature_samples",
     "speed_excess",

@@ -9,13 +9,18 @@ this module is the solve loop around it.
 Margins: after each solve the saved spline is checked densely (64 points per interval)
 against the flow's own numpy velocity. Intervals whose speed exceeds ``v_max`` (and their
 end node's interval), whose acceleration exceeds ``a_max`` (IPOPT's tolerance only: the
-rows are exact; the initial margin is 1e-5 of it) or that enter a box get a larger margin
-(twice the excess) and the problem is re-solved from the previous solution until the dense
-check passes (at most ``MAX_ROUNDS`` solves; a result that still fails is marked
-``success = False``).
+rows are exact; the initial margin is 1e-5 of it) or that come closer to a box than
+``keep_out_margin`` get a larger margin (twice the excess) and the problem is re-solved from
+the previous solution until the dense check passes (at most ``MAX_ROUNDS`` solves; a result
+that still fails is marked ``success = False``). The clearance between the dense samples is
+bounded too: the distance to a box changes no faster than the path moves, so on an interval
+it is at least the smallest sampled value less half the longest step between samples
+(:func:`dense_clearance`).
 
-Start: a cubic spline through the points, slowed down to ``a_max`` when it accelerates
-harder; when it stays well within the limit, the problem without the acceleration rows is
+Start: a cubic spline through the points, each leg routed around the keep-out boxes when
+its straight line would cross one (:class:`~dcs_gcs.trajectory.routing.Router`, keeping the
+margin and ``ROUTE_SLACK`` more), slowed down to ``a_max`` when it accelerates harder; when
+it stays well within the limit, the problem without the acceleration rows is
 solved first (see :meth:`TrajectoryOptimizer.solve`). The ``E`` problem is warm-started
 (primal, multipliers, margins) from the solution without ``E``.
 """
@@ -25,6 +30,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from itertools import pairwise
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -38,6 +44,7 @@ from dcs_gcs.trajectory.layout import Layout, Margins
 from dcs_gcs.trajectory.monitor import Budget, Monitor
 from dcs_gcs.trajectory.nlp import BuiltNLP, ErrorModel, Limits, NLPBuilder
 from dcs_gcs.trajectory.regions import clearance, masked_boxes, sealed_to_edges
+from dcs_gcs.trajectory.routing import Router
 from dcs_gcs.trajectory.symbolic import SymbolicFlow
 
 #: Most solves per request (the first plus margin refinements).
@@ -47,6 +54,9 @@ INITIAL_MARGIN = 1e-5
 #: When the initial guess's largest acceleration is below this fraction of ``a_max``, the
 #: problem without the acceleration rows is solved first (see :meth:`TrajectoryOptimizer.solve`).
 RELAX_BELOW = 0.8
+#: How much farther than the keep-out margin the initial guess's routes keep from the boxes,
+#: as a fraction of the domain's larger side.
+ROUTE_SLACK = 0.02
 #: IPOPT statuses accepted as solutions (the dense check still has the last word).
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -56,8 +66,9 @@ class TrajectoryResult:
     """One solved trajectory: the spline, its costs and how the solve went.
 
     ``excess`` is the largest dense-checked ``speed - v_max``; ``acceleration`` the largest
-    dense-checked acceleration over ground; ``clearance`` the smallest dense-checked
-    distance to a keep-out box (``inf`` without boxes); ``rounds`` the number of IPOPT
+    dense-checked acceleration over ground; ``clearance`` a lower bound of the smallest
+    distance from the path to a keep-out box or masked cell, between the nodes too (domain
+    units, see :func:`dense_clearance`; ``inf`` without boxes); ``rounds`` the number of IPOPT
     solves (1 + margin refinements); ``margins`` the speed, keep-out and acceleration
     margins per interval of the last solve.
     """
@@ -114,6 +125,9 @@ class TrajectoryOptimizer:
     keep_out
         Boxes ``[xmin, xmax, ymin, ymax]`` the path must not enter; a gridded flow's masked
         cells are added.
+    keep_out_margin
+        Distance (domain units) the path keeps from every box, between the nodes too; the
+        start, the waypoints and the goal must be at least that far from them.
     error_model, sigma
         Optional model providing ``E`` (see :class:`~dcs_gcs.trajectory.nlp.ErrorModel`)
         and the measurement noise it assumes; without a model ``E = 0``.
@@ -132,6 +146,7 @@ class TrajectoryOptimizer:
         nodes: int = 10,
         speed_limit: str = "relative",
         keep_out: Sequence[Sequence[float]] = (),
+        keep_out_margin: float = 0.0,
         error_model: ErrorModel | None = None,
         sigma: float = 0.0,
         max_duration: float | None = None,
@@ -142,6 +157,8 @@ class TrajectoryOptimizer:
             raise ValueError(f"speed_limit must be 'relative' or 'ground', got {speed_limit!r}")
         if a_max is not None and not a_max > 0:
             raise ValueError(f"a_max must be > 0 (or None: no limit), got {a_max}")
+        if not (np.isfinite(keep_out_margin) and keep_out_margin >= 0):
+            raise ValueError(f"keep_out_margin must be >= 0, got {keep_out_margin}")
         if error_model is not None and not sigma > 0:
             raise ValueError(f"the error model needs a noise sigma > 0, got {sigma}")
         self.flow = flow
@@ -156,6 +173,9 @@ class TrajectoryOptimizer:
         self.bounds = flow.bounds
         user = np.asarray(keep_out, dtype=float).reshape(-1, 4)
         self.boxes = sealed_to_edges(np.vstack([user, masked_boxes(flow)]), flow.bounds)
+        self.keep_out_margin = float(keep_out_margin)
+        size = max(flow.bounds.width, flow.bounds.height)
+        self.router = Router(self.boxes, flow.bounds, self.keep_out_margin + ROUTE_SLACK * size)
         self.layout = Layout(m, nodes)
         self.S, self.N = self.layout.S, self.layout.N
         period = flow.period or 10.0
@@ -183,7 +203,8 @@ class TrajectoryOptimizer:
 
     # ------------------------------------------------------------------ checks
     def check_points(self, points: np.ndarray, labels: Sequence[str] | None = None) -> None:
-        """Raise :class:`InfeasibleError` naming a point outside the domain or in a box."""
+        """Raise :class:`InfeasibleError` naming a point outside the domain, in a box or
+        closer to one than ``keep_out_margin``."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         labels = labels or _default_labels(len(points))
         inside = self.bounds.contains(points[:, 0], points[:, 1], tol=1e-12)
@@ -198,6 +219,11 @@ class TrajectoryOptimizer:
                 )
             if clear[i] <= 0:
                 raise InfeasibleError(f"{where} is inside a keep-out area or a masked cell")
+            if clear[i] < self.keep_out_margin:
+                raise InfeasibleError(
+                    f"{where} is {clear[i]:.4g} from a keep-out area or a masked cell, closer "
+                    f"than the keep-out margin {self.keep_out_margin:.4g}"
+                )
 
     def check_rest(
         self, points: np.ndarray, t0: float = 0.0, labels: Sequence[str] | None = None
@@ -234,26 +260,41 @@ class TrajectoryOptimizer:
     ) -> tuple[np.ndarray, float]:
         """The initial guess and its time stretch.
 
-        A cubic spline through the points (clamped at rest with ``rest_at_ends``), legs
-        timed by ``leg_times`` or distance / (0.8 v_max); when it accelerates harder than
-        ``a_max``, all its legs are slowed by the stretch ``sqrt(max |a| / a_max)``, which
-        brings its acceleration within the limit. The stretch is returned either way (< 1:
-        the guess is within the limit; 1 without ``a_max``).
+        A cubic spline through the points and the corners of each leg's route around the
+        boxes (clamped at rest with ``rest_at_ends``), legs timed by ``leg_times`` (times
+        the route's length over the straight one's) or the route's length / (0.8 v_max);
+        when it accelerates harder than ``a_max``, all its legs are slowed by the stretch
+        ``sqrt(max |a| / a_max)``, which brings its acceleration within the limit. The
+        stretch is returned either way (< 1: the guess is within the limit; 1 without
+        ``a_max``).
         """
         points = np.asarray(points, dtype=float)
         dist = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        T = dist / (0.8 * self.v_max) + 0.05 if leg_times is None else np.asarray(leg_times)
+        routes = [self.router.route(a, b) for a, b in pairwise(points)]
+        along = [np.concatenate([[0.0], np.cumsum(_lengths(r))]) for r in routes]
+        length = np.array([s[-1] for s in along])
+        if leg_times is None:
+            T = length / (0.8 * self.v_max) + 0.05
+        else:
+            T = np.asarray(leg_times) * length / np.maximum(dist, 1e-300)
         bounds = self._duration_bounds(points)
         T = np.clip(T, *bounds)
-        bc = "clamped" if self.rest_at_ends else "not-a-knot" if len(points) > 2 else "natural"
-        curve = CubicSpline(np.concatenate([[0.0], np.cumsum(T)]), points, bc_type=bc)
+        knots = np.vstack([points[:1], *(r[1:] for r in routes)])
+        bc = "clamped" if self.rest_at_ends else "not-a-knot" if len(knots) > 2 else "natural"
+
+        def spline(T: np.ndarray) -> CubicSpline:
+            starts = np.concatenate([[0.0], np.cumsum(T)[:-1]])
+            times = [s0 + Tk * s[1:] / s[-1] for s0, Tk, s in zip(starts, T, along, strict=True)]
+            return CubicSpline(np.concatenate([[0.0], *times]), knots, bc_type=bc)
+
+        curve = spline(T)
         stretch = 1.0
         if self.a_max is not None:
             t = np.linspace(0.0, T.sum(), 50 * T.size)
             stretch = np.sqrt(np.linalg.norm(curve(t, 2), axis=1).max() / self.a_max)
             if stretch > 1:
                 T = np.clip(T * stretch, *bounds)
-                curve = CubicSpline(np.concatenate([[0.0], np.cumsum(T)]), points, bc_type=bc)
+                curve = spline(T)
         times = np.concatenate([[0.0], np.cumsum(np.repeat(T / self.n, self.n))])
         return self.layout.pack(curve(times), curve(times, 1), T), float(stretch)
 
@@ -280,7 +321,7 @@ class TrajectoryOptimizer:
         b = self.bounds
         margins = Margins(
             np.full(self.N, INITIAL_MARGIN * self.v_max),
-            np.full(self.N, 1e-6 * max(b.width, b.height)),
+            np.full(self.N, self.keep_out_margin + 1e-6 * max(b.width, b.height)),
             np.full(self.N, INITIAL_MARGIN * (self.a_max or 0.0)),
         )
         return _Start(x, np.zeros(x.size), None, margins)
@@ -420,7 +461,7 @@ class TrajectoryOptimizer:
             lam_g[keep] = np.asarray(sol["lam_g"]).ravel()
             traj = self.trajectory(x, points, t0)
             excess, clear, acc = self._dense_check(traj)
-            bad_v, bad_k = excess > 0, clear < 0
+            bad_v, bad_k = excess > 0, clear < self.keep_out_margin
             bad_a = (
                 acc > self.a_max if accel and self.a_max is not None else np.zeros(acc.size, bool)
             )
@@ -430,7 +471,7 @@ class TrajectoryOptimizer:
             # An interval's end node is constrained by the next interval (or the goal's row).
             grow = 2 * np.where(bad_v, excess, 0) + 1e-7 * bad_v
             margins.speed += grow + np.concatenate([[0], grow[:-1]])
-            margins.keep[bad_k] += 2 * -clear[bad_k] + 1e-6
+            margins.keep[bad_k] += 2 * (self.keep_out_margin - clear[bad_k]) + 1e-6
             a_max = self.a_max or 0.0
             margins.accel[bad_a] += 2 * (acc[bad_a] - a_max) + 1e-7 * a_max
         if not ok and warm is not None and warm.success:
@@ -459,9 +500,10 @@ class TrajectoryOptimizer:
         )
 
     def _dense_check(self, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per interval, densely: speed excess over ``v_max``, clearance, largest |acceleration|."""
+        """Per interval, densely: speed excess over ``v_max``, clearance (a lower bound, see
+        :func:`dense_clearance`), largest |acceleration|."""
         excess = evaluate.speed_excess(traj, self.flow, self.v_max, self.speed_limit)
-        clear = clearance(evaluate.positions_dense(traj), self.boxes).min(axis=1)
+        clear = dense_clearance(traj, self.boxes)
         accel = np.linalg.norm(evaluate.accelerations(traj), axis=-1).max(axis=1)
         return excess, clear, accel
 
@@ -504,7 +546,7 @@ class TrajectoryOptimizer:
         b = self.bounds
         what = {
             "speed": excess / self.v_max,
-            "keep-out": -clear / max(b.width, b.height),
+            "keep-out": (self.keep_out_margin - clear) / max(b.width, b.height),
             "acceleration": (
                 (accel - self.a_max) / self.a_max if self.a_max else np.full(self.N, -np.inf)
             ),
@@ -521,13 +563,25 @@ class TrajectoryOptimizer:
         detail = {
             "speed": "the speed limit is exceeded most",
             "acceleration": "the acceleration limit is exceeded most",
-            "keep-out": "a keep-out area is entered",
+            "keep-out": "a keep-out area is entered"
+            if per_segment["keep-out"][k] > self.keep_out_margin / max(b.width, b.height)
+            else f"the path comes closer than {self.keep_out_margin:.4g} to a keep-out area",
         }[kind]
         raise InfeasibleError(
             f"{labels[k + 1]} ({target[0]:.4g}, {target[1]:.4g}) cannot be reached from "
             f"{labels[k]} ({points[k][0]:.4g}, {points[k][1]:.4g}) with {limits} "
             f"in this flow ({detail}; IPOPT: {status})"
         )
+
+
+def dense_clearance(traj: Trajectory, boxes: np.ndarray, samples: int = 64) -> np.ndarray:
+    """Per node interval ``(N - 1,)``, a lower bound of the path's smallest distance to
+    ``boxes`` (+inf without boxes): the smallest of ``samples`` sampled distances less half
+    the longest step between consecutive samples (the distance changes no faster than the
+    path moves; on a step the path is within a hair of straight)."""
+    pos = evaluate.positions_dense(traj, samples)
+    step = np.linalg.norm(np.diff(pos, axis=1), axis=-1).max(axis=1)
+    return clearance(pos, boxes).min(axis=1) - 0.5 * step
 
 
 def _flow_speed(flow: FlowField) -> float:
@@ -540,6 +594,11 @@ def _flow_speed(flow: FlowField) -> float:
         tt = np.linspace(grid.t[0], grid.t[-1], 25)[:, None, None]
         u, v = flow.velocity(gx[None], gy[None], tt)
     return float(np.nanmax(np.hypot(u, v)))
+
+
+def _lengths(polyline: np.ndarray) -> np.ndarray:
+    """Lengths of the pieces of a polyline ``(P, 2)``."""
+    return np.linalg.norm(np.diff(polyline, axis=0), axis=1)
 
 
 def _default_labels(count: int) -> list[str]:
