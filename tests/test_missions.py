@@ -31,7 +31,8 @@ def test_mission_loads_and_round_trips(path, tmp_path):
         import numpy as np
 
         ends = np.array([spec.trajectory.start, spec.trajectory.goal])
-        assert (clearance(ends, np.array(spec.planner.keep_out)) > 0).all()
+        margin = spec.keep_out_margin() / spec.geo.length_scale  # planning refuses closer ends
+        assert (clearance(ends, np.array(spec.planner.keep_out)) >= margin).all()
 
 
 def test_default_mission_is_the_issue_setting():

@@ -348,6 +348,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "error": c.E,
         "J": c.J,
         "max_acceleration": plan.solver.get("max_acceleration"),
+        "min_clearance": plan.solver.get("min_clearance"),
+        "keep_out_margin": plan.solver.get("keep_out_margin"),
         "orderings_tried": [
             {
                 k: getattr(o, k)
@@ -382,6 +384,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
         f"J = {c.text('J', '.4f')}",
     ]
+    if plan.solver.get("min_clearance") is not None:
+        lines.append(
+            f"keep-out clearance {plan.solver['min_clearance']:.2f} m (margin "
+            f"{plan.solver['keep_out_margin']:g} m, planner.keep_out_margin)"
+        )
     lines += ordering_table(plan)
     model = plan.selection.get("temporal_model") or {}
     if model.get("description"):

@@ -56,6 +56,7 @@ def test_json_keys_and_files(planned):
     assert data["duration"] == plan.costs["D"] and data["energy"] == plan.costs["F"]
     assert data["error"] == plan.costs["E"]
     assert data["max_acceleration"] == plan.solver["max_acceleration"]
+    assert data["min_clearance"] is None and data["keep_out_margin"] == 4.0  # no boxes here
     assert len(data["orderings_tried"]) == len(plan.orderings) >= 8
     for name in ("plan.json", "waypoints.png", "trajectory.png", "reconstruction.png"):
         path = out / name
