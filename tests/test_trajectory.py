@@ -245,20 +245,30 @@ def test_the_path_keeps_the_keep_out_margin_between_its_nodes(gyre, vehicle):
     assert 0 <= box_distance(pos, box).min() < 0.05
 
 
+def test_a_waypoint_just_beyond_the_margin_is_reached(gyre):
+    # 1 mm in domain units beyond it: the bound between the dense samples must be that tight
+    opt = TrajectoryOptimizer(
+        gyre, 1, nodes=8, keep_out=[[0.8, 1.2, 0.3, 0.7]], keep_out_margin=0.04
+    )
+    res = opt.solve(np.array([START, [1.0, 0.741], GOAL]), weights=(1.0, 0.0, 1.0))
+    assert res.success and 0.04 <= res.clearance <= 0.041
+
+
 @settings(max_examples=50)
 @given(
     st.lists(st.floats(-1, 1), min_size=12, max_size=12),
     st.floats(0.1, 0.9),
     st.floats(0.1, 0.9),
+    st.sampled_from([0.0, 0.02, 0.2]),
 )
-def test_the_dense_clearance_is_a_lower_bound_between_the_samples(data, bx, by):
+def test_the_dense_clearance_is_a_lower_bound_between_the_samples(data, bx, by, above):
     from dcs_gcs.plan import Trajectory
     from dcs_gcs.trajectory.optimizer import dense_clearance
 
     xy, velocity = np.reshape(data[:6], (3, 2)), 3 * np.reshape(data[6:], (3, 2))
     traj = Trajectory(np.array([0.0, 0.5, 1.0]), xy, velocity, np.array([0, 2]))
     box = [bx - 0.05, bx + 0.05, by - 0.05, by + 0.05]
-    coarse = dense_clearance(traj, np.array([box]), samples=8)
+    coarse = dense_clearance(traj, np.array([box]), above=above, samples=8)  # may refine
     fine = dense(traj, 4000)[1].reshape(2, 4000, 2)
     outside = np.array([box_distance(f, box).min() for f in fine])
     inside = [clearance(f, np.array([box])).min() for f in fine]  # negative: the depth

@@ -27,7 +27,8 @@ path between nodes is the cubic Hermite spline of :mod:`dcs_gcs.hermite` (tangen
 - Domain: every interval's Bezier control points are kept in the domain box, so the whole
   spline is in the box (convex hull), exactly.
 - Keep-out boxes (and masked cells): a smooth lower bound of the clearance
-  (:mod:`dcs_gcs.trajectory.regions`) ``>= margin_i`` at ``CHECKS`` points of every interval.
+  (:mod:`dcs_gcs.trajectory.regions`) ``>= margin_i`` (the keep-out margin plus what the
+  dense check added) at ``CHECKS`` points of every interval.
 
 Constraint rows, in order: speed (``4 N + 1``), hull (``4 N``), acceleration (``2 N``, or
 none without ``a_max`` or in the relaxed problem), keep-out (see :class:`Rows`).

@@ -13,9 +13,8 @@ rows are exact; the initial margin is 1e-5 of it) or that come closer to a box t
 ``keep_out_margin`` get a larger margin (twice the excess) and the problem is re-solved from
 the previous solution until the dense check passes (at most ``MAX_ROUNDS`` solves; a result
 that still fails is marked ``success = False``). The clearance between the dense samples is
-bounded too: the distance to a box changes no faster than the path moves, so on an interval
-it is at least the smallest sampled value less half the longest step between samples
-(:func:`dense_clearance`).
+bounded too: the distance to a box changes no faster than the path moves, so between two
+samples it is at least their mean less half the step between them (:func:`dense_clearance`).
 
 Start: a cubic spline through the points, each leg routed around the keep-out boxes when
 its straight line would cross one (:class:`~dcs_gcs.trajectory.routing.Router`, keeping the
@@ -54,6 +53,8 @@ INITIAL_MARGIN = 1e-5
 #: When the initial guess's largest acceleration is below this fraction of ``a_max``, the
 #: problem without the acceleration rows is solved first (see :meth:`TrajectoryOptimizer.solve`).
 RELAX_BELOW = 0.8
+#: How much more finely :func:`dense_clearance` samples an interval whose bound is in doubt.
+REFINE = 16
 #: How much farther than the keep-out margin the initial guess's routes keep from the boxes,
 #: as a fraction of the domain's larger side.
 ROUTE_SLACK = 0.02
@@ -503,7 +504,7 @@ class TrajectoryOptimizer:
         """Per interval, densely: speed excess over ``v_max``, clearance (a lower bound, see
         :func:`dense_clearance`), largest |acceleration|."""
         excess = evaluate.speed_excess(traj, self.flow, self.v_max, self.speed_limit)
-        clear = dense_clearance(traj, self.boxes)
+        clear = dense_clearance(traj, self.boxes, above=self.keep_out_margin)
         accel = np.linalg.norm(evaluate.accelerations(traj), axis=-1).max(axis=1)
         return excess, clear, accel
 
@@ -574,14 +575,35 @@ class TrajectoryOptimizer:
         )
 
 
-def dense_clearance(traj: Trajectory, boxes: np.ndarray, samples: int = 64) -> np.ndarray:
+def dense_clearance(
+    traj: Trajectory, boxes: np.ndarray, above: float = 0.0, samples: int = 64
+) -> np.ndarray:
     """Per node interval ``(N - 1,)``, a lower bound of the path's smallest distance to
-    ``boxes`` (+inf without boxes): the smallest of ``samples`` sampled distances less half
-    the longest step between consecutive samples (the distance changes no faster than the
-    path moves; on a step the path is within a hair of straight)."""
-    pos = evaluate.positions_dense(traj, samples)
-    step = np.linalg.norm(np.diff(pos, axis=1), axis=-1).max(axis=1)
-    return clearance(pos, boxes).min(axis=1) - 0.5 * step
+    ``boxes`` (+inf without boxes), from ``samples`` points: the distance changes no faster
+    than the path moves, so between samples ``a`` and ``b`` a step ``l`` apart it is at
+    least ``(c_a + c_b - l) / 2`` (on a step the path is within a hair of straight). An
+    interval whose bound falls below ``above`` while no sample does is sampled
+    ``REFINE`` times more finely (a bound that close to the samples' own minimum)."""
+    c, step = _sampled_clearance(traj, boxes, np.arange(traj.t.size - 1), samples)
+    if not np.isfinite(c).all():
+        return c.min(axis=1)
+    bound = (0.5 * (c[:, 1:] + c[:, :-1] - step)).min(axis=1)
+    redo = np.flatnonzero((bound < above) & (c.min(axis=1) >= above))
+    if redo.size:
+        c, step = _sampled_clearance(traj, boxes, redo, REFINE * samples)
+        bound[redo] = (0.5 * (c[:, 1:] + c[:, :-1] - step)).min(axis=1)
+    return bound
+
+
+def _sampled_clearance(
+    traj: Trajectory, boxes: np.ndarray, intervals: np.ndarray, samples: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Clearance at ``samples`` points of each of ``intervals`` (ends included) and the
+    steps between them, ``(len(intervals), samples)`` and ``(..., samples - 1)``."""
+    h = np.diff(traj.t)[intervals]
+    t = traj.t[intervals, None] + h[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
+    pos, _ = traj.at(t)
+    return clearance(pos, boxes), np.linalg.norm(np.diff(pos, axis=1), axis=-1)
 
 
 def _flow_speed(flow: FlowField) -> float:
