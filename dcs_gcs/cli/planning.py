@@ -272,6 +272,16 @@ def _add_spec_arguments(p: argparse.ArgumentParser, method_default: str | None =
     add_keep_out_argument(
         p, "a keep-out rectangle, added to the spec's planner.keep_out (default: the spec's only)"
     )
+    p.add_argument(
+        "--keep-out-margin",
+        type=spec_value("planner", "keep_out_margin"),
+        metavar="M",
+        help=_spec_help(
+            "metres the path keeps from keep-out boxes and land",
+            "keep_out_margin",
+            default="2 x mission.acceptance_radius",
+        ),
+    )
 
 
 def build_spec(args: argparse.Namespace):
@@ -294,6 +304,7 @@ def build_spec(args: argparse.Namespace):
         (p, "noise", args.noise),
         (p, "max_seconds_per_order", args.max_seconds_per_order),
         (p, "max_iterations", args.max_iterations),
+        (p, "keep_out_margin", args.keep_out_margin),
         (spec.flow, "period", getattr(args, "period", None)),
         (t, "v_max", args.vmax),
         (t, "speed_limit", args.speed_limit),

@@ -161,6 +161,18 @@ def test_spec_file_and_overrides(tmp_path, capsys):
     assert code == 2 and "trajectory.weights" in err and err.count("\n") == 1
 
 
+def test_keep_out_margin_from_the_command_line(tmp_path, capsys):
+    box = ["--keep-out", "0.05", "0.15", "0.2", "0.4"]  # 10 m from the start (0.1, 0.1)
+    code = main(["plan", *box, "--keep-out-margin", "12", "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 4 and err.count("\n") == 1
+    assert "trajectory.start (0.1, 0.1) is 10 m from a keep-out area" in err
+    assert "closer than planner.keep_out_margin = 12 m" in err
+    code = main(["plan", "--keep-out-margin", "-1", "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--keep-out-margin: must be a number from 0 to 100000 m" in err
+
+
 def test_vehicle_limits_from_the_command_line(tmp_path):
     from dcs_gcs.cli import build_parser
     from dcs_gcs.cli.planning import build_spec
