@@ -4,7 +4,7 @@ infeasible requests are named, and the NLP is built once and re-solved."""
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from dcs_gcs import interrupt
@@ -261,6 +261,7 @@ def test_a_waypoint_just_beyond_the_margin_is_reached(gyre):
     st.floats(0.1, 0.9),
     st.sampled_from([0.0, 0.02, 0.2]),
 )
+@example([0, 0, -1, 0, 0, 0, 0.5, 0, 0, 0, 0, 0], 0.5, 0.25, 0.0)  # turns back between samples
 def test_the_dense_clearance_is_a_lower_bound_between_the_samples(data, bx, by, above):
     from dcs_gcs.plan import Trajectory
     from dcs_gcs.trajectory.optimizer import dense_clearance

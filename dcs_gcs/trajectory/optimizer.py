@@ -14,7 +14,8 @@ rows are exact; the initial margin is 1e-5 of it) or that come closer to a box t
 the previous solution until the dense check passes (at most ``MAX_ROUNDS`` solves; a result
 that still fails is marked ``success = False``). The clearance between the dense samples is
 bounded too: the distance to a box changes no faster than the path moves, so between two
-samples it is at least their mean less half the step between them (:func:`dense_clearance`).
+samples it is at least their mean less half the path's length between them
+(:func:`dense_clearance`).
 
 Start: a cubic spline through the points, each leg routed around the keep-out boxes when
 its straight line would cross one (:class:`~dcs_gcs.trajectory.routing.Router`, keeping the
@@ -580,30 +581,36 @@ def dense_clearance(
 ) -> np.ndarray:
     """Per node interval ``(N - 1,)``, a lower bound of the path's smallest distance to
     ``boxes`` (+inf without boxes), from ``samples`` points: the distance changes no faster
-    than the path moves, so between samples ``a`` and ``b`` a step ``l`` apart it is at
-    least ``(c_a + c_b - l) / 2`` (on a step the path is within a hair of straight). An
-    interval whose bound falls below ``above`` while no sample does is sampled
-    ``REFINE`` times more finely (a bound that close to the samples' own minimum)."""
-    c, step = _sampled_clearance(traj, boxes, np.arange(traj.t.size - 1), samples)
+    than the path moves, so on a piece of length ``l`` between samples ``a`` and ``b`` it is
+    at least ``(c_a + c_b - l) / 2``; ``l`` is bounded by the piece's Bezier control polygon
+    (a cubic is no longer than it). An interval whose bound falls below ``above`` while no
+    sample does is sampled ``REFINE`` times more finely (a bound that close to the samples'
+    own minimum)."""
+    c, length = _sampled_clearance(traj, boxes, np.arange(traj.t.size - 1), samples)
     if not np.isfinite(c).all():
         return c.min(axis=1)
-    bound = (0.5 * (c[:, 1:] + c[:, :-1] - step)).min(axis=1)
+    bound = (0.5 * (c[:, 1:] + c[:, :-1] - length)).min(axis=1)
     redo = np.flatnonzero((bound < above) & (c.min(axis=1) >= above))
     if redo.size:
-        c, step = _sampled_clearance(traj, boxes, redo, REFINE * samples)
-        bound[redo] = (0.5 * (c[:, 1:] + c[:, :-1] - step)).min(axis=1)
+        c, length = _sampled_clearance(traj, boxes, redo, REFINE * samples)
+        bound[redo] = (0.5 * (c[:, 1:] + c[:, :-1] - length)).min(axis=1)
     return bound
 
 
 def _sampled_clearance(
     traj: Trajectory, boxes: np.ndarray, intervals: np.ndarray, samples: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Clearance at ``samples`` points of each of ``intervals`` (ends included) and the
-    steps between them, ``(len(intervals), samples)`` and ``(..., samples - 1)``."""
+    """Clearance at ``samples`` points of each of ``intervals`` (ends included), and an
+    upper bound of the path's length between consecutive ones (the control polygon of the
+    piece: ``p_a``, ``p_a + v_a dt / 3``, ``p_b - v_b dt / 3``, ``p_b``)."""
     h = np.diff(traj.t)[intervals]
     t = traj.t[intervals, None] + h[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
-    pos, _ = traj.at(t)
-    return clearance(pos, boxes), np.linalg.norm(np.diff(pos, axis=1), axis=-1)
+    pos, vel = traj.at(t)
+    third = np.diff(t, axis=1)[..., None] / 3
+    p0, p1 = pos[:, :-1], pos[:, 1:]
+    q0, q1 = p0 + vel[:, :-1] * third, p1 - vel[:, 1:] * third
+    polygon = [q0 - p0, q1 - q0, p1 - q1]
+    return clearance(pos, boxes), sum(np.linalg.norm(side, axis=-1) for side in polygon)
 
 
 def _flow_speed(flow: FlowField) -> float:
