@@ -4,8 +4,8 @@ A keep-out box is ``[xmin, xmax, ymin, ymax]``. Masked cells of a gridded flow (
 land, missing values) are the pixels ``[x - dx/2, x + dx/2] x [y - dy/2, y + dy/2]`` around
 each invalid grid node, merged into as few rectangles as a row-run sweep finds.
 
-*Clearance* of a point from a box is its signed distance to it: the Euclidean distance to
-the box outside, minus the depth ``min(x - xmin, xmax - x, y - ymin, ymax - y)`` inside. The
+*Clearance* of a point from a box is its signed distance to it: outside, the Euclidean
+distance to the box; inside, minus the depth ``min(x - xmin, xmax - x, y - ymin, ymax - y)``. The
 NLP bounds the *axis clearance* ``max(xmin - x, x - xmax, ymin - y, y - ymax)`` (the distance
 along the best axis, which equals the clearance except off a corner, where it is smaller)
 from below by the smooth ``(logsumexp(k d) - log 4) / k``: a point the NLP deems ``c`` clear
