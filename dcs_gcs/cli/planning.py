@@ -272,6 +272,16 @@ def _add_spec_arguments(p: argparse.ArgumentParser, method_default: str | None =
     add_keep_out_argument(
         p, "a keep-out rectangle, added to the spec's planner.keep_out (default: the spec's only)"
     )
+    p.add_argument(
+        "--keep-out-margin",
+        type=spec_value("planner", "keep_out_margin"),
+        metavar="M",
+        help=_spec_help(
+            "metres the path keeps from keep-out boxes and land",
+            "keep_out_margin",
+            default="2 x mission.acceptance_radius",
+        ),
+    )
 
 
 def build_spec(args: argparse.Namespace):
@@ -294,6 +304,7 @@ def build_spec(args: argparse.Namespace):
         (p, "noise", args.noise),
         (p, "max_seconds_per_order", args.max_seconds_per_order),
         (p, "max_iterations", args.max_iterations),
+        (p, "keep_out_margin", args.keep_out_margin),
         (spec.flow, "period", getattr(args, "period", None)),
         (t, "v_max", args.vmax),
         (t, "speed_limit", args.speed_limit),
@@ -348,6 +359,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "error": c.E,
         "J": c.J,
         "max_acceleration": plan.solver.get("max_acceleration"),
+        "min_clearance": plan.solver.get("min_clearance"),
+        "keep_out_margin": plan.solver.get("keep_out_margin"),
         "orderings_tried": [
             {
                 k: getattr(o, k)
@@ -382,6 +395,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"D = {c.text('D', '.4f')}  F = {c.text('F', '.4f')}  E = {c.text('E')}  "
         f"J = {c.text('J', '.4f')}",
     ]
+    if plan.solver.get("min_clearance") is not None:
+        lines.append(
+            f"keep-out clearance {plan.solver['min_clearance']:.2f} m (margin "
+            f"{plan.solver['keep_out_margin']:g} m, planner.keep_out_margin)"
+        )
     lines += ordering_table(plan)
     model = plan.selection.get("temporal_model") or {}
     if model.get("description"):
