@@ -59,6 +59,7 @@ _ALL_FIELDS: tuple[Field, ...] = (
     Field("planner", "keep_out", "keep-out"),
     Field("planner", "max_seconds_per_order", "cap s/ord"),
     Field("planner", "max_iterations", "cap iter"),
+    Field("planner", "keep_out_margin", "margin m"),
     Field("trajectory", "start", "start"),
     Field("trajectory", "goal", "goal"),
     Field("trajectory", "v_max", "v_max"),
