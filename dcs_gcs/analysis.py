@@ -603,7 +603,13 @@ def review_flight(
     if outdir is not None:
         report(progress, 3, 4, "figures")
         review.figures = _write_figures(
-            Path(outdir), ref.snapshots, planned, (est_f, rep_f, flight.track), flown, t_off, dist
+            Path(outdir),
+            plan,
+            ref.snapshots,
+            planned,
+            (est_f, rep_f, flight.track),
+            flown,
+            (t_off, dist),
         )
     review.seconds = time.perf_counter() - started
     report(progress, 4, 4, "done")
@@ -627,7 +633,13 @@ def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[
         plot_waypoints(reference.snapshots, plan, paths[0])
         plot_trajectory(reference.flow, plan, paths[1])
         reconstruction_figure(
-            reference.snapshots, path.estimate, when, (s.t, s.x, s.y), path=paths[2]
+            reference.snapshots,
+            path.estimate,
+            when,
+            (s.t, s.x, s.y),
+            path=paths[2],
+            report=rep,
+            plan=plan,
         )
     except OSError as exc:
         raise DcsError(f"{out}: cannot write a figure ({exc.strerror})") from None
@@ -646,15 +658,17 @@ def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[
 
 def _write_figures(
     outdir: Path,
+    plan: Plan,
     snaps: Snapshots,
     planned: PathReconstruction,
     flown: tuple[MovingEstimate, ReconstructionReport, Track],
     flown_samples: FlowSamples,
-    t_offset: np.ndarray,
-    offset: np.ndarray,
+    offset: tuple[np.ndarray, np.ndarray],
 ) -> list[str]:
     """The reconstruction (Fig. 6 style), error-over-time and planned-vs-flown (Fig. 8)
-    figures; returns their paths."""
+    figures, in the plan's units with its waypoints; ``offset`` the track's offset from the
+    plan ``(times, metres)``; returns their paths."""
+    from dcs_gcs.viz.axes import Units
     from dcs_gcs.viz.reconstruction import (
         comparison_figure,
         error_figure,
@@ -667,15 +681,22 @@ def _write_figures(
     t_mid = float(np.median(s.t))
     paths = [outdir / name for name in FIGURES]
     try:
-        reconstruction_figure(snaps, est_f, t_mid, track=(s.t, s.x, s.y), path=paths[0])
-        error_figure({"planned path": planned.report, "flown track": rep_f}, path=paths[1])
+        reconstruction_figure(
+            snaps, est_f, t_mid, track=(s.t, s.x, s.y), path=paths[0], report=rep_f, plan=plan
+        )
+        error_figure(
+            {"planned path": planned.report, "flown track": rep_f},
+            path=paths[1],
+            units=Units.of(plan.spec.geo),
+        )
         comparison_figure(
             snaps,
             (planned.estimate, planned.report, _tuple(planned.track)),
             (est_f, rep_f, _tuple(track)),
             t_mid,
-            offset=(t_offset, offset),
+            offset=offset,
             path=paths[2],
+            plan=plan,
         )
     except OSError as exc:
         raise DcsError(f"{outdir}: cannot write a figure ({exc.strerror})") from None

@@ -88,6 +88,7 @@ class SweepResult:
     def save(self, directory: str | Path) -> dict[str, Path]:
         """Write ``sweep.csv``, ``sweep.json`` and ``sweep.png`` into ``directory``, and
         remove the partial files there (the result holds their rows)."""
+        from dcs_gcs.viz.axes import Units
         from dcs_gcs.viz.trajectory import plot_sweep
 
         out = Path(directory)
@@ -105,7 +106,8 @@ class SweepResult:
             "rows": [{k: _finite(v) for k, v in r.items()} for r in self.rows],
         }
         paths["json"].write_text(json.dumps(data, indent=1), encoding="utf-8")
-        plot_sweep(self.summary, paths["png"])
+        scales = self.config.get("length_scale"), self.config.get("time_scale")
+        plot_sweep(self.summary, paths["png"], units=Units(*scales))
         for name in (PARTIAL_CSV, PARTIAL_JSON):
             (out / name).unlink(missing_ok=True)
         return paths
@@ -168,6 +170,8 @@ def run_sweep(
         "weights": list(spec.trajectory.weights),
         "v_max": spec.trajectory.v_max,
         "flow": spec.flow.source,
+        "length_scale": spec.geo.length_scale,
+        "time_scale": spec.geo.time_scale,
     }
     return SweepResult(rows, summarise(rows), time.perf_counter() - started, config, resumed)
 

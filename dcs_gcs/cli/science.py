@@ -195,10 +195,11 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
             raise DcsError(f"{flow.source}: {exc}") from None
         sel = selector.fit(snaps, pod=pod, progress=bar).selection_
     if args.figure:
+        from dcs_gcs.viz.axes import Units
         from dcs_gcs.viz.flow import plot_selection
 
         try:
-            plot_selection(snaps, sel, args.figure, keep_out=keep_out)
+            plot_selection(snaps, sel, args.figure, keep_out=keep_out, units=Units.of(flow=flow))
         except OSError as exc:
             raise DcsError(
                 f"--figure {args.figure}: cannot write ({exc.strerror or exc})"

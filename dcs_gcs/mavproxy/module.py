@@ -559,6 +559,7 @@ class DcsModule(mp_module.MPModule):
             noise=self.extractor.sensor_noise(),
             window=window,
             held=self.extractor.held,
+            plan=self.plan,
         )
         self.recon_job = Job(
             "reconstruct", reconstruct, spec, samples, track, outdir, self.reference_cache

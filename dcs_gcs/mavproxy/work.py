@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from dcs_gcs.errors import DcsError, make_directory
 from dcs_gcs.flow import FlowSamples, Track
 from dcs_gcs.progress import ProgressFn, report
 from dcs_gcs.spec import MissionSpec
+
+if TYPE_CHECKING:
+    from dcs_gcs.plan import Plan
 
 #: Files :func:`reconstruct` writes into its output directory.
 OUTPUT_FILES = {
@@ -107,6 +110,7 @@ def reconstruct(
     progress: ProgressFn | None = None,
     window: tuple[float, float] | None = None,
     held: int = 0,
+    plan: Plan | None = None,
 ) -> ReconstructionResult:
     """Reconstruct the whole field from ``samples`` and compare it with the spec's flow.
 
@@ -115,10 +119,11 @@ def reconstruct(
     velocity units) if positive, else ``spec.planner.noise``, else 1 % of the reference's
     RMS velocity. The samples are screened (:func:`dcs_gcs.analysis.screen_samples`: outside
     the plan's flow-time ``window`` flagged, outside a finite flow record left out; ``held``
-    samples the recorder left out). Writes the figures, the samples and a JSON summary
-    (:data:`OUTPUT_FILES`) into ``outdir``.
+    samples the recorder left out). Writes the figures (with ``plan``'s waypoints when
+    given), the samples and a JSON summary (:data:`OUTPUT_FILES`) into ``outdir``.
     """
     from dcs_gcs.analysis import noise_sigma, screen_samples
+    from dcs_gcs.viz.axes import Units
     from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
     ref = reference_for(spec, cache, progress)
@@ -140,8 +145,18 @@ def reconstruct(
     middle = float(np.mean(estimate.t_span))
     trk = (track.t, track.x, track.y)
     try:
-        reconstruction_figure(ref.snapshots, estimate, middle, track=trk, path=files["figure"])
-        error_figure(rep, path=files["error_figure"])
+        units = Units.of(spec.geo)
+        reconstruction_figure(
+            ref.snapshots,
+            estimate,
+            middle,
+            track=trk,
+            path=files["figure"],
+            report=rep,
+            plan=plan,
+            units=units,
+        )
+        error_figure(rep, path=files["error_figure"], units=units)
         np.savez(
             files["samples"],
             t=s.t,

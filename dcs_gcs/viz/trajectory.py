@@ -2,7 +2,8 @@
 and the performance sweep (the paper's Fig. 7).
 
 Every function returns a matplotlib ``Figure`` (Agg canvas, no pyplot state) and writes it
-as PNG when ``path`` is given. The flow background is :func:`dcs_gcs.viz.flow.draw_flow`.
+as PNG when ``path`` is given. The flow background is :func:`dcs_gcs.viz.flow.draw_flow`;
+lengths, times and speeds are labelled in the plan's geo frame (:mod:`dcs_gcs.viz.axes`).
 """
 
 from __future__ import annotations
@@ -15,25 +16,40 @@ import numpy as np
 
 from dcs_gcs.flow import FlowField, Snapshots
 from dcs_gcs.plan import Plan
-from dcs_gcs.viz.flow import draw_flow, draw_trial_errors, draw_waypoints, new_figure, save_figure
+from dcs_gcs.viz.axes import Units, legend_below, letter_titles, second_axis
+from dcs_gcs.viz.flow import (
+    draw_ends,
+    draw_flow,
+    draw_trial_errors,
+    draw_waypoints,
+    new_figure,
+    save_figure,
+)
 
 
 def plot_waypoints(
-    source: FlowField | Snapshots, plan: Plan, path: str | Path | None = None, *, t: float = 0.0
+    source: FlowField | Snapshots,
+    plan: Plan,
+    path: str | Path | None = None,
+    *,
+    t: float | None = None,
 ):
-    """The selected waypoints over the flow at ``t``, each labelled with its number in
+    """The selected waypoints over the flow at ``t`` (default: the trajectory's start
+    time; the title says which time the field is), each labelled with its number in
     visiting order and its selection index (``2 (s1)``: visited second, selected first),
     beside the per-trial errors when the selection method drew trials."""
+    t = plan.trajectory.t[0] if t is None else t
     sel = plan.selection
     trials = sel.get("trial_errors")
     has_trials = trials is not None and len(trials) > 1
-    fig = new_figure(11.0 if has_trials else 7.5, 4.0)
+    fig = new_figure(11.0 if has_trials else 7.5, 4.6)
     if has_trials:
         ax_err, ax = fig.subplots(1, 2, width_ratios=[1, 1.6])
         draw_trial_errors(ax_err, np.asarray(trials, dtype=float), sel.get("pod_floor"))
     else:
         ax = fig.subplots()
-    draw_flow(ax, source, t, keep_out=plan.spec.planner.keep_out)
+    draw_flow(ax, source, t, keep_out=plan.spec.planner.keep_out, units=Units.of(plan.spec.geo))
+    shown = ax.get_title()
     labels = [f"{k} (s{i})" for i, k in enumerate(plan.visit_numbers, start=1)]
     draw_waypoints(ax, plan.waypoints, labels=labels)
     error = sel.get("error")
@@ -41,7 +57,12 @@ def plot_waypoints(
     title = f"{sel.get('method', '?')}: m = {len(plan.waypoints)}"
     if error is not None and floor is not None:
         title += f", error {error:.3g} (POD floor {floor:.3g})"
-    ax.set_title(title + "\nnumbered in visiting order (s: selection order)", fontsize="medium")
+    ax.set_title(
+        f"{title}\n{shown}; waypoints chosen over all snapshots,\n"
+        "numbered in visiting order (s: selection order)",
+        fontsize="medium",
+    )
+    legend_below(fig, [ax])
     return save_figure(fig, path)
 
 
@@ -50,10 +71,8 @@ def draw_trajectory(ax, plan: Plan, *, dt: float = 0.01, color: str = "black") -
     visiting order, on ``ax``."""
     _, pos, _ = plan.trajectory.sample(dt)
     ax.plot(pos[:, 0], pos[:, 1], "-", color=color, lw=1.6, zorder=4, label="trajectory")
-    start, goal = plan.trajectory.xy[0], plan.trajectory.xy[-1]
-    ax.plot(*start, "s", color=color, ms=9, zorder=6, clip_on=False, label="start")
-    ax.plot(*goal, "^", color=color, ms=10, zorder=6, clip_on=False, label="goal")
-    draw_waypoints(ax, plan.ordered_waypoints)
+    draw_ends(ax, plan.trajectory.xy[0], plan.trajectory.xy[-1], color=color)
+    draw_waypoints(ax, plan.ordered_waypoints, label="waypoints (visiting order)")
 
 
 def plot_trajectory(
@@ -64,44 +83,77 @@ def plot_trajectory(
     t: float | None = None,
 ):
     """The trajectory over the flow at ``t`` (default: the start time), like the paper's
-    Fig. 5, titled with its costs."""
+    Fig. 5, with land and keep-out areas, titled with its costs."""
     t = plan.trajectory.t[0] if t is None else t
-    fig = new_figure(8.0, 4.4)
+    fig = new_figure(8.0, 5.0)
     ax = fig.subplots()
-    draw_flow(ax, source, t, candidates=False, keep_out=plan.spec.planner.keep_out)
+    units = Units.of(plan.spec.geo)
+    draw_flow(ax, source, t, candidates=False, keep_out=plan.spec.planner.keep_out, units=units)
+    shown = ax.get_title()
     draw_trajectory(ax, plan)
     c = plan.costs
     ax.set_title(
         f"D = {c.text('D', '.3f')}, F = {c.text('F', '.3f')}, E = {c.text('E', '.3g')}, "
-        f"J = {c.text('J', '.3f')} "
-        f"(flow at t = {t:g})",
+        f"J = {c.text('J', '.3f')} ({shown})",
         fontsize="medium",
     )
-    ax.legend(loc="upper left", fontsize="small", framealpha=0.8)
+    legend_below(fig, [ax])
     return save_figure(fig, path)
 
 
-def plot_sweep(summary: Sequence[Mapping[str, Any]], path: str | Path | None = None):
-    """Mean and 1-sigma of E, F and D against the waypoint count (the paper's Fig. 7).
+def plot_sweep(
+    summary: Sequence[Mapping[str, Any]],
+    path: str | Path | None = None,
+    *,
+    units: Units | None = None,
+):
+    """Mean and spread of E, F and D against the waypoint count (the paper's Fig. 7): the
+    line is the mean over the successful trajectories of each m (every waypoint set in each
+    of its orderings), the band one standard deviation about it.
 
-    ``summary`` rows hold ``m`` and ``E_mean``, ``E_std``, ``F_mean``, ... (as
-    :func:`dcs_gcs.sweep.summarise` returns them).
+    ``summary`` rows hold ``m``, ``n``, ``failed`` and ``E_mean``, ``E_std``, ``F_mean``, ...
+    (as :func:`dcs_gcs.sweep.summarise` returns them); ``units`` the geo frame's scales
+    (D in seconds, F in m^2/s beside the domain units).
     """
-    fig = new_figure(13.0, 3.6)
+    units = units or Units()
+    fig = new_figure(13.0, 4.2)
     axes = fig.subplots(1, 3)
     m = np.array([row["m"] for row in summary], dtype=float)
-    labels = {
-        "E": "(a) expected reconstruction error E",
-        "F": "(b) energy F",
-        "D": "(c) duration D",
-    }
-    for ax, (key, title) in zip(axes, labels.items(), strict=True):
-        mean = np.array([row[f"{key}_mean"] for row in summary], dtype=float)
-        std = np.array([row[f"{key}_std"] for row in summary], dtype=float)
-        ax.fill_between(m, mean - std, mean + std, color="tab:blue", alpha=0.2, lw=0)
-        ax.plot(m, mean, "o-", color="tab:blue", ms=4)
+    n = [int(row.get("n", 0)) for row in summary]
+    failed = sum(int(row.get("failed", 0)) for row in summary)
+    keys = ("E", "F", "D")
+    letter_titles(
+        axes,
+        ["expected reconstruction error E", "energy F", "duration D"],
+        fontsize=9,
+    )
+    for ax, key in zip(axes, keys, strict=True):
+        mean = np.array([_number(row[f"{key}_mean"]) for row in summary], dtype=float)
+        std = np.array([_number(row[f"{key}_std"]) for row in summary], dtype=float)
+        ax.fill_between(
+            m, mean - std, mean + std, color="tab:blue", alpha=0.2, lw=0, label="\u00b11 std"
+        )
+        ax.plot(m, mean, "o-", color="tab:blue", ms=4, label="mean")
         ax.set_xlabel("waypoints m")
-        ax.set_title(title, fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.set_xticks(m)
+    axes[0].set_ylabel("E, relative error (no units)")
+    unit, factor = units.energy
+    axes[1].set_ylabel(f"F ({unit})")
+    if factor is not None and factor != 1.0:
+        second_axis(axes[1], "y", factor, "F (m\N{SUPERSCRIPT TWO}/s)")
+    d_hi = float(np.nanmax(axes[2].get_ylim()))
+    units.label_time(axes[2], d_hi, axis="y", name="D")
+    counts = ", ".join(f"{k}" for k in n) if len(set(n)) > 1 else (f"{n[0]}" if n else "0")
+    fig.suptitle(
+        "line: mean over the successful trajectories of each m (every waypoint set in each of "
+        f"its orderings; n = {counts} per m{f', {failed} failed' if failed else ''}); "
+        "band: \u00b11 standard deviation of them",
+        fontsize=9,
+    )
+    legend_below(fig, axes[:1], ncols=2)
     return save_figure(fig, path)
+
+
+def _number(value) -> float:
+    return float("nan") if value is None else float(value)

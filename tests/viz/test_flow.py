@@ -7,7 +7,9 @@ import pytest
 
 from dcs_gcs.flow import DoubleGyre, GriddedFlow, sample
 from dcs_gcs.sensing import select_waypoints
+from dcs_gcs.viz.axes import KEEP_OUT_LABEL, LAND_LABEL, Units
 from dcs_gcs.viz.flow import draw_flow, field_at, new_figure, plot_selection
+from tests.viz.figures import legend_texts
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -45,12 +47,26 @@ def test_draw_flow_on_an_axes(gyre, style):
     assert ax.get_xlim() == (0.0, 2.0) and ax.get_ylim() == (0.0, 1.0)
     dots = [line for line in ax.lines if line.get_marker() == "."]
     assert len(dots) == 1 and dots[0].get_xdata().size == snaps.n_locations
-    from matplotlib.patches import Rectangle
-
-    boxes = [p for p in ax.patches if isinstance(p, Rectangle)]
-    assert len(boxes) == 1 and boxes[0].get_xy() == (0.2, 0.1)  # the keep-out rectangle
+    (box,) = [c for c in ax.collections if c.get_label() == KEEP_OUT_LABEL]
+    np.testing.assert_allclose(box.get_paths()[0].vertices[0], (0.2, 0.1))  # its corner
+    assert ax.get_title() == "flow at t = 0" and ax.get_xlabel() == "x (domain units)"
     with pytest.raises(ValueError, match="style"):
         draw_flow(ax, flow, style="arrows")
+
+
+def test_draw_flow_in_the_frame_units_with_land(land_flow):
+    """Speed in m/s through the frame's scales, metres on top, the island grey."""
+    fig = new_figure(6, 3)
+    ax = fig.subplots()
+    arrows = draw_flow(ax, land_flow, 1.0, units=Units(100.0, 10.0))
+    _, _, u, v, _ = field_at(land_flow, 1.0)  # 21 x 11: every cell has an arrow
+    shown = np.ma.filled(np.ma.asarray(arrows.get_array(), dtype=float), np.nan)
+    np.testing.assert_allclose(shown, 10.0 * np.hypot(u, v).ravel())  # m/s, NaN on land
+    (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    assert bar.get_ylabel() == "speed (m/s)"
+    assert ax.get_title() == "flow at t = 1 (10 s)"
+    assert [a.get_xlabel() for a in ax.child_axes] == ["x (m)"]
+    assert [c.get_label() for c in ax.collections if c.get_label() == LAND_LABEL]
 
 
 def test_plot_selection_with_trials_writes_a_png(gyre, tmp_path):
@@ -63,6 +79,9 @@ def test_plot_selection_with_trials_writes_a_png(gyre, tmp_path):
     assert err_ax.get_yscale() == "log" and err_ax.lines[0].get_ydata().size == 6
     red = [line for line in fig.axes[1].lines if line.get_marker() == "o"]
     np.testing.assert_allclose(red[0].get_xydata(), sel.points)
+    assert err_ax.get_ylabel() == "expected relative error (no units)"
+    assert "flow at t = 0" in fig.axes[1].get_title()  # which time the field is
+    assert {"waypoints", "candidate cells"} <= set(legend_texts(fig))
 
 
 def test_plot_selection_without_trials_has_one_map(gyre):

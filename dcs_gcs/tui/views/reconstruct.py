@@ -257,7 +257,7 @@ class ReconstructView(Vertical):
             self._export_review(plan, self.flight, folder)
         else:
             folder = out / "live"
-            self._export_live(folder, self.time)
+            self._export_live(folder, self.time, self.app.current_plan(), self.app.current_spec())
         self.app.say(f"writing the figures to {folder} ...")
 
     @work(thread=True, group="export")
@@ -276,17 +276,28 @@ class ReconstructView(Vertical):
         self.post_message(self.Exported(review.figures))
 
     @work(thread=True, group="export")
-    def _export_live(self, folder: Path, time: float) -> None:
+    def _export_live(self, folder: Path, time: float, plan: Any, spec: Any) -> None:
         from dcs_gcs.errors import make_directory
+        from dcs_gcs.viz.axes import Units
         from dcs_gcs.viz.reconstruction import error_figure, reconstruction_figure
 
         data, s = self.app.flow_data, self.samples
         paths = [folder / "reconstruction.png", folder / "error.png"]
+        units = Units.of(spec.geo)
         try:
             make_directory(folder)
             track = (s.t, s.x, s.y)
-            reconstruction_figure(data.snapshots, self.estimate, time, track, path=paths[0])
-            error_figure({"live samples": self.report}, path=paths[1])
+            reconstruction_figure(
+                data.snapshots,
+                self.estimate,
+                time,
+                track,
+                path=paths[0],
+                report=self.report,
+                plan=plan,
+                units=units,
+            )
+            error_figure({"live samples": self.report}, path=paths[1], units=units)
         except (DcsError, OSError, ValueError) as exc:
             self.post_message(self.Exported([], f"figures not written: {exc}"))
             return
