@@ -82,7 +82,7 @@ def test_land_is_drawn_over_the_masked_cells(land_flow):
     x0, x1, y0, y1 = ISLAND
     corners = np.concatenate([p.vertices for p in artist.get_paths()])
     # the boxes cover the island's cells, about their centres, and nothing far from it
-    assert corners[:, 0].min() == pytest.approx(0.85) and corners[:, 0].max() == pytest.approx(1.15)
+    assert corners[:, 0].min() == pytest.approx(x0) and corners[:, 0].max() == pytest.approx(x1)
     assert corners[:, 1].min() >= y0 - 0.1 and corners[:, 1].max() <= y1 + 0.1
     assert draw_land(ax, DoubleGyre()) is None  # no mask, nothing drawn
 
