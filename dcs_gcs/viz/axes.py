@@ -93,16 +93,31 @@ class Units:
             return "m\N{SUPERSCRIPT TWO}/s", 1.0
         return domain, self.length_scale**2 / self.time_scale
 
-    def when(self, t: float) -> str:
+    def when(self, t: float, span: float | None = None) -> str:
         """``t = 2.45`` (flow-time units, with the seconds when a frame gives them) or, when
-        flow time is seconds, ``t = 12 h``."""
+        flow time is seconds, ``t = 12 h``; in the unit that suits ``span`` (default ``t``)."""
+        return f"t = {self._times(t, span=span)}"
+
+    def interval(self, a: float, b: float) -> str:
+        """``t = 0 to 4.9 (0 to 49 s)``, ``t = 0 to 33.4 h``."""
+        return f"t = {self._times(a, b, span=abs(b - a) or abs(b))}"
+
+    def duration(self, d: float) -> str:
+        """A duration: ``4.74 (47.4 s)``, ``33.4 h``, ``4.74`` without a frame."""
+        return self._times(d, span=d)
+
+    def _times(self, *values: float, span: float | None) -> str:
+        reach = abs(span) if span is not None else max(abs(v) for v in values)
+        text = " to ".join(f"{v:.4g}" for v in values)
         if self.seconds:
-            unit, factor = _time_unit(abs(t))
-            return f"t = {t / factor:.4g} {unit}"
+            unit, factor = _time_unit(reach)
+            return " to ".join(f"{v / factor:.4g}" for v in values) + f" {unit}"
         if self.time_scale is None:
-            return f"t = {t:.4g}"
-        unit, factor = _time_unit(abs(t) * self.time_scale)
-        return f"t = {t:.4g} ({t * self.time_scale / factor:.4g} {unit})"
+            return text
+        unit, factor = _time_unit(reach * self.time_scale)
+        return (
+            f"{text} ({' to '.join(f'{v * self.time_scale / factor:.4g}' for v in values)} {unit})"
+        )
 
     # ------------------------------------------------------------------ axes
     def label_map(self, ax, x: str = "x", y: str = "y") -> None:

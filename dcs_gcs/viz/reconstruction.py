@@ -45,28 +45,26 @@ def _draw_track(
     time: float | None,
     color: str = "k",
     label: str | None = "sample track",
-    units: Units | None = None,
 ):
-    """The track as a line and, when ``time`` is within it, the vehicle's position then as
-    a dot."""
+    """The track as a line and the vehicle's position at ``time`` as a dot: its last fix
+    by then (the track's first before it starts, its end after it ends)."""
     if track is None:
         return
     t, x, y = (np.asarray(a, dtype=float) for a in track)
     ax.plot(x, y, "-", color=color, lw=1.0, label=label, zorder=4)
-    if time is not None and t.size and t.min() <= time <= t.max():
-        done = t <= time
-        if done.any():
-            when = (units or Units()).when(time)
-            ax.plot(
-                x[done][-1],
-                y[done][-1],
-                "o",
-                color=color,
-                ms=5,
-                zorder=5,
-                ls="none",
-                label=f"vehicle at {when}" if label else None,
-            )
+    if time is not None and t.size:
+        done = np.flatnonzero(t <= time)
+        i = int(done[-1]) if done.size else int(np.argmin(t))
+        ax.plot(
+            x[i],
+            y[i],
+            "o",
+            color=color,
+            ms=5,
+            zorder=5,
+            ls="none",
+            label="vehicle at the map's time" if label else None,
+        )
 
 
 def _draw_plan(ax, plan: Plan | None) -> None:
@@ -136,6 +134,7 @@ def reconstruction_figure(
     tk, tw = float(reference.t[k]), float(reference.t[kw])
     err = report.error_over_time
     ek, ew = float(err[_index(report.times, tk)]), float(err[_index(report.times, tw)])
+    span = float(reference.t[-1] - reference.t[0])
 
     fig = new_figure(13.0, 8.0)
     top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 1.15])
@@ -143,7 +142,7 @@ def reconstruction_figure(
     ax.update(zip("de", bottom.subplots(1, 2, width_ratios=[1.0, 1.9]), strict=True))
     name, vel = component, units.velocity
     lim, dlim = _limit(ref, rec), _limit(diff, diff_w)
-    when = units.when(tk)
+    when, when_w = units.when(tk, span), units.when(tw, span)
     im = _field_panel(
         ax["a"], reference, ref, f"(a) reference {name} at {when}", -lim, lim, "RdBu_r", units
     )
@@ -165,7 +164,7 @@ def reconstruction_figure(
         ax["d"],
         reference,
         diff_w,
-        f"(d) difference at the largest error:\n{units.when(tw)}, error {ew:.3g}",
+        f"(d) difference at the largest error:\n{when_w}, error {ew:.3g}",
         -dlim,
         dlim,
         "PuOr_r",
@@ -174,10 +173,10 @@ def reconstruction_figure(
     bottom.colorbar(im, ax=ax["d"], shrink=0.8, label=diff_label)
     for key, at in (("a", tk), ("b", tk), ("c", tk), ("d", tw)):
         _draw_plan(ax[key], plan)
-        _draw_track(ax[key], track, at, units=units, label="sample track" if key == "a" else None)
+        _draw_track(ax[key], track, at, label="sample track" if key == "a" else None)
 
     e = ax["e"]
-    _error_curves(e, {"reconstruction": report}, ["k"])
+    _error_curves(e, {"reconstruction": report}, ["k"], units)
     e.axvline(tk, color="C2", lw=1.2, label=f"time of (a)-(c), {when}")
     e.axvline(tw, color="C3", lw=1.2, ls="-.", label=f"largest error, time of (d), {ew:.3g}")
     e.set_title("(e) relative error over the reference record", fontsize=9)
@@ -192,7 +191,7 @@ def reconstruction_figure(
     return save_figure(fig, path)
 
 
-def _error_curves(ax, reports: Mapping[str, ReconstructionReport], colors) -> None:
+def _error_curves(ax, reports: Mapping[str, ReconstructionReport], colors, units: Units) -> None:
     """Each report's error over time (solid), the predicted error (dotted) and its sampled
     interval (shaded), and the model floor (dashed): once when the reports share it."""
     first = next(iter(reports.values()))
@@ -231,7 +230,7 @@ def _error_curves(ax, reports: Mapping[str, ReconstructionReport], colors) -> No
                 color=c,
                 alpha=0.15,
                 lw=0,
-                label=f"{name}: sampled, t = {a:.4g} to {b:.4g}",
+                label=f"{name}: sampled, {units.interval(a, b)}",
             )
     if shared:
         ax.semilogy(
@@ -260,7 +259,7 @@ def error_figure(
     units = units or Units()
     fig = new_figure(11.0, 4.0)
     ax = fig.subplots()
-    _error_curves(ax, reports, COLORS)
+    _error_curves(ax, reports, COLORS, units)
     times = np.concatenate([np.asarray(r.times, dtype=float) for r in reports.values()])
     units.label_time(ax, float(times.max() - times.min()) if times.size else 0.0)
     ax.set_title("relative error over the reference record", fontsize=9)
@@ -327,7 +326,7 @@ def comparison_figure(
     }
     lim = _limit(ref)
     dlim = _limit(*(ref - rec for rec in recs.values()))
-    when = units.when(float(reference.t[k]))
+    when = units.when(float(reference.t[k]), float(reference.t[-1] - reference.t[0]))
     vel = units.velocity
     for rec_key, diff_key, name, _, rep, trk in rows:
         rec = recs[rec_key]
@@ -357,6 +356,6 @@ def comparison_figure(
         for key in (rec_key, diff_key):
             _draw_plan(ax[key], plan)
             label = "sample track" if key == "b" else None
-            _draw_track(ax[key], trk, float(reference.t[k]), units=units, label=label)
+            _draw_track(ax[key], trk, float(reference.t[k]), label=label)
     legend_below(fig, [a, ax["b"]])
     return save_figure(fig, path)

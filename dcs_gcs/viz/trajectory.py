@@ -92,9 +92,10 @@ def plot_trajectory(
     shown = ax.get_title()
     draw_trajectory(ax, plan)
     c = plan.costs
+    duration = "-" if c.D is None else units.duration(c.D)
     ax.set_title(
-        f"D = {c.text('D', '.3f')}, F = {c.text('F', '.3f')}, E = {c.text('E', '.3g')}, "
-        f"J = {c.text('J', '.3f')} ({shown})",
+        f"D = {duration}, F = {c.text('F', '.3f')}, E = {c.text('E', '.3g')}, "
+        f"J = {c.text('J', '.3f')}\n{shown}",
         fontsize="medium",
     )
     legend_below(fig, [ax])

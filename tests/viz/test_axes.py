@@ -34,6 +34,10 @@ def test_units_of_a_frame_of_a_flow_and_of_nothing(land_flow):
     assert (plain.speed_factor, plain.velocity) == (1.0, "domain units")
     assert plain.when(2.5) == "t = 2.5" and scaled.when(2.5) == "t = 2.5 (25 s)"
     assert metric.when(7200.0) == "t = 7200 s" and metric.when(4 * 3600.0) == "t = 4 h"
+    assert metric.when(7200.0, span=4 * 86400.0) == "t = 0.08333 d"  # the record's unit
+    assert scaled.interval(0.0, 4.9) == "t = 0 to 4.9 (0 to 49 s)"
+    assert metric.interval(0.0, 120361.0) == "t = 0 to 33.43 h"
+    assert (scaled.duration(4.744), plain.duration(4.744)) == ("4.744 (47.44 s)", "4.744")
 
 
 def test_a_scaled_domain_gets_a_metre_axis_on_top():

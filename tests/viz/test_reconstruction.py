@@ -66,6 +66,9 @@ def test_reconstruction_figure(setup, plan, tmp_path):
     assert _colorbar_labels(fig) == ["u (m/s)", "u difference (m/s)", "u difference (m/s)"]
     assert all(ax.get_xlabel() == "x (domain units)" for ax in panels[:4])
     assert [a.get_xlabel() for a in panels[0].child_axes] == ["x (m)"]
+    dot = next(ln for ln in panels[0].lines if ln.get_label() == "vehicle at the map's time")
+    i = np.flatnonzero(track[0] <= snaps.t[k])[-1]
+    np.testing.assert_allclose(dot.get_xydata()[0], [track[1][i], track[2][i]])
     errors = panels[4]  # the error over time, both times marked
     np.testing.assert_allclose(errors.lines[0].get_ydata(), report.error_over_time)
     marks = [
@@ -76,7 +79,7 @@ def test_reconstruction_figure(setup, plan, tmp_path):
     texts = legend_texts(fig)
     for label in (
         "sample track",
-        "vehicle at t = 2.5 (25 s)",
+        "vehicle at the map's time",
         "planned waypoints",
         "start",
         "goal",

@@ -25,6 +25,7 @@ def test_trajectory_figure(plan, tmp_path):
     numbers = [t.get_text() for t in ax.texts]
     assert numbers == ["1", "2"]
     assert "J = 6.500" in ax.get_title() and "flow at t = 0 (0 s)" in ax.get_title()
+    assert "D = 3 (30 s)" in ax.get_title()  # the duration in the plan's seconds too
     (box,) = [c for c in ax.collections if c.get_label() == KEEP_OUT_LABEL]
     np.testing.assert_allclose(
         box.get_paths()[0].vertices[:4], [[0.2, 0.6], [0.4, 0.6], [0.4, 0.9], [0.2, 0.9]]
