@@ -4,8 +4,9 @@ and legends placed off the data.
 Positions and times are drawn in domain units, as the product prints them. :class:`Units`
 labels them from the geo frame's scales (:class:`~dcs_gcs.geo.GeoFrame`): a domain in metres
 (``length_scale`` 1, as loaded flow files are) gets metre ticks (km above 20 km), another
-domain keeps domain-unit ticks with a second axis in metres on top, as the TUI's maps have
-them below; flow time likewise in seconds (hours, days for long records). Velocities are
+domain keeps domain-unit ticks and says the unit's length (``x (domain units, 1 = 100 m)``);
+flow time likewise in seconds (hours, days for long records), or in flow-time units with a
+second axis in seconds. Velocities are
 converted to m/s through the frame's speed scale, and say "domain units" without a frame.
 """
 
@@ -122,7 +123,8 @@ class Units:
     # ------------------------------------------------------------------ axes
     def label_map(self, ax, x: str = "x", y: str = "y") -> None:
         """Label a map's axes (after its limits are set): metres (km) for a metric domain,
-        else domain units with the x axis in metres on top when a frame gives the scale."""
+        else domain units with their length in metres when a frame gives it (a label, not a
+        second axis on every map: maps are many, and each such axis costs a layout pass)."""
         (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
         if self.metric:
             unit, factor = _length_unit(max(abs(x1 - x0), abs(y1 - y0)))  # one unit for both
@@ -130,11 +132,12 @@ class Units:
                 _scale_ticks(axis, factor)
                 axis.set_label_text(f"{name} ({unit})")
             return
-        ax.set_xlabel(f"{x} (domain units)")
-        ax.set_ylabel(f"{y} (domain units)")
+        scale = ""
         if self.length_scale is not None:
-            unit, factor = _length_unit(abs(x1 - x0) * self.length_scale)
-            second_axis(ax, "x", self.length_scale / factor, f"{x} ({unit})")
+            unit, factor = _length_unit(self.length_scale)
+            scale = f", 1 = {self.length_scale / factor:.4g} {unit}"
+        ax.set_xlabel(f"{x} (domain units{scale})")
+        ax.set_ylabel(f"{y} (domain units{scale})")
 
     def label_time(self, ax, span: float, axis: str = "x", name: str = "flow time") -> None:
         """Label ``axis`` ("x" or "y") as flow time over ``span`` flow-time units: in

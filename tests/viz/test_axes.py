@@ -40,20 +40,32 @@ def test_units_of_a_frame_of_a_flow_and_of_nothing(land_flow):
     assert (scaled.duration(4.744), plain.duration(4.744)) == ("4.744 (47.44 s)", "4.744")
 
 
-def test_a_scaled_domain_gets_a_metre_axis_on_top():
-    fig = new_figure(4, 3)
-    ax = fig.subplots()
+def test_a_scaled_domain_says_the_length_of_its_unit():
+    ax = new_figure(4, 3).subplots()
     ax.set_xlim(0, 2)
     ax.set_ylim(0, 1)
     Units(100.0, 10.0).label_map(ax)
-    assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (domain units)", "y (domain units)")
-    (top,) = ax.child_axes
-    assert top.get_xlabel() == "x (m)"
-    labels = _tick_labels(top.xaxis, fig)
-    assert "200" in labels and "100" in labels  # 2 domain units = 200 m
+    assert ax.get_xlabel() == "x (domain units, 1 = 100 m)"
+    assert ax.get_ylabel() == "y (domain units, 1 = 100 m)"
+    Units(25e3, 3600.0).label_map(ax)
+    assert ax.get_xlabel() == "x (domain units, 1 = 25 km)"
     bare = new_figure(4, 3).subplots()
     Units().label_map(bare)
-    assert not bare.child_axes and bare.get_xlabel() == "x (domain units)"
+    assert bare.get_xlabel() == "x (domain units)"  # no frame: no length claimed
+
+
+def test_flow_time_in_seconds_on_a_second_axis():
+    fig = new_figure(4, 3)
+    ax = fig.subplots()
+    ax.set_xlim(0, 20)
+    Units(100.0, 10.0).label_time(ax, 20.0)
+    assert ax.get_xlabel() == "flow time (flow-time units)"
+    (top,) = ax.child_axes
+    assert top.get_xlabel() == "flow time (s)"
+    assert "200" in _tick_labels(top.xaxis, fig)  # 20 flow-time units = 200 s
+    bare = new_figure(4, 3).subplots()
+    Units().label_time(bare, 20.0)
+    assert not bare.child_axes
 
 
 def test_a_metric_domain_in_km_and_a_long_record_in_hours():

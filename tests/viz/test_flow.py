@@ -65,7 +65,7 @@ def test_draw_flow_in_the_frame_units_with_land(land_flow):
     (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
     assert bar.get_ylabel() == "speed (m/s)"
     assert ax.get_title() == "flow at t = 1 (10 s)"
-    assert [a.get_xlabel() for a in ax.child_axes] == ["x (m)"]
+    assert ax.get_xlabel() == "x (domain units, 1 = 100 m)"
     assert [c.get_label() for c in ax.collections if c.get_label() == LAND_LABEL]
 
 

@@ -64,8 +64,7 @@ def test_reconstruction_figure(setup, plan, tmp_path):
     assert np.allclose(worst, 10.0 * (snaps.u[kw] - est.grids(snaps.t[kw])[0][0]))
     assert f"{report.error_over_time[kw]:.3g}" in panels[3].get_title()
     assert _colorbar_labels(fig) == ["u (m/s)", "u difference (m/s)", "u difference (m/s)"]
-    assert all(ax.get_xlabel() == "x (domain units)" for ax in panels[:4])
-    assert [a.get_xlabel() for a in panels[0].child_axes] == ["x (m)"]
+    assert all(ax.get_xlabel() == "x (domain units, 1 = 100 m)" for ax in panels[:4])
     dot = next(ln for ln in panels[0].lines if ln.get_label() == "vehicle at the map's time")
     i = np.flatnonzero(track[0] <= snaps.t[k])[-1]
     np.testing.assert_allclose(dot.get_xydata()[0], [track[1][i], track[2][i]])
@@ -96,7 +95,7 @@ def test_reconstruction_figure_without_a_frame_says_domain_units(setup):
     k = int(np.argmin(np.abs(snaps.t - 1.0)))
     assert np.allclose(maps(fig)[0].images[0].get_array(), snaps.v[k])  # not converted
     assert _colorbar_labels(fig)[0] == "v (domain units)"
-    assert not maps(fig)[0].child_axes  # no metre axis without a frame
+    assert maps(fig)[0].get_xlabel() == "x (domain units)"  # no length without a frame
 
 
 def test_reconstruction_figure_greys_the_land(land_flow):

@@ -31,7 +31,7 @@ def test_trajectory_figure(plan, tmp_path):
         box.get_paths()[0].vertices[:4], [[0.2, 0.6], [0.4, 0.6], [0.4, 0.9], [0.2, 0.9]]
     )
     # the plan's frame (100 m per domain unit, 10 s per flow-time unit) labels the axes
-    assert ax.get_xlabel() == "x (domain units)" and ax.child_axes[0].get_xlabel() == "x (m)"
+    assert ax.get_xlabel() == "x (domain units, 1 = 100 m)"
     (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
     assert bar.get_ylabel() == "speed (m/s)"
 
