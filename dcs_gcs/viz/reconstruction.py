@@ -310,7 +310,7 @@ def comparison_figure(
         stats = f"mean {float(off.mean()):.2f} m, max {float(off.max()):.2f} m"
     else:
         stats = "no fix within the plan's time"
-    d.set_title(f"(d) flown track's offset from the plan: {stats}", fontsize=9)
+    d.set_title(f"(d) offset from the plan: {stats}", fontsize=9)
     d.grid(True, alpha=0.3)
 
     f = units.speed_factor
