@@ -6,8 +6,8 @@ labels them from the geo frame's scales (:class:`~dcs_gcs.geo.GeoFrame`): a doma
 (``length_scale`` 1, as loaded flow files are) gets metre ticks (km above 20 km), another
 domain keeps domain-unit ticks and says the unit's length (``x (domain units, 1 = 100 m)``);
 flow time likewise in seconds (hours, days for long records), or in flow-time units with a
-second axis in seconds. Velocities are
-converted to m/s through the frame's speed scale, and say "domain units" without a frame.
+second axis in seconds. Velocities are converted to m/s through the frame's speed scale, and
+say "domain units" without a frame.
 """
 
 from __future__ import annotations
@@ -74,16 +74,6 @@ class Units:
         return "domain units" if self.length_scale is None else "m/s"
 
     @property
-    def length(self) -> str:
-        """The unit of domain lengths as they are drawn."""
-        return "m" if self.metric else "domain units"
-
-    @property
-    def time(self) -> str:
-        """The unit of flow time as it is drawn."""
-        return "s" if self.seconds else "flow-time units"
-
-    @property
     def energy(self) -> tuple[str, float | None]:
         """The domain's unit of the energy F (the squared speed relative to the flow
         integrated over time) and the factor to m\N{SUPERSCRIPT TWO}/s (None without a frame)."""
@@ -108,17 +98,20 @@ class Units:
         return self._times(d, span=d)
 
     def _times(self, *values: float, span: float | None) -> str:
+        """``values`` joined by "to", in flow-time units and, through the frame, in the
+        unit of time (s, h, d) that suits ``span``."""
         reach = abs(span) if span is not None else max(abs(v) for v in values)
-        text = " to ".join(f"{v:.4g}" for v in values)
+
+        def joined(factor: float) -> str:
+            return " to ".join(f"{v / factor:.4g}" for v in values)
+
         if self.seconds:
             unit, factor = _time_unit(reach)
-            return " to ".join(f"{v / factor:.4g}" for v in values) + f" {unit}"
+            return f"{joined(factor)} {unit}"
         if self.time_scale is None:
-            return text
+            return joined(1.0)
         unit, factor = _time_unit(reach * self.time_scale)
-        return (
-            f"{text} ({' to '.join(f'{v * self.time_scale / factor:.4g}' for v in values)} {unit})"
-        )
+        return f"{joined(1.0)} ({joined(factor / self.time_scale)} {unit})"
 
     # ------------------------------------------------------------------ axes
     def label_map(self, ax, x: str = "x", y: str = "y") -> None:
@@ -149,7 +142,7 @@ class Units:
             _scale_ticks(target, factor)
             target.set_label_text(f"{name} ({unit})")
             return
-        target.set_label_text(f"{name} ({self.time})")
+        target.set_label_text(f"{name} (flow-time units)")
         if self.time_scale is not None:
             unit, factor = _time_unit(abs(span) * self.time_scale)
             second_axis(ax, axis, self.time_scale / factor, f"{name} ({unit})")
@@ -229,7 +222,6 @@ def _boxes(ax, boxes: np.ndarray, *, label: str, **style):
 
     corners = [[(x0, y0), (x1, y0), (x1, y1), (x0, y1)] for x0, x1, y0, y1 in boxes]
     artist = PolyCollection(corners, label=label, **style)
-    artist.set_gid(label)
     ax.add_collection(artist, autolim=False)
     return artist
 

@@ -126,7 +126,8 @@ def reconstruction_figure(
     if report is None:
         report = estimate.report(reference)
     k, ref, rec = _component_maps(reference, estimate, time, component)
-    worst_time = float(report.times[int(np.nanargmax(report.error_over_time))])
+    err = np.where(np.isfinite(report.error_over_time), report.error_over_time, -np.inf)
+    worst_time = float(report.times[int(np.argmax(err))])
     kw, ref_w, rec_w = _component_maps(reference, estimate, worst_time, component)
     f = units.speed_factor
     ref, rec, ref_w, rec_w = ref * f, rec * f, ref_w * f, rec_w * f

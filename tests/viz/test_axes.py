@@ -26,10 +26,10 @@ def _tick_labels(axis, fig):
 
 def test_units_of_a_frame_of_a_flow_and_of_nothing(land_flow):
     scaled = Units.of(GeoFrame(length_scale=100.0, time_scale=10.0))
-    assert (scaled.speed_factor, scaled.velocity, scaled.length) == (10.0, "m/s", "domain units")
+    assert (scaled.speed_factor, scaled.velocity, scaled.metric) == (10.0, "m/s", False)
     assert scaled.energy == ("domain units\N{SUPERSCRIPT TWO} / flow-time unit", 1000.0)
     metric = Units.of(GeoFrame(length_scale=1.0, time_scale=1.0))
-    assert (metric.length, metric.time, metric.energy[1]) == ("m", "s", 1.0)
+    assert (metric.metric, metric.seconds, metric.energy[1]) == (True, True, 1.0)
     plain = Units.of(None, flow=land_flow)  # a flow without geography
     assert (plain.speed_factor, plain.velocity) == (1.0, "domain units")
     assert plain.when(2.5) == "t = 2.5" and scaled.when(2.5) == "t = 2.5 (25 s)"

@@ -75,6 +75,8 @@ def test_reconstruction_figure(setup, plan, tmp_path):
     ]
     assert marks == pytest.approx([snaps.t[k], snaps.t[kw]])
     assert errors.get_xlabel() == "flow time (flow-time units)"
+    legend = window_extent(errors.get_legend(), fig)
+    assert legend.x0 >= errors.get_window_extent().x1  # beside the curves, not on them
     texts = legend_texts(fig)
     for label in (
         "sample track",
