@@ -23,9 +23,23 @@ MIN_SNAPSHOTS = 3
 FRAME_CACHE_BYTES = 256 << 20
 
 
+#: Largest magnitude of a coordinate or a velocity (the spec's bound on numbers): beyond it
+#: squares and sums of the data overflow, and no flow is that large or that fast.
+MAX_VALUE = 1e12
+#: Smallest step of an axis, as a share of the axis's span (and the smallest span): finer
+#: steps make the interpolant's divided differences overflow.
+MIN_STEP = 1e-6
+
+
 def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
-    """A finite, strictly monotonic 1-D axis of at least 2 values (decreasing is allowed)."""
-    values = np.asarray(values, dtype=float)
+    """A finite, strictly monotonic 1-D axis of at least 2 values (decreasing is allowed),
+    of magnitude at most :data:`MAX_VALUE`, spanning at least :data:`MIN_STEP` with steps of
+    at least ``MIN_STEP`` of its span."""
+    try:
+        values = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        kind = getattr(np.asarray(values), "dtype", "?")
+        raise FlowDataError(f"{where}: axis '{name}' is not numbers ({kind})") from None
     if values.ndim != 1:
         raise FlowDataError(f"{where}: axis '{name}' must be 1-D, got shape {values.shape}")
     if values.size < 2:
@@ -33,12 +47,24 @@ def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         bad = int(np.flatnonzero(~np.isfinite(values))[0])
         raise FlowDataError(f"{where}: axis '{name}' has a non-finite value at index {bad}")
+    if np.abs(values).max() > MAX_VALUE:
+        bad = int(np.argmax(np.abs(values)))
+        raise FlowDataError(
+            f"{where}: axis '{name}' has {values[bad]:g} at index {bad}, beyond +-{MAX_VALUE:g}"
+        )
     steps = np.diff(values)
     if not (np.all(steps > 0) or np.all(steps < 0)):
         bad = int(np.flatnonzero(steps * np.sign(steps[0]) <= 0)[0])
         raise FlowDataError(
             f"{where}: axis '{name}' is not monotonic (at index {bad + 1}: "
             f"{values[bad]:g} then {values[bad + 1]:g})"
+        )
+    span = abs(values[-1] - values[0])
+    smallest = float(np.abs(steps).min())
+    if span < MIN_STEP or smallest < MIN_STEP * span:
+        raise FlowDataError(
+            f"{where}: axis '{name}' spans {span:.3g} with steps down to {smallest:.3g}; it needs "
+            f"a span of at least {MIN_STEP:g} and steps of at least {MIN_STEP:g} of it"
         )
     return values
 
@@ -109,17 +135,22 @@ class GriddedFlow:
             y, u, v = y[::-1], u[:, ::-1, :], v[:, ::-1, :]
         if t[0] > t[-1]:
             t, u, v = t[::-1], u[::-1], v[::-1]
-        valid, infinite = _scan(u, v)
-        for name, arr, bad in zip(("u", "v"), (u, v), infinite, strict=True):
-            if bad:
-                it, iy, ix = (int(i[0]) for i in np.nonzero(np.isinf(np.asarray(arr))))
+        valid, largest = _scan(u, v)
+        for name, arr, top in zip(("u", "v"), (u, v), largest, strict=True):
+            if top > MAX_VALUE:  # an infinity, or a number no flow has
+                arr = np.asarray(arr)
+                it, iy, ix = np.unravel_index(int(np.nanargmax(np.abs(arr))), arr.shape)
+                value = arr[it, iy, ix]
+                what = "an infinite value"
+                if np.isfinite(value):
+                    what = f"{value:g}, beyond +-{MAX_VALUE:g},"
                 raise FlowDataError(
-                    f"{where}: '{name}' has an infinite value at (t, y, x) index ({it}, {iy}, {ix})"
+                    f"{where}: '{name}' has {what} at (t, y, x) index ({it}, {iy}, {ix})"
                 )
         if not valid.any():
             raise FlowDataError(f"{where}: every cell is NaN in some snapshot; no usable data")
-        if period is not None and not period > 0:
-            raise FlowDataError(f"{where}: period must be positive, got {period}")
+        if period is not None and not 0 < period < np.inf:
+            raise FlowDataError(f"{where}: period must be positive and finite, got {period}")
         self.x, self.y, self.t = x, y, t
         if lazy:
             import dask.array as da
@@ -250,20 +281,21 @@ class GriddedFlow:
         )
 
 
-def _scan(u, v) -> tuple[np.ndarray, tuple[bool, bool]]:
-    """Cells valid in every snapshot ``(ny, nx)`` and whether u, v hold infinities: one
-    pass over the data (blockwise for dask arrays)."""
+def _scan(u, v) -> tuple[np.ndarray, tuple[float, float]]:
+    """Cells valid in every snapshot ``(ny, nx)`` and the largest magnitude in u and in v
+    (NaN left out): one pass over the data (blockwise for dask arrays)."""
+    nan_u, nan_v = np.isnan(u), np.isnan(v)
     parts = (
-        ~(np.isnan(u) | np.isnan(v)).any(axis=0),
-        np.isinf(u).any(),
-        np.isinf(v).any(),
+        ~(nan_u | nan_v).any(axis=0),
+        np.where(nan_u, 0.0, np.abs(u)).max(),
+        np.where(nan_v, 0.0, np.abs(v)).max(),
     )
     if _is_dask(u) or _is_dask(v):
         import dask
 
         parts = dask.compute(*parts)
-    valid, inf_u, inf_v = parts
-    return np.asarray(valid, dtype=bool), (bool(inf_u), bool(inf_v))
+    valid, top_u, top_v = parts
+    return np.asarray(valid, dtype=bool), (float(top_u), float(top_v))
 
 
 def _cell(axis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
+import struct
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from dcs_gcs.errors import FlowDataError
+from dcs_gcs.errors import FlowDataError, shown
 from dcs_gcs.flow.base import FlowField
 from dcs_gcs.flow.double_gyre import DoubleGyre
 from dcs_gcs.flow.gridded import GriddedFlow
@@ -102,20 +107,22 @@ def _guard(where, loader, *args, **kwargs):
 def load_npz(path: str | Path) -> GriddedFlow:
     """A flow from ``.npz``: 1-D ``x``, ``y``, ``t`` and ``u``, ``v`` shaped (t, y, x).
 
-    An optional scalar ``period`` marks the flow as periodic.
+    An optional scalar ``period`` marks the flow as periodic; other arrays are ignored. The
+    zip is read member by member (:func:`read_npz_arrays`), so that a damaged or hostile file
+    is a :class:`FlowDataError` naming the file and the array.
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError) as exc:
-        raise FlowDataError(f"{path}: not a readable .npz file ({exc})") from None
-    missing = [k for k in ("x", "y", "t", "u", "v") if k not in arrays]
+    arrays, found = read_npz_arrays(path, NPZ_ARRAYS)
+    missing = [k for k in NPZ_ARRAYS[:5] if k not in arrays]
     if missing:
-        raise FlowDataError(
-            f"{path}: missing array(s) {', '.join(missing)}; found {sorted(arrays) or 'none'}"
-        )
-    period = float(arrays["period"]) if "period" in arrays else None
+        listed = shown(found) if found else "none"
+        raise FlowDataError(f"{path}: missing array(s) {', '.join(missing)}; found {listed}")
+    period = None
+    if "period" in arrays:
+        p = arrays["period"]
+        if p.size != 1:
+            raise FlowDataError(f"{path}: 'period' must be one number, got shape {p.shape}")
+        period = float(p.reshape(()))
     return GriddedFlow(
         arrays["x"],
         arrays["y"],
@@ -125,6 +132,104 @@ def load_npz(path: str | Path) -> GriddedFlow:
         period=period,
         source=str(path),
     )
+
+
+#: The arrays of a flow ``.npz`` (``period`` optional).
+NPZ_ARRAYS = ("x", "y", "t", "u", "v", "period")
+#: What the zip and zlib modules raise for a damaged archive or member (the member's CRC and
+#: sizes are checked as it is read; an encrypted or unknown-compression member is refused).
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError,
+               NotImplementedError, struct.error)  # fmt: skip
+
+
+def read_npz_arrays(path: Path, names: tuple[str, ...]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The numeric arrays ``names`` of the ``.npz`` ``path`` (those it holds) and the names
+    of every array in it (sorted), each of the first checked
+    before it is read: a plain number dtype (no pickled objects, strings or dates), and a
+    ``.npy`` header whose shape is the data the member holds (:func:`numpy.load` allocates
+    whatever a header declares, 8 TB for a flipped digit), in all at most
+    :data:`MAX_NPZ_FRACTION` of the machine's memory. Anything else is a
+    :class:`FlowDataError` naming the file and the array."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except _ZIP_ERRORS as exc:
+        raise FlowDataError(f"{path}: not a readable .npz file (a zip of arrays): {exc}") from None
+    arrays: dict[str, np.ndarray] = {}
+    with archive:
+        found = sorted({i.filename.removesuffix(".npy") for i in archive.infolist()})
+        members = [i for i in archive.infolist() if i.filename.removesuffix(".npy") in names]
+        headers = {}
+        for info in members:
+            name = info.filename.removesuffix(".npy")
+            if name in headers:
+                raise FlowDataError(f"{path}: array '{name}' is in the file twice")
+            headers[name] = _npy_header(archive, info, f"{path}: array '{name}'")
+        total = sum(shape_bytes for _, _, _, shape_bytes in headers.values())
+        memory = _memory_bytes()
+        if memory and total > MAX_NPZ_FRACTION * memory:
+            raise FlowDataError(
+                f"{path}: its arrays take {total / 2**30:.3g} GiB, more than "
+                f"{MAX_NPZ_FRACTION:.0%} of this machine's memory ({memory / 2**30:.3g} GiB); "
+                'save the flow as NetCDF and load it lazily ([flow] load = "lazy")'
+            )
+        for info in members:
+            name = info.filename.removesuffix(".npy")
+            arrays[name] = _npy_data(archive, info, headers[name], f"{path}: array '{name}'")
+    return arrays, found
+
+
+#: The largest share of the machine's memory the arrays of a ``.npz`` may take.
+MAX_NPZ_FRACTION = 0.5
+
+
+def _memory_bytes() -> int:
+    """The machine's physical memory in bytes (0 where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def _npy_header(archive: zipfile.ZipFile, info: zipfile.ZipInfo, where: str):
+    """``(shape, fortran_order, dtype, bytes)`` of a ``.npy`` member, checked against the
+    member's size (what follows the header must be exactly the declared data)."""
+    fmt = np.lib.format
+    try:
+        with archive.open(info) as f:
+            version = fmt.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dtype = fmt.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, fortran, dtype = fmt.read_array_header_2_0(f)
+            else:
+                raise FlowDataError(f"{where}: .npy format version {version} is not read")
+            held = info.file_size - f.tell()
+    except _ZIP_ERRORS as exc:
+        raise FlowDataError(f"{where}: not a readable .npy array ({exc})") from None
+    if dtype.hasobject:
+        raise FlowDataError(f"{where}: holds Python objects (a pickle); only numbers are read")
+    if dtype.kind not in "iuf":
+        raise FlowDataError(f"{where}: has dtype {dtype}, not numbers")
+    size = math.prod(shape) * dtype.itemsize
+    if size != held:
+        raise FlowDataError(
+            f"{where}: its header declares shape {shape} of {dtype} ({size} bytes), but the "
+            f"file holds {held} bytes of data"
+        )
+    return shape, fortran, dtype, size
+
+
+def _npy_data(archive: zipfile.ZipFile, info: zipfile.ZipInfo, header, where: str) -> np.ndarray:
+    shape, fortran, dtype, size = header
+    try:
+        with archive.open(info) as f:
+            f.seek(info.file_size - size)
+            data = bytearray(size)
+            if f.readinto(data) != size or f.read(1):
+                raise FlowDataError(f"{where}: the data ends early")
+    except _ZIP_ERRORS as exc:
+        raise FlowDataError(f"{where}: cannot be read ({exc})") from None
+    return np.frombuffer(data, dtype).reshape(shape, order="F" if fortran else "C")
 
 
 def save_npz(path: str | Path, flow: FlowField) -> None:

@@ -33,6 +33,7 @@ time chunks of about ``CHUNK_BYTES``; every step above is then lazy.
 from __future__ import annotations
 
 import glob
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,7 +42,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from dcs_gcs.errors import FlowDataError
+from dcs_gcs.errors import FlowDataError, shown
 from dcs_gcs.flow import cgrid, vertical
 from dcs_gcs.flow.gridded import MIN_SNAPSHOTS, GriddedFlow, check_axis
 from dcs_gcs.flow.options import LoadOptions
@@ -84,12 +85,14 @@ def load_netcdf(source: str | Path | Sequence[str | Path], **options: Any) -> Gr
     if bad:
         key, what, value = bad[0]
         raise FlowDataError(f"{where}: flow.{key} must be {what}, got {value!r}")
-    ds = _open(paths, where)
-    try:
-        flow = _Reader(ds, opts, where).read()
-    except BaseException:
-        ds.close()
-        raise
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # the libraries' warnings go into the flow's info
+        ds = _open(paths, where)
+        try:
+            flow = _Reader(ds, opts, where, caught).read()
+        except BaseException:
+            ds.close()
+            raise
     if not flow.lazy:
         ds.close()
     return flow
@@ -116,17 +119,39 @@ def _open(paths: list[Path], where: str) -> xr.Dataset:
             raise FlowDataError(f"{path}: no such file")
     try:
         if len(paths) == 1:
-            return xr.open_dataset(paths[0], decode_timedelta=False)
-        return xr.open_mfdataset(
-            paths,
-            combine="by_coords",
-            data_vars="minimal",
-            coords="minimal",
-            compat="override",
-            decode_timedelta=False,
-        )
+            ds = xr.open_dataset(paths[0], decode_timedelta=False)
+        else:
+            ds = xr.open_mfdataset(
+                paths,
+                combine="by_coords",
+                data_vars="minimal",
+                coords="minimal",
+                compat="override",
+                decode_timedelta=False,
+            )
     except Exception as exc:  # xarray raises many types for unreadable files
         raise FlowDataError(f"{where}: not a readable NetCDF file ({exc})") from None
+    _check_packing(ds, where)
+    return ds
+
+
+#: CF attributes by which xarray decodes a variable's stored values (numbers, each).
+PACKING = ("scale_factor", "add_offset", "_FillValue", "missing_value")
+
+
+def _check_packing(ds: xr.Dataset, where: str) -> None:
+    """Refuse a variable whose packing attributes are not numbers (xarray would fail on
+    them, in any of a dozen ways, only when the values are read)."""
+    for name, var in ds.variables.items():
+        for key in PACKING:
+            if key not in var.encoding:
+                continue
+            value = np.asarray(var.encoding[key])
+            if value.dtype.kind not in "biuf" or value.ndim > 1:
+                ds.close()
+                raise FlowDataError(
+                    f"{where}: '{name}' has {key} = {shown(var.encoding[key])}, not a number"
+                )
 
 
 @dataclass
@@ -150,8 +175,10 @@ class _Grid:
 class _Reader:
     """One pass over an opened dataset; :meth:`read` returns the flow."""
 
-    def __init__(self, ds: xr.Dataset, opts: LoadOptions, where: str):
+    def __init__(self, ds: xr.Dataset, opts: LoadOptions, where: str, caught: list | None = None):
         self.ds, self.opts, self.where = ds, opts, where
+        #: Warnings of the libraries while reading (recorded, then listed in the flow's info).
+        self.caught = caught if caught is not None else []
         import cf_xarray  # noqa: F401  (registers the .cf accessor)
 
         small = [n for n in ds.data_vars if ds[n].ndim <= 2]
@@ -164,6 +191,11 @@ class _Reader:
         ds, opts, where = self.ds, self.opts, self.where
         east, north, axes = self._velocity_names()
         u, v = ds[east], ds[north]
+        for name, var in ((east, u), (north, v)):
+            if not np.issubdtype(var.dtype, np.number) or np.issubdtype(
+                var.dtype, np.complexfloating
+            ):
+                raise FlowDataError(f"{where}: '{name}' holds {var.dtype}, not numbers")
         speed = conversion(east, u.attrs.get("units"), "velocity", where, opts.velocity_units)
         other = conversion(north, v.attrs.get("units"), "velocity", where, opts.velocity_units)
         if other.factor != speed.factor:
@@ -178,6 +210,18 @@ class _Reader:
         if tdim not in v.dims:
             raise FlowDataError(f"{where}: '{north}' has no time dimension '{tdim}'")
         (zu, hu), (zv, hv) = self._split(u, tdim, east), self._split(v, tdim, north)
+        for name, var, dims in ((east, u, (zu, *hu)), (north, v, (zv, *hv))):
+            for dim in dims:
+                if dim is not None and var.sizes[dim] < (1 if dim in (zu, zv) else 2):
+                    raise FlowDataError(
+                        f"{where}: '{name}' has {var.sizes[dim]} point(s) along '{dim}', too "
+                        "few for a flow"
+                    )
+            if var.sizes[tdim] < MIN_SNAPSHOTS:
+                raise FlowDataError(
+                    f"{where}: '{name}' has {var.sizes[tdim]} snapshot(s) along '{tdim}', at "
+                    f"least {MIN_SNAPSHOTS} are needed"
+                )
         u, v = self._decode_time(u, tdim), self._decode_time(v, tdim)
         u, v = self._time_window(u, v, tdim)
         layout = self._layout(u, v, hu, hv, zu, zv, east, north)
@@ -321,6 +365,15 @@ class _Reader:
                 f"({coord.attrs.get('units', 'no units')!r}); set [flow] time_units = "
                 '"seconds since YYYY-MM-DD" if you know its start'
             )
+        index = u.indexes.get(tdim)
+        if index is not None and index.is_monotonic_decreasing:  # sel needs increasing times
+            u, v = (w.isel({tdim: slice(None, None, -1)}) for w in (u, v))
+            coord = u[tdim]
+        elif index is None or not index.is_monotonic_increasing:
+            raise FlowDataError(
+                f"{self.where}: time '{tdim}' is not in order, so flow.time cannot select a "
+                "window of it"
+            )
         start, end = self.opts.time
         u, v = (w.sel({tdim: slice(start, end)}) for w in (u, v))
         n = u.sizes[tdim]
@@ -461,6 +514,12 @@ class _Reader:
             raise FlowDataError(
                 f"{where}: a ROMS file needs lon_rho / lat_rho on (eta_rho, xi_rho)"
             )
+        if tuple(hu) != ("eta_u", "xi_u") or tuple(hv) != ("eta_v", "xi_v"):
+            raise FlowDataError(
+                f"{where}: a ROMS file has u on (eta_u, xi_u) and v on (eta_v, xi_v), this one "
+                f"on ({', '.join(hu)}) and ({', '.join(hv)})"
+            )
+        _check_lonlat(lon, lat, "lon_rho", "lat_rho", where)
         ny, nx = lon.shape
         if u.sizes["eta_u"] != ny or v.sizes["xi_v"] != nx:
             raise FlowDataError(
@@ -782,20 +841,26 @@ class _Reader:
         centred = GeoFrame.local(clat, clon, (clat, clon))
         px, py = centred.geodetic_to_domain(lat, lon)
         h_data = _spacing(px, py)
+        if not h_data > 0:
+            raise FlowDataError(
+                f"{self.where}: the grid's spacing cannot be measured (its positions repeat or "
+                "are missing)"
+            )
         h = self.opts.resolution or h_data
         x0, x1 = np.min(px[water]), np.max(px[water])
         y0, y1 = np.min(py[water]), np.max(py[water])
+        cells = ((x1 - x0) / h + 1) * ((y1 - y0) / h + 1)
+        if cells > 10 * lon.size:
+            raise FlowDataError(
+                f"{self.where}: flow.resolution {h:g} m makes {cells:.3g} cells, more than 10x "
+                f"the data's {lon.size}; choose a coarser one"
+            )
         nx = int(np.floor((x1 - x0) / h)) + 1
         ny = int(np.floor((y1 - y0) / h)) + 1
         if nx < 2 or ny < 2:
             raise FlowDataError(
                 f"{self.where}: the water area is {x1 - x0:.4g} m x {y1 - y0:.4g} m, less than "
                 f"two cells of {h:.4g} m (set a finer [flow] resolution)"
-            )
-        if nx * ny > 10 * lon.size:
-            raise FlowDataError(
-                f"{self.where}: flow.resolution {h:g} m makes {nx * ny} cells, more than 10x "
-                f"the data's {lon.size}; choose a coarser one"
             )
         xs, ys = x0 + h * np.arange(nx), y0 + h * np.arange(ny)
         regridder = Regridder(xs, ys, max_edge=1.01 * _max_diagonal(px, py)).fit(
@@ -839,6 +904,9 @@ class _Reader:
             f"{flow.x.size}), {'lazy (dask)' if flow.lazy else 'in memory'}"
         )
         self.info["cells"] = {"water": cells, "grid": [int(flow.y.size), int(flow.x.size)]}
+        said = {str(w.message).splitlines()[0][:200] for w in self.caught if str(w.message)}
+        for text in sorted(said):
+            self.info.setdefault("warnings", []).append(f"while reading the file: {text}")
         for warning in self.info.get("warnings", []):
             self.summary.append(f"warning: {warning}")
         return flow
@@ -857,10 +925,16 @@ def _where(mask: np.ndarray, a):
 
 
 def _check_lonlat(lon, lat, xdim, ydim, where) -> None:
-    if not (np.nanmin(lat) >= -90 and np.nanmax(lat) <= 90):
-        raise FlowDataError(f"{where}: '{ydim}' / '{xdim}' are not latitudes / longitudes")
-    if not (np.nanmin(lon) >= -360 and np.nanmax(lon) <= 360):
-        raise FlowDataError(f"{where}: '{ydim}' / '{xdim}' are not latitudes / longitudes")
+    """Latitudes within +-90 and longitudes within +-360 degrees (NaN: points without a
+    position), some of them finite."""
+    for name, values, limit in ((ydim, lat, 90.0), (xdim, lon, 360.0)):
+        values = np.asarray(values, dtype=float)
+        known = values[~np.isnan(values)]
+        if not known.size or not np.abs(known).max() <= limit:
+            what = f"values up to {np.abs(known).max():g}" if known.size else "no values"
+            raise FlowDataError(
+                f"{where}: '{ydim}' / '{xdim}' are not latitudes / longitudes ('{name}' has {what})"
+            )
 
 
 def _grid_angle(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
@@ -892,6 +966,8 @@ def _spacing(px: np.ndarray, py: np.ndarray) -> float:
     dxi = np.hypot(np.diff(px, axis=1), np.diff(py, axis=1))[:-1]
     dyj = np.hypot(np.diff(px, axis=0), np.diff(py, axis=0))[:, :-1]
     ok = np.isfinite(dxi) & np.isfinite(dyj)
+    if not ok.any():
+        return np.nan
     return float(np.sqrt(np.median(dxi[ok]) * np.median(dyj[ok])))
 
 

@@ -23,11 +23,26 @@ class MissionFileError(SpecError):
         super().__init__(f"{where}: {field}: {problem}")
 
 
+#: Largest mission file read (bytes): 65 535 items, the most a mission has, take under 30 MB
+#: in a QGC ``.plan``.
+MAX_BYTES = 64 * 2**20
+
+
 def read_text(path: Path) -> str:
-    """The file's UTF-8 text, or a :class:`MissionFileError` naming why it cannot be read."""
+    """The file's UTF-8 text (at most :data:`MAX_BYTES`), or a :class:`MissionFileError`
+    naming why it cannot be read."""
     try:
-        return path.read_text(encoding="utf-8")
+        with path.open("rb") as f:
+            data = f.read(MAX_BYTES + 1)
     except FileNotFoundError:
         raise MissionFileError(path, 0, "file", "no such file") from None
+    except OSError as exc:
+        raise MissionFileError(path, 0, "file", f"cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_BYTES:
+        raise MissionFileError(path, 0, "file", f"larger than {MAX_BYTES >> 20} MiB")
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise MissionFileError(path, 0, "file", f"not UTF-8 text ({exc.reason})") from None
+        line = data[: exc.start].count(b"\n") + 1
+        raise MissionFileError(path, line, "file", f"not UTF-8 text ({exc.reason})") from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")  # universal newlines

@@ -33,7 +33,7 @@ import numpy as np
 import shapely
 from pymavlink.dialects.v20 import common as mavlink
 
-from dcs_gcs.errors import InfeasibleError
+from dcs_gcs.errors import InfeasibleError, shown
 from dcs_gcs.geo import GeoFrame
 
 INCLUSION = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
@@ -232,7 +232,7 @@ def read_qgc_fence(doc: Any, fail) -> Fence:
             ok = isinstance(pt, list) and len(pt) == 2
             ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in pt)
             if not ok or not (-90 <= pt[0] <= 90 and -180 <= pt[1] <= 180):
-                fail(f"{where}.polygon[{i}]", f"expected [lat, lon] in degrees, got {pt!r}")
+                fail(f"{where}.polygon[{i}]", f"expected [lat, lon] in degrees, got {shown(pt)}")
             vertices.append((float(pt[0]), float(pt[1])))
         kind = "inclusion" if entry["inclusion"] else "exclusion"
         polygons.append(

@@ -28,9 +28,18 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from dcs_gcs.errors import shown
+from dcs_gcs.jsonfile import MAX_DEPTH, depth
 from dcs_gcs.mission.errors import MissionFileError, read_text
 from dcs_gcs.mission.fence import read_qgc_fence
-from dcs_gcs.mission.items import ABSOLUTE_FRAMES, Mission, MissionItem, plain_xy
+from dcs_gcs.mission.items import (
+    ABSOLUTE_FRAMES,
+    MAX_MISSION_ITEMS,
+    Mission,
+    MissionItem,
+    plain_xy,
+)
+from dcs_gcs.mission.wire import FLOAT32_MAX, wire_problem
 
 FIRMWARE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
 _AUTOPILOT = {v: k for k, v in FIRMWARE.items()}
@@ -103,23 +112,41 @@ def _nan_to_null(v: float) -> float | None:
 
 # --------------------------------------------------------------------------- reading
 def read_plan(path: str | Path) -> Mission:
-    """Read a QGC ``.plan`` file into a :class:`Mission` (items numbered from 0)."""
+    """Read a QGC ``.plan`` file into a :class:`Mission` (items numbered from 0).
+
+    Strict JSON (:mod:`dcs_gcs.jsonfile`'s rules: no key twice in an object, at most
+    :data:`~dcs_gcs.jsonfile.MAX_DEPTH` levels, no NaN or Infinity: an unset parameter is
+    ``null``), at most :data:`~dcs_gcs.mission.items.MAX_MISSION_ITEMS` items, each one a
+    ``MISSION_ITEM_INT`` can carry (:func:`~dcs_gcs.mission.wire.wire_problem`); circular
+    fences and rally points, which a mission of ours cannot hold, are refused rather than
+    dropped.
+    """
     path = Path(path)
     text = read_text(path)
     try:
         doc = _LineDecoder().decode(text)
     except json.JSONDecodeError as exc:
         raise MissionFileError(path, exc.lineno, "json", exc.msg) from None
+    except _Duplicate as exc:
+        raise MissionFileError(path, exc.line, "json", str(exc)) from None
+    except RecursionError:
+        raise MissionFileError(path, 0, "json", f"nested deeper than {MAX_DEPTH} levels") from None
+    except ValueError as exc:  # an integer of more than 4300 digits
+        raise MissionFileError(path, 0, "json", str(exc)[:120]) from None
+    if depth(doc) > MAX_DEPTH:
+        raise MissionFileError(path, 0, "json", f"nested deeper than {MAX_DEPTH} levels")
     reader = _Reader(path)
     root = reader.obj(doc, "(file)", 1)
     if root.get("fileType") != "Plan":
-        reader.fail(root, "fileType", f'expected "Plan", got {root.get("fileType")!r}')
+        reader.fail(root, "fileType", f'expected "Plan", got {shown(root.get("fileType"))}')
     mission = reader.obj(reader.need(root, "mission", "mission"), "mission", root.line)
     firmware = reader.integer(mission, "mission.firmwareType", mission.get("firmwareType", 12))
     autopilot = _AUTOPILOT.get(firmware, "px4")
     home = reader.need(mission, "plannedHomePosition", "mission.plannedHomePosition")
     if not isinstance(home, list) or len(home) != 3:
-        reader.fail(mission, "mission.plannedHomePosition", f"expected [lat, lon, alt], got {home}")
+        reader.fail(
+            mission, "mission.plannedHomePosition", f"expected [lat, lon, alt], got {_json(home)}"
+        )
     lat, lon, alt = (
         reader.number(mission, f"mission.plannedHomePosition[{i}]", home[i]) for i in range(3)
     )
@@ -127,8 +154,12 @@ def read_plan(path: str | Path) -> Mission:
     raw_items = reader.need(mission, "items", "mission.items")
     if not isinstance(raw_items, list):
         reader.fail(mission, "mission.items", f"expected a list, got {type(raw_items).__name__}")
+    if len(raw_items) + (autopilot == "ardupilot") > MAX_MISSION_ITEMS:
+        reader.fail(
+            mission, "mission.items", f"{len(raw_items)} items, more than {MAX_MISSION_ITEMS}"
+        )
     items: list[MissionItem] = []
-    if autopilot == "ardupilot":
+    if autopilot == "ardupilot":  # home is item 0, in degrees * 1e7 as every position
         items.append(
             MissionItem(
                 0,
@@ -139,14 +170,23 @@ def read_plan(path: str | Path) -> Mission:
                 z=alt,
             )
         )
+        lat, lon = items[0].lat, items[0].lon
     for k, raw in enumerate(raw_items):
         items.append(reader.item(raw, f"mission.items[{k}]", mission.line, len(items)))
     if items:
         items[0].current = 1
     fence = None
     if "geoFence" in root:
-        fence = read_qgc_fence(root["geoFence"], lambda f, problem: reader.fail(root, f, problem))
+        fence_doc = reader.obj(root["geoFence"], "geoFence", root.line)
+        circles = fence_doc.get("circles", [])
+        if circles != []:
+            reader.fail(fence_doc, "geoFence.circles", "circular fences are not supported")
+        fence = read_qgc_fence(fence_doc, lambda f, problem: reader.fail(fence_doc, f, problem))
         fence = fence if len(fence) else None
+    if "rallyPoints" in root:
+        rally = reader.obj(root["rallyPoints"], "rallyPoints", root.line)
+        if rally.get("points", []) != []:
+            reader.fail(rally, "rallyPoints.points", "rally points are not supported")
     return Mission(items, (lat, lon, alt), autopilot, fence=fence)
 
 
@@ -154,6 +194,24 @@ class _Node(dict):
     """A JSON object that remembers the line it starts on."""
 
     line = 0
+
+
+class _Duplicate(ValueError):
+    """A key written twice in one object (Python's json keeps the last silently)."""
+
+    def __init__(self, key: str, line: int):
+        super().__init__(f"the key {shown(key)} appears twice in one object")
+        self.line = line
+
+
+def _node(pairs: list[tuple[str, Any]], line: int) -> _Node:
+    node = _Node()
+    for key, value in pairs:
+        if key in node:
+            raise _Duplicate(key, line)
+        node[key] = value
+    node.line = line
+    return node
 
 
 class _LineDecoder(json.JSONDecoder):
@@ -165,9 +223,9 @@ class _LineDecoder(json.JSONDecoder):
 
         def parse_object(s_and_end, strict, scan_once, object_hook, object_pairs_hook, memo=None):
             line = bisect.bisect_right(self._newlines, s_and_end[1] - 1) + 1
-            obj, end = json.decoder.JSONObject(s_and_end, strict, scan_once, None, _Node, memo)
-            obj.line = line
-            return obj, end
+            return json.decoder.JSONObject(
+                s_and_end, strict, scan_once, None, lambda pairs: _node(pairs, line), memo
+            )
 
         self.parse_object = parse_object
         self.scan_once = json.scanner.py_make_scanner(self)
@@ -201,12 +259,16 @@ class _Reader:
         if value is None and allow_null:
             return math.nan
         if isinstance(value, bool) or not isinstance(value, int | float):
-            self.fail(node, field, f"expected a number, got {json.dumps(value)}")
+            self.fail(node, field, f"expected a number, got {_json(value)}")
+        if isinstance(value, float) and math.isnan(value):
+            self.fail(node, field, "NaN is not JSON (an unset value is null)")
+        if not abs(value) <= FLOAT32_MAX:  # Infinity, 1e999 (read as inf), a huge integer
+            self.fail(node, field, f"{shown(value)} is not a number a mission can hold")
         return float(value)
 
     def integer(self, node: _Node, field: str, value: Any) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(node, field, f"expected an integer, got {json.dumps(value)}")
+            self.fail(node, field, f"expected an integer, got {_json(value)}")
         return int(value)
 
     def field_int(self, node: _Node, prefix: str, key: str) -> int:
@@ -220,15 +282,15 @@ class _Reader:
         node = self.obj(raw, field, line)
         kind = node.get("type")
         if kind != "SimpleItem":
-            self.fail(node, f"{field}.type", f"only SimpleItem is supported, got {kind!r}")
+            self.fail(node, f"{field}.type", f"only SimpleItem is supported, got {shown(kind)}")
         command = self.field_int(node, field, "command")
         frame = self.field_int(node, field, "frame")
         auto = node.get("autoContinue", True)
         if not isinstance(auto, bool):
-            self.fail(node, f"{field}.autoContinue", f"expected true or false, got {auto!r}")
+            self.fail(node, f"{field}.autoContinue", f"expected true or false, got {_json(auto)}")
         params = self.need(node, "params", f"{field}.params")
         if not isinstance(params, list) or len(params) != 7:
-            self.fail(node, f"{field}.params", f"expected a list of 7 values, got {params!r}")
+            self.fail(node, f"{field}.params", f"expected a list of 7 values, got {_json(params)}")
         p = [self.number(node, f"{field}.params[{i}]", params[i], True) for i in range(7)]
         it = MissionItem(
             seq,
@@ -241,11 +303,36 @@ class _Reader:
             param4=p[3],
             z=p[6],
         )
+        if math.isnan(p[4]) or math.isnan(p[5]):
+            self.fail(node, f"{field}.params[4:6]", "latitude/longitude (x, y) must not be null")
         if it.is_global:
-            if math.isnan(p[4]) or math.isnan(p[5]):
-                self.fail(node, f"{field}.params[4:6]", "latitude/longitude must not be null")
             self.check_latlon(node, f"{field}.params[4:6]", p[4], p[5])
             it.x, it.y = round(p[4] * 1e7), round(p[5] * 1e7)
         else:
             it.x, it.y = plain_xy(it.frame, p[4], p[5])
+        problem = wire_problem(it)
+        if problem is not None:
+            self.fail(node, f"{field}.{_PLAN_FIELDS[problem[0]]}", problem[1])
         return it
+
+
+#: Where each MISSION_ITEM_INT field is in a ``.plan`` item.
+_PLAN_FIELDS = {
+    "frame": "frame",
+    "command": "command",
+    "current": "current",
+    "autocontinue": "autoContinue",
+    **{f"param{k + 1}": f"params[{k}]" for k in range(4)},
+    "x": "params[4]",
+    "y": "params[5]",
+    "z": "params[6]",
+}
+
+
+def _json(value: Any) -> str:
+    """``value`` in an error message: as JSON when short, else cut short (:func:`shown`)."""
+    if depth(value) <= 2 and not (isinstance(value, int) and value.bit_length() > 128):
+        text = json.dumps(value)
+        if len(text) <= 80:
+            return text
+    return shown(value)

@@ -17,8 +17,10 @@ object with those attributes: a pymavlink message or a MAVSDK raw item); :func:`
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.mission.items import GLOBAL_FRAMES, MissionItem
@@ -32,6 +34,46 @@ WIRE_FIELDS = (
 )
 #: Local frames carry metres * 1e4 in MISSION_ITEM_INT's int x/y.
 LOCAL_SCALE = 1e4
+
+
+#: Largest magnitude of a float32 field (params, z) on the wire.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+#: MAV_FRAME values an item may have.
+FRAMES = frozenset(k for k, e in mavlink.enums["MAV_FRAME"].items() if not e.name.endswith("END"))
+_INT32 = 2**31 - 1
+
+
+def wire_problem(item: MissionItem) -> tuple[str, str] | None:
+    """``(field, problem)`` for the first field of ``item`` that a ``MISSION_ITEM_INT``
+    cannot carry, else None (the mission files' readers refuse such an item, naming the
+    field): a known MAV_FRAME, a uint16 command, ``current`` and ``autocontinue`` 0 or 1,
+    float32 params and z (NaN allowed, "unset", except for a position's altitude), lat/lon
+    within range for global frames, x/y that fit the message's int32 otherwise."""
+    if item.frame not in FRAMES:
+        return "frame", f"{item.frame} is not a MAV_FRAME (0 to {max(FRAMES)})"
+    if not 0 <= item.command <= 65535:
+        return "command", f"{item.command} is not a MAV_CMD (0 to 65535)"
+    for name in ("current", "autocontinue"):
+        if getattr(item, name) not in (0, 1):
+            return name, f"expected 0 or 1, got {getattr(item, name)}"
+    for name in ("param1", "param2", "param3", "param4", "z"):
+        value = float(getattr(item, name))
+        if math.isnan(value):
+            if name == "z" and item.has_position:
+                return name, "a position's altitude must be a number, not NaN"
+        elif not abs(value) <= FLOAT32_MAX:
+            return name, f"{value:g} does not fit a MAVLink float (at most {FLOAT32_MAX:.4g})"
+    if item.is_global:
+        for name, limit in (("x", 90e7), ("y", 180e7)):
+            if not abs(getattr(item, name)) <= limit:
+                return name, f"{getattr(item, name) / 1e7:g} degrees is out of range"
+        return None
+    scale = 1.0 if item.frame in UNSCALED_FRAMES else LOCAL_SCALE
+    for name in ("x", "y"):
+        value = float(getattr(item, name))
+        if not abs(value * scale) <= _INT32:
+            return name, f"{value:g} does not fit MISSION_ITEM_INT's int32 {name}"
+    return None
 
 
 def wire_xy(item: MissionItem) -> tuple[int, int]:

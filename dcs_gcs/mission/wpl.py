@@ -25,8 +25,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from dcs_gcs.errors import shown
 from dcs_gcs.mission.errors import MissionFileError, read_text
-from dcs_gcs.mission.items import Mission, MissionItem, plain_xy
+from dcs_gcs.mission.items import MAX_MISSION_ITEMS, Mission, MissionItem, plain_xy
+from dcs_gcs.mission.wire import wire_problem
 from dcs_gcs.spec import AUTOPILOTS
 
 HEADER = "QGC WPL 110"
@@ -112,11 +114,13 @@ def read_wpl(path: str | Path, autopilot: str = "px4") -> Mission:
     lines = text.splitlines()
     if not lines or lines[0].strip() != HEADER:
         got = lines[0].strip() if lines else ""
-        raise MissionFileError(path, 1, "header", f"expected {HEADER!r}, got {got!r}")
+        raise MissionFileError(path, 1, "header", f"expected {HEADER!r}, got {shown(got)}")
     rows: list[tuple[int, MissionItem]] = []
     for number, raw in enumerate(lines[1:], start=2):
         if not raw.strip():
             continue
+        if len(rows) > MAX_MISSION_ITEMS:  # line 0 (home) and the most items a mission has
+            raise MissionFileError(path, number, "line", f"more than {MAX_MISSION_ITEMS} items")
         rows.append((number, _parse(path, number, raw, len(rows))))
     if not rows:
         raise MissionFileError(path, 2, "index", "no home line (line 0) in the file")
@@ -143,7 +147,7 @@ def _parse(path: Path, line: int, raw: str, expected_index: int) -> MissionItem:
             return int(value[name])
         except ValueError:
             raise MissionFileError(
-                path, line, name, f"expected an integer, got {value[name]!r}"
+                path, line, name, f"expected an integer, got {shown(value[name])}"
             ) from None
 
     def number(name: str) -> float:
@@ -151,7 +155,7 @@ def _parse(path: Path, line: int, raw: str, expected_index: int) -> MissionItem:
             return float(value[name])
         except ValueError:
             raise MissionFileError(
-                path, line, name, f"expected a number, got {value[name]!r}"
+                path, line, name, f"expected a number, got {shown(value[name])}"
             ) from None
 
     index = integer("index")
@@ -159,7 +163,7 @@ def _parse(path: Path, line: int, raw: str, expected_index: int) -> MissionItem:
         raise MissionFileError(path, line, "index", f"expected {expected_index}, got {index}")
     for name in ("current", "autocontinue"):
         if integer(name) not in (0, 1):
-            raise MissionFileError(path, line, name, f"expected 0 or 1, got {value[name]!r}")
+            raise MissionFileError(path, line, name, f"expected 0 or 1, got {shown(value[name])}")
     it = MissionItem(
         index,
         MissionItem.wire_frame(integer("frame")),
@@ -173,11 +177,19 @@ def _parse(path: Path, line: int, raw: str, expected_index: int) -> MissionItem:
         z=number("altitude"),
     )
     lat, lon = number("latitude"), number("longitude")
+    limits = (90.0, 180.0) if it.is_global else (math.inf, math.inf)
+    for name, v, limit in (("latitude", lat, limits[0]), ("longitude", lon, limits[1])):
+        if not abs(v) <= limit or math.isinf(v):  # NaN, infinities, beyond +-90 / +-180
+            raise MissionFileError(path, line, name, f"{shown(value[name])} is out of range")
     if it.is_global:
-        for name, v, limit in (("latitude", lat, 90.0), ("longitude", lon, 180.0)):
-            if math.isnan(v) or abs(v) > limit:
-                raise MissionFileError(path, line, name, f"{value[name]!r} is out of range")
         it.x, it.y = round(lat * 1e7), round(lon * 1e7)
     else:
         it.x, it.y = plain_xy(it.frame, lat, lon)
+    problem = wire_problem(it)
+    if problem is not None:
+        raise MissionFileError(path, line, _WPL_FIELDS.get(problem[0], problem[0]), problem[1])
     return it
+
+
+#: The WPL column of each MISSION_ITEM_INT field named differently.
+_WPL_FIELDS = {"x": "latitude", "y": "longitude", "z": "altitude"}

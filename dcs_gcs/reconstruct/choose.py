@@ -348,6 +348,10 @@ def _estimation_by_size(pod, snapshots, A, omegas, noise, design, prior_scale) -
     out = [0.0]
     for F in range(1, omegas.size + 1):
         p = 2 * F
-        cov = np.linalg.inv(M[:p, :p] + np.diag(1 / std[:p] ** 2))
+        try:
+            cov = np.linalg.inv(M[:p, :p] + np.diag(1 / std[:p] ** 2))
+        except np.linalg.LinAlgError:  # e.g. a period far longer than the record: these
+            out.append(np.inf)  # frequencies cannot be told from the mean by this path
+            continue
         out.append(float(np.sqrt(max(np.trace(Q[:p, :p] @ cov), 0.0) / e)) if e > 0 else 0.0)
     return np.asarray(out)

@@ -7,7 +7,17 @@ A **target** makes cases from its seeds (``tests/fuzz/seeds``) with :mod:`mutate
 - ``tlog``: a flight log (and its sidecar), ``dcs-gcs reconstruct LOG --plan PLAN --no-figures``;
 - ``sidecar``: the log's ``.json`` sidecar alone, the same command;
 - ``cli``: the numbers and choices of ``waypoints``, ``modes``, ``plan``, ``export``,
-  ``reconstruct``, ``upload`` and ``fly`` (against a port nobody answers).
+  ``reconstruct``, ``upload`` and ``fly`` (against a port nobody answers);
+- ``npz``: a flow ``.npz`` (:mod:`flowfiles`: arrays dropped, retyped, reshaped, NaN/inf,
+  constant, reordered; headers declaring huge shapes or pickles; bytes), run as ``modes``,
+  ``waypoints`` or a small ``plan``;
+- ``nc``: a NetCDF flow (CMEMS, ROMS, NEMO, polar-stereographic and plain seeds; variables,
+  attributes, units, calendars, dimensions and values mutated; bytes), the same commands,
+  with the ``[flow]`` options now and then;
+- ``qgc`` and ``wpl``: a QGC ``.plan`` (tree and byte mutations) and a ``.waypoints`` (line
+  and field mutations), read by :func:`dcs_gcs.mission.read_plan` / ``read_wpl``, written
+  back and read again (:func:`mission_round_trip`, as pseudo-command :data:`MISSION`): the
+  written file holds no NaN or Infinity and reads back as the same mission.
 
 A new reader is covered by adding a target: seeds, a function making a case, one entry in
 :data:`TARGETS`.
@@ -19,17 +29,21 @@ times as much wall time, plus the wait a case asks for with ``--timeout``) and s
 An outcome is **ok** (exit 0), **refused** (exit 2, 3 or 4 with one stderr line
 ``dcs-gcs CMD: error: ...``, warnings aside), or a failure: a **traceback** (an exception out
 of ``main``), **noisy** (an error with more on stderr than its one line, e.g. solver
-warnings), a **crash** (the worker died) or a **hang**.
+warnings), **unnamed** (a refusal of bad input, exit 2, whose line names none of the case's
+input files: the flow and mission targets require it), a **crash** (the worker died) or a
+**hang**.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import multiprocessing
 import os
 import random
+import re
 import shutil
 import sys
 import tempfile
@@ -42,6 +56,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any
 
+import flowfiles
 import mutate
 
 HERE = Path(__file__).resolve().parent
@@ -64,6 +79,8 @@ class Case:
     recipe: dict[str, Any]
     files: dict[str, bytes]
     argv: list[str]
+    #: Input files a refusal (exit 2) must name, if any.
+    names: tuple[str, ...] = ()
 
     @property
     def wait(self) -> float:
@@ -105,11 +122,32 @@ class Seeds:
         self.sidecar = json.loads((SEEDS / "flight.tlog.json").read_text())
         self.records = mutate.tlog_records(self.tlog)
         self.decoded = mutate.decode_records(self.records)
+        self.root = workdir
         self.flow = workdir / FLOW_FILE
         if not self.flow.exists():
             from dcs_gcs.flow import DoubleGyre, save_npz
 
             save_npz(self.flow, DoubleGyre(nx=20, ny=10, dt=0.1))
+
+    @functools.cached_property
+    def npz_arrays(self) -> dict[str, Any]:
+        """The arrays of the coarse gyre's ``.npz`` (the npz target's seed)."""
+        import numpy as np
+
+        with np.load(self.flow) as data:
+            return {k: data[k] for k in data.files}
+
+    @functools.cached_property
+    def netcdf(self) -> dict[str, Any]:
+        """The nc target's seeds, raw Datasets by name (:data:`NC_SEEDS`)."""
+        return {name: flowfiles.open_raw(path) for name, path in netcdf_seeds(self.root).items()}
+
+    @functools.cached_property
+    def missions(self) -> dict[str, str]:
+        """The qgc and wpl targets' seeds: the seed plan's mission as ``.plan`` and
+        ``.waypoints`` for PX4 (a boat) and ArduPilot (a copter: a take-off, a home item),
+        with the plan's geofence."""
+        return mission_seeds(self.plan_on_flow(), self.root)
 
     def plan_on_flow(self) -> dict[str, Any]:
         """The seed plan flown in the log, its flow the coarse gyre (the same field)."""
@@ -282,6 +320,231 @@ def sidecar_recipe(rng: random.Random, seeds: Seeds) -> dict[str, Any]:
     return recipe
 
 
+# --------------------------------------------------------------------------- flow files
+#: The flow target's spec for ``plan``: small and capped (a shuffled ordering, three nodes
+#: per segment, a bounded solve), its flow the case's file.
+FLOW_SPEC: dict[str, Any] = {
+    "name": "fuzz-flow",
+    "flow": {"source": ""},
+    "planner": {
+        "m": 2, "method": "qr", "c2": 1, "candidates": 1, "ordering": "shuffle",
+        "max_seconds_per_order": 30.0, "max_iterations": 300,
+    },
+    "trajectory": {"nodes": 3},
+}  # fmt: skip
+#: Commands run on a flow file (with their shares) and the extra arguments tried.
+FLOW_COMMANDS = {"modes": 35, "waypoints": 50, "plan": 15}
+WAYPOINT_ARGS = [
+    [], [], ["-m", "1"], ["-m", "3"], ["--noise", "0.01"], ["--method", "optimal"],
+    ["--method", "cs", "--trials", "2"], ["-m", "1", "--noise", "1"], ["--modes", "1"],
+]  # fmt: skip
+#: ``[flow]`` options tried on NetCDF files.
+FLOW_OPTIONS = [
+    ["--depth", "10"], ["--depth", "1e6"], ["--depth", "5", "--depth-method", "interpolate"],
+    ["--time", "2016-02-01T03:00", "2016-02-01T12:00"], ["--time", "2016-02-01", "2016-02-01"],
+    ["--bbox", "-70.3", "-69.7", "39.8", "40.2"], ["--bbox", "10", "11", "0", "1"],
+    ["--length-units", "km"], ["--time-units", "hours since 2016-01-01"],
+    ["--time-units", "s"], ["--velocity-units", "cm/s"], ["--velocity", "uo", "vo"],
+    ["--velocity", "a", "b"], ["--velocity-axes", "grid"], ["--stagger", "c"],
+    ["--stagger", "none"], ["--resolution", "2000"], ["--resolution", "1"], ["--load", "lazy"],
+]  # fmt: skip
+#: The NetCDF seeds: ``ocean_files`` writers (tests/flow) and a plain metric grid.
+NC_SEEDS = ("cmems", "roms", "nemo", "polar", "plain")
+
+
+def netcdf_seeds(root: Path) -> dict[str, Path]:
+    """Write the nc target's seed files (small: 9 snapshots on about 15 x 15 points)."""
+    import importlib.util
+
+    import xarray as xr
+
+    folder = root / "nc-seeds"
+    folder.mkdir(exist_ok=True)
+    where = HERE.parent / "flow" / "ocean_files.py"
+    spec = importlib.util.spec_from_file_location("ocean_files", where)
+    of = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(of)
+    paths = {name: folder / f"{name}.nc" for name in NC_SEEDS}
+    full = folder / "full.nc"
+    of.write_cmems(full)
+    with xr.open_dataset(full, decode_cf=False) as ds:
+        ds.isel(latitude=slice(13, 28), longitude=slice(13, 28)).load().to_netcdf(paths["cmems"])
+    of.write_roms(paths["roms"], n=13)
+    of.write_nemo(paths["nemo"], n=13)
+    of.write_polar(full)
+    with xr.open_dataset(full, decode_cf=False) as ds:
+        ds.isel(x=slice(13, 28), y=slice(13, 28)).load().to_netcdf(paths["polar"])
+    from dcs_gcs.flow import DoubleGyre, sample
+
+    gyre = DoubleGyre(nx=16, ny=8, dt=0.5)
+    grid = gyre.grid()
+    snaps = sample(gyre, grid)
+    metres, seconds = 1000.0, 600.0
+    speed = {"units": "m/s"}
+    xr.Dataset(
+        {
+            "u": (("time", "y", "x"), snaps.u * metres / seconds, speed),
+            "v": (("time", "y", "x"), snaps.v * metres / seconds, speed),
+        },
+        coords={
+            "time": ("time", grid.t * seconds, {"units": "s", "axis": "T"}),
+            "y": ("y", grid.y * metres, {"units": "m", "axis": "Y"}),
+            "x": ("x", grid.x * metres, {"units": "m", "axis": "X"}),
+        },
+    ).to_netcdf(paths["plain"])
+    return paths
+
+
+def flow_recipe_command(rng: random.Random, netcdf: bool) -> dict[str, Any]:
+    command = rng.choices(list(FLOW_COMMANDS), weights=list(FLOW_COMMANDS.values()))[0]
+    args: list[str] = []
+    if command == "waypoints":
+        args += rng.choice(WAYPOINT_ARGS)
+    if netcdf and command != "plan" and rng.random() < 0.25:
+        args += rng.choice(FLOW_OPTIONS)
+    return {"command": command, "args": args}
+
+
+def _flow_argv(recipe: dict[str, Any], name: str) -> tuple[list[str], dict[str, bytes]]:
+    command = recipe["command"]
+    if command == "plan":
+        spec = json.loads(json.dumps(FLOW_SPEC))
+        spec["flow"]["source"] = name
+        files = {"spec.toml": mutate.to_toml(spec).encode()}
+        return ["plan", "spec.toml", "-o", "out", "--no-figures", "--json"], files
+    return [command, name, "--json", *recipe["args"]], {}
+
+
+def npz_recipe(rng: random.Random, seeds: Seeds) -> dict[str, Any]:
+    return {**flowfiles.npz_recipe(rng, seeds.npz_arrays), **flow_recipe_command(rng, False)}
+
+
+def npz_case(seeds: Seeds, recipe: dict[str, Any]) -> Case:
+    argv, files = _flow_argv(recipe, "flow.npz")
+    files["flow.npz"] = flowfiles.npz_bytes(seeds.npz_arrays, recipe)
+    return Case("npz", recipe, files, argv, ("flow.npz", "spec.toml"))
+
+
+def nc_recipe(rng: random.Random, seeds: Seeds) -> dict[str, Any]:
+    seed = rng.choice(NC_SEEDS)
+    recipe = flowfiles.nc_recipe(rng, seeds.netcdf[seed])
+    return {"seed": seed, **recipe, **flow_recipe_command(rng, True)}
+
+
+def nc_case(seeds: Seeds, recipe: dict[str, Any]) -> Case:
+    argv, files = _flow_argv(recipe, "flow.nc")
+    files["flow.nc"] = flowfiles.nc_bytes(seeds.netcdf[recipe["seed"]], recipe)
+    return Case("nc", recipe, files, argv, ("flow.nc", "spec.toml"))
+
+
+# --------------------------------------------------------------------------- mission files
+#: The pseudo-command of the qgc and wpl targets (:func:`mission_round_trip`).
+MISSION = "__mission__"
+
+
+def mission_seeds(plan_doc: dict[str, Any], root: Path) -> dict[str, str]:
+    """``{px4,ardupilot}.{plan,waypoints}`` texts of the seed plan's mission."""
+    from dcs_gcs.mission import write_plan, write_wpl
+    from dcs_gcs.mission.fence import prepare_mission
+    from dcs_gcs.plan import Plan
+
+    out = {}
+    for autopilot, vehicle in (("px4", "boat"), ("ardupilot", "copter")):
+        doc = json.loads(json.dumps(plan_doc))
+        doc["spec"]["mission"]["autopilot"] = autopilot
+        path = root / f"seed-{autopilot}.json"
+        path.write_text(json.dumps(doc))
+        mission, _ = prepare_mission(Plan.load(path), vehicle=vehicle, fence=True)
+        out[f"{autopilot}.plan"] = write_plan(root / f"{autopilot}.plan", mission).read_text()
+        out[f"{autopilot}.waypoints"] = write_wpl(root / f"{autopilot}.wpl", mission).read_text()
+    return out
+
+
+def qgc_recipe(rng: random.Random, seeds: Seeds) -> dict[str, Any]:
+    seed = rng.choice(["px4.plan", "ardupilot.plan"])
+    return {"seed": seed, **_tree_case(rng, json.loads(seeds.missions[seed]), mutate.to_json)}
+
+
+def qgc_case(seeds: Seeds, recipe: dict[str, Any]) -> Case:
+    tree = json.loads(seeds.missions[recipe["seed"]])
+    files = {"mission.plan": _tree_bytes(tree, recipe, mutate.to_json)}
+    return Case("qgc", recipe, files, [MISSION, "mission.plan"], ("mission.plan",))
+
+
+def wpl_recipe(rng: random.Random, seeds: Seeds) -> dict[str, Any]:
+    seed = rng.choice(["px4.waypoints", "ardupilot.waypoints"])
+    recipe: dict[str, Any] = {"seed": seed, "lines": [], "bytes": []}
+    recipe["autopilot"] = rng.choice(["px4", "ardupilot"]) if rng.random() < 0.2 else seed[:-10]
+    if rng.random() < 0.85:
+        recipe["lines"] = mutate.random_line_ops(rng, rng.choice([1, 1, 1, 2, 3, 8]))
+    else:
+        size = len(seeds.missions[seed].encode())
+        recipe["bytes"] = mutate.random_byte_ops(rng, size, rng.choice([1, 1, 2, 8]))
+    return recipe
+
+
+def wpl_case(seeds: Seeds, recipe: dict[str, Any]) -> Case:
+    text = mutate.apply_lines(seeds.missions[recipe["seed"]], recipe["lines"])
+    data = mutate.apply_bytes(text.encode("utf-8", "surrogatepass"), recipe["bytes"])
+    argv = [MISSION, "mission.waypoints", recipe["autopilot"]]
+    return Case("wpl", recipe, {"mission.waypoints": data}, argv, ("mission.waypoints",))
+
+
+class RoundTripError(AssertionError):
+    """A mission file read, written and read again that came back changed (or not at all):
+    silent wrongness, reported as a traceback."""
+
+
+def mission_round_trip(argv: list[str]) -> int:
+    """The qgc and wpl targets' "command": read the mission file ``argv[0]`` (a
+    ``.waypoints`` as autopilot ``argv[1]``), write it back beside it, check the written file
+    (strict JSON: no NaN or Infinity) and read it again: the same items, home, autopilot
+    and fence. Bad input is one error line and its exit code, as the CLI does."""
+    import math
+
+    from dcs_gcs.errors import DcsError
+    from dcs_gcs.mission import first_difference, read_plan, read_wpl, write_plan, write_wpl
+    from dcs_gcs.mission.items import COMPARED_FIELDS
+
+    path = Path(argv[0])
+    if path.suffix == ".plan":
+        read, write, back = read_plan, write_plan, path.with_name("back.plan")
+    else:
+        read = functools.partial(read_wpl, autopilot=argv[1])
+        write, back = write_wpl, path.with_name("back.waypoints")
+    try:
+        mission = read(path)
+    except DcsError as exc:
+        print(f"dcs-gcs {MISSION}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    write(back, mission)
+    if back.suffix == ".plan":
+
+        def refuse(constant: str) -> None:
+            raise RoundTripError(f"{back} holds {constant}")
+
+        json.loads(back.read_text(), parse_constant=refuse)
+    again = read(back)
+    if len(again) != len(mission) or again.autopilot != mission.autopilot:
+        raise RoundTripError(f"{len(mission)} items came back as {len(again)}")
+    pairs = zip(mission.home, again.home, strict=True)
+    if not all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in pairs):
+        raise RoundTripError(f"home {mission.home} came back as {again.home}")
+    for a, b in zip(mission.items, again.items, strict=True):
+        changed = first_difference(a, b, ("seq", "current", *COMPARED_FIELDS))
+        if changed:
+            was, now = getattr(a, changed), getattr(b, changed)
+            raise RoundTripError(f"item {a.seq}: {changed} {was!r} came back as {now!r}")
+    fences = [m.fence for m in (mission, again)]
+    if (fences[0] is None) != (fences[1] is None) or (
+        fences[0] is not None
+        and [(p.inclusion, p.vertices.tolist()) for p in fences[0].polygons]
+        != [(p.inclusion, p.vertices.tolist()) for p in fences[1].polygons]
+    ):
+        raise RoundTripError("the fence came back changed")
+    return 0
+
+
 @dataclasses.dataclass(frozen=True)
 class Target:
     recipe: Callable[[random.Random, Seeds], dict[str, Any]]
@@ -296,6 +559,10 @@ TARGETS: dict[str, Target] = {
     "tlog": Target(tlog_recipe, tlog_case, 0.12),
     "sidecar": Target(sidecar_recipe, sidecar_case, 0.08),
     "cli": Target(lambda rng, seeds: cli_recipe(rng), cli_case, 0.25),
+    "npz": Target(npz_recipe, npz_case, 0.15),
+    "nc": Target(nc_recipe, nc_case, 0.15),
+    "qgc": Target(qgc_recipe, qgc_case, 0.10),
+    "wpl": Target(wpl_recipe, wpl_case, 0.10),
 }
 
 
@@ -330,8 +597,14 @@ def load_corpus(path: Path = CORPUS) -> list[dict[str, Any]]:
 
 
 # --------------------------------------------------------------------------- the worker
-def _judge(code: int, err: str, command: str) -> str:
+#: A line of the progress that long commands print on a stream that is not a terminal
+#: (:class:`dcs_gcs.progress.ProgressBar` with ``lines``): output by design, not noise.
+PROGRESS_LINE = re.compile(r"\[\d+/\d+\] .*\(\d+\.\d s\)")
+
+
+def _judge(code: int, err: str, command: str, names: tuple[str, ...] = ()) -> str:
     lines = [line for line in err.splitlines() if line.strip()]
+    lines = [line for line in lines if not PROGRESS_LINE.fullmatch(line)]
     prefix = f"dcs-gcs {command}: "
     warnings = [line for line in lines if line.startswith(prefix + "warning: ")]
     errors = [line for line in lines if line.startswith(prefix + "error: ")]
@@ -339,15 +612,24 @@ def _judge(code: int, err: str, command: str) -> str:
     if code == 0:
         return "noisy" if other or errors else "ok"
     if code in (2, 3, 4) and len(errors) == 1 and not other:
+        if code == 2 and names and not any(name in errors[0] for name in names):
+            return "unnamed"
         return "refused"
     return "noisy"
 
 
-def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dict[str, Any]:
+def run_case(
+    files: dict[str, bytes | str], argv: list[str], where: Path, names: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Run one case in this process (a worker): write ``files`` to ``where``, run
-    ``main(argv)`` there with fds 1 and 2 captured (and ``sys.stdout`` / ``sys.stderr``
-    writing to them, whatever they were); the result as a dict."""
+    ``main(argv)`` (or :func:`mission_round_trip` for :data:`MISSION`) there with fds 1 and 2
+    captured (and ``sys.stdout`` / ``sys.stderr`` writing to them, whatever they were); the
+    result as a dict (a refusal must name one of ``names``, if given)."""
     from dcs_gcs.cli import main
+
+    if argv[:1] == [MISSION]:
+        main = mission_round_trip
+        argv = argv[1:]
 
     where.mkdir(parents=True, exist_ok=True)
     for name, data in files.items():
@@ -383,7 +665,10 @@ def run_case(files: dict[str, bytes | str], argv: list[str], where: Path) -> dic
             os.chdir(cwd)
     seconds = time.perf_counter() - started
     stderr = err_path.read_text(errors="replace")
-    kind = "traceback" if signature else _judge(code, stderr, argv[0])
+    command = MISSION if main is mission_round_trip else argv[0]
+    kind = "traceback" if signature else _judge(code, stderr, command, tuple(names))
+    if kind == "unnamed":
+        signature = "unnamed: " + stderr.strip()[-200:]
     if kind == "noisy":
         signature = "noisy: " + " | ".join(stderr.strip().splitlines()[:3])[:200]
     return {"kind": kind, "code": code, "seconds": seconds, "stderr": stderr[-2000:],
@@ -409,7 +694,7 @@ def _worker(conn, root: str, preload: bool) -> None:
         msg = conn.recv()
         if msg is None:
             return
-        files, argv = msg
+        files, argv, names = msg
         if argv[:1] == [SPIN]:
             while True:
                 pass
@@ -417,7 +702,7 @@ def _worker(conn, root: str, preload: bool) -> None:
             os._exit(9)
         where = Path(root) / f"case{n}"
         n += 1
-        result = run_case(files, argv, where)
+        result = run_case(files, argv, where, names)
         shutil.rmtree(where, ignore_errors=True)
         conn.send(result)
 
@@ -474,7 +759,7 @@ class Pool:
                     files = {
                         k: str(v) if isinstance(v, Path) else v for k, v in w.case.files.items()
                     }
-                    w.conn.send((files, w.case.argv))
+                    w.conn.send((files, w.case.argv, w.case.names))
                     w.case.files = {}
                     w.wall, w.cpu = time.monotonic(), _cpu(w.proc.pid)
             ready = wait([w.conn for w in self.workers if w.case is not None], timeout=1.0)
@@ -526,12 +811,10 @@ class Report:
     def refusals(self, top: int = 40) -> str:
         """The most frequent error messages of the refused cases (file names and numbers
         blanked), per target: what the readers said."""
-        import re
-
         counts: Counter[str] = Counter()
         for o in self.outcomes:
             if o.kind == "refused":
-                line = next(x for x in o.stderr.splitlines() if ": error: " in x)
+                line = next((x for x in o.stderr.splitlines() if ": error: " in x), "? : error: ?")
                 line = re.sub(r"/\S+/|[-+]?\d[\d.e+-]*", "#", line.split(": error: ", 1)[1])
                 counts[f"{o.case.target}: {line[:110]}"] += 1
         return "\n".join(f"  {n:4d} x {text}" for text, n in counts.most_common(top))
@@ -545,7 +828,7 @@ class Report:
 
     def table(self) -> str:
         targets = sorted({o.case.target for o in self.outcomes})
-        kinds = ("ok", "refused", "traceback", "noisy", "crash", "hang")
+        kinds = ("ok", "refused", "traceback", "noisy", "unnamed", "crash", "hang")
         head = f"{'target':8} {'cases':>6} " + " ".join(f"{k:>9}" for k in kinds)
         head += "  max wall s  max CPU s"
         lines = [head]

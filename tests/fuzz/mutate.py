@@ -12,6 +12,10 @@ the operations into the mutated file. Operations:
   list item removed), ``["append", path]`` (the last item repeated), ``["flatten", path]``;
   values are JSON, with ``{"$": "nan" | "inf" | "-inf" | "bigint" | "deep" | "long" |
   "many"}`` for what JSON cannot hold or what is too big to keep in a recipe;
+- on the lines of a text file (a ``.waypoints``): ``["field", line, k, text]`` (field ``k``
+  of a tab-separated line replaced; ``line`` a fraction of the line count, 0 the header),
+  ``["line", kind, line]`` with kind ``drop``, ``repeat``, ``swap``, ``blank``, ``join``,
+  ``split``, ``spaces`` (tabs as spaces), ``crlf``, ``extra`` (a thirteenth field);
 - on a ``.tlog``'s records: ``["field", record, name, value]`` (one field of a decoded
   message re-packed with a valid checksum), ``["records", "drop" | "repeat" | "swap" |
   "reverse", start, n]``.
@@ -309,6 +313,72 @@ def to_toml(tree: Any) -> str:
         lines.append(f"\n[{_string(str(name))}]")
         pairs = list(table) if isinstance(table, Dup) else list(table.items())
         lines += [f"{_string(str(k))} = {_toml_value(v)}" for k, v in pairs]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- text lines
+#: Hostile texts for a field of a line ("bigint": more digits than Python's int() takes).
+FIELD_TEXTS = [
+    "nan", "NaN", "inf", "-inf", "1e309", "-1e309", "bigint", "1e300", "3.5e38", "-3.5e38",
+    "-0", "0x10", "1_000", " ", "", "abc", "2147483648", "-2147483649", "65535", "65536",
+    "256", "-1", "1.5", "90.0000001", "-90.5", "180.5", "0", "1", "2", "3", "16", "22",
+    "\u0663", "\u0000", "1e-320", "4294967296",
+]  # fmt: skip
+LINE_KINDS = ["drop", "repeat", "swap", "blank", "join", "split", "spaces", "crlf", "extra"]
+
+
+def random_line_ops(rng: random.Random, count: int = 1) -> list[list[Any]]:
+    ops: list[list[Any]] = []
+    for _ in range(count):
+        where = round(rng.random(), 3)
+        if rng.random() < 0.7:
+            ops.append(["field", where, rng.randrange(12), rng.choice(FIELD_TEXTS)])
+        else:
+            ops.append(["line", rng.choice(LINE_KINDS), where])
+    return ops
+
+
+def _field_text(text: str) -> str:
+    return "9" * 5000 if text == "bigint" else text
+
+
+def apply_lines(text: str, ops: list[list[Any]]) -> str:
+    """``text`` with the line operations applied (line 0, the header, is reached only by
+    ``where == 0``; an operation that does not apply is skipped)."""
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    for op in ops:
+        if not lines:
+            break
+        where = op[2] if op[0] == "line" else op[1]
+        i = min(int(where * len(lines)), len(lines) - 1)
+        if op[0] == "field":
+            parts = lines[i].split("\t")
+            if op[2] < len(parts):
+                parts[op[2]] = _field_text(op[3])
+            lines[i] = "\t".join(parts)
+            continue
+        kind = op[1]
+        if kind == "drop":
+            del lines[i]
+        elif kind == "repeat":
+            lines.insert(i, lines[i])
+        elif kind == "swap" and i + 1 < len(lines):
+            lines[i], lines[i + 1] = lines[i + 1], lines[i]
+        elif kind == "blank":
+            lines.insert(i, "")
+        elif kind == "join" and i + 1 < len(lines):
+            lines[i : i + 2] = [lines[i] + "\t" + lines[i + 1]]
+        elif kind == "split":
+            parts = lines[i].split("\t")
+            lines[i : i + 1] = ["\t".join(parts[:6]), "\t".join(parts[6:])]
+        elif kind == "spaces":
+            lines[i] = lines[i].replace("\t", " ")
+        elif kind == "crlf":
+            lines[i] += "\r"
+        elif kind == "extra":
+            lines[i] += "\t0"
     return "\n".join(lines) + "\n"
 
 

@@ -25,7 +25,7 @@ def seeds(tmp_path_factory):
 
 def _run(case: fuzzer.Case, where: Path) -> dict:
     files = {k: str(v) if isinstance(v, Path) else v for k, v in case.files.items()}
-    return fuzzer.run_case(files, case.argv, where)
+    return fuzzer.run_case(files, case.argv, where, case.names)
 
 
 def test_the_corpus_replays_without_a_failure(seeds, tmp_path):
@@ -59,6 +59,12 @@ def test_the_judge():
     assert judge(1, "Traceback (most recent call last):\n", "plan") == "noisy"
     assert judge(2, "dcs-gcs plan: error: a\ndcs-gcs plan: error: b\n", "plan") == "noisy"
     assert judge(0, "RuntimeWarning: overflow\n", "plan") == "noisy"
+    progress = "[0/4] POD (1.2 s)\n[4/4] done (9.1 s)\n"
+    assert judge(0, progress, "plan") == "ok"  # piped progress is output by design
+    assert judge(2, progress + "dcs-gcs plan: error: x\n", "plan") == "refused"
+    assert judge(2, "dcs-gcs modes: error: bad\n", "modes", ("flow.npz",)) == "unnamed"
+    assert judge(2, "dcs-gcs modes: error: flow.npz: bad\n", "modes", ("flow.npz",)) == "refused"
+    assert judge(4, "dcs-gcs plan: error: infeasible\n", "plan", ("flow.npz",)) == "refused"
 
 
 def test_the_mutations_replay_exactly(seeds):
