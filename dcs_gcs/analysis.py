@@ -77,6 +77,10 @@ NOISE_SOURCES = ("sensor", "planner.noise", "1 % of the RMS velocity")
 #: A flow whose RMS speed is below this (domain velocity units) has nothing to sense (its 1 %
 #: noise would underflow the solvers' squares).
 MIN_RMS = 1e-9
+#: A flow whose fluctuation about its temporal mean is below this share of its RMS speed does
+#: not change in time but by rounding: there is nothing for a POD to find or a robot to sense
+#: (its relative errors would be 0 / 0, or rounding over rounding).
+MIN_FLUCTUATION = 1e-9
 #: Figures :func:`review_flight` writes.
 FIGURES = ("reconstruction.png", "error.png", "comparison.png")
 #: A flight whose samples cover less of the planned time span than this was cut short: its
@@ -105,12 +109,29 @@ def _rank_bound(snapshots: Snapshots) -> int:
     return bound
 
 
+def _changing(pod: POD, snapshots: Snapshots) -> POD:
+    """``pod``, if its snapshots change in time beyond :data:`MIN_FLUCTUATION`; else a
+    :class:`FlowDataError` (a constant or zero flow, whose error figures would be 0 / 0)."""
+    mean = float(pod.mean_ @ pod.mean_) * snapshots.n_snapshots
+    total = mean + pod.total_energy_
+    if not pod.total_energy_ > MIN_FLUCTUATION**2 * total:
+        if total == 0:
+            raise FlowDataError("the flow is zero everywhere: there is nothing to sense")
+        raise FlowDataError(
+            "the flow does not change in time (its fluctuation about the temporal mean is "
+            f"{np.sqrt(pod.total_energy_ / total):.2g} of its RMS speed): there is nothing to "
+            "sense"
+        )
+    return pod
+
+
 def fit_pod(snapshots: Snapshots, modes: int = 0) -> POD:
     """The reference POD of ``snapshots``: :data:`POD_MODES` modes, or ``2 * modes`` (the
     modes a waypoint selection uses, and as many again for its search) when more; fewer if
-    the rank bound is lower. Randomised, seed :data:`POD_SEED`."""
+    the rank bound is lower. Randomised, seed :data:`POD_SEED`. A flow that does not change
+    in time is a :class:`FlowDataError`."""
     k = min(_rank_bound(snapshots), max(POD_MODES, 2 * modes))
-    return POD(k, seed=POD_SEED).fit(snapshots.matrix(copy=False))
+    return _changing(POD(k, seed=POD_SEED).fit(snapshots.matrix(copy=False)), snapshots)
 
 
 def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
@@ -119,10 +140,10 @@ def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
     bound = _rank_bound(snapshots)
     X = snapshots.matrix(copy=False)
     if exact:
-        return POD(method="exact").fit(X)
+        return _changing(POD(method="exact").fit(X), snapshots)
     k = min(POD_MODES, bound)
     while True:
-        pod = POD(k, seed=POD_SEED).fit(X)
+        pod = _changing(POD(k, seed=POD_SEED).fit(X), snapshots)
         if pod.energy_[-1] >= SPECTRUM_ENERGY or k == bound:
             return pod
         k = min(2 * k, bound)

@@ -148,7 +148,7 @@ class GriddedFlow:
                     f"{where}: '{name}' has {what} at (t, y, x) index ({it}, {iy}, {ix})"
                 )
         if not valid.any():
-            raise FlowDataError(f"{where}: every cell is NaN in some snapshot; no usable data")
+            raise FlowDataError(f"{where}: every cell is NaN in some snapshot{_all_nan(u, v, t)}")
         if period is not None and not 0 < period < np.inf:
             raise FlowDataError(f"{where}: period must be positive and finite, got {period}")
         self.x, self.y, self.t = x, y, t
@@ -296,6 +296,18 @@ def _scan(u, v) -> tuple[np.ndarray, tuple[float, float]]:
         parts = dask.compute(*parts)
     valid, top_u, top_v = parts
     return np.asarray(valid, dtype=bool), (float(top_u), float(top_v))
+
+
+def _all_nan(u, v, t: np.ndarray) -> str:
+    """Where a flow without a valid cell is NaN: the first snapshot that is NaN everywhere,
+    if one is (the rest of the message), for a flow no cell of which is valid."""
+    empty = (np.isnan(u) | np.isnan(v)).reshape(t.size, -1).all(axis=1)
+    if _is_dask(empty):
+        empty = empty.compute()
+    if empty.any():
+        k = int(np.flatnonzero(empty)[0])
+        return f" (snapshot {k}, t = {t[k]:g}, is NaN everywhere); no usable data"
+    return " (cells NaN in any snapshot are land); no usable data"
 
 
 def _cell(axis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

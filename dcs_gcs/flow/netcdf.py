@@ -659,8 +659,8 @@ class _Reader:
         cy = conversion(ydim, y.attrs.get("units"), "length", where, self.opts.length_units)
         if cx.dimensionless != cy.dimensionless:
             raise FlowDataError(f"{where}: '{xdim}' and '{ydim}' are not both lengths")
-        xs = np.asarray(x.values, dtype=float) * cx.factor
-        ys = np.asarray(y.values, dtype=float) * cy.factor
+        xs = check_axis(xdim, np.asarray(x.values, dtype=float) * cx.factor, where)
+        ys = check_axis(ydim, np.asarray(y.values, dtype=float) * cy.factor, where)
         if cx.factor != 1.0:
             self.summary.append(f"axes in {cx.units!r}, x {cx.factor:g} to m")
         self.info.setdefault("units", {})["axes"] = cx.describe()
@@ -688,6 +688,12 @@ class _Reader:
         xx, yy = np.meshgrid(xs, ys)
         lon, lat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(xx, yy)
         name = ds[mapping].attrs.get("grid_mapping_name", mapping)
+        outside = ~(np.isfinite(lon) & np.isfinite(lat))  # beyond the projection's domain
+        if outside.all():
+            raise FlowDataError(
+                f"{where}: no point of the grid lies within its projection ({shown(name)})"
+            )
+        lon, lat = np.where(outside, np.nan, lon), np.where(outside, np.nan, lat)
         grid = _Grid("projected", ydim, xdim, lon, lat, x=xs, y=ys, crs=crs.to_wkt(), mask=mask)
         grid.notes.append(f"projected grid ({name})")
         self.summary.append(f"projected grid ({name})")
@@ -863,12 +869,21 @@ class _Reader:
                 f"two cells of {h:.4g} m (set a finer [flow] resolution)"
             )
         xs, ys = x0 + h * np.arange(nx), y0 + h * np.arange(ny)
-        regridder = Regridder(xs, ys, max_edge=1.01 * _max_diagonal(px, py)).fit(
-            np.column_stack([px.ravel(), py.ravel()])
-        )
+        placed = (np.isfinite(px) & np.isfinite(py)).ravel()  # points with a position
+        from scipy.spatial import QhullError
+
+        try:
+            regridder = Regridder(xs, ys, max_edge=1.01 * _max_diagonal(px, py)).fit(
+                np.column_stack([px.ravel(), py.ravel()])[placed]
+            )
+        except QhullError:
+            raise FlowDataError(
+                f"{self.where}: the grid's positions cannot be triangulated (they repeat or lie "
+                "on a line)"
+            ) from None
         T = t.size
-        e = regridder.apply(ue.reshape(T, -1))
-        n = regridder.apply(vn.reshape(T, -1))
+        e = regridder.apply(ue.reshape(T, -1)[:, placed])
+        n = regridder.apply(vn.reshape(T, -1)[:, placed])
         olat, olon = centred.domain_to_geodetic(x0, y0)
         frame = GeoFrame.local(float(olat), float(olon), (clat, clon))
         x, y = xs - x0, ys - y0
