@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
@@ -135,20 +136,25 @@ class GriddedFlow:
             y, u, v = y[::-1], u[:, ::-1, :], v[:, ::-1, :]
         if t[0] > t[-1]:
             t, u, v = t[::-1], u[::-1], v[::-1]
-        valid, largest = _scan(u, v)
-        for name, arr, top in zip(("u", "v"), (u, v), largest, strict=True):
-            if top > MAX_VALUE:  # an infinity, or a number no flow has
-                arr = np.asarray(arr)
-                it, iy, ix = np.unravel_index(int(np.nanargmax(np.abs(arr))), arr.shape)
-                value = arr[it, iy, ix]
-                what = "an infinite value"
-                if np.isfinite(value):
-                    what = f"{value:g}, beyond +-{MAX_VALUE:g},"
-                raise FlowDataError(
-                    f"{where}: '{name}' has {what} at (t, y, x) index ({it}, {iy}, {ix})"
-                )
+        scan = _scan(u, v)
+        if scan.bad is not None:  # an infinity, or a number no flow has
+            name, (it, iy, ix), value = scan.bad
+            what = "an infinite value"
+            if np.isfinite(value):
+                what = f"{value:g}, beyond +-{MAX_VALUE:g},"
+            raise FlowDataError(
+                f"{where}: '{name}' has {what} at (t, y, x) index ({it}, {iy}, {ix})"
+            )
+        valid = scan.valid
         if not valid.any():
-            raise FlowDataError(f"{where}: every cell is NaN in some snapshot{_all_nan(u, v, t)}")
+            if scan.empty is not None:
+                k = scan.empty
+                what = f"snapshot {k}, t = {t[k]:g}, is NaN everywhere"
+            else:
+                what = "cells NaN in any snapshot are land"
+            raise FlowDataError(
+                f"{where}: every cell is NaN in some snapshot ({what}); no usable data"
+            )
         if period is not None and not 0 < period < np.inf:
             raise FlowDataError(f"{where}: period must be positive and finite, got {period}")
         self.x, self.y, self.t = x, y, t
@@ -281,33 +287,66 @@ class GriddedFlow:
         )
 
 
-def _scan(u, v) -> tuple[np.ndarray, tuple[float, float]]:
-    """Cells valid in every snapshot ``(ny, nx)`` and the largest magnitude in u and in v
-    (NaN left out): one pass over the data (blockwise for dask arrays)."""
-    nan_u, nan_v = np.isnan(u), np.isnan(v)
-    parts = (
-        ~(nan_u | nan_v).any(axis=0),
-        np.where(nan_u, 0.0, np.abs(u)).max(),
-        np.where(nan_v, 0.0, np.abs(v)).max(),
-    )
-    if _is_dask(u) or _is_dask(v):
+@dataclass
+class _Scan:
+    """What one pass over a flow's snapshots found (see :func:`_scan`)."""
+
+    valid: np.ndarray  #: (ny, nx) cells valid in every snapshot read
+    bad: tuple[str, tuple[int, int, int], float] | None = None  #: beyond MAX_VALUE
+    empty: int | None = None  #: the first snapshot NaN everywhere
+
+
+#: Time chunks of a lazy flow :func:`_scan` reads at once.
+SCAN_CHUNKS = 4
+
+
+def _scan(u, v) -> _Scan:
+    """One pass over the snapshots ``(t, y, x)``: the cells valid (not NaN) in every one, the
+    first value beyond :data:`MAX_VALUE` (``(component, (t, y, x) index, value)``) and the
+    first snapshot NaN everywhere. A lazy flow is read :data:`SCAN_CHUNKS` time chunks at a
+    time, and the pass stops at the first such value or when no cell is left valid: a
+    damaged record, or one of a million unwritten snapshots, is refused after reading its
+    first chunks instead of all of it."""
+    lazy = _is_dask(u) or _is_dask(v)
+    if lazy:
         import dask
 
-        parts = dask.compute(*parts)
-    valid, top_u, top_v = parts
-    return np.asarray(valid, dtype=bool), (float(top_u), float(top_v))
+        bounds = np.cumsum((0, *u.chunks[0]))
+        stops = [*bounds[SCAN_CHUNKS::SCAN_CHUNKS], bounds[-1]]
+    else:
+        stops = [u.shape[0]]
+    valid, start = np.ones(u.shape[1:], dtype=bool), 0
+    for stop in dict.fromkeys(int(s) for s in stops):  # in order, each once
+        parts = _reductions(u[start:stop], v[start:stop])
+        if lazy:
+            parts = dask.compute(*parts)
+        block_valid, empty, tops, args = parts
+        valid &= np.asarray(block_valid, dtype=bool)
+        for name, top, arg in zip(("u", "v"), tops, args, strict=True):
+            if top > MAX_VALUE:
+                it, iy, ix = np.unravel_index(int(arg), (stop - start, *u.shape[1:]))
+                index = (start + int(it), int(iy), int(ix))
+                value = float(np.asarray((u if name == "u" else v)[index]))
+                return _Scan(valid, (name, index, value))
+        empty = np.flatnonzero(np.asarray(empty))
+        if not valid.any():
+            return _Scan(valid, empty=start + int(empty[0]) if empty.size else None)
+        start = stop
+    return _Scan(valid)
 
 
-def _all_nan(u, v, t: np.ndarray) -> str:
-    """Where a flow without a valid cell is NaN: the first snapshot that is NaN everywhere,
-    if one is (the rest of the message), for a flow no cell of which is valid."""
-    empty = (np.isnan(u) | np.isnan(v)).reshape(t.size, -1).all(axis=1)
-    if _is_dask(empty):
-        empty = empty.compute()
-    if empty.any():
-        k = int(np.flatnonzero(empty)[0])
-        return f" (snapshot {k}, t = {t[k]:g}, is NaN everywhere); no usable data"
-    return " (cells NaN in any snapshot are land); no usable data"
+def _reductions(u, v) -> tuple:
+    """Per block of snapshots: cells valid in all, snapshots NaN everywhere, the largest
+    magnitude in u and v (NaN left out) and its flat index (numpy, or dask to compute)."""
+    nan_u, nan_v = np.isnan(u), np.isnan(v)
+    nan = nan_u | nan_v
+    size_u, size_v = np.where(nan_u, 0.0, np.abs(u)), np.where(nan_v, 0.0, np.abs(v))
+    return (
+        ~nan.any(axis=0),
+        nan.all(axis=(1, 2)),
+        (size_u.max(), size_v.max()),
+        (size_u.argmax(), size_v.argmax()),
+    )
 
 
 def _cell(axis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -200,7 +200,8 @@ class _Reader:
         other = conversion(north, v.attrs.get("units"), "velocity", where, opts.velocity_units)
         if other.factor != speed.factor:
             raise FlowDataError(
-                f"{where}: '{east}' is in {speed.units!r} but '{north}' in {other.units!r}"
+                f"{where}: '{east}' is in {shown(speed.units)} but '{north}' in "
+                f"{shown(other.units)}"
             )
         self.info["variables"] = [east, north]
         self.info["units"] = {"velocity": speed.describe()}
@@ -346,7 +347,8 @@ class _Reader:
             dates = cftime.num2date(coord.values, units, calendar, only_use_cftime_datetimes=False)
         except (ValueError, TypeError) as exc:
             raise FlowDataError(
-                f"{self.where}: time '{tdim}' units {units!r} cannot be decoded ({exc})"
+                f"{self.where}: time '{tdim}' units {shown(units)} cannot be decoded "
+                f"({shown(str(exc))})"
             ) from None
         values = np.array(dates)
         if values.dtype == object and not hasattr(values.flat[0], "calendar"):
@@ -362,7 +364,7 @@ class _Reader:
         if np.issubdtype(coord.dtype, np.number):
             raise FlowDataError(
                 f"{self.where}: flow.time needs absolute times, but '{tdim}' is relative "
-                f"({coord.attrs.get('units', 'no units')!r}); set [flow] time_units = "
+                f"({shown(coord.attrs.get('units', 'no units'))}); set [flow] time_units = "
                 '"seconds since YYYY-MM-DD" if you know its start'
             )
         index = u.indexes.get(tdim)

@@ -8,9 +8,10 @@ message naming the variable and the spec key that says what it is.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from dcs_gcs.errors import FlowDataError
+from dcs_gcs.errors import FlowDataError, shown
 
 #: What each kind of quantity converts to, and the spec key that overrides a file's units.
 KINDS = {
@@ -56,12 +57,14 @@ def conversion(
     Raises :class:`FlowDataError` naming ``where``, the variable and the spec key when the
     units are missing, unreadable or of the wrong dimension.
     """
-    import pint
-
     target, dimension, key, example = KINDS[kind]
-    text = (override or attrs_units or "").strip()
     given = bool(override)
     hint = f'set [flow] {key} (e.g. {key} = "{example}")'
+    if not given and attrs_units is not None and not isinstance(attrs_units, str):
+        raise FlowDataError(
+            f"{where}: '{variable}' has units {shown(attrs_units)}, not text; {hint}"
+        )
+    text = (override or attrs_units or "").strip()
     if not text:
         raise FlowDataError(f"{where}: '{variable}' has no units attribute; {hint}")
     if text == DIMENSIONLESS:
@@ -69,19 +72,26 @@ def conversion(
     ureg = registry()
     try:
         quantity = ureg.Quantity(1.0, text)
-    except (pint.errors.PintError, ValueError, TypeError, AttributeError, KeyError):
+        same = quantity.dimensionality == ureg.Quantity(1.0, target).dimensionality
+        factor = float(quantity.to(target).magnitude) if same else 1.0
+    except Exception:  # pint's parser raises many types (and tokenize's) for odd text
         raise FlowDataError(
-            f"{where}: '{variable}' has units {text!r}, which are not known; {hint}"
+            f"{where}: '{variable}' has units {shown(text)}, which are not known; {hint}"
         ) from None
-    if quantity.dimensionality != ureg.Quantity(1.0, target).dimensionality:
+    if not same:
         source = "[flow] " + key if given else "its units attribute"
         raise FlowDataError(
-            f"{where}: '{variable}' has units {text!r} ({source}), not a {kind} {dimension}; {hint}"
+            f"{where}: '{variable}' has units {shown(text)} ({source}), not a {kind} "
+            f"{dimension}; {hint}"
         )
-    return Conversion(variable, text, float(quantity.to(target).magnitude), given)
+    if not 0 < abs(factor) < math.inf:
+        raise FlowDataError(
+            f"{where}: '{variable}' has units {shown(text)}, a factor of {factor:g}"
+        )
+    return Conversion(variable, text, factor, given)
 
 
 def is_degrees(units: str | None) -> bool:
     """True for CF's spellings of degrees of longitude or latitude."""
-    text = (units or "").strip().lower()
+    text = (units if isinstance(units, str) else "").strip().lower()
     return text.startswith("degree") and not text.startswith("degree_c")

@@ -56,7 +56,8 @@ def write_plan(path: str | Path, mission: Mission, vehicle_type: int = 0) -> Pat
         h = mission.items[0]
         home = [h.lat, h.lon, float(h.z)]
     speeds = [it.param2 for it in items if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED]
-    speed = float(speeds[0]) if speeds else 5.0
+    speeds = [float(v) for v in speeds if 0 < v < math.inf]  # NaN or -1: "unchanged"
+    speed = speeds[0] if speeds else 5.0
     doc = {
         "fileType": "Plan",
         "geoFence": (

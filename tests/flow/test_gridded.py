@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow import Grid, GriddedFlow, sample
@@ -117,3 +119,52 @@ def test_bad_period():
     x, y, t, u, v = _data()
     with pytest.raises(FlowDataError, match="period must be positive"):
         GriddedFlow(x, y, t, u, v, period=0.0)
+
+
+@settings(max_examples=60)
+@given(
+    where=st.tuples(st.integers(0, 3), st.integers(0, 2), st.integers(0, 4)),
+    value=st.one_of(st.floats(min_value=1.0000001e12), st.floats(max_value=-1.0000001e12)),
+    name=st.sampled_from(["u", "v"]),
+    nan_elsewhere=st.booleans(),
+)
+def test_a_value_no_flow_has_is_named_where_it_is(where, value, name, nan_elsewhere):
+    """An infinity or a velocity beyond MAX_VALUE anywhere (NaN cells beside it or not) is
+    refused, naming the component and its (t, y, x) index."""
+    d = dict(zip("xytuv", _data(), strict=True))
+    d[name] = d[name].copy()
+    d[name][where] = value
+    if nan_elsewhere:
+        d["u" if name == "v" else "v"][:, 0, 0] = np.nan
+    with pytest.raises(FlowDataError) as err:
+        GriddedFlow(d["x"], d["y"], d["t"], d["u"], d["v"], source="f.npz")
+    assert f"'{name}' has " in str(err.value) and str(where) in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("axis", "values", "message"),
+    [
+        ("x", np.array([0, 1, 2, 3, 1e13]), r"axis 'x' has 1e\+13 at index 4, beyond"),
+        ("x", np.array([0, 1e-300, 2e-300, 3e-300, 4e-300]), "spans 4e-300"),
+        ("t", np.array([0, 1e-9, 1, 2]), "steps down to 1e-09"),
+        ("y", np.array(["a", "b", "c"]), "not numbers"),
+    ],
+)
+def test_axes_the_interpolant_cannot_take_are_named(axis, values, message):
+    d = dict(zip("xytuv", _data(), strict=True))
+    d[axis] = values
+    with pytest.raises(FlowDataError, match=message):
+        GriddedFlow(d["x"], d["y"], d["t"], d["u"], d["v"], source="f.npz")
+
+
+def test_an_all_nan_snapshot_is_named():
+    x, y, t, u, v = _data()
+    v[2] = np.nan
+    with pytest.raises(FlowDataError, match=r"snapshot 2, t = 2, is NaN everywhere"):
+        GriddedFlow(x, y, t, u, v, source="f.npz")
+
+
+def test_an_infinite_period_is_refused():
+    x, y, t, u, v = _data()
+    with pytest.raises(FlowDataError, match="period must be positive and finite"):
+        GriddedFlow(x, y, t, u, v, period=np.inf)

@@ -1,8 +1,15 @@
 """Loading flows: built-in names, .npz and CF NetCDF files (built here with xarray)."""
 
+import ast
+import io
+import zipfile
+
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from dcs_gcs.errors import FlowDataError
 from dcs_gcs.flow import (
@@ -15,6 +22,7 @@ from dcs_gcs.flow import (
     sample,
     save_npz,
 )
+from dcs_gcs.flow.gridded import MAX_VALUE
 from dcs_gcs.pod import POD
 
 GYRE = DoubleGyre(nx=20, ny=10, dt=0.1)  # 201 snapshots
@@ -175,3 +183,144 @@ def test_npz_missing_arrays(tmp_path):
         FlowDataError, match=r"missing array\(s\) u, v; found \['speed', 't', 'x', 'y'\]"
     ):
         load_npz(path)
+
+
+# --------------------------------------------------------------------------- the .npz reader
+#: dtypes an array of a .npz may have: numbers of every width and byte order, and others.
+DTYPES = ["<f8", ">f8", "<f4", "<f2", "<i8", ">i4", "|i1", "|u1", "|b1", "<c16", "<U3", "<M8[s]"]
+
+
+@st.composite
+def npz_files(draw):
+    """The arrays of a small flow .npz, some of them replaced: another dtype, shape or
+    values (NaN, infinities, 1e308), a period of any shape and value."""
+    nt, ny, nx = draw(st.integers(3, 5)), draw(st.integers(2, 5)), draw(st.integers(2, 5))
+    values = st.floats(-10, 10, allow_nan=False)
+    arrays = {
+        "x": np.linspace(0.0, 2.0, nx),
+        "y": np.linspace(0.0, 1.0, ny),
+        "t": np.arange(nt) * 0.5,
+        "u": draw(hnp.arrays(float, (nt, ny, nx), elements=values)),
+        "v": draw(hnp.arrays(float, (nt, ny, nx), elements=values)),
+    }
+    if draw(st.booleans()):
+        arrays["period"] = np.float64(draw(st.floats(0.1, 100)))
+    for name in draw(st.lists(st.sampled_from([*arrays, "period"]), max_size=2, unique=True)):
+        shape = draw(
+            st.one_of(
+                st.just(np.shape(arrays.get(name, 0.0))),
+                hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=6),
+            )
+        )
+        dtype = draw(st.sampled_from(DTYPES))
+        arrays[name] = draw(hnp.arrays(dtype, shape))
+    return arrays
+
+
+@settings(max_examples=60)
+@given(arrays=npz_files(), compressed=st.booleans())
+def test_any_npz_is_a_checked_flow_or_a_named_error(tmp_path_factory, arrays, compressed):
+    """Whatever the arrays' dtypes, shapes and values, the reader gives a flow whose axes
+    increase and are finite, whose velocities are finite and bounded on its valid cells and
+    equal to the file's there, or refuses naming the file."""
+    path = tmp_path_factory.mktemp("npz") / "f.npz"
+    (np.savez_compressed if compressed else np.savez)(path, **arrays)
+    try:
+        flow = load_npz(path)
+    except FlowDataError as exc:
+        assert str(exc).startswith(f"{path}: ") and "\n" not in str(exc)
+        return
+    for axis in (flow.x, flow.y, flow.t):
+        assert np.all(np.isfinite(axis)) and np.all(np.diff(axis) > 0)
+    assert flow.u.shape == flow.v.shape == (flow.t.size, flow.y.size, flow.x.size)
+    for c in (flow.u, flow.v):
+        on_valid = c[:, flow.valid]
+        assert np.all(np.isfinite(on_valid)) and np.abs(on_valid).max() <= MAX_VALUE
+    assert np.array_equal(flow.valid, ~np.isnan(flow.u + flow.v).any(axis=0))
+    if all(arrays[a][0] < arrays[a][-1] for a in "xyt"):  # not flipped: the file's values
+        u = np.asarray(arrays["u"], float)
+        assert np.array_equal(flow.u[:, flow.valid], u[:, flow.valid])
+    assert flow.period is None or 0 < flow.period < np.inf
+
+
+@settings(max_examples=60)
+@given(data=st.data())
+def test_a_damaged_npz_is_read_or_named(tmp_path_factory, data):
+    """Any byte of a .npz changed, a run of bytes cut out, or the file truncated: read (a
+    byte of the values) or refused naming the file, never a zip or zlib exception."""
+    folder = tmp_path_factory.mktemp("npz")
+    good = folder / "good.npz"
+    compressed = data.draw(st.booleans())
+    (save_npz if not compressed else _save_compressed)(good, DoubleGyre(nx=4, ny=3, dt=2.5))
+    raw = bytearray(good.read_bytes())
+    at = data.draw(st.integers(0, len(raw) - 1))
+    how = data.draw(st.sampled_from(["byte", "cut", "truncate"]))
+    if how == "byte":
+        raw[at] = data.draw(st.integers(0, 255))
+    elif how == "cut":
+        del raw[at : at + data.draw(st.integers(1, 64))]
+    else:
+        del raw[at:]
+    bad = folder / "bad.npz"
+    bad.write_bytes(bytes(raw))
+    try:
+        load_npz(bad)
+    except FlowDataError as exc:
+        assert str(exc).startswith(f"{bad}: ")
+
+
+def _save_compressed(path, flow):
+    grid, snaps = flow.grid(), sample(flow)
+    np.savez_compressed(path, x=grid.x, y=grid.y, t=grid.t, u=snaps.u, v=snaps.v)
+
+
+@pytest.mark.parametrize(
+    "header, problem",
+    [
+        (
+            {"shape": (10**12,)},
+            r"declares shape \(1000000000000,\) of float64 \(8000000000000 bytes",
+        ),
+        ({"shape": (201, 10, 20, 10**9)}, "declares shape"),
+        ({"descr": "|O"}, r"holds Python objects \(a pickle\)"),
+        ({"descr": "<U3"}, "has dtype <U3, not numbers"),
+    ],
+)
+def test_an_npy_header_that_lies_is_named_before_anything_is_allocated(tmp_path, header, problem):
+    """np.load allocates what a member's header declares (8 TB for a changed digit); the
+    reader checks the header against the member's size first, and names the array."""
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.arange(20.0))
+    data = buf.getvalue()
+    length = int.from_bytes(data[8:10], "little")
+    fields = {**ast.literal_eval(data[10 : 10 + length].decode("latin1")), **header}
+    text = repr(fields).encode("latin1")
+    text += b" " * (64 - (11 + len(text)) % 64) + b"\n"
+    member = data[:8] + len(text).to_bytes(2, "little") + text + data[10 + length :]
+    path = tmp_path / "lies.npz"
+    with zipfile.ZipFile(path, "w") as z:
+        for name in ("y", "t", "u", "v"):
+            z.writestr(f"{name}.npy", data)
+        z.writestr("x.npy", member)
+    with pytest.raises(FlowDataError, match=problem) as err:
+        load_npz(path)
+    assert str(err.value).startswith(f"{path}: array 'x'")
+
+
+def test_an_npz_larger_than_memory_is_refused(tmp_path, monkeypatch):
+    from dcs_gcs.flow import io as flow_io
+
+    path = tmp_path / "big.npz"
+    save_npz(path, GYRE)
+    monkeypatch.setattr(flow_io, "_memory_bytes", lambda: 100_000)
+    with pytest.raises(FlowDataError, match="more than 50% of this machine's memory"):
+        load_npz(path)
+
+
+def test_a_period_must_be_one_positive_number(tmp_path):
+    grid, snaps = GYRE.grid(), sample(GYRE)
+    for period, problem in (([10.0, 20.0], r"one number, got shape \(2,\)"), (np.inf, "finite")):
+        path = tmp_path / "p.npz"
+        np.savez(path, x=grid.x, y=grid.y, t=grid.t, u=snaps.u, v=snaps.v, period=period)
+        with pytest.raises(FlowDataError, match=problem):
+            load_npz(path)

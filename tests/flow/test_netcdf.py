@@ -9,6 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 from pyproj import Geod
 
 from dcs_gcs.errors import FlowDataError
@@ -304,3 +307,82 @@ def test_short_record_reports_its_length(tmp_path):
     assert flow.info["time"]["record_seconds"] == pytest.approx(4 * 86400.0)
     assert flow.info["time"]["step_seconds"] == pytest.approx(86400.0)
     assert any("5 snapshots" in line and "96 h" in line for line in flow.describe())
+
+
+# --------------------------------------------------------------------------- properties
+#: Units of a plain metric file and their factors to m/s, m and s.
+SPEEDS = {"m/s": 1.0, "m s-1": 1.0, "cm/s": 0.01, "km/h": 1 / 3.6, "knot": 1852 / 3600}
+LENGTHS = {"m": 1.0, "km": 1000.0}
+DURATIONS = {"s": 1.0, "minutes": 60.0, "hours": 3600.0}
+
+
+@st.composite
+def plain_files(draw):
+    """A metric file without geography: random grid, units, values and land."""
+    nt, ny, nx = draw(st.integers(3, 5)), draw(st.integers(2, 5)), draw(st.integers(2, 5))
+    step = draw(st.floats(0.5, 5000))
+    values = st.floats(-5, 5, allow_nan=False)
+    u = draw(hnp.arrays(float, (nt, ny, nx), elements=values))
+    v = draw(hnp.arrays(float, (nt, ny, nx), elements=values))
+    land = draw(hnp.arrays(bool, (ny, nx)))
+    u[:, land] = np.nan
+    units = [draw(st.sampled_from(sorted(d))) for d in (SPEEDS, LENGTHS, DURATIONS)]
+    t = np.cumsum(draw(hnp.arrays(float, nt, elements=st.floats(1, 100)))) - 1
+    return u, v, step * np.arange(nx), step * np.arange(ny), t, units
+
+
+def _write_plain(path, u, v, x, y, t, units):
+    speed, length, duration = ({"units": w} for w in units)
+    xr.Dataset(
+        {"u": (("time", "y", "x"), u, speed), "v": (("time", "y", "x"), v, speed)},
+        coords={"time": ("time", t, duration), "y": ("y", y, length), "x": ("x", x, length)},
+    ).to_netcdf(path)
+
+
+@settings(max_examples=8)
+@given(file=plain_files())
+def test_a_plain_file_is_read_in_si_units(tmp_path_factory, file):
+    """Any grid, units (pint's factors) and land: the flow is the file's values in m, s and
+    m/s, NaN cells land; or, for a file with no water, an error naming it."""
+    u, v, x, y, t, units = file
+    path = tmp_path_factory.mktemp("nc") / "plain.nc"
+    _write_plain(path, u, v, x, y, t, units)
+    if np.isnan(u).all(axis=0).all():
+        with pytest.raises(FlowDataError, match="NaN"):
+            load_flow(path)
+        return
+    flow = load_flow(path)
+    s, m, d = SPEEDS[units[0]], LENGTHS[units[1]], DURATIONS[units[2]]
+    np.testing.assert_allclose(flow.x, x * m, rtol=1e-12)
+    np.testing.assert_allclose(flow.t, t * d, rtol=1e-12)
+    np.testing.assert_array_equal(flow.valid, ~np.isnan(u).any(axis=0))
+    np.testing.assert_allclose(flow.u[:, flow.valid], u[:, flow.valid] * s, rtol=1e-12)
+    np.testing.assert_allclose(flow.v[:, flow.valid], v[:, flow.valid] * s, rtol=1e-12)
+
+
+@settings(max_examples=12)
+@given(
+    file=plain_files(),
+    variable=st.sampled_from(["u", "x", "time"]),
+    attribute=st.sampled_from(["units", "scale_factor", "add_offset", "_FillValue", "axis"]),
+    value=st.one_of(
+        st.text(max_size=12), st.floats(), st.integers(-(2**31), 2**31), st.just("x" * 5000)
+    ),
+)
+def test_any_attribute_value_is_read_or_named(tmp_path_factory, file, variable, attribute, value):
+    """An attribute of any value (text, NaN, numbers where text belongs): a flow, or an
+    error naming the file, never an exception of xarray, pint or numpy."""
+    path = tmp_path_factory.mktemp("nc") / "odd.nc"
+    _write_plain(path, *file)
+    with xr.open_dataset(path, decode_cf=False) as ds:
+        ds = ds.load()
+    ds[variable].attrs[attribute] = value
+    try:
+        ds.to_netcdf(path)
+    except (ValueError, TypeError, RuntimeError):  # netCDF4 cannot write it: not a file
+        assume(False)
+    try:
+        load_flow(path)
+    except FlowDataError as exc:
+        assert str(exc).startswith(f"{path}: ") and "\n" not in str(exc)
+        assert len(str(exc)) < 1000

@@ -27,12 +27,14 @@ variable, ``dim`` a dimension):
   the dimension cut to 0, 1, 2 or half its length), ``["flip", dim]`` (data and coordinate
   reversed together), ``["transpose", name]``, ``["squeeze", name, dim]`` (one index of a
   dimension of one variable only), ``["expand", name]`` (a new dimension of length 2),
-  ``["rename_dim", dim, new]``.
+  ``["rename_dim", dim, new]``, ``["grow", n]`` (a record of ``n`` snapshots of which only
+  the first ones and the last are written: a huge dimension in a small file).
 """
 
 from __future__ import annotations
 
 import ast
+import contextlib
 import io
 import random
 import tempfile
@@ -104,6 +106,7 @@ def random_array_ops(
     kinds += ["drop", "rename", "extra"]
     if netcdf:
         kinds += ["attr"] * 6 + ["isel", "flip", "transpose", "squeeze", "expand", "rename_dim"]
+        kinds += ["grow"]
     else:
         kinds += ["header", "header", "twice"]
     for _ in range(count):
@@ -148,6 +151,8 @@ def random_array_ops(
                 ops.append(["rename_dim", dim, rng.choice(["time", "t", "x", "lat", "depth", "z"])])
         elif kind in ("transpose", "expand"):
             ops.append([kind, name])
+        elif kind == "grow":
+            ops.append(["grow", rng.choice(GROW)])
         elif kind == "squeeze" and dims:
             ops.append(["squeeze", name, rng.choice(dims)])
     return ops
@@ -416,24 +421,61 @@ def apply_dataset(ds, op: list[Any]):
     return ds.assign({name: xr.Variable(var.dims, values, var.attrs)})
 
 
-def write_nc(ds, fmt: str) -> bytes:
-    """The NetCDF bytes of ``ds`` (raw values and attributes) in format ``fmt``."""
+#: Names of record (time) dimensions: written unlimited, so that a byte operation can
+#: reach a NetCDF-3 file's record count and ``grow`` can lengthen the record.
+RECORD_DIMS = ("time", "time_counter", "ocean_time", "t")
+#: Record lengths ``["grow", n]`` makes (NetCDF-4: the new records are never written, so the
+#: file stays small while it declares up to 10**5 snapshots).
+GROW = [10**3, 10**4, 10**5]
+
+
+def write_nc(ds, fmt: str, grow: int = 0) -> bytes:
+    """The NetCDF bytes of ``ds`` (raw values and attributes) in format ``fmt``; ``grow``
+    (NetCDF-4) lengthens the record dimension to that many entries, its coordinate
+    continued in equal steps and only the last record of the other variables written."""
     with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # NaN cast to an integer type, when asked for
         path = Path(tmp) / "f.nc"
-        ds.to_netcdf(path, format=fmt, engine="netcdf4")
+        record = [d for d in ds.dims if d in RECORD_DIMS][:1]
+        ds.to_netcdf(path, format=fmt, engine="netcdf4", unlimited_dims=record)
+        if grow and record and fmt == "NETCDF4":
+            _grow(path, record[0], grow)
         return path.read_bytes()
+
+
+def _grow(path: Path, dim: str, n: int) -> None:
+    import netCDF4
+
+    with netCDF4.Dataset(path, "a") as f:
+        size = f.dimensions[dim].size
+        if size < 2 or n <= size:
+            return
+        coord = f.variables.get(dim)
+        if coord is not None and coord.ndim == 1 and coord.dtype.kind in "iuf":
+            old = np.asarray(coord[:size], dtype=float)
+            step = (old[-1] - old[0]) / (size - 1)
+            coord[size:n] = old[-1] + step * np.arange(1, n - size + 1)
+        for name, var in f.variables.items():
+            if var.dimensions[:1] == (dim,) and name != dim:
+                var[n - 1] = var[0]
 
 
 def nc_bytes(ds, recipe: dict[str, Any]) -> bytes:
     """The mutated file: the dataset operations (each skipped if the file with it cannot be
-    written, so that a recipe always makes a file), then the byte operations."""
+    written, so that a recipe always makes a file), a longer record, then the byte
+    operations."""
+    grow = max([op[1] for op in recipe["ds"] if op[0] == "grow"], default=0)
     data = write_nc(ds, recipe["format"])
     for op in recipe["ds"]:
+        if op[0] == "grow":
+            continue
         try:
             changed = apply_dataset(ds, op)
             data = write_nc(changed, recipe["format"])
         except Exception:  # an operation whose file cannot be written is skipped
             continue
         ds = changed
+    if grow:
+        with contextlib.suppress(Exception):  # a record that cannot be lengthened: as it is
+            data = write_nc(ds, recipe["format"], grow)
     return mutate.apply_bytes(data, recipe["bytes"])

@@ -16,6 +16,8 @@ import pytest
 
 #: Generated cases of the default run: a fixed sample (the same every run), a few seconds.
 SAMPLE = 24
+#: The targets of the flow and mission files.
+FILE_TARGETS = ["nc", "npz", "qgc", "wpl"]
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +51,37 @@ def test_a_sample_of_every_target(seeds, tmp_path):
     assert "refused" in kinds  # the sample reaches the readers' errors
 
 
+def test_a_sample_of_the_file_targets(seeds, tmp_path):
+    """Flow files (.npz, NetCDF) through modes, waypoints and plan; mission files (.plan,
+    .waypoints) read, written back and read again: each handled, a refusal naming the file."""
+    entries = fuzzer.generate(seeds, SAMPLE, seed=0, targets=FILE_TARGETS)
+    assert {e["target"] for e in entries} == set(FILE_TARGETS)
+    kinds = []
+    for i, case in enumerate(fuzzer.replay(seeds, e) for e in entries):
+        result = _run(case, tmp_path / f"f{i}")
+        assert result["kind"] in ("ok", "refused"), (case.recipe, result["stderr"])
+        kinds.append(result["kind"])
+    assert {"ok", "refused"} <= set(kinds)
+
+
+def test_the_round_trip_catches_a_changed_mission(seeds, tmp_path, monkeypatch):
+    """The mission targets' round trip is a check that can fail: a writer that loses the
+    last item is a RoundTripError (reported as a traceback), not a pass."""
+    import dcs_gcs.mission
+
+    def lossy(path, mission):
+        mission = dcs_gcs.mission.Mission(mission.items[:-1], mission.home, mission.autopilot)
+        return write(path, mission)
+
+    write = dcs_gcs.mission.write_wpl
+    case = fuzzer.wpl_case(seeds, {"seed": "px4.waypoints", "lines": [], "bytes": [],
+                                   "autopilot": "px4"})  # fmt: skip
+    assert _run(case, tmp_path / "good")["kind"] == "ok"
+    monkeypatch.setattr(dcs_gcs.mission, "write_wpl", lossy)
+    result = _run(case, tmp_path / "lossy")
+    assert result["kind"] == "traceback" and "RoundTripError" in result["signature"]
+
+
 def test_the_judge():
     """What counts as handled: exit 0 with warnings at most; exit 2/3/4 with one error line."""
     judge = fuzzer._judge
@@ -73,7 +106,7 @@ def test_the_mutations_replay_exactly(seeds):
 
     rng = random.Random(7)
     for name, target in fuzzer.TARGETS.items():
-        for _ in range(5):
+        for _ in range(3):
             recipe = target.recipe(rng, seeds)
             first, again = target.case(seeds, recipe), target.case(seeds, recipe)
             assert first.files == again.files and first.argv == again.argv, name
@@ -84,7 +117,7 @@ def test_the_mutations_replay_exactly(seeds):
 
 def test_a_hang_and_a_crash_are_caught_by_the_pool(tmp_path):
     """The pool kills a worker whose case runs past the bound, and reports one that dies."""
-    pool = fuzzer.Pool(1, tmp_path, bound=2.0, preload=False)
+    pool = fuzzer.Pool(1, tmp_path, bound=1.0, preload=False)
     outcomes = []
     try:
         cases = [

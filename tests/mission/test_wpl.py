@@ -5,9 +5,14 @@ from __future__ import annotations
 from dataclasses import astuple
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink import mavwp
 
 from dcs_gcs.mission import MissionFileError, plan_to_mission, read_wpl, write_wpl
+from dcs_gcs.mission.wire import wire_problem
+from dcs_gcs.mission.wpl import FIELDS
+from tests.mission.strategies import WPL_TEXTS, missions, same_items
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
@@ -83,3 +88,62 @@ def test_empty_and_missing_files(tmp_path):
         read_wpl(empty)
     with pytest.raises(MissionFileError, match="no such file"):
         read_wpl(tmp_path / "none.waypoints")
+
+
+# --------------------------------------------------------------------------- properties
+@settings(max_examples=30)
+@given(mission=missions())
+def test_any_mission_round_trips(tmp_path_factory, mission):
+    """Every item a MISSION_ITEM_INT carries, in any frame, with NaN params, comes back the
+    same from its .waypoints."""
+    path = write_wpl(tmp_path_factory.mktemp("w") / "m.waypoints", mission)
+    assert same_items(mission, read_wpl(path, mission.autopilot)) is None
+
+
+@settings(max_examples=60)
+@given(mission=missions(max_items=4), data=st.data())
+def test_a_field_of_any_text_is_read_or_named(tmp_path_factory, mission, data):
+    """One field of a line replaced by any text (numbers of every form, nan, inf, 1e309,
+    5000 digits, words): refused naming the file, the line and the field, or read as a
+    mission every item of which a MISSION_ITEM_INT carries, which reads back the same."""
+    folder = tmp_path_factory.mktemp("w")
+    lines = write_wpl(folder / "good.waypoints", mission).read_text().splitlines()
+    row = data.draw(st.integers(1, len(lines) - 1))
+    fields = lines[row].split("\t")
+    fields[data.draw(st.integers(0, 11))] = data.draw(WPL_TEXTS)
+    lines[row] = "\t".join(fields)
+    bad = folder / "bad.waypoints"
+    bad.write_text("\n".join(lines) + "\n")
+    try:
+        read = read_wpl(bad, mission.autopilot)
+    except MissionFileError as exc:
+        assert exc.path == str(bad) and exc.line >= 1
+        assert exc.field in (*FIELDS, "line", "index") and len(str(exc)) < 400
+        return
+    assert all(wire_problem(it) is None for it in read.items)
+    again = write_wpl(folder / "again.waypoints", read)
+    assert same_items(read, read_wpl(again, mission.autopilot)) is None
+
+
+@pytest.mark.parametrize(
+    "field, text, problem",
+    [
+        (8, "inf", "out of range"),
+        (4, "1e39", "does not fit a MAVLink float"),
+        (2, "99", "not a MAV_FRAME"),
+        (3, "70000", "not a MAV_CMD"),
+        (10, "nan", "altitude must be a number"),
+        (0, "9" * 5000, "expected an integer"),
+    ],
+)
+def test_values_a_mission_cannot_carry_are_named(tmp_path, plan, field, text, problem):
+    lines = _lines(tmp_path, plan)
+    row = next(i for i, line in enumerate(lines) if i > 1 and line.split("\t")[3] == "16")
+    parts = lines[row].split("\t")
+    parts[field] = text
+    lines[row] = "\t".join(parts)
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MissionFileError, match=problem) as err:
+        read_wpl(bad)
+    assert err.value.line == row + 1 and len(str(err.value)) < 300
