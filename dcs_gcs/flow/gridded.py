@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
@@ -23,9 +24,23 @@ MIN_SNAPSHOTS = 3
 FRAME_CACHE_BYTES = 256 << 20
 
 
+#: Largest magnitude of a coordinate or a velocity (the spec's bound on numbers): beyond it
+#: squares and sums of the data overflow, and no flow is that large or that fast.
+MAX_VALUE = 1e12
+#: Smallest step of an axis, as a share of the axis's span (and the smallest span): finer
+#: steps make the interpolant's divided differences overflow.
+MIN_STEP = 1e-6
+
+
 def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
-    """A finite, strictly monotonic 1-D axis of at least 2 values (decreasing is allowed)."""
-    values = np.asarray(values, dtype=float)
+    """A finite, strictly monotonic 1-D axis of at least 2 values (decreasing is allowed),
+    of magnitude at most :data:`MAX_VALUE`, spanning at least :data:`MIN_STEP` with steps of
+    at least ``MIN_STEP`` of its span."""
+    try:
+        values = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        kind = getattr(np.asarray(values), "dtype", "?")
+        raise FlowDataError(f"{where}: axis '{name}' is not numbers ({kind})") from None
     if values.ndim != 1:
         raise FlowDataError(f"{where}: axis '{name}' must be 1-D, got shape {values.shape}")
     if values.size < 2:
@@ -33,12 +48,24 @@ def check_axis(name: str, values: np.ndarray, where: str) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         bad = int(np.flatnonzero(~np.isfinite(values))[0])
         raise FlowDataError(f"{where}: axis '{name}' has a non-finite value at index {bad}")
+    if np.abs(values).max() > MAX_VALUE:
+        bad = int(np.argmax(np.abs(values)))
+        raise FlowDataError(
+            f"{where}: axis '{name}' has {values[bad]:g} at index {bad}, beyond +-{MAX_VALUE:g}"
+        )
     steps = np.diff(values)
     if not (np.all(steps > 0) or np.all(steps < 0)):
         bad = int(np.flatnonzero(steps * np.sign(steps[0]) <= 0)[0])
         raise FlowDataError(
             f"{where}: axis '{name}' is not monotonic (at index {bad + 1}: "
             f"{values[bad]:g} then {values[bad + 1]:g})"
+        )
+    span = abs(values[-1] - values[0])
+    smallest = float(np.abs(steps).min())
+    if span < MIN_STEP or smallest < MIN_STEP * span:
+        raise FlowDataError(
+            f"{where}: axis '{name}' spans {span:.3g} with steps down to {smallest:.3g}; it needs "
+            f"a span of at least {MIN_STEP:g} and steps of at least {MIN_STEP:g} of it"
         )
     return values
 
@@ -109,17 +136,27 @@ class GriddedFlow:
             y, u, v = y[::-1], u[:, ::-1, :], v[:, ::-1, :]
         if t[0] > t[-1]:
             t, u, v = t[::-1], u[::-1], v[::-1]
-        valid, infinite = _scan(u, v)
-        for name, arr, bad in zip(("u", "v"), (u, v), infinite, strict=True):
-            if bad:
-                it, iy, ix = (int(i[0]) for i in np.nonzero(np.isinf(np.asarray(arr))))
-                raise FlowDataError(
-                    f"{where}: '{name}' has an infinite value at (t, y, x) index ({it}, {iy}, {ix})"
-                )
+        scan = _scan(u, v)
+        if scan.bad is not None:  # an infinity, or a number no flow has
+            name, (it, iy, ix), value = scan.bad
+            what = "an infinite value"
+            if np.isfinite(value):
+                what = f"{value:g}, beyond +-{MAX_VALUE:g},"
+            raise FlowDataError(
+                f"{where}: '{name}' has {what} at (t, y, x) index ({it}, {iy}, {ix})"
+            )
+        valid = scan.valid
         if not valid.any():
-            raise FlowDataError(f"{where}: every cell is NaN in some snapshot; no usable data")
-        if period is not None and not period > 0:
-            raise FlowDataError(f"{where}: period must be positive, got {period}")
+            if scan.empty is not None:
+                k = scan.empty
+                what = f"snapshot {k}, t = {t[k]:g}, is NaN everywhere"
+            else:
+                what = "cells NaN in any snapshot are land"
+            raise FlowDataError(
+                f"{where}: every cell is NaN in some snapshot ({what}); no usable data"
+            )
+        if period is not None and not 0 < period < np.inf:
+            raise FlowDataError(f"{where}: period must be positive and finite, got {period}")
         self.x, self.y, self.t = x, y, t
         if lazy:
             import dask.array as da
@@ -250,20 +287,66 @@ class GriddedFlow:
         )
 
 
-def _scan(u, v) -> tuple[np.ndarray, tuple[bool, bool]]:
-    """Cells valid in every snapshot ``(ny, nx)`` and whether u, v hold infinities: one
-    pass over the data (blockwise for dask arrays)."""
-    parts = (
-        ~(np.isnan(u) | np.isnan(v)).any(axis=0),
-        np.isinf(u).any(),
-        np.isinf(v).any(),
-    )
-    if _is_dask(u) or _is_dask(v):
+@dataclass
+class _Scan:
+    """What one pass over a flow's snapshots found (see :func:`_scan`)."""
+
+    valid: np.ndarray  #: (ny, nx) cells valid in every snapshot read
+    bad: tuple[str, tuple[int, int, int], float] | None = None  #: beyond MAX_VALUE
+    empty: int | None = None  #: the first snapshot NaN everywhere
+
+
+#: Time chunks of a lazy flow :func:`_scan` reads at once.
+SCAN_CHUNKS = 4
+
+
+def _scan(u, v) -> _Scan:
+    """One pass over the snapshots ``(t, y, x)``: the cells valid (not NaN) in every one, the
+    first value beyond :data:`MAX_VALUE` (``(component, (t, y, x) index, value)``) and the
+    first snapshot NaN everywhere. A lazy flow is read :data:`SCAN_CHUNKS` time chunks at a
+    time, and the pass stops at the first such value or when no cell is left valid: a
+    damaged record, or one of a million unwritten snapshots, is refused after reading its
+    first chunks instead of all of it."""
+    lazy = _is_dask(u) or _is_dask(v)
+    if lazy:
         import dask
 
-        parts = dask.compute(*parts)
-    valid, inf_u, inf_v = parts
-    return np.asarray(valid, dtype=bool), (bool(inf_u), bool(inf_v))
+        bounds = np.cumsum((0, *u.chunks[0]))
+        stops = [*bounds[SCAN_CHUNKS::SCAN_CHUNKS], bounds[-1]]
+    else:
+        stops = [u.shape[0]]
+    valid, start = np.ones(u.shape[1:], dtype=bool), 0
+    for stop in dict.fromkeys(int(s) for s in stops):  # in order, each once
+        parts = _reductions(u[start:stop], v[start:stop])
+        if lazy:
+            parts = dask.compute(*parts)
+        block_valid, empty, tops, args = parts
+        valid &= np.asarray(block_valid, dtype=bool)
+        for name, top, arg in zip(("u", "v"), tops, args, strict=True):
+            if top > MAX_VALUE:
+                it, iy, ix = np.unravel_index(int(arg), (stop - start, *u.shape[1:]))
+                index = (start + int(it), int(iy), int(ix))
+                value = float(np.asarray((u if name == "u" else v)[index]))
+                return _Scan(valid, (name, index, value))
+        empty = np.flatnonzero(np.asarray(empty))
+        if not valid.any():
+            return _Scan(valid, empty=start + int(empty[0]) if empty.size else None)
+        start = stop
+    return _Scan(valid)
+
+
+def _reductions(u, v) -> tuple:
+    """Per block of snapshots: cells valid in all, snapshots NaN everywhere, the largest
+    magnitude in u and v (NaN left out) and its flat index (numpy, or dask to compute)."""
+    nan_u, nan_v = np.isnan(u), np.isnan(v)
+    nan = nan_u | nan_v
+    size_u, size_v = np.where(nan_u, 0.0, np.abs(u)), np.where(nan_v, 0.0, np.abs(v))
+    return (
+        ~nan.any(axis=0),
+        nan.all(axis=(1, 2)),
+        (size_u.max(), size_v.max()),
+        (size_u.argmax(), size_v.argmax()),
+    )
 
 
 def _cell(axis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
