@@ -98,8 +98,7 @@ def reference_flow(spec: MissionSpec) -> FlowField:
 
 
 def _rank_bound(snapshots: Snapshots) -> int:
-    X = snapshots.matrix(copy=False)
-    bound = min(X.shape[0], X.shape[1] - 1)  # the mean removal costs one rank
+    bound = min(2 * snapshots.n_locations, snapshots.n_snapshots - 1)  # the mean costs one
     if bound < 1:
         raise DcsError(f"{snapshots.n_snapshots} snapshots are too few for a POD")
     return bound
@@ -110,19 +109,26 @@ def fit_pod(snapshots: Snapshots, modes: int = 0) -> POD:
     modes a waypoint selection uses, and as many again for its search) when more; fewer if
     the rank bound is lower. Randomised, seed :data:`POD_SEED`."""
     k = min(_rank_bound(snapshots), max(POD_MODES, 2 * modes))
-    return POD(k, seed=POD_SEED).fit(snapshots.matrix(copy=False))
+    return POD(k, seed=POD_SEED).fit(snapshots)  # blockwise when lazy
 
 
 def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
-    """The POD energy spectrum: the exact SVD (every mode), or randomised with
-    :data:`POD_MODES` modes, doubled until they hold :data:`SPECTRUM_ENERGY` of the energy."""
+    """The POD energy spectrum: the exact SVD (every mode; snapshots in memory), or
+    randomised with :data:`POD_MODES` modes, doubled until they hold :data:`SPECTRUM_ENERGY`
+    of the energy (blockwise for lazily loaded snapshots, each doubling a new POD)."""
     bound = _rank_bound(snapshots)
-    X = snapshots.matrix(copy=False)
     if exact:
-        return POD(method="exact").fit(X)
+        if snapshots.lazy:
+            size = 16 * snapshots.n_locations * snapshots.n_snapshots
+            raise DcsError(
+                f"the exact spectrum needs the whole snapshot matrix in memory ({size / 2**30:.2g}"
+                " GiB) and the flow was loaded lazily: use the randomised one, or [flow] load = "
+                '"eager"'
+            )
+        return POD(method="exact").fit(snapshots)
     k = min(POD_MODES, bound)
     while True:
-        pod = POD(k, seed=POD_SEED).fit(X)
+        pod = POD(k, seed=POD_SEED).fit(snapshots)
         if pod.energy_[-1] >= SPECTRUM_ENERGY or k == bound:
             return pod
         k = min(2 * k, bound)

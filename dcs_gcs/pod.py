@@ -8,9 +8,9 @@ loses modes past the sixth, so it is not offered.
 
 ``X`` may be a dask array (a record too large for memory, opened lazily): the randomised
 method then reads it blockwise, ``4 + 2 q`` passes for ``q`` power iterations, and keeps in
-memory only what the result holds (the ``(2n, k)`` modes, the ``(k, T)`` coefficients) and
-the ``(2n, k + oversample)`` sketch. Both kinds of input go through the same steps with the
-same sketch, so they give the same modes to rounding.
+memory only what the result holds (the ``(2n, k)`` modes, the ``(k, T)`` coefficients, the
+``(T,)`` energy of each snapshot) and the ``(2n, k + oversample)`` sketch. Both kinds of
+input go through the same steps with the same sketch, so they give the same modes to rounding.
 """
 
 from __future__ import annotations
@@ -50,8 +50,12 @@ class POD:
     mean_ : (2n,) temporal mean.
     modes_ : (2n, k) orthonormal modes.
     singular_values_ : (k,) in decreasing order.
-    coefficients_ : (k, T) time coefficients ``S V^T`` of the fitted snapshots.
+    coefficients_ : (k, T) time coefficients ``S V^T`` of the fitted snapshots: their
+        projections ``modes_^T (X - mean)`` (to rounding, for both methods), so that what
+        needs the snapshots only through the kept modes reads them no more.
     total_energy_ : squared Frobenius norm of the mean-subtracted snapshots.
+    snapshot_energy_ : (T,) ``||x(t) - mean||^2`` of each snapshot (sums to
+        ``total_energy_``).
     rank : numerical rank (property); ``truncation_error(r)``: relative residual of r modes,
         accurate to rounding level for both methods (the randomised one measures the
         residual beyond its kept modes directly).
@@ -102,7 +106,9 @@ class POD:
             raise ValueError("snapshot matrix has NaN or infinite values")
         rank_bound = min(X.shape[0], X.shape[1] - 1)  # mean removal costs one rank
         if self.method == "exact":
-            U, s, Vt = np.linalg.svd(X - self.mean_[:, None], full_matrices=False)
+            Xc = X - self.mean_[:, None]
+            self.snapshot_energy_ = np.einsum("ij,ij->j", Xc, Xc)
+            U, s, Vt = np.linalg.svd(Xc, full_matrices=False)
             self._tail = np.concatenate([np.cumsum((s**2)[::-1])[::-1], [0.0]])
             k = rank_bound if self.n_modes is None else min(self.n_modes, rank_bound)
         else:
@@ -118,7 +124,9 @@ class POD:
         if self.method == "randomized":
             # Energy beyond the kept modes, from the residual itself: ``total - kept`` would
             # cancel catastrophically (relative accuracy 1e-8 instead of rounding level).
-            beyond = _residual_energy(X, self.mean_, self.modes_, self.coefficients_)
+            beyond, self.snapshot_energy_ = _residual_energy(
+                X, self.mean_, self.modes_, self.coefficients_
+            )
             self._tail = np.concatenate([np.cumsum((s[:k] ** 2)[::-1])[::-1], [0.0]]) + beyond
         if self.total_energy_ > 0:
             self.energy_ = np.cumsum(self.singular_values_**2) / self.total_energy_
@@ -139,6 +147,28 @@ class POD:
         B = _tdot(X, Q).T - (Q.T @ mean)[:, None]
         Ub, s, Vt = np.linalg.svd(B, full_matrices=False)
         return Q @ Ub, s, Vt
+
+    def mismatch(self, snapshots: Snapshots) -> str | None:
+        """Why this POD does not describe ``snapshots``, or None if it does: another matrix
+        shape, or the first and last snapshots' coefficients and energy not the fitted ones
+        (to 1e-8 of their size). Reads those two snapshots only."""
+        rows, T = 2 * snapshots.n_locations, snapshots.n_snapshots
+        what = "the POD does not match the snapshots:"
+        if self.modes_.shape[0] != rows:
+            return f"{what} it has {self.modes_.shape[0]} rows, they have {rows}"
+        if self.coefficients_.shape[1] != T:
+            return f"{what} it was fitted to {self.coefficients_.shape[1]} snapshots, not {T}"
+        ends = np.unique([0, T - 1])
+        X = snapshots.columns(ends)
+        scale = np.linalg.norm(X, axis=0) + np.finfo(float).tiny
+        Xc = X - self.mean_[:, None]
+        coef = self.modes_.T @ Xc
+        off = np.linalg.norm(coef - self.coefficients_[:, ends], axis=0) / scale
+        energy = np.abs(np.einsum("ij,ij->j", Xc, Xc) - self.snapshot_energy_[ends]) / scale**2
+        bad = np.flatnonzero((off > 1e-8) | (energy > 1e-8) | ~np.isfinite(off + energy))
+        if bad.size:
+            return f"{what} it was fitted to others (snapshot {int(ends[bad[0]])} differs)"
+        return None
 
     @property
     def rank(self) -> int:
@@ -206,9 +236,11 @@ def _mean_and_energy(X: Any, block: int = 256) -> tuple[np.ndarray, float]:
 
 def _residual_energy(
     X: Any, mean: np.ndarray, modes: np.ndarray, coefficients: np.ndarray, block: int = 256
-) -> float:
-    """``||X - mean - modes @ coefficients||_F^2``, by row blocks (no full-size temporary)."""
+) -> tuple[float, np.ndarray]:
+    """``||X - mean - modes @ coefficients||_F^2`` and each snapshot's ``||x(t) - mean||^2``
+    (T,), in one pass by row blocks (no full-size temporary; blockwise for a dask array)."""
     if is_lazy(X):
+        import dask
 
         def block_energy(block: np.ndarray, block_info: dict) -> np.ndarray:
             (r0, r1), (c0, c1) = block_info[0]["array-location"]
@@ -216,14 +248,23 @@ def _residual_energy(
             R -= modes[r0:r1] @ coefficients[:, c0:c1]
             return np.full((1, 1), np.einsum("ij,ij->", R, R))
 
+        def column_energy(block: np.ndarray, block_info: dict) -> np.ndarray:
+            (r0, r1), _ = block_info[0]["array-location"]
+            R = block - mean[r0:r1, None]
+            return np.einsum("ij,ij->j", R, R)[None]
+
         energies = X.map_blocks(block_energy, chunks=(1, 1), dtype=float)
-        return float(energies.sum().compute())
+        columns = X.map_blocks(column_energy, chunks=(1, X.chunks[1]), dtype=float)
+        total, per = dask.compute(energies.sum(), columns.sum(axis=0))  # X read once
+        return float(total), np.asarray(per, dtype=float)
     total = 0.0
+    per = np.zeros(X.shape[1])
     for i in range(0, X.shape[0], block):
         R = X[i : i + block] - mean[i : i + block, None]
+        per += np.einsum("ij,ij->j", R, R)
         R -= modes[i : i + block] @ coefficients
         total += float(np.einsum("ij,ij->", R, R))
-    return total
+    return total, per
 
 
 def _orthonormal(Y: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -9,6 +10,9 @@ from typing import Any
 import numpy as np
 
 from dcs_gcs.flow.base import FlowField, Grid
+
+#: Most snapshots (columns) of one block of :meth:`Snapshots.column_blocks`.
+BLOCK = 256
 
 
 @dataclass(frozen=True)
@@ -24,7 +28,10 @@ class Snapshots:
 
     ``u`` and ``v`` are dask arrays when the flow was loaded lazily (:attr:`lazy`): then
     :meth:`lazy_matrix` hands out the same matrix as a dask array without reading it,
-    for blockwise algorithms; :meth:`matrix` reads it all into memory.
+    for blockwise algorithms; :meth:`matrix` reads it all into memory. What reads only a
+    part, for either kind: :meth:`column_blocks` (the matrix a block of snapshots at a time,
+    one pass), :meth:`columns` and :meth:`frames` (a few snapshots), :meth:`matrix_rows`
+    (a few rows over every snapshot, one pass).
     """
 
     x: np.ndarray
@@ -97,6 +104,57 @@ class Snapshots:
                 comp = comp.rechunk({1: -1, 2: -1})
             parts.append(comp.reshape(T, -1)[:, self.cells].T)
         return da.concatenate(parts, axis=0)
+
+    def column_blocks(self, size: int = BLOCK) -> Iterator[tuple[slice, np.ndarray]]:
+        """The snapshot matrix a block of columns at a time, in time order: ``(columns,
+        block)``, ``block`` ``(2n, t)`` of at most ``size`` snapshots, read-only.
+
+        In memory: views of :meth:`matrix`. Lazy: one time chunk of :meth:`lazy_matrix` is
+        read at a time (and cut into blocks of ``size``): one pass over the data that never
+        holds more than a chunk.
+        """
+        T = self.n_snapshots
+        if not self.lazy:
+            X = self.matrix(copy=False)
+            for start in range(0, T, size):
+                cols = slice(start, min(start + size, T))
+                yield cols, X[:, cols]
+            return
+        X = self.lazy_matrix()
+        start = 0
+        for width in X.chunks[1]:
+            chunk = np.asarray(X[:, start : start + width].compute(), dtype=float)
+            chunk.flags.writeable = False
+            for first in range(0, width, size):
+                last = min(first + size, width)
+                yield slice(start + first, start + last), chunk[:, first:last]
+            start += width
+
+    def frames(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``u, v`` ``(K, ny, nx)`` of the snapshots ``indices`` ``(K,)``, in memory (a lazy
+        flow reads those only)."""
+        indices = np.asarray(indices, dtype=int).ravel()
+        if not self.lazy:
+            return self.u[indices], self.v[indices]
+        import dask
+
+        u, v = dask.compute(self.u[indices], self.v[indices])
+        return np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+
+    def columns(self, indices: np.ndarray) -> np.ndarray:
+        """Matrix columns ``(2n, K)`` of the snapshots ``indices`` ``(K,)`` (a lazy flow
+        reads those snapshots only)."""
+        u, v = self.frames(indices)
+        K = u.shape[0]
+        return np.concatenate([c.reshape(K, -1)[:, self.cells].T for c in (u, v)])
+
+    def matrix_rows(self, rows: np.ndarray) -> np.ndarray:
+        """Matrix rows ``(len(rows), T)`` over every snapshot (a lazy flow: one blockwise pass
+        that keeps only those rows)."""
+        rows = np.asarray(rows, dtype=int).ravel()
+        if not self.lazy:
+            return self.matrix(copy=False)[rows]
+        return np.asarray(self.lazy_matrix()[rows].compute(), dtype=float)
 
     def rows(self, locations: np.ndarray) -> np.ndarray:
         """Matrix rows ``(2m,)`` of candidate ``locations`` ``(m,)``: their u rows, then v rows."""

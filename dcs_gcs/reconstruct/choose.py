@@ -48,7 +48,7 @@ from dcs_gcs.reconstruct.spectral import PersistenceModel, SpectralModel
 from dcs_gcs.reconstruct.temporal import (
     SAMPLE_DT,
     TemporalModel,
-    _centred_energy_per_time,
+    reference_rms,
     trapezoid_weights,
 )
 
@@ -142,9 +142,9 @@ def fit_temporal_model(
     if period is not None and not (np.isfinite(period) and period > 0):
         raise ValueError(f"period must be a positive number, got {period!r}")
     started = time.perf_counter()
-    X = snapshots.matrix(copy=False)
-    if X.shape[0] != pod.modes_.shape[0]:
-        raise ValueError(f"POD has {pod.modes_.shape[0]} rows but the snapshots have {X.shape[0]}")
+    problem = pod.mismatch(snapshots)  # the reference is read through its POD from here on
+    if problem is not None:
+        raise ValueError(problem)
     times = np.asarray(snapshots.t, dtype=float)
     T = times.size
     warnings: list[ModelWarning] = []
@@ -162,9 +162,9 @@ def fit_temporal_model(
             )
         )
     report(progress, 0, folds + 2, "temporal model: frequencies")
-    A = pod.modes_[:, :k].T @ X - (pod.modes_[:, :k].T @ pod.mean_)[:, None]
-    energy = _centred_energy_per_time(X, pod.mean_)
-    steady = pod.total_energy_ <= 1e-24 * max(1.0, float(np.einsum("ij,ij->", X, X)))
+    A, energy = pod.coefficients_[:k], pod.snapshot_energy_  # (k, T), (T,)
+    rms = reference_rms(pod)
+    steady = pod.total_energy_ <= 1e-24 * max(1.0, pod.modes_.shape[0] * T * rms**2)
     if resolved == 0 or steady:  # a steady field: nothing varies
         model = SpectralModel(prior_scale).fit(pod, snapshots, 1, np.zeros(0))
         model.warnings_ = warnings
@@ -193,7 +193,7 @@ def fit_temporal_model(
     cv.frequencies = omegas.tolist()
     cv.errors = cv.errors[:, : omegas.size + 1]  # sizes the whole record supports
     if noise is None:
-        noise = DEFAULT_NOISE * float(np.sqrt(np.mean(X**2)))
+        noise = DEFAULT_NOISE * rms
     if design is None:
         design = default_design(snapshots)
     if noise > 0 and omegas.size:

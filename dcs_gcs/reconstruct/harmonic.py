@@ -36,6 +36,7 @@ from dcs_gcs.pod import POD
 from dcs_gcs.reconstruct.temporal import (
     SAMPLE_DT,
     TemporalModel,
+    reference_rms,
     trapezoid_weights,
     trapezoid_weights_casadi,
 )
@@ -137,25 +138,18 @@ class HarmonicModel(TemporalModel):
         ``terms="full"`` both together fix the model); ``None`` lets the ``target_floor``
         search choose (see the class docstring).
         """
-        X = snapshots.matrix(copy=False)
-        if X.shape[0] != pod.modes_.shape[0]:
-            raise ValueError(
-                f"POD has {pod.modes_.shape[0]} rows but the snapshots have {X.shape[0]}"
-            )
         if period is not None and not period > 0:
             raise ValueError(f"period must be positive, got {period}")
         if n_harmonics is not None and n_harmonics < 0:
             raise ValueError(f"n_harmonics must be >= 0, got {n_harmonics}")
-        times = np.asarray(snapshots.t, dtype=float)
-        Xc = X - pod.mean_[:, None]
-        total = float(np.einsum("ij,ij->", Xc, Xc))
+        if r is not None and not 1 <= r <= pod.modes_.shape[1]:
+            raise ValueError(f"r must be in 1..{pod.modes_.shape[1]}, got {r}")
         k_max = min(self.max_modes, pod.modes_.shape[1])
-        if r is not None:
-            if not 1 <= r <= pod.modes_.shape[1]:
-                raise ValueError(f"r must be in 1..{pod.modes_.shape[1]}, got {r}")
-            k_max = max(k_max, r)
-        A = pod.modes_[:, :k_max].T @ Xc  # (k_max, T) true coefficients
-        steady = total <= 1e-24 * max(1.0, float(np.einsum("ij,ij->", X, X)))
+        k_max = k_max if r is None else max(k_max, r)
+        times, A, _ = self._coefficients_of(pod, snapshots, k_max)  # (k_max, T) true ones
+        total = float(pod.total_energy_)
+        square = pod.modes_.shape[0] * times.size * reference_rms(pod) ** 2  # ||X||_F^2
+        steady = total <= 1e-24 * max(1.0, square)
         h_max = self.max_harmonics if n_harmonics is None else n_harmonics
         if steady:
             self.period_, self.omega_, self.period_estimated_ = None, 0.0, False

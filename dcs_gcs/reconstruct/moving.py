@@ -253,20 +253,26 @@ class MovingEstimate:
         return _spread(self.model, self.covariance, times)
 
     def report(self, reference: Snapshots, chunk: int = 256) -> ReconstructionReport:
-        """Compare with ``reference`` snapshots on the model's grid (all their times)."""
+        """Compare with ``reference`` snapshots on the model's grid (all their times): one
+        pass over them, a block of ``chunk`` snapshots at a time (a lazily loaded record is
+        never held whole), for the error, the floor and the replayed prediction."""
         m = self.model
         if reference.shape != m.valid.shape or not np.array_equal(reference.valid, m.valid):
             raise SampleError(
                 f"reference grid {reference.shape} does not match the model's {m.valid.shape}"
             )
         times = np.asarray(reference.t, dtype=float)
-        sq_err, sq_ref, cell_sq = _errors(reference, self.field, m.mean_, chunk)
+        replay = self._replay(reference)
+        fields = [self.field] if replay is None else [self.field, replay[0].field]
+        sq_err, sq_ref, cell_sq, A = _errors(reference, fields, m.mean_, m.modes_, chunk)
         T, n = times.size, reference.n_locations
         denom = np.sqrt(np.mean(sq_ref))
-        per = np.sqrt(sq_err) / denom if denom > 0 else np.sqrt(sq_err)
-        floor, floor_per = m.floor(reference)
+        per = np.sqrt(sq_err[0]) / denom if denom > 0 else np.sqrt(sq_err[0])
+        floor, floor_per = m.floor_of(times, A, sq_ref)
         emap, _ = m.to_grid(np.concatenate([np.sqrt(cell_sq / T), np.zeros(n)]))
-        predicted, noise = self._prediction(reference, times, denom, chunk)
+        predicted, noise = None, None
+        if replay is not None and denom > 0:
+            predicted, noise = self._prediction(replay[1], sq_err[1], times, denom)
         warnings = list(m.warnings_)
         if self.used is not None:
             w = outside_warning(self.used.t, (float(times[0]), float(times[-1])))
@@ -274,7 +280,7 @@ class MovingEstimate:
                 warnings.append(w)
         window = None
         if self.samples and np.all(np.isfinite(self.t_span)):
-            window = _window(self.t_span, times, sq_err, sq_ref, floor_per, predicted, denom)
+            window = _window(self.t_span, times, sq_err[0], sq_ref, floor_per, predicted, denom)
         if predicted is not None and noise is not None:
             noise_total = float(np.sqrt(np.mean(noise**2)))
             w = floor_warning(floor, noise_total, "reference record")
@@ -299,11 +305,12 @@ class MovingEstimate:
             warnings=warnings,
         )
 
-    def _prediction(self, reference, times, denom, chunk):
-        """``(predicted_over_time, noise_over_time)`` (see :class:`ReconstructionReport`)."""
+    def _replay(self, reference: Snapshots) -> tuple[MovingEstimate, np.ndarray] | None:
+        """The estimator applied to noise-free reference samples at the same times and
+        places, and its gain ``(p, 2N)``; None without samples, a noise level or unknowns."""
         m, s = self.model, self.used
-        if s is None or self.sigma is None or not denom > 0 or m.n_params_ == 0:
-            return None, None
+        if s is None or self.sigma is None or m.n_params_ == 0:
+            return None
         H, _ = _measurements(m, s)
         var = m.sample_variance(s.x, s.y, self.sigma, sample_spacing(s.t))
         info = (H / var[:, None]).T @ H
@@ -314,8 +321,12 @@ class MovingEstimate:
         u_ref, v_ref = _reference_at(reference, s.t, s.x, s.y)
         z_ref = np.concatenate([u_ref, v_ref]) - m.mean_at(s.x, s.y)
         theta_ref = gain @ z_ref
-        replay = MovingEstimate(m, theta_ref, None, self.method, s.size, {}, self.t_span)
-        sq, _, _ = _errors(reference, replay.field, m.mean_, chunk)
+        return MovingEstimate(m, theta_ref, None, self.method, s.size, {}, self.t_span), gain
+
+    def _prediction(self, gain: np.ndarray, sq: np.ndarray, times: np.ndarray, denom: float):
+        """``(predicted_over_time, noise_over_time)`` (see :class:`ReconstructionReport`)
+        from the replay's ``gain`` and its squared error per snapshot ``sq`` (T,)."""
+        m, s = self.model, self.used
         # the noise, and what the reference cannot replay: the field between its grid points,
         # an error at the grid's scale that a moving sensor leaves within about a cell
         spacing = sample_spacing(s.t)
@@ -337,22 +348,26 @@ def _spread(model: TemporalModel, covariance: np.ndarray, times) -> np.ndarray:
     return np.sqrt(np.maximum(var, 0.0) / model.fluctuation_energy_)
 
 
-def _errors(reference: Snapshots, field_fn, mean: np.ndarray, chunk: int):
-    """Per snapshot squared error and fluctuation, and per cell squared error, by chunks."""
+def _errors(reference: Snapshots, field_fns, mean: np.ndarray, modes: np.ndarray, chunk: int):
+    """In one pass over ``reference`` (blocks of ``chunk`` snapshots): the squared error
+    per snapshot of each of ``field_fns`` ``(len, T)``, the fluctuation about ``mean`` (T,),
+    the first field's squared error per cell (n,) and the coefficients ``(r, T)`` in
+    ``modes`` about ``mean`` (the floor's, :meth:`TemporalModel.floor_of`)."""
     times = np.asarray(reference.t, dtype=float)
     T, n = times.size, reference.n_locations
-    sq_err, sq_ref = np.empty(T), np.empty(T)
+    sq_err, sq_ref = np.empty((len(field_fns), T)), np.empty(T)
     cell_sq = np.zeros(n)
-    for start in range(0, T, chunk):
-        sl = slice(start, min(start + chunk, T))
-        u = reference.u[sl].reshape(-1, reference.valid.size)[:, reference.cells]
-        v = reference.v[sl].reshape(-1, reference.valid.size)[:, reference.cells]
-        X = np.concatenate([u, v], axis=1).T  # (2n, t)
-        diff = field_fn(times[sl]) - X
-        sq_err[sl] = np.sum(diff**2, axis=0)
+    A = np.empty((modes.shape[1], T))
+    at_mean = modes.T @ mean
+    for sl, X in reference.column_blocks(chunk):  # X (2n, t)
+        for i, field_fn in enumerate(field_fns):
+            diff = field_fn(times[sl]) - X
+            sq_err[i, sl] = np.sum(diff**2, axis=0)
+            if i == 0:
+                cell_sq += np.sum(diff[:n] ** 2 + diff[n:] ** 2, axis=1)
         sq_ref[sl] = np.sum((X - mean[:, None]) ** 2, axis=0)
-        cell_sq += np.sum(diff[:n] ** 2 + diff[n:] ** 2, axis=1)
-    return sq_err, sq_ref, cell_sq
+        A[:, sl] = modes.T @ X - at_mean[:, None]
+    return sq_err, sq_ref, cell_sq, A
 
 
 def _window(span, times, sq_err, sq_ref, floor_per, predicted, denom) -> dict[str, Any]:
@@ -372,34 +387,68 @@ def _window(span, times, sq_err, sq_ref, floor_per, predicted, denom) -> dict[st
     return out
 
 
+#: Most bytes of reference snapshots (u and v, float64) :func:`_reference_at` reads at once:
+#: samples spanning more snapshots are taken in windows of snapshots.
+REFERENCE_BYTES = 64 << 20
+#: Snapshots a window of :func:`_reference_at` reaches beyond its samples on each side.
+MARGIN = 3
+#: Samples :func:`_reference_at` evaluates at once in a window (each at every snapshot).
+SAMPLE_BATCH = 4096
+
+
 def _reference_at(reference: Snapshots, t, x, y) -> tuple[np.ndarray, np.ndarray]:
     """The reference's u, v at samples: bicubic splines in space (the models' splines) and a
-    cubic spline in time through the snapshots the samples span; masked cells count as 0,
-    times outside the record take its nearest end."""
-    from scipy.interpolate import BSpline, make_interp_spline
+    cubic spline in time through the snapshots the samples span, :data:`MARGIN` more on each
+    side; masked cells count as 0, times outside the record take its nearest end.
 
+    Samples spanning more snapshots than :data:`REFERENCE_BYTES` hold are taken in windows
+    of that many (each window's spline through its own snapshots and margins), so that a
+    long path over a record larger than memory reads a window at a time; a window's spline
+    differs from one through the whole span by the end effect of a not-a-knot spline
+    :data:`MARGIN` snapshots away, the order of the interpolation error itself.
+    """
     rt = np.asarray(reference.t, dtype=float)
     t = np.clip(np.asarray(t, dtype=float), rt[0], rt[-1])
-    lo = max(int(np.searchsorted(rt, t.min())) - 3, 0)
-    hi = min(int(np.searchsorted(rt, t.max())) + 3, rt.size - 1)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    frame_bytes = 2 * 8 * reference.valid.size
+    span = max(int(REFERENCE_BYTES // frame_bytes) - 2 * MARGIN, 1)  # snapshots per window
+    at = np.searchsorted(rt, t)
+    window = (at - at.min()) // span if at.size else at
+    u, v = np.empty(t.size), np.empty(t.size)
+    for w in np.unique(window):
+        pick = np.flatnonzero(window == w)
+        u[pick], v[pick] = _reference_window(reference, rt, t[pick], x[pick], y[pick])
+    return u, v
+
+
+def _reference_window(reference: Snapshots, rt, t, x, y) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_reference_at` of samples within one window (``t`` clamped to the record)."""
+    from scipy.interpolate import BSpline, make_interp_spline
+
+    lo = max(int(np.searchsorted(rt, t.min())) - MARGIN, 0)
+    hi = min(int(np.searchsorted(rt, t.max())) + MARGIN, rt.size - 1)
     K = hi - lo + 1
-    vals = np.concatenate([reference.u[lo : hi + 1], reference.v[lo : hi + 1]])
+    vals = np.concatenate(reference.frames(np.arange(lo, hi + 1)))
     spline = Spline2D.interpolate(
         np.asarray(reference.x, float),
         np.asarray(reference.y, float),
         np.transpose(np.nan_to_num(vals, nan=0.0), (2, 1, 0)),  # (nx, ny, 2K)
     )
-    xs = np.clip(np.asarray(x, float), reference.x[0], reference.x[-1])
-    ys = np.clip(np.asarray(y, float), reference.y[0], reference.y[-1])
-    at = spline(xs, ys).reshape(t.size, 2, K)  # every sample at every snapshot of the span
-    if K == 1:
-        return at[:, 0, 0], at[:, 1, 0]
-    ts = make_interp_spline(rt[lo : hi + 1], np.moveaxis(at, 2, 0), k=min(3, K - 1))
-    B = BSpline.design_matrix(t, ts.t, ts.k).tocoo()  # (N, K') four entries a row
-    out = []
-    for comp in (0, 1):
-        c = ts.c[:, :, comp]  # (K', N)
-        out.append(np.bincount(B.row, B.data * c[B.col, B.row], minlength=t.size))
+    xs = np.clip(x, reference.x[0], reference.x[-1])
+    ys = np.clip(y, reference.y[0], reference.y[-1])
+    out = np.empty((2, t.size))
+    for first in range(0, t.size, SAMPLE_BATCH):
+        b = slice(first, first + SAMPLE_BATCH)
+        tb = t[b]
+        at = spline(xs[b], ys[b]).reshape(tb.size, 2, K)  # every sample at every snapshot
+        if K == 1:
+            out[:, b] = at[:, :, 0].T
+            continue
+        ts = make_interp_spline(rt[lo : hi + 1], np.moveaxis(at, 2, 0), k=min(3, K - 1))
+        B = BSpline.design_matrix(tb, ts.t, ts.k).tocoo()  # (N, K') four entries a row
+        for comp in (0, 1):
+            c = ts.c[:, :, comp]  # (K', N)
+            out[comp, b] = np.bincount(B.row, B.data * c[B.col, B.row], minlength=tb.size)
     return out[0], out[1]
 
 

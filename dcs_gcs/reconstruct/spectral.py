@@ -71,7 +71,7 @@ class SpectralModel(TemporalModel):
         omegas = np.asarray(omegas, dtype=float).ravel()
         if np.any(~np.isfinite(omegas)) or np.any(omegas <= 0):
             raise ValueError(f"frequencies must be positive, got {omegas.tolist()}")
-        _, times, A, _ = self._coefficients_of(pod, snapshots, r)
+        times, A, _ = self._coefficients_of(pod, snapshots, r)
         C = fit_amplitudes(times, A, omegas) if omegas.size else np.zeros((1, r))
         shapes, cols, std, amps = [], [], [], []
         for f, w in enumerate(omegas):
@@ -122,7 +122,7 @@ class PersistenceModel(TemporalModel):
         """Fit ``r`` modes of the reference ``snapshots`` (described by ``pod``)."""
         if not 1 <= r <= pod.modes_.shape[1]:
             raise ValueError(f"r must be in 1..{pod.modes_.shape[1]}, got {r}")
-        _, _, A, _ = self._coefficients_of(pod, snapshots, r)
+        _, A, _ = self._coefficients_of(pod, snapshots, r)
         rms = np.sqrt(np.mean(A**2, axis=1))
         self._fit_common(
             pod, snapshots, r, np.eye(r, dtype=complex), np.zeros(r), self.prior_scale * rms

@@ -46,6 +46,15 @@ also gives the sampled window.
 
 Errors are *relative full-field errors* ``||X_hat - X||_F / ||X - mean||_F`` over the grid
 and the snapshot times, as everywhere in the package.
+
+Reading the reference
+---------------------
+A fit reads the snapshots themselves once: the residual's statistics, in one pass of
+:meth:`~dcs_gcs.flow.Snapshots.column_blocks` (a block of snapshots at a time, so a lazily
+loaded record larger than memory is never held whole), and the few snapshots of
+:func:`subgrid_variance`. The reference coefficients, the energy of each snapshot and the RMS
+velocity come from the POD, which holds them (:attr:`~dcs_gcs.pod.POD.coefficients_`,
+:attr:`~dcs_gcs.pod.POD.snapshot_energy_`, :func:`reference_rms`).
 """
 
 from __future__ import annotations
@@ -105,16 +114,13 @@ class TemporalModel:
 
     # ------------------------------------------------------------------ fitting
     def _coefficients_of(self, pod: POD, snapshots: Snapshots, k: int):
-        """Reference matrix checks; centred energy, true coefficients ``(k, T)``, times."""
-        X = snapshots.matrix(copy=False)
-        if X.shape[0] != pod.modes_.shape[0]:
-            raise ValueError(
-                f"POD has {pod.modes_.shape[0]} rows but the snapshots have {X.shape[0]}"
-            )
-        times = np.asarray(snapshots.t, dtype=float)
-        A = pod.modes_[:, :k].T @ X - (pod.modes_[:, :k].T @ pod.mean_)[:, None]
-        energy_t = _centred_energy_per_time(X, pod.mean_)
-        return X, times, A, energy_t
+        """Times, the reference coefficients ``(k, T)`` in the first ``k`` modes and the
+        centred energy of each snapshot ``(T,)``, from ``pod`` (checked to describe
+        ``snapshots``; two snapshots read)."""
+        problem = pod.mismatch(snapshots)
+        if problem is not None:
+            raise ValueError(problem)
+        return np.asarray(snapshots.t, dtype=float), pod.coefficients_[:k], pod.snapshot_energy_
 
     def _fit_common(
         self,
@@ -126,18 +132,21 @@ class TemporalModel:
         prior_std: np.ndarray,
         offset: np.ndarray | None = None,
     ) -> None:
-        """Everything after the columns are known: floor, residual, prior, splines.
+        """Everything after the columns are known: floor, residual, prior, splines (the
+        subclass's ``fit`` checked ``pod`` with :meth:`_coefficients_of`).
 
         ``offset`` (r,) moves the model's mean to ``pod.mean_ + Phi offset``: the constant of
         a frequency fit, which differs from the sample mean when the record does not hold
         whole cycles of every frequency."""
-        X, times, A, _ = self._coefficients_of(pod, snapshots, r)
+        times = np.asarray(snapshots.t, dtype=float)
+        A, energy_t = pod.coefficients_[:r], pod.snapshot_energy_
         mean = pod.mean_.copy()
-        if offset is not None:
+        if offset is not None:  # ||x - mean - Phi o||^2 = ||x - mean||^2 - 2 o.a + ||Phi o||^2
             offset = np.asarray(offset, dtype=float)
-            mean = mean + pod.modes_[:, :r] @ offset
+            shift = pod.modes_[:, :r] @ offset
+            mean = mean + shift
+            energy_t = np.maximum(energy_t - 2.0 * (offset @ A) + shift @ shift, 0.0)
             A = A - offset[:, None]
-        energy_t = _centred_energy_per_time(X, mean)
         self.r_ = int(r)
         self.shapes_ = np.asarray(shapes, dtype=complex).reshape(r, -1)
         self.omegas_ = np.asarray(omegas, dtype=float).ravel()
@@ -150,7 +159,7 @@ class TemporalModel:
         self.modes_ = pod.modes_[:, :r].copy()
         self.fluctuation_over_time_ = energy_t
         self.fluctuation_energy_ = float(np.mean(energy_t))
-        self.velocity_rms_ = float(np.sqrt(np.mean(X**2)))
+        self.velocity_rms_ = reference_rms(pod)
         self.coef_rms_ = np.sqrt(np.mean(A**2, axis=1))
         self.bounds_ = Bounds(
             float(snapshots.x[0]),
@@ -164,7 +173,8 @@ class TemporalModel:
         tail = np.maximum(energy_t - np.sum(A**2, axis=0), 0.0)  # out-of-span energy
         scale = np.sqrt(self.fluctuation_energy_)
         per = np.sqrt(tail + np.sum(misfit**2, axis=0))
-        steady = self.fluctuation_energy_ <= 1e-24 * max(1e-300, float(np.mean(np.sum(X**2, 0))))
+        square = mean.size * self.velocity_rms_**2  # the mean over time of ||x(t)||^2
+        steady = self.fluctuation_energy_ <= 1e-24 * max(1e-300, square)
         if steady:  # nothing varies: rounding is no floor (and E is 0)
             self.fluctuation_energy_ = 0.0
         self.floor_over_time_ = per / scale if scale > 0 and not steady else np.zeros(times.size)
@@ -172,7 +182,7 @@ class TemporalModel:
         self.metric_ = np.einsum("tkp,tkq->pq", G, G) / times.size
         std = np.maximum(np.asarray(prior_std, dtype=float), 1e-12 * max(1.0, scale))
         self.prior_precision_ = 1.0 / std**2
-        self._measure_residual(X, times, G)
+        self._measure_residual(snapshots, times, G)
         self.subgrid_variance_ = subgrid_variance(snapshots)
         # a sensor moving at the flow's speed leaves a grid cell's interpolation error within
         # a cell's crossing time: that share of the residual's correlation time
@@ -187,17 +197,17 @@ class TemporalModel:
         self._casadi_cache: dict = {}
         self.warnings_ = []
 
-    def _measure_residual(self, X: np.ndarray, times: np.ndarray, G: np.ndarray) -> None:
-        """``residual_variance_`` (2n,) and ``residual_time_`` of ``rho`` on the reference."""
+    def _measure_residual(self, snapshots: Snapshots, times: np.ndarray, G: np.ndarray) -> None:
+        """``residual_variance_`` (2n,), ``truncation_variance_`` (2n,) and ``residual_time_``
+        of ``rho`` on the reference: one pass over its snapshots, a block at a time."""
         a_fit = np.einsum("tkp,p->kt", G, self.theta_best_)  # (r, T)
-        T = times.size
-        sq = np.zeros(X.shape[0])
-        sq_out = np.zeros(X.shape[0])
-        rows = np.unique(np.linspace(0, X.shape[0] - 1, min(TAU_ROWS, X.shape[0])).astype(int))
+        T, n2 = times.size, self.mean_.size
+        sq = np.zeros(n2)
+        sq_out = np.zeros(n2)
+        rows = np.unique(np.linspace(0, n2 - 1, min(TAU_ROWS, n2)).astype(int))
         sampled = np.empty((rows.size, T))
-        for start in range(0, T, CHUNK):
-            sl = slice(start, min(start + CHUNK, T))
-            Xc = X[:, sl] - self.mean_[:, None]
+        for sl, X in snapshots.column_blocks(CHUNK):
+            Xc = X - self.mean_[:, None]
             out = Xc - self.modes_ @ (self.modes_.T @ Xc)  # beyond the r modes
             rho = Xc - self.modes_ @ a_fit[:, sl]
             sq += np.sum(rho**2, axis=1)
@@ -555,13 +565,19 @@ class TemporalModel:
     # ------------------------------------------------------------------ reference comparison
     def floor(self, snapshots: Snapshots) -> tuple[float, np.ndarray]:
         """The model floor on other reference ``snapshots`` (same grid): the best ``theta``
-        for them, and its relative full-field error overall and per snapshot (T,)."""
-        X = snapshots.matrix(copy=False)
-        if X.shape[0] != self.mean_.size:
-            raise ValueError(f"snapshots have {X.shape[0]} rows, the model {self.mean_.size}")
-        times = np.asarray(snapshots.t, dtype=float)
-        energy = _centred_energy_per_time(X, self.mean_)
-        A = self.modes_.T @ X - (self.modes_.T @ self.mean_)[:, None]
+        for them, and its relative full-field error overall and per snapshot (T,). One pass
+        over the snapshots (:func:`project`)."""
+        if 2 * snapshots.n_locations != self.mean_.size:
+            rows = 2 * snapshots.n_locations
+            raise ValueError(f"snapshots have {rows} rows, the model {self.mean_.size}")
+        A, energy = project(snapshots, self.mean_, self.modes_)
+        return self.floor_of(np.asarray(snapshots.t, dtype=float), A, energy)
+
+    def floor_of(
+        self, times: np.ndarray, A: np.ndarray, energy: np.ndarray
+    ) -> tuple[float, np.ndarray]:
+        """:meth:`floor` of reference snapshots at ``times`` (T,) given by their coefficients
+        ``A`` (r, T) in the model's modes about its mean and their centred energy (T,)."""
         G = self.design(times)
         theta = _lstsq(G.reshape(self.r_ * times.size, self.n_params_), A.T.ravel())
         fit = np.einsum("tkp,p->kt", G, np.asarray(theta, dtype=float))
@@ -617,7 +633,7 @@ def subgrid_variance(snapshots: Snapshots) -> np.ndarray:
         return np.zeros(2 * n)
     x, y = np.asarray(snapshots.x, float), np.asarray(snapshots.y, float)
     pick = np.unique(np.linspace(0, snapshots.t.size - 1, SUBGRID_SNAPSHOTS).astype(int))
-    fields = np.concatenate([snapshots.u[pick], snapshots.v[pick]])  # (2K, ny, nx)
+    fields = np.concatenate(snapshots.frames(pick))  # (2K, ny, nx)
     fields = np.nan_to_num(np.transpose(fields, (2, 1, 0)), nan=0.0)  # (nx, ny, 2K)
     sq = np.zeros((nx, ny, fields.shape[2]))
     count = np.zeros((nx, ny, 1))
@@ -671,14 +687,25 @@ def _parts(floor: float, estimation: float, span) -> dict:
     }
 
 
-def _centred_energy_per_time(X: np.ndarray, mean: np.ndarray) -> np.ndarray:
-    """``||x(t) - mean||^2`` per snapshot (T,), in chunks (no centred copy of ``X``)."""
-    T = X.shape[1]
-    out = np.empty(T)
-    for start in range(0, T, CHUNK):
-        sl = slice(start, min(start + CHUNK, T))
-        out[sl] = np.sum((X[:, sl] - mean[:, None]) ** 2, axis=0)
-    return out
+def reference_rms(pod: POD) -> float:
+    """RMS of the entries (u and v) of the snapshots ``pod`` was fitted to, from the POD
+    alone: ``sqrt((||X - mean||_F^2 + T ||mean||^2) / (2n T))``."""
+    rows, T = pod.modes_.shape[0], pod.coefficients_.shape[1]
+    return float(np.sqrt((pod.total_energy_ + T * float(pod.mean_ @ pod.mean_)) / (rows * T)))
+
+
+def project(
+    snapshots: Snapshots, mean: np.ndarray, modes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients ``(r, T)`` of ``snapshots`` in ``modes`` (2n, r) about ``mean`` (2n,),
+    and their centred energy ``||x(t) - mean||^2`` (T,): one pass, a block at a time."""
+    T = snapshots.n_snapshots
+    A, energy = np.empty((modes.shape[1], T)), np.empty(T)
+    at_mean = modes.T @ mean
+    for sl, X in snapshots.column_blocks(CHUNK):
+        A[:, sl] = modes.T @ X - at_mean[:, None]
+        energy[sl] = np.sum((X - mean[:, None]) ** 2, axis=0)
+    return A, energy
 
 
 def _correlation_time(times: np.ndarray, R: np.ndarray) -> float:

@@ -91,13 +91,13 @@ def select_cs(
     """
     n, m = problem.n, problem.m
     Psi = FullBasis(problem.basis)
-    Xc = problem.X - problem.pod.mean_[:, None]
     sets = np.empty((trials, m), dtype=int)
     fills = 0
     for trial in range(trials):
         report(progress, trial, trials, "cs trials")
         C = rng.standard_normal((m, 2 * n)) / np.sqrt(m)
-        y = C @ Xc[:, rng.integers(problem.T)]
+        snapshot = problem.snapshots.columns([rng.integers(problem.T)])[:, 0]  # read alone
+        y = C @ (snapshot - problem.pod.mean_)
         s = l1_solution(Psi.left_multiply(C), y)
         order = np.argsort(-np.abs(s), kind="stable")
         order = order[np.abs(s[order]) > 0]

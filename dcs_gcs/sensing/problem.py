@@ -26,6 +26,10 @@ realisation and its expectation ``floor^2 + ||A_0 - C_r||^2 + T sigma^2 ||pinv(P
 (the search criterion below), never by one noise draw, so no method is tuned to the draw it is
 then scored on.
 
+The snapshots themselves are read only there: the ``2m`` measured rows over every snapshot
+(one pass, :meth:`~dcs_gcs.flow.Snapshots.matrix_rows`; a lazily loaded record is never held
+whole); everything else is the POD's modes and coefficients.
+
 Search criterion (cheap, batched)
 ---------------------------------
 With ``Y = U_k S_k`` (the ``k >= r`` kept modes, scaled), ``X'_L ~ Y_L``, and the fit residual
@@ -125,7 +129,6 @@ class SensingProblem:
         if modes is not None and (isinstance(modes, bool) or int(modes) != modes or modes < 1):
             raise DcsError(f"number of modes must be an integer >= 1, got {modes!r}")
         self.snapshots = snapshots
-        self.X = snapshots.matrix(copy=False)
         self.n, self.T = snapshots.n_locations, snapshots.n_snapshots
         self.m = int(m)
         self.noise = float(noise)
@@ -145,16 +148,11 @@ class SensingProblem:
             )
         want = int(modes) if modes is not None else 2 * self.m
         if pod is None:
-            pod = POD(min(bound, max(MIN_BASIS_MODES, 2 * want)), seed=seed).fit(self.X)
-        elif pod.modes_.shape[0] != self.X.shape[0] or pod.coefficients_.shape[1] != self.T:
-            raise DcsError(
-                f"POD of shape {pod.modes_.shape[0]} x {pod.coefficients_.shape[1]} does not "
-                f"match the snapshots ({self.X.shape[0]} x {self.T})"
-            )
+            pod = POD(min(bound, max(MIN_BASIS_MODES, 2 * want)), seed=seed).fit(snapshots)
         else:
-            probe = np.linspace(0, self.X.shape[0] - 1, 16).astype(int)
-            if not np.allclose(pod.mean_[probe], self.X[probe].mean(axis=1), atol=1e-12):
-                raise DcsError("the POD was fitted to other snapshots than the ones given")
+            problem = pod.mismatch(snapshots)
+            if problem is not None:
+                raise DcsError(problem)
         self.pod = pod
         k = pod.modes_.shape[1]
         if modes is None:
@@ -259,7 +257,7 @@ class SensingProblem:
         method scored with the same seed and ``m``); without noise the two are equal.
         """
         rows = self.rows(locations)
-        XL = self.X[rows] - self.pod.mean_[rows, None]
+        XL = self.snapshots.matrix_rows(rows) - self.pod.mean_[rows, None]
         PhiL = self.Phi[rows]
         R = XL - PhiL @ self.C
         pinv = truncated_pinv(PhiL, self._scale)
