@@ -82,9 +82,13 @@ FIGURES = ("reconstruction.png", "error.png", "comparison.png")
 #: A flight whose samples cover less of the planned time span than this was cut short: its
 #: reconstruction is not the plan's (:func:`flight_warnings`).
 MIN_COVERAGE = 0.9
-#: The most samples the planned path of a review is sampled at (a long plan at a flight's
-#: sampling rate is sampled more coarsely).
+#: The most samples the planned path of a review (or of the plan's figures) is sampled at (a
+#: long plan at a flight's sampling rate is sampled more coarsely).
 MAX_PATH_SAMPLES = 100_000
+#: The most samples of the path the temporal model is sized for (:func:`straight_design`; a
+#: long path is sampled more coarsely: the information it carries is counted per
+#: ``SAMPLE_DT`` of flow time whatever the spacing, so only the quadrature coarsens).
+MAX_DESIGN_SAMPLES = 2000
 
 
 # --------------------------------------------------------------------------- the chain
@@ -122,8 +126,8 @@ def spectrum(snapshots: Snapshots, exact: bool = False) -> POD:
             size = 16 * snapshots.n_locations * snapshots.n_snapshots
             raise DcsError(
                 f"the exact spectrum needs the whole snapshot matrix in memory ({size / 2**30:.2g}"
-                " GiB) and the flow was loaded lazily: use the randomised one, or [flow] load = "
-                '"eager"'
+                " GiB) and the flow was loaded lazily: use the randomised one, or load it "
+                'eagerly (--load eager, [flow] load = "eager")'
             )
         return POD(method="exact").fit(snapshots)
     k = min(POD_MODES, bound)
@@ -151,16 +155,17 @@ def temporal_model(
 
 
 def straight_design(spec: MissionSpec, dt: float = SAMPLE_DT) -> tuple[np.ndarray, ...] | None:
-    """Samples ``(t, x, y)`` every ``dt`` along the straight line from the spec's start to its
-    goal at half ``v_max``, from ``t0``: the path the temporal model is sized for before any
-    is planned (a mission's length sets how fine a model its samples can determine); None
-    while start, goal or ``v_max`` are not set (not yet fitted to the flow)."""
+    """Samples ``(t, x, y)`` every ``dt`` (at most :data:`MAX_DESIGN_SAMPLES`) along the
+    straight line from the spec's start to its goal at half ``v_max``, from ``t0``: the path
+    the temporal model is sized for before any is planned (a mission's length sets how fine
+    a model its samples can determine); None while start, goal or ``v_max`` are not set (not
+    yet fitted to the flow)."""
     t = spec.trajectory
     if t.start is None or t.goal is None or not t.v_max:
         return None
     a, b = np.asarray(t.start, float), np.asarray(t.goal, float)
     duration = max(float(np.linalg.norm(b - a)) / (0.5 * t.v_max), dt)
-    s = np.linspace(0.0, 1.0, max(int(duration / dt), 2))
+    s = np.linspace(0.0, 1.0, int(np.clip(duration / dt, 2, MAX_DESIGN_SAMPLES)))
     xy = a + s[:, None] * (b - a)
     return t.t0 + s * duration, xy[:, 0], xy[:, 1]
 
@@ -618,15 +623,18 @@ def review_flight(
 
 def plan_figures(plan: Plan, reference: Reference, outdir: str | Path) -> tuple[list[str], dict]:
     """``waypoints.png``, ``trajectory.png`` and ``reconstruction.png`` (the field from the
-    planned path's samples) of ``plan`` in ``outdir``; returns their paths and the path's
-    reconstruction (``error``, ``floor``, ``ratio``, ``predicted``, ``window``, ``noise``,
-    ``text``: its account in words, ``warnings``)."""
+    planned path's samples, every ``SAMPLE_DT`` or, on a long path, :data:`MAX_PATH_SAMPLES`
+    of them) of ``plan`` in ``outdir``; returns their paths and the path's reconstruction
+    (``error``, ``floor``, ``ratio``, ``predicted``, ``window``, ``noise``, ``text``: its
+    account in words, ``warnings``)."""
     from dcs_gcs.viz.reconstruction import reconstruction_figure
     from dcs_gcs.viz.trajectory import plot_trajectory, plot_waypoints
 
     out = make_directory(outdir)
     paths = [out / "waypoints.png", out / "trajectory.png", out / "reconstruction.png"]
-    path = reconstruct_path(plan, reference)
+    path = reconstruct_path(
+        plan, reference, max(SAMPLE_DT, plan.trajectory.duration / MAX_PATH_SAMPLES)
+    )
     s, rep = path.samples, path.report
     when = float(min(s.t[-1], reference.snapshots.t[-1]))
     try:

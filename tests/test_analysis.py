@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from dask.callbacks import Callback
 
 from dcs_gcs.analysis import (
     DEFAULT_NOISE,
@@ -18,10 +19,12 @@ from dcs_gcs.analysis import (
     noise_sigma,
     reconstruct_path,
     review_flight,
+    spectrum,
 )
-from dcs_gcs.errors import FlowDataError
-from dcs_gcs.flow import DoubleGyre, FlowSamples, Track, sample
+from dcs_gcs.errors import DcsError, FlowDataError
+from dcs_gcs.flow import DoubleGyre, FlowSamples, Snapshots, Track, gridded, netcdf, sample
 from dcs_gcs.plan import Plan, Trajectory
+from dcs_gcs.planner import build_reference, plan_mission
 from dcs_gcs.reconstruct import KalmanReconstructor
 from dcs_gcs.spec import MissionSpec
 
@@ -164,3 +167,119 @@ def test_samples_off_the_plans_clock_and_left_out_are_warned(reference, plan):
         "2 messages with values that cannot be real (not finite, latitude or longitude out "
         "of range) were left out",
     ]
+
+
+# --------------------------------------------------------------------------- a lazy flow
+#: The double gyre in metres and seconds: a 2 km x 1 km basin, 1000 s per time unit (0.3 m/s,
+#: a period of 10^4 s), 401 snapshots 50 s apart, as a file of plain x/y in metres.
+LENGTH, TIME = 1000.0, 1000.0
+
+
+class LargestResult(Callback):
+    """The largest result (bytes) any dask compute returned while active: what the local
+    scheduler still holds when a compute finishes is exactly its result (``state["cache"]``,
+    see :mod:`dask.local`), so a compute of the whole record would show its size."""
+
+    def __init__(self):
+        self.largest = 0
+        self.computes = 0
+
+    def _finish(self, dsk, state, errored):
+        self.computes += 1
+        held = sum(getattr(value, "nbytes", 0) for value in state["cache"].values())
+        self.largest = max(self.largest, held)
+
+
+@pytest.fixture(scope="module")
+def gyre_file(tmp_path_factory):
+    """The file, stored in chunks of 25 snapshots, and the size of its snapshots as float64."""
+    xr = pytest.importorskip("xarray")
+    g = DoubleGyre(nx=30, ny=15, dt=0.05)
+    grid = g.grid()
+    x, y, t = grid.x, grid.y, grid.t
+    u, v = g.velocity(x[None, None, :], y[None, :, None], t[:, None, None])
+    speed = {"units": "m s-1"}
+    ds = xr.Dataset(
+        {"u": (("time", "y", "x"), u * LENGTH / TIME, speed),
+         "v": (("time", "y", "x"), v * LENGTH / TIME, speed)},
+        coords={"time": ("time", t * TIME, {"units": "seconds since 2024-01-01"}),
+                "y": ("y", y * LENGTH, {"units": "m"}), "x": ("x", x * LENGTH, {"units": "m"})},
+    )  # fmt: skip
+    path = tmp_path_factory.mktemp("lazy") / "gyre.nc"
+    ds.to_netcdf(path, encoding={k: {"chunksizes": (25, y.size, x.size)} for k in ("u", "v")})
+    return path, 16 * u.size
+
+
+def _plan_file(path, load: str):
+    """Reference, plan (2 waypoints, one ordering) and a review of the plan flown exactly,
+    the file loaded ``load`` (eager or lazy), and what dask computed on the way."""
+    spec = MissionSpec()
+    spec.flow.source, spec.flow.load = str(path), load
+    spec.planner.m, spec.planner.c2, spec.planner.ordering = 2, 1, "shuffle"
+    spec.trajectory.nodes = 6
+    with LargestResult() as seen:
+        ref = build_reference(spec)
+        plan = plan_mission(spec, context=ref)
+        flown = reconstruct_path(plan, ref, 20.0)
+        review = review_flight(plan, Flight(flown.samples, flown.track, 0.0), reference=ref)
+    return ref, plan, review, seen
+
+
+@pytest.fixture(scope="module")
+def eager_plan(gyre_file):
+    return _plan_file(gyre_file[0], "eager")
+
+
+@pytest.fixture(scope="module")
+def lazy_plan(gyre_file):
+    """The plan on the file opened lazily with memory shares scaled to it: time chunks of 20
+    snapshots (1/20 of the record), a frame cache of a quarter of it."""
+    path, size = gyre_file
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(netcdf, "CHUNK_BYTES", size // 40)  # per component: 20 snapshots
+        mp.setattr(gridded, "FRAME_CACHE_BYTES", size // 4)
+        return _plan_file(path, "lazy")
+
+
+def test_a_lazy_flow_plans_as_the_flow_in_memory(eager_plan, lazy_plan):
+    """The same file loaded eagerly and lazily (dask, time chunks read as needed): the same
+    temporal model, sigma, waypoints, order and J, and the same review of the plan."""
+    (ref_e, plan_e, review_e, _), (ref_l, plan_l, review_l, seen) = eager_plan, lazy_plan
+    assert not ref_e.snapshots.lazy and ref_l.flow.lazy and ref_l.snapshots.lazy
+    assert ref_l.snapshots.lazy_matrix().numblocks == (2, 21)
+    assert seen.computes > 20  # it was read lazily, a part at a time
+    assert ref_l.model.describe() == ref_e.model.describe()
+    assert ref_l.sigma == pytest.approx(ref_e.sigma, rel=1e-12)
+    assert ref_l.model.floor_ == pytest.approx(ref_e.model.floor_, rel=1e-8)
+    np.testing.assert_array_equal(plan_l.waypoints, plan_e.waypoints)
+    np.testing.assert_array_equal(plan_l.indices, plan_e.indices)
+    assert plan_l.order == plan_e.order
+    for key in ("D", "E", "F", "J"):
+        assert getattr(plan_l.costs, key) == pytest.approx(getattr(plan_e.costs, key), rel=1e-9)
+    assert plan_l.selection["error"] == pytest.approx(plan_e.selection["error"], rel=1e-9)
+    for name in ("error", "planned_error", "floor"):
+        assert getattr(review_l, name) == pytest.approx(getattr(review_e, name), rel=1e-8)
+
+
+def test_planning_on_a_lazy_flow_never_reads_the_whole_record(lazy_plan):
+    """No dask compute from the file's opening to the review returned as much as a third of
+    the record; the instrument does see the full-matrix materialisation it watches for."""
+    ref, _, _, seen = lazy_plan
+    size = 16 * ref.snapshots.n_locations * ref.snapshots.n_snapshots
+    assert 0 < seen.largest < size / 3
+    assert "_matrix" not in ref.snapshots.__dict__  # Snapshots.matrix() never called
+    with LargestResult() as whole:
+        ref.snapshots.matrix()
+    assert whole.largest >= size / 2  # u, then v: each half of the record at once
+
+
+def test_the_exact_spectrum_of_a_lazy_flow_is_refused_the_randomised_one_is_not():
+    import dask.array as da
+
+    s = sample(DoubleGyre(nx=12, ny=6, dt=0.5))
+    lazy = Snapshots(s.x, s.y, s.t, da.from_array(s.u, chunks=10), da.from_array(s.v, chunks=10),
+                     s.valid)  # fmt: skip
+    with pytest.raises(DcsError, match=r"exact spectrum needs the whole snapshot matrix .*--load"):
+        spectrum(lazy, exact=True)
+    lazy_s, eager_s = spectrum(lazy).singular_values_, spectrum(s).singular_values_
+    np.testing.assert_allclose(lazy_s, eager_s, rtol=0, atol=1e-12 * eager_s[0])

@@ -89,6 +89,31 @@ def test_transform_round_trip(gyre, exact):
     assert err < 1e-6
 
 
+def test_coefficients_and_snapshot_energy_are_the_snapshots_projected(gyre, exact):
+    """What the temporal model and the sensing read instead of the matrix: the coefficients
+    are ``modes^T (X - mean)`` and each snapshot's centred energy is its own, both methods."""
+    Xc = gyre - gyre.mean(axis=1, keepdims=True)
+    energy = np.sum(Xc**2, axis=0)
+    for pod in (exact, POD(20).fit(gyre)):
+        np.testing.assert_allclose(pod.coefficients_, pod.modes_.T @ Xc, atol=1e-12)
+        np.testing.assert_allclose(pod.snapshot_energy_, energy, rtol=1e-12)
+        assert pod.snapshot_energy_.sum() == pytest.approx(pod.total_energy_, rel=1e-12)
+
+
+def test_mismatch_names_snapshots_the_pod_was_not_fitted_to():
+    snaps = sample(DoubleGyre(nx=12, ny=6, dt=0.5))
+    pod = POD(8).fit(snaps)
+    assert pod.mismatch(snaps) is None
+    coarse = sample(DoubleGyre(nx=10, ny=6, dt=0.5))
+    assert "it has 144 rows, they have 120" in pod.mismatch(coarse)
+    short = sample(DoubleGyre(nx=12, ny=6, dt=0.5, t_end=10.0))
+    assert f"fitted to {snaps.n_snapshots} snapshots, not {short.n_snapshots}" in pod.mismatch(
+        short
+    )
+    stronger = sample(DoubleGyre(nx=12, ny=6, dt=0.5, A=0.11))  # same shape, other flow
+    assert "fitted to others (snapshot 0 differs)" in pod.mismatch(stronger)
+
+
 def test_accepts_snapshots_and_seeds(gyre):
     snaps = sample(DoubleGyre(nx=24, ny=12, dt=0.05))
     a, b = POD(5, seed=3).fit(snaps), POD(5, seed=3).fit(gyre)
@@ -158,6 +183,7 @@ def test_lazy_pod_equals_the_eager_one(masked):
     for data in (lazy_snaps, by_rows):
         lazy = POD(20).fit(data)
         assert isinstance(lazy.modes_, np.ndarray) and lazy.modes_.shape == eager.modes_.shape
+        np.testing.assert_allclose(lazy.snapshot_energy_, eager.snapshot_energy_, rtol=1e-12)
         # same sketch, same steps: equal to rounding where the spectrum is resolved
         _assert_same_pod(lazy, eager, lead)
     expected = eager.transform(masked.matrix(), 5)

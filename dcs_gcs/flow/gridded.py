@@ -49,7 +49,8 @@ class GriddedFlow:
     ``u`` and ``v`` are numpy arrays, or dask arrays for a flow loaded lazily (larger than
     memory): then nothing is read until asked for, :attr:`valid` costs one pass over the
     data at construction, and :meth:`velocity` reads the snapshots it needs (keeping the
-    last ``FRAME_CACHE_BYTES`` of them).
+    last ``FRAME_CACHE_BYTES`` of them; times needing more are evaluated in groups that
+    each fit, so a query over the whole record reads it a part at a time).
 
     Axes that decrease are flipped. Cells that are NaN in any snapshot (land, missing data)
     are marked invalid in :attr:`valid`. Interpolation is the cubic interpolant of
@@ -213,8 +214,23 @@ class GriddedFlow:
         if not self.lazy:
             return self.spline(points, order)
         basis = self._basis
-        need = basis.snapshots_for(t)
-        return basis(points, order, self._coefficients(need), need)
+        groups = basis.time_groups(t, self._cached_snapshots)
+        if len(groups) == 1:
+            need = basis.snapshots_for(t)
+            return basis(points, order, self._coefficients(need), need)
+        out: list[np.ndarray] = []
+        for pick in groups:  # times spanning more of the record than the cache holds
+            need = basis.snapshots_for(t[pick])
+            part = basis(points[pick], order, self._coefficients(need), need)
+            out = out or [np.empty((t.size, *p.shape[1:])) for p in part]
+            for whole, p in zip(out, part, strict=True):
+                whole[pick] = p
+        return out
+
+    @property
+    def _cached_snapshots(self) -> int:
+        """Snapshots (spatial spline coefficients of u and v) ``FRAME_CACHE_BYTES`` holds."""
+        return max(FRAME_CACHE_BYTES // (16 * self.x.size * self.y.size), 1)
 
     @cached_property
     def _basis(self) -> GridSpline:

@@ -226,6 +226,16 @@ class GridSpline:
         first = ax.first[ax.support(np.clip(t, self.lo[0], self.hi[0]))]
         return np.unique(first[:, None] + np.arange(ax.k + 1))
 
+    def time_groups(self, t: np.ndarray, snapshots: int) -> list[np.ndarray]:
+        """Indices of ``t`` in groups, in time order, whose values each depend on at most
+        ``snapshots`` snapshots (at least the ``k + 1`` of one span): what a lazy flow
+        evaluates at once, so that times over a long record never need it all in memory."""
+        ax = self.axes[0]
+        first = ax.first[ax.support(np.clip(t, self.lo[0], self.hi[0]))]
+        order = np.argsort(first, kind="stable")
+        group = (first[order] - first[order[0]]) // max(snapshots - ax.k, 1) if t.size else order
+        return np.split(order, np.flatnonzero(np.diff(group)) + 1)
+
     def __call__(
         self,
         points: np.ndarray,

@@ -174,3 +174,28 @@ def test_a_lazy_flow_interpolates_as_the_same_flow_in_memory():
         lazy.velocity_derivatives(px, py, pt), eager.velocity_derivatives(px, py, pt), strict=True
     ):
         np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_a_lazy_flow_reads_a_long_query_a_part_at_a_time(monkeypatch):
+    """Times over the whole record with a frame cache of 6 snapshots: evaluated in groups
+    that each need at most 6, never the record at once, with the same values."""
+    da = pytest.importorskip("dask.array")
+    from dcs_gcs.flow import gridded
+
+    x, y, t = np.linspace(0, 2, 17), np.linspace(0, 1, 9), np.linspace(0, 6, 25)
+    T, Y, X = np.meshgrid(t, y, x, indexing="ij")
+    u, v = np.sin(X + T) * np.cos(Y), np.cos(2 * X - T) * Y
+    eager = GriddedFlow(x, y, t, u, v)
+    lazy = GriddedFlow(x, y, t, da.from_array(u, chunks=5), da.from_array(v, chunks=5))
+    monkeypatch.setattr(gridded, "FRAME_CACHE_BYTES", 6 * 16 * x.size * y.size)
+    read = []
+    frames = lazy._coefficients
+    monkeypatch.setattr(lazy, "_coefficients", lambda need: read.append(need.size) or frames(need))
+    rng = np.random.default_rng(6)
+    px, py, pt = rng.uniform(0, 2, 200), rng.uniform(0, 1, 200), rng.uniform(-1, 7, 200)
+    for a, b in zip(
+        lazy.velocity_derivatives(px, py, pt), eager.velocity_derivatives(px, py, pt), strict=True
+    ):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    assert len(read) > 4 and max(read) <= 6
+    assert len(lazy._frames) <= 6

@@ -164,3 +164,44 @@ def test_bad_arguments(gyre):
     other = sample(DoubleGyre(nx=10, ny=5, dt=0.5))
     with pytest.raises(ValueError, match="rows"):
         fit_temporal_model(pod, other)
+
+
+def test_a_lazy_reference_fits_the_same_model_a_block_at_a_time():
+    """The reference as dask arrays (a record larger than memory, here in chunks of 40
+    snapshots, with land): the same model as from the matrix in memory, the matrix never
+    built; a reconstruction scored against either gets the same report."""
+    da = pytest.importorskip("dask.array")
+    from dcs_gcs.flow import MultiGyre, Snapshots
+
+    s = sample(MultiGyre(nx=24, ny=12, t_end=30.0, dt=0.2))
+    valid = np.ones(s.valid.shape, bool)
+    valid[4:7, 10:14] = False
+    u, v = (np.where(valid, a, np.nan) for a in (s.u, s.v))
+    eager = Snapshots(s.x, s.y, s.t, u, v, valid)
+    lazy = Snapshots(s.x, s.y, s.t, da.from_array(u, chunks=40), da.from_array(v, chunks=40), valid)
+    models = [
+        fit_temporal_model(POD(16).fit(snaps), snaps, modes=6, max_frequencies=4)
+        for snaps in (eager, lazy)
+    ]
+    assert "_matrix" not in lazy.__dict__
+    a, b = models
+    assert a.describe() == b.describe() and a.kind == "spectral"
+    np.testing.assert_allclose(b.frequencies_, a.frequencies_, rtol=1e-10)
+    for name in ("floor_", "velocity_rms_", "residual_time_", "fluctuation_energy_"):
+        assert getattr(b, name) == pytest.approx(getattr(a, name), rel=1e-9), name
+    for name in (
+        "floor_over_time_", "residual_variance_", "truncation_variance_", "subgrid_variance_",
+        "prior_precision_", "coefficient_residual_",
+    ):  # fmt: skip
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-7, atol=1e-14)
+    t = np.linspace(0.0, 8.0, 400)
+    x, y = 0.1 + 0.225 * t, 0.5 + 0.35 * np.sin(t)
+    uu, vv = MultiGyre(nx=24, ny=12, t_end=30.0, dt=0.2).velocity(x, y, t)
+    reps = [
+        reconstruct_batch(m, t, x, y, uu, vv, sigma=0.01, ridge=True).report(snaps)
+        for m, snaps in zip(models, (eager, lazy), strict=True)
+    ]
+    assert "_matrix" not in lazy.__dict__
+    for name in ("error", "floor", "predicted"):
+        assert getattr(reps[1], name) == pytest.approx(getattr(reps[0], name), rel=1e-7), name
+    np.testing.assert_allclose(reps[1].error_map, reps[0].error_map, rtol=1e-6, atol=1e-12)

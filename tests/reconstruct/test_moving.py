@@ -283,3 +283,28 @@ def test_masked_cells_are_outside():
     est = reconstruct_batch(model, t, x, y, uu, vv)
     assert est.dropped["outside"] == int(np.sum(t < 1))
     assert np.isnan(est.report(masked).error_map[0, 0])
+
+
+def test_the_reference_at_a_long_path_is_read_a_window_at_a_time(monkeypatch):
+    """Samples over 160 snapshots with a budget of 20 at once: read in windows of at most
+    20 snapshots, and the values differ from one spline through the whole span by far less
+    than both differ from the flow (the interpolation error)."""
+    from dcs_gcs.flow import Snapshots
+    from dcs_gcs.reconstruct import moving
+
+    flow = DoubleGyre(dt=0.05)
+    snaps = sample(flow)
+    t = np.linspace(0.3, 8.3, 1500)
+    x, y = 0.1 + 0.22 * t, 0.5 + 0.38 * np.sin(t)
+    whole = moving._reference_at(snaps, t, x, y)
+    read = []
+    frames = Snapshots.frames
+    monkeypatch.setattr(Snapshots, "frames", lambda s, i: read.append(len(i)) or frames(s, i))
+    monkeypatch.setattr(moving, "REFERENCE_BYTES", 20 * 16 * snaps.valid.size)
+    windows = moving._reference_at(snaps, t, x, y)
+    assert len(read) >= 8 and max(read) <= 20
+    truth = flow.velocity(x, y, t)
+    interpolation = max(np.abs(a - b).max() for a, b in zip(whole, truth, strict=True))
+    assert 0 < interpolation < 1e-5
+    for a, b in zip(windows, whole, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=0.02 * interpolation)
