@@ -210,12 +210,18 @@ def run_reference(case: str, path: str, plan: bool) -> dict:
         "singular_values": ref.pod.singular_values_[:10].tolist(),
     }
     if plan:
+        from dcs_gcs.errors import DcsError
+
+        spec.planner.max_seconds_per_order = 0.0  # no wall-time cap: a busy machine is slow
         t0 = time.perf_counter()
-        planned = plan_mission(spec, context=ref)
+        try:
+            planned = plan_mission(spec, context=ref)
+            out.update(waypoints=planned.waypoints.tolist(), J=planned.costs.J)
+            out["iterations"] = planned.solver["iterations"]
+        except DcsError as exc:
+            out["plan_error"] = str(exc)
         out["plan_seconds"] = time.perf_counter() - t0
         out["plan_rss_peak"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        out["waypoints"] = planned.waypoints.tolist()
-        out["J"] = planned.costs.J
     return out
 
 
@@ -233,7 +239,8 @@ def reference_bench(args: argparse.Namespace) -> None:
             f"record {nx} x {ny} cells x {args.nt} hourly snapshots (float32 u/v, "
             f"{size / 2**30:.2f} GiB on disk) and its first {args.small} written in "
             f"{time.perf_counter() - t0:.0f} s; {os.cpu_count()} CPU(s), load average "
-            f"{os.getloadavg()[0]:.2f}"
+            f"{os.getloadavg()[0]:.2f}, OPENBLAS_NUM_THREADS="
+            f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
         )
         results = {}
         for name, file, case in (
@@ -275,10 +282,13 @@ def reference_bench(args: argparse.Namespace) -> None:
     for name in ("eager small", "auto large"):
         print(f"{name}: {results[name]['model']}, sigma {results[name]['sigma']:.4g} m/s")
     if "plan_seconds" in big:
+        what = big.get("plan_error") or (
+            f"waypoints {np.round(big['waypoints']).tolist()}, J {big['J']:.6g}, "
+            f"{big['iterations']} IPOPT iterations"
+        )
         print(
             f"plan on the large record (2 waypoints, 1 ordering): {big['plan_seconds']:.0f} s, "
-            f"peak RSS {big['plan_rss_peak'] / 2**30:.2f} GiB; waypoints {big['waypoints']}, "
-            f"J {big['J']:.6g}"
+            f"peak RSS {big['plan_rss_peak'] / 2**30:.2f} GiB; {what}"
         )
 
 

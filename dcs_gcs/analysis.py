@@ -188,7 +188,12 @@ def noise_sigma(
 class Reference:
     """The reference chain of one flow (see the module docstring): ``flow``, its
     ``snapshots``, their ``pod``, the temporal ``model`` and ``sigma``, the noise the spec
-    assumes when no sensor reports one (:func:`noise_sigma` without a measurement)."""
+    assumes when no sensor reports one (:func:`noise_sigma` without a measurement).
+
+    A flow loaded lazily (dask arrays: a record larger than memory) goes through the same
+    steps to the same results without its snapshot matrix ever held whole: the POD and the
+    temporal model's residual read it blockwise, the rest reads the POD or a few snapshots
+    (and so do the selection, the planner and the scoring of :meth:`estimate`'s reports)."""
 
     flow: FlowField
     snapshots: Snapshots

@@ -11,8 +11,11 @@ import numpy as np
 
 from dcs_gcs.flow.base import FlowField, Grid
 
-#: Most snapshots (columns) of one block of :meth:`Snapshots.column_blocks`.
+#: Most snapshots (columns) of one block of :meth:`Snapshots.column_blocks`, and its most
+#: bytes (float64; fewer snapshots a block on a large grid, so that what is computed from a
+#: block, a few times its size, stays small).
 BLOCK = 256
+BLOCK_BYTES = 32 << 20
 
 
 @dataclass(frozen=True)
@@ -107,13 +110,15 @@ class Snapshots:
 
     def column_blocks(self, size: int = BLOCK) -> Iterator[tuple[slice, np.ndarray]]:
         """The snapshot matrix a block of columns at a time, in time order: ``(columns,
-        block)``, ``block`` ``(2n, t)`` of at most ``size`` snapshots, read-only.
+        block)``, ``block`` ``(2n, t)`` of at most ``size`` snapshots and
+        :data:`BLOCK_BYTES`, read-only.
 
         In memory: views of :meth:`matrix`. Lazy: one time chunk of :meth:`lazy_matrix` is
-        read at a time (and cut into blocks of ``size``): one pass over the data that never
-        holds more than a chunk.
+        read at a time (and cut into blocks): one pass over the data that never holds more
+        than a chunk.
         """
         T = self.n_snapshots
+        size = max(1, min(size, BLOCK_BYTES // (16 * max(self.n_locations, 1))))
         if not self.lazy:
             X = self.matrix(copy=False)
             for start in range(0, T, size):
@@ -135,7 +140,9 @@ class Snapshots:
         flow reads those only)."""
         indices = np.asarray(indices, dtype=int).ravel()
         if not self.lazy:
-            return self.u[indices], self.v[indices]
+            return np.asarray(self.u[indices], dtype=float), np.asarray(
+                self.v[indices], dtype=float
+            )
         import dask
 
         u, v = dask.compute(self.u[indices], self.v[indices])

@@ -13,6 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
 
+#: Bytes of the ``(points, ncy, F)`` intermediate an evaluation holds at once (more points
+#: are evaluated in chunks: a fine grid with many outputs would otherwise need gigabytes).
+EVALUATION_BYTES = 32 << 20
+
 
 @dataclass(frozen=True)
 class Spline2D:
@@ -37,13 +41,21 @@ class Spline2D:
         """Values ``(N, F)`` at points ``x``, ``y`` (N,) inside the knot span."""
         return self._evaluate(
             BSpline.design_matrix(x, self.tx, self.kx),
-            BSpline.design_matrix(y, self.ty, self.ky).toarray(),
+            BSpline.design_matrix(y, self.ty, self.ky),
         )
 
-    def _evaluate(self, bx, by: np.ndarray) -> np.ndarray:
+    def _evaluate(self, bx, by) -> np.ndarray:
+        """Values ``(N, F)`` from the sparse design matrices ``bx`` ``(N, ncx)`` and ``by``
+        ``(N, ncy)``, :data:`EVALUATION_BYTES` of intermediate at a time."""
         ncx, ncy, nf = self.coef.shape
-        tmp = (bx @ self.coef.reshape(ncx, ncy * nf)).reshape(-1, ncy, nf)
-        return np.einsum("nyf,ny->nf", tmp, by)
+        flat = self.coef.reshape(ncx, ncy * nf)
+        bx, by = bx.tocsr(), by.tocsr()
+        rows = max(1, EVALUATION_BYTES // (8 * ncy * nf))
+        out = np.empty((bx.shape[0], nf))
+        for i in range(0, bx.shape[0], rows):
+            tmp = (bx[i : i + rows] @ flat).reshape(-1, ncy, nf)
+            out[i : i + rows] = np.einsum("nyf,ny->nf", tmp, by[i : i + rows].toarray())
+        return out
 
     def derivatives(self, x: np.ndarray, y: np.ndarray, orders) -> list[np.ndarray]:
         """Values ``(N, F)`` of the derivatives ``(dx, dy)`` in ``orders`` at ``x``, ``y``
@@ -55,7 +67,7 @@ class Spline2D:
         splines = [cache[order] for order in orders]
         pairs = list(zip(orders, splines, strict=True))
         bx = {dx: BSpline.design_matrix(x, s.tx, s.kx) for (dx, _), s in pairs}
-        by = {dy: BSpline.design_matrix(y, s.ty, s.ky).toarray() for (_, dy), s in pairs}
+        by = {dy: BSpline.design_matrix(y, s.ty, s.ky) for (_, dy), s in pairs}
         return [s._evaluate(bx[dx], by[dy]) for (dx, dy), s in pairs]
 
     def derivative(self, dx: int = 0, dy: int = 0) -> Spline2D:
