@@ -69,3 +69,14 @@ def test_partial_reads_are_the_matrix_lazily_or_not():
     lazy = _lazy(eager, 7)
     assert [b.shape[1] for _, b in lazy.column_blocks(4)] == [4, 3] * 3 + [4]  # chunks of 7
     assert "_matrix" not in lazy.__dict__  # none of it built the whole matrix
+
+
+def test_blocks_of_a_large_grid_hold_at_most_their_bytes(monkeypatch):
+    from dcs_gcs.flow import snapshots as module
+
+    s = sample(DoubleGyre(nx=9, ny=5, dt=0.25, t_end=6.0))
+    monkeypatch.setattr(module, "BLOCK_BYTES", 3 * 8 * 2 * s.n_locations)  # 3 snapshots
+    for snaps in (s, _lazy(s, 7)):
+        blocks = list(snaps.column_blocks())
+        assert max(b.shape[1] for _, b in blocks) == 3
+        np.testing.assert_array_equal(np.hstack([b for _, b in blocks]), s.matrix())

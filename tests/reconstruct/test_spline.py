@@ -37,3 +37,16 @@ def test_casadi_agrees(spline):
     fn = d.casadi_function("d", slice(0, 2))
     got = np.asarray(fn(ca.DM([0.7, 0.3]))).ravel()
     np.testing.assert_allclose(got, d(np.array([0.7]), np.array([0.3]))[0], rtol=1e-12)
+
+
+def test_many_points_are_evaluated_a_chunk_at_a_time_with_the_same_values(spline, monkeypatch):
+    from dcs_gcs.reconstruct import spline as module
+
+    rng = np.random.default_rng(1)
+    px, py = rng.uniform(0, 2, 500), rng.uniform(0, 1, 500)
+    whole = [spline(px, py), *spline.derivatives(px, py, ((1, 0), (0, 1)))]
+    _, ncy, nf = spline.coef.shape
+    monkeypatch.setattr(module, "EVALUATION_BYTES", 8 * ncy * nf * 7)  # 7 points at a time
+    chunked = [spline(px, py), *spline.derivatives(px, py, ((1, 0), (0, 1)))]
+    for a, b in zip(chunked, whole, strict=True):
+        np.testing.assert_array_equal(a, b)
