@@ -183,8 +183,10 @@ def run_reference(case: str, path: str, plan: bool) -> dict:
     process: ``case`` is the load option (eager, lazy, auto); imports before the clock."""
     import cf_xarray.units  # noqa: F401  (pint's registry, built once per process)
 
+    from dcs_gcs.analysis import Reference, reference_flow
+    from dcs_gcs.flow.defaults import fit_to_flow
     from dcs_gcs.flow.netcdf import LAZY_ABOVE_BYTES
-    from dcs_gcs.planner import build_reference, plan_mission
+    from dcs_gcs.planner import plan_mission
     from dcs_gcs.spec import MissionSpec
 
     spec = MissionSpec()
@@ -192,8 +194,16 @@ def run_reference(case: str, path: str, plan: bool) -> dict:
     spec.planner.m, spec.planner.c2, spec.planner.ordering = 2, 1, "shuffle"
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     t0 = time.perf_counter()
-    ref = build_reference(spec)
+    steps = [time.perf_counter()]  # the flow opened, sampled, POD, temporal model
+
+    def step(done: float, total: float, label: str) -> None:
+        steps.append(time.perf_counter())
+
+    flow = reference_flow(spec)  # what planner.build_reference does, timed by step
+    fit_to_flow(spec, flow)
+    ref = Reference.build(spec, flow, progress=step)
     seconds = time.perf_counter() - t0
+    load, _, pod, model = np.diff(steps)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     snaps = ref.snapshots
     out = {
@@ -202,6 +212,7 @@ def run_reference(case: str, path: str, plan: bool) -> dict:
         "data": 16 * snaps.n_locations * snaps.n_snapshots,
         "matrix": [2 * snaps.n_locations, snaps.n_snapshots],
         "seconds": seconds,
+        "steps": {"flow": float(load), "POD": float(pod), "model": float(model)},
         "rss_before": before,
         "rss_peak": rss,
         "model": ref.model.describe(),
@@ -272,6 +283,9 @@ def reference_bench(args: argparse.Namespace) -> None:
             f"{r['rss_before'] / 2**30:9.2f}{r['rss_peak'] / e['rss_peak']:9.2f}"
             f"{r['rss_peak'] / r['data']:10.2f}"
         )
+    for name, r in results.items():
+        parts = ", ".join(f"{k} {v:.0f} s" for k, v in r["steps"].items())
+        print(f"{name}: {parts}")
     lazy = results["lazy small"]
     same = lazy["model"] == e["model"]
     print(
