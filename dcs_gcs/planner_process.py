@@ -74,11 +74,14 @@ def plan_in_process(
             try:
                 kind, payload = messages.get(timeout=poll)
             except queue_module.Empty:
-                if not child.is_alive():
+                if child.is_alive():
+                    continue
+                try:  # it may have put its result just before it ended, after our wait
+                    kind, payload = messages.get(timeout=1.0)
+                except queue_module.Empty:
                     raise DcsError(
                         f"the planner process ended without a result (exit code {child.exitcode})"
                     ) from None
-                continue
             if kind == "progress":
                 report(progress, *payload)
                 continue

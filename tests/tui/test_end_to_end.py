@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from dcs_gcs.plan import Plan
 from dcs_gcs.tui.progress import INTERVAL
 from dcs_gcs.tui.screens.confirm import ConfirmScreen
@@ -30,6 +32,7 @@ OPTIONAL = {"planner.candidates": "1"}
 SPEEDUP = "8"  # about 60 s of vehicle time in under 8 s
 
 
+@pytest.mark.timeout(600)  # plan (m = 5), fly, live and log reviews: minutes on a busy machine
 def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
     port = free_udp_port()
     seen: dict = {}
@@ -200,7 +203,7 @@ def test_plan_fly_and_reconstruct_from_the_tui(tui, tmp_path, pid_alive):
         assert f"offset {review.offset_mean:.1f} m" in summary
         await pilot.press("e")  # the review's figures, beside (not over) the plan's
         folder = tmp_path / "out" / tlog.stem
-        await tui.until(pilot, lambda: (folder / "comparison.png").exists(), 60, "figures")
+        await tui.until(pilot, lambda: (folder / "comparison.png").exists(), 240, "figures")
         assert {p.name for p in folder.iterdir()} >= {"reconstruction.png", "error.png"}
 
     tui.run(tui.app(), scenario, messages=messages)
