@@ -24,7 +24,7 @@ FIRST_PARTY = {"dcs_gcs", "sitl", "tests", "conftest"} | {
 #: Declared but imported by no module of ours, with the reason.
 USED_INDIRECTLY = {
     "netcdf4": "xarray's engine for .nc files (xarray imports it)",
-    "cvxpy": "the convex certificate of the waypoint selection (issue 14) will import it",
+    "pint": "cf_xarray.units, the unit registry flow/units.py uses, imports it",
     "ruff": "the linter, run as a command",
     "pytest-timeout": "a pytest plug-in (pyproject's timeout option)",
     "pytest-xdist": "a pytest plug-in (pytest -n)",

@@ -190,10 +190,11 @@ def test_plan_file_geofence_errors_name_the_field(tmp_path):
         read_plan(path)
 
 
-def test_fence_wpl_is_what_mavproxy_fence_load_reads(tmp_path):
-    from pymavlink import mavwp
+def test_fence_wpl_is_what_mavproxy_fence_load_reads(tmp_path, monkeypatch):
+    from pymavlink import mavutil, mavwp
 
-    import dcs_gcs.link.connection  # noqa: F401  (MAVLink 2 in pymavlink, as MAVProxy has it)
+    monkeypatch.setenv("MAVLINK20", "1")  # as MAVProxy runs once it has seen MAVLink 2
+    mavutil.set_dialect("common")
 
     spec = MissionSpec()
     spec.planner.keep_out = [[0.85, 1.15, 0.3, 0.7]]
