@@ -25,6 +25,8 @@ if TYPE_CHECKING:
 LAND_COLOR = "0.78"
 LAND_LABEL = "land / no data"
 KEEP_OUT_LABEL = "keep-out"
+#: Width (inches) a legend entry below the axes takes: entries per row of a figure's width.
+LEGEND_ENTRY_INCHES = 1.9
 #: Lengths above this many metres are labelled in km.
 KM_ABOVE = 20e3
 #: Time spans (s) above which seconds are shown as hours, and as days.
@@ -217,6 +219,30 @@ def draw_keep_out(ax, boxes: Sequence[Sequence[float]], *, label: str = KEEP_OUT
     )
 
 
+def draw_margin(ax, boxes: np.ndarray, margin: float, *, label: str):
+    """The outline of the area within ``margin`` (domain units) of ``boxes`` ``(K, 4)``: what
+    the planned path keeps clear of, dashed; returns the artist (None without a margin or
+    a box)."""
+    import shapely
+    from matplotlib.collections import LineCollection
+
+    boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
+    if not (margin > 0 and len(boxes)):
+        return None
+    area = shapely.union_all(
+        [shapely.box(x0, y0, x1, y1).buffer(margin) for x0, x1, y0, y1 in boxes]
+    )
+    rings = [
+        np.asarray(ring.coords)
+        for polygon in getattr(area, "geoms", [area])
+        for ring in (polygon.exterior, *polygon.interiors)
+    ]
+    artist = LineCollection(rings, colors="0.25", linestyles="--", linewidths=0.8, label=label)
+    artist.set_zorder(3)
+    ax.add_collection(artist, autolim=False)
+    return artist
+
+
 def _boxes(ax, boxes: np.ndarray, *, label: str, **style):
     from matplotlib.collections import PolyCollection
 
@@ -235,14 +261,16 @@ def letter_titles(axes: Sequence, titles: Sequence[str], **kwargs) -> None:
 
 def legend_below(fig, axes: Sequence | None = None, *, ncols: int | None = None, **kwargs):
     """One legend for the labelled artists of ``axes`` (default: all of the figure's),
-    outside the axes below them (constrained layout makes room); repeated labels once."""
+    outside the axes below them (constrained layout makes room), in as many rows as the
+    figure's width needs; repeated labels once."""
     handles: dict[str, Any] = {}
     for ax in axes if axes is not None else fig.axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(label, handle)
     if not handles:
         return None
-    ncols = ncols or min(len(handles), 7)
+    width = fig.figure.get_size_inches()[0]  # a subfigure spans its figure's width here
+    ncols = ncols or max(1, min(len(handles), int(width / LEGEND_ENTRY_INCHES)))
     return fig.legend(
         list(handles.values()),
         list(handles),

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from dcs_gcs.flow import FlowField, Snapshots
+from dcs_gcs.flow import FlowField, Snapshots, masked_boxes
 from dcs_gcs.plan import Plan
-from dcs_gcs.viz.axes import Units, legend_below, letter_titles, second_axis
+from dcs_gcs.viz.axes import Units, draw_margin, legend_below, letter_titles, second_axis
 from dcs_gcs.viz.flow import (
     draw_ends,
     draw_flow,
@@ -83,13 +83,22 @@ def plot_trajectory(
     t: float | None = None,
 ):
     """The trajectory over the flow at ``t`` (default: the start time), like the paper's
-    Fig. 5, with land and keep-out areas, titled with its costs."""
+    Fig. 5, with land and keep-out areas and the margin the path keeps from them, titled
+    with its costs."""
     t = plan.trajectory.t[0] if t is None else t
     fig = new_figure(8.0, 5.0)
     ax = fig.subplots()
     units = Units.of(plan.spec.geo)
-    draw_flow(ax, source, t, candidates=False, keep_out=plan.spec.planner.keep_out, units=units)
+    keep_out = np.asarray(plan.spec.planner.keep_out, dtype=float).reshape(-1, 4)
+    draw_flow(ax, source, t, candidates=False, keep_out=keep_out, units=units)
     shown = ax.get_title()
+    metres = plan.spec.keep_out_margin()
+    draw_margin(
+        ax,
+        np.vstack([keep_out, masked_boxes(source)]),
+        metres / plan.spec.geo.length_scale,
+        label=f"keep-out margin ({metres:g} m)",
+    )
     draw_trajectory(ax, plan)
     c = plan.costs
     duration = "-" if c.D is None else units.duration(c.D)

@@ -46,12 +46,10 @@ def _colorbar_labels(fig):
     return [ax.get_ylabel() for ax in fig.axes if ax.get_label() == "<colorbar>"]
 
 
-def test_reconstruction_figure(setup, plan, tmp_path):
+def test_reconstruction_figure(setup, plan):
     _, snaps, _, track, est, _ = setup
-    out = tmp_path / "reconstruction.png"
     report = est.report(snaps)
-    fig = reconstruction_figure(snaps, est, time=2.52, track=track, path=out, plan=plan)
-    assert _is_png(out)
+    fig = reconstruction_figure(snaps, est, time=2.52, track=track, plan=plan)  # PNG: below
     panels = maps(fig)
     assert [ax.get_title()[:3] for ax in panels] == ["(a)", "(b)", "(c)", "(d)", "(e)"]
     ref, rec, diff, worst = (ax.images[0].get_array() for ax in panels[:4])
@@ -91,9 +89,11 @@ def test_reconstruction_figure(setup, plan, tmp_path):
         reconstruction_figure(snaps, est, 1.0, component="w")
 
 
-def test_reconstruction_figure_without_a_frame_says_domain_units(setup):
+def test_reconstruction_figure_without_a_frame_says_domain_units(setup, tmp_path):
     _, snaps, _, track, est, _ = setup
-    fig = reconstruction_figure(snaps, est, 1.0, track=track, component="v")
+    out = tmp_path / "reconstruction.png"
+    fig = reconstruction_figure(snaps, est, 1.0, track=track, component="v", path=out)
+    assert _is_png(out)
     k = int(np.argmin(np.abs(snaps.t - 1.0)))
     assert np.allclose(maps(fig)[0].images[0].get_array(), snaps.v[k])  # not converted
     assert _colorbar_labels(fig)[0] == "v (domain units)"

@@ -30,6 +30,13 @@ def test_trajectory_figure(plan, tmp_path):
     np.testing.assert_allclose(
         box.get_paths()[0].vertices[:4], [[0.2, 0.6], [0.4, 0.6], [0.4, 0.9], [0.2, 0.9]]
     )
+    # the margin the path keeps from it: the box grown by the spec's metres in domain units
+    metres = plan.spec.keep_out_margin()
+    (margin,) = [c for c in ax.collections if c.get_label() == f"keep-out margin ({metres:g} m)"]
+    ring = np.concatenate(margin.get_segments())
+    m = metres / 100.0
+    np.testing.assert_allclose([ring[:, 0].min(), ring[:, 0].max()], [0.2 - m, 0.4 + m], atol=1e-9)
+    np.testing.assert_allclose([ring[:, 1].min(), ring[:, 1].max()], [0.6 - m, 0.9 + m], atol=1e-9)
     # the plan's frame (100 m per domain unit, 10 s per flow-time unit) labels the axes
     assert ax.get_xlabel() == "x (domain units, 1 = 100 m)"
     (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
