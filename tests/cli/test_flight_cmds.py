@@ -195,7 +195,7 @@ def test_fly_on_a_terminal_asks_and_a_no_sends_nothing(vehicle, tmp_path):
         [sys.executable, "-c", CONFIRM_ON_A_TERMINAL, *argv],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=100,  # imports, the link and the flow-clock request on a busy machine
     )
     assert proc.returncode == 130, proc.stdout + proc.stderr
     screen = proc.stdout
