@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from dcs_gcs.errors import Cancelled, InfeasibleError
+from dcs_gcs.errors import Cancelled, DcsError
 from dcs_gcs.planner import plan_mission
 from dcs_gcs.planner_process import plan_in_process
 from dcs_gcs.spec import MissionSpec
@@ -59,8 +59,12 @@ def test_cancel_ends_the_child_at_once():
 def test_the_planners_errors_come_back_as_they_are():
     spec = small_spec()
     spec.trajectory.start = [-0.5, 0.2]
-    with pytest.raises(InfeasibleError, match=r"trajectory.start \(-0.5, 0.2\) is outside"):
+    with pytest.raises(DcsError) as here:
+        plan_mission(spec)
+    assert "trajectory.start (-0.5, 0.2) is outside" in str(here.value)
+    with pytest.raises(type(here.value)) as there:
         plan_in_process(spec)
+    assert type(there.value) is type(here.value) and str(there.value) == str(here.value)
     assert not multiprocessing.active_children()
 
 

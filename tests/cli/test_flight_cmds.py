@@ -164,17 +164,16 @@ def test_mission_confirm_false_in_the_spec_is_a_yes(capsys, tmp_path, silent_url
 
 
 CONFIRM_ON_A_TERMINAL = r"""
-import os, pty, sys
+import os, pty, select, signal, sys, time
 from dcs_gcs.cli import main
 argv = sys.argv[1:]
 pid, fd = pty.fork()
 if pid == 0:
     sys.exit(main(argv))
-out = b""
-while b"[y/N]" not in out:
-    out += os.read(fd, 4096)
-os.write(fd, b"n\n")
-while True:
+out, answered, deadline = b"", False, time.monotonic() + 90
+while time.monotonic() < deadline:  # read until the child ends, answering "n" once
+    if not select.select([fd], [], [], 1.0)[0]:
+        continue
     try:
         chunk = os.read(fd, 4096)
     except OSError:
@@ -182,6 +181,11 @@ while True:
     if not chunk:
         break
     out += chunk
+    if not answered and b"[y/N]" in out:
+        os.write(fd, b"n\n")
+        answered = True
+else:
+    os.kill(pid, signal.SIGKILL)  # it waits for something else: show what it printed
 _, status = os.waitpid(pid, 0)
 sys.stdout.write(out.decode(errors="replace"))
 sys.exit(os.waitstatus_to_exitcode(status))
@@ -191,11 +195,12 @@ sys.exit(os.waitstatus_to_exitcode(status))
 def test_fly_on_a_terminal_asks_and_a_no_sends_nothing(vehicle, tmp_path):
     make_plan(points=SHORT, spacing=10.0).save(tmp_path / "plan.json")
     argv = ["fly", str(tmp_path), "--connect", vehicle, "--log", str(tmp_path / "no.tlog")]
+    argv += ["--off-schedule", "go"]  # the module's vehicle may have run its flow clock already
     proc = subprocess.run(
         [sys.executable, "-c", CONFIRM_ON_A_TERMINAL, *argv],
         capture_output=True,
         text=True,
-        timeout=100,  # imports, the link and the flow-clock request on a busy machine
+        timeout=120,  # the script's own bound (90 s) shows what the child printed
     )
     assert proc.returncode == 130, proc.stdout + proc.stderr
     screen = proc.stdout

@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import io
-import os
 
 import pytest
-
-os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from dcs_gcs.geo import GeoFrame

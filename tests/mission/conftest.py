@@ -69,3 +69,23 @@ def ardupilot_plan() -> Plan:
 def plan_factory():
     """``make_plan`` as a fixture, for tests that need several plans."""
     return make_plan
+
+
+@pytest.fixture(params=["mavlink1", "mavlink2"])
+def pymavlink_mode(request, monkeypatch):
+    """pymavlink's process-wide protocol as its tools run it: MAVLink 1 or 2 (restored after).
+
+    ``mavwp`` builds items by ``MAVLINK20`` and ``mavutil.mavlink``; both are set together, as
+    ``mavutil.set_dialect`` does, so no test sees the other's leftovers.
+    """
+    from pymavlink import mavutil
+    from pymavlink.dialects.v10 import common as v10
+    from pymavlink.dialects.v20 import common as v20
+
+    if request.param == "mavlink2":
+        monkeypatch.setenv("MAVLINK20", "1")
+        monkeypatch.setattr(mavutil, "mavlink", v20)
+    else:
+        monkeypatch.delenv("MAVLINK20", raising=False)
+        monkeypatch.setattr(mavutil, "mavlink", v10)
+    return request.param

@@ -190,11 +190,9 @@ def test_plan_file_geofence_errors_name_the_field(tmp_path):
         read_plan(path)
 
 
-def test_fence_wpl_is_what_mavproxy_fence_load_reads(tmp_path, monkeypatch):
-    from pymavlink import mavutil, mavwp
-
-    monkeypatch.setenv("MAVLINK20", "1")  # as MAVProxy runs once it has seen MAVLink 2
-    mavutil.set_dialect("common")
+@pytest.mark.parametrize("pymavlink_mode", ["mavlink2"], indirect=True)  # as MAVProxy runs it
+def test_fence_wpl_is_what_mavproxy_fence_load_reads(tmp_path, pymavlink_mode):
+    from pymavlink import mavwp
 
     spec = MissionSpec()
     spec.planner.keep_out = [[0.85, 1.15, 0.3, 0.7]]

@@ -40,7 +40,7 @@ def test_format_has_header_tabs_home_line_and_8_decimals(tmp_path, plan):
     assert all(len(r[8].split(".")[1]) == 8 and len(r[9].split(".")[1]) == 8 for r in positional)
 
 
-def test_pymavlink_reads_our_file(tmp_path, plan):
+def test_pymavlink_reads_our_file(tmp_path, plan, pymavlink_mode):
     mission = plan_to_mission(plan)
     path = write_wpl(tmp_path / "m.waypoints", mission)
     loader = mavwp.MAVWPLoader()

@@ -81,7 +81,12 @@ def test_file_dialog(snap_compare, tmp_path):
     async def run_before(pilot) -> None:
         await _flow_loaded(pilot)
         await pilot.press("o")
-        await pilot.pause(0.3)  # the tree lists the folder in a worker
+        tree = pilot.app.screen.query_one("#picker-tree")
+        listed: set[str] = set()
+        while listed != {"flows", "flow.npz"}:  # the tree lists the folder in a worker
+            await pilot.pause(0.05)
+            listed = {node.data.path.name for node in tree.root.children if node.data}
+        await pilot.pause()
 
     app = DcsApp(workdir=tmp_path, timestamps=False)
     assert snap_compare(app, terminal_size=(80, 24), run_before=run_before)
