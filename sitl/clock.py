@@ -10,6 +10,7 @@ that keep their own timers must scale them too; the vehicle publishes its clock 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 #: Most physics steps per wall-clock second in free-running mode; above it steps get longer.
 MAX_WALL_STEP_RATE = 1000.0
@@ -66,26 +67,32 @@ class Pacer:
     Free-running (``lockstep=False``): when the loop falls more than :data:`MAX_LAG` wall
     seconds behind (a loaded host), the clock slips (simulation time runs slower than
     requested); ``slips`` counts it. Lockstep never slips: simulation time stays exactly
-    ``speedup`` times wall time on average.
+    ``speedup`` times wall time on average. ``clock`` is the wall clock (seconds).
     """
 
-    def __init__(self, speedup: float, lockstep: bool = False):
+    def __init__(
+        self,
+        speedup: float,
+        lockstep: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         if not speedup > 0:
             raise ValueError(f"speedup must be positive, got {speedup}")
         self.speedup = float(speedup)
         self.lockstep = lockstep
         self.slips = 0
-        self._wall0 = time.monotonic()
+        self._clock = clock
+        self._wall0 = clock()
         self._sim0 = 0.0
         self._last_step = -float("inf")
 
     def anchor(self, sim_now: float) -> None:
         """Declare that simulation time ``sim_now`` is now."""
-        self._wall0 = time.monotonic()
+        self._wall0 = self._clock()
         self._sim0 = sim_now
 
     def deadline(self, sim_t: float) -> float:
-        """Wall (``time.monotonic``) time at which simulation time ``sim_t`` is due."""
+        """Wall (``clock``) time at which simulation time ``sim_t`` is due."""
         return self._wall0 + (sim_t - self._sim0) / self.speedup
 
     def next_step(self, sim_t: float, dt: float) -> float:
@@ -94,13 +101,13 @@ class Pacer:
 
     def step_started(self) -> None:
         """Record that a step is starting now."""
-        self._last_step = time.monotonic()
+        self._last_step = self._clock()
 
     def check_lag(self, sim_now: float) -> None:
         """Slip the clock if the loop is too far behind (free-running mode only)."""
         if self.lockstep:
             return
-        if time.monotonic() - self.deadline(sim_now) > MAX_LAG:
+        if self._clock() - self.deadline(sim_now) > MAX_LAG:
             self.slips += 1
             self.anchor(sim_now)
 

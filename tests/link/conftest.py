@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from dcs_gcs.link.connection import ConnectionUrl, mavlink, mavlink2_connection
-from sitl.launcher import SitlProcess, free_udp_port
+from sitl.launcher import SitlProcess
+from tests.ports import free_udp_port
 
 HERE = Path(__file__).parent
 

@@ -25,6 +25,7 @@ from dcs_gcs.link.connection import (
     parse_target,
 )
 from tests.sitl.helpers import FAR_FUTURE, Gcs, forged, signing_now
+from tests.timing import LATE
 
 KEY = bytes(range(32))
 
@@ -191,7 +192,7 @@ def test_waits_for_the_target_vehicle(scripted_peer):
     t0 = time.monotonic()
     with pytest.raises(NoHeartbeat, match="system 1 component 1"):
         connect(peer.url, timeout=0.4)  # nobody answers as 1:1
-    assert 0.4 <= time.monotonic() - t0 < 1.0
+    assert 0.4 <= time.monotonic() - t0 < 0.4 + LATE
 
 
 def test_open_failures_are_connection_failed():

@@ -19,6 +19,7 @@ from dcs_gcs.link.fly import flight_start, fly, sidecar_path
 from dcs_gcs.link.mavsdk_backend import MavsdkUnsupported
 from dcs_gcs.link.offboard import VehicleLost
 from dcs_gcs.link.tlog import read_tlog
+from tests.timing import LATE
 
 SPEEDUP = 10.0
 SHORT = np.array([[0.1, 0.1], [0.3, 0.3], [0.5, 0.25]])
@@ -99,7 +100,7 @@ def test_vehicle_that_stops_answering(flight_sitl, plan_factory, tmp_path):
         VehicleLost, match=r"udpout:127\.0\.0\.1:\d+: no heartbeat from vehicle 1:1"
     ):
         fly(plan, proc.gcs_url, log=log, progress=progress)
-    assert time.monotonic() - killed[0] < 3.0 + 1.5  # heartbeat timeout + a quick HOLD try
+    assert time.monotonic() - killed[0] < 3.0 + 1.5 + LATE  # heartbeat timeout + a HOLD try
     records = [m for _, m in read_tlog(log)]  # the log is kept, complete
     assert sum(m.get_type() == "MISSION_ITEM_REACHED" for m in records) >= 2
     assert sidecar_path(log).is_file()

@@ -24,6 +24,7 @@ from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.mission.items import COMPARED_FIELDS, MissionItem, first_difference
 from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
+from tests.timing import LATE
 
 SPEEDUP = 10.0
 
@@ -140,7 +141,7 @@ def test_vehicle_faults_end_in_named_errors(faulty_vehicle, plan_factory, fault,
         t0 = time.monotonic()
         with pytest.raises(error) as err:
             link.upload(items)
-        assert time.monotonic() - t0 < 3.0
+        assert time.monotonic() - t0 < 1.0 + LATE  # answered at once, not a timeout
     if result is not None:
         assert err.value.result == result
     if error is MissingRequests:
@@ -154,7 +155,7 @@ def test_silent_vehicle_is_an_ack_timeout(faulty_vehicle, plan_factory):
         t0 = time.monotonic()
         with pytest.raises(AckTimeout, match="TIMEOUT"):
             link.upload(items, attempts=3)
-        assert time.monotonic() - t0 < 9.5
+        assert time.monotonic() - t0 < 9.0 + LATE
 
 
 def test_what_mavsdk_cannot_do():
@@ -168,7 +169,7 @@ def test_what_mavsdk_cannot_do():
         t0 = time.monotonic()
         with pytest.raises(NoHeartbeat, match="no autopilot"):
             MavsdkLink(url, timeout=0.3)
-        assert time.monotonic() - t0 < 2.0
+        assert time.monotonic() - t0 < 0.3 + LATE
 
 
 def test_mission_progress_and_arming(sitl, plan_factory):

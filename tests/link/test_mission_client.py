@@ -25,6 +25,7 @@ from dcs_gcs.link.mission_client import (
 )
 from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.mission.items import MissionItem
+from tests.timing import LATE, wait_until
 
 
 def hundred_items(plan_factory, autopilot="px4"):
@@ -153,9 +154,9 @@ def test_silent_vehicle_times_out_within_bounds(scripted_peer, operation, awaite
         with pytest.raises(AckTimeout) as err:
             call()
         elapsed = time.monotonic() - t0
-    assert (retries + 1) * timeout <= elapsed < (retries + 1) * timeout + 0.5
+    assert (retries + 1) * timeout <= elapsed < (retries + 1) * timeout + LATE
     assert err.value.retries == retries
-    time.sleep(0.1)
+    wait_until(lambda: len(peer.of_type(awaited)) >= retries + 1, what=f"{awaited} x{retries + 1}")
     assert len(peer.of_type(awaited)) == retries + 1
     cancels = [m for m in peer.of_type("MISSION_ACK") if m.type == 15]
     assert len(cancels) == (0 if operation == "clear" else 1)
@@ -266,7 +267,7 @@ def test_stalled_item_exchange_is_max_retry_exceeded(scripted_peer):
             MissionClient(conn, timeout=0.1, retries=2).upload(_items(3))
         elapsed = time.monotonic() - t0
         bound = 3 * max(0.1, conn.round_trip.rto)  # (retries + 1) waits of the spec or the RTO
-    assert bound <= elapsed < bound + 0.5
+    assert bound <= elapsed < bound + LATE
     assert err.value.state == "SendingItems" and err.value.retries >= 2
     deadline = time.monotonic() + 2.0
     while len(peer.of_type("MISSION_ITEM_INT")) < 1 + err.value.retries:

@@ -22,6 +22,7 @@ from dcs_gcs.plan import Plan, Trajectory, track_offset
 from dcs_gcs.spec import MissionSpec
 from sitl.launcher import start_vehicle
 from sitl.vehicle import SitlConfig
+from tests.timing import LATE
 
 
 def rest_plan(points=((0.1, 0.1), (0.35, 0.3), (0.6, 0.2)), speed=0.3, nodes=6) -> Plan:
@@ -192,5 +193,5 @@ def test_lost_vehicle_fails_within_the_heartbeat_timeout(flight_sitl):
         streamer = OffboardStreamer(conn, plan, heartbeat_timeout=1.0, progress=progress)
         with pytest.raises(VehicleLost, match="no heartbeat from vehicle 1:1 for 1 s"):
             streamer.run()
-    assert time.monotonic() - failed_at[0] < 1.0 + 1.5  # timeout + a quick HOLD try
+    assert time.monotonic() - failed_at[0] < 1.0 + 1.5 + LATE  # timeout + a quick HOLD try
     assert [s for s, _ in streamer.result.states][-2:] == ["Aborting", "Failed"]

@@ -25,6 +25,7 @@ from dcs_gcs.mission.items import MissionItem
 from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
 from tests.sitl.helpers import FAR_FUTURE, forged, signing_now
+from tests.timing import LATE
 
 SPEEDUP = 10.0  # protocol timeouts on the SITL's clock (link_clock="sim"): 10x faster than spec
 TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
@@ -242,7 +243,7 @@ READ_FAULTS = {
     "read-request0-error-ack": (MissionRejected, "Downloading", TIMEOUT),
     "read-request1-error-ack": (MissionRejected, "Downloading", TIMEOUT),
 }
-SLACK = 0.5  # seconds of scheduling slack on a loaded machine
+SLACK = LATE  # seconds of scheduling slack on a loaded machine
 
 
 def seconds(bound, conn: MavConnection) -> float:

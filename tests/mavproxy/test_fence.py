@@ -12,7 +12,7 @@ from dcs_gcs.link.mission_client import MissionClient, compare_missions
 from dcs_gcs.mission import write_fence_wpl
 from dcs_gcs.mission.fence import prepare_mission
 from dcs_gcs.plan import Plan
-from sitl.launcher import free_udp_port
+from tests.ports import free_udp_port
 
 FENCE = 1  # MAV_MISSION_TYPE_FENCE
 LOAD = "module load dcs_gcs.mavproxy"

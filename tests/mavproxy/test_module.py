@@ -24,7 +24,7 @@ from dcs_gcs.link.connection import MavConnection
 from dcs_gcs.link.mission_client import MissionClient, compare_missions
 from dcs_gcs.mission import plan_to_mission
 from dcs_gcs.plan import Plan
-from sitl.launcher import free_udp_port
+from tests.ports import free_udp_port
 
 #: dcs-sitl at 10x, able to hold the plan's speeds (up to 10 m/s through the water).
 FAST_VEHICLE = ("--speedup", "10", "--param", "SIM_MAX_SPD=10")

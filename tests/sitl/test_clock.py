@@ -1,7 +1,5 @@
 """Simulation clock: exact fixed steps, step length bounds, pacing and slips."""
 
-import time
-
 import pytest
 
 from sitl.clock import CATCH_UP, MAX_WALL_STEP_RATE, Pacer, SimClock, physics_step
@@ -24,18 +22,30 @@ def test_physics_step_grows_only_when_free_running():
         physics_step(0, 1, False)
 
 
+class _Wall:
+    """A wall clock the test moves by hand (no sleeps, nothing for the scheduler to decide)."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
 def test_pacer_maps_sim_time_to_wall_time_and_slips_when_late():
-    pacer = Pacer(speedup=10)
+    wall = _Wall()
+    pacer = Pacer(speedup=10, clock=wall)
     pacer.anchor(5.0)
-    start = time.monotonic()
-    assert pacer.deadline(6.0) == pytest.approx(start + 0.1, abs=0.01)
-    time.sleep(0.35)  # 3.5 s of simulation late at 10x
+    assert pacer.deadline(6.0) == pytest.approx(100.1)
+    wall.t += 0.15  # 1.5 s of simulation late at 10x: within MAX_LAG, no slip
     pacer.check_lag(5.0)
-    assert pacer.slips == 1
-    assert pacer.deadline(5.0) == pytest.approx(time.monotonic(), abs=0.01)
-    lock = Pacer(speedup=10, lockstep=True)
+    assert pacer.slips == 0
+    wall.t += 0.2  # 3.5 s late
+    pacer.check_lag(5.0)
+    assert pacer.slips == 1 and pacer.deadline(5.0) == pytest.approx(wall.t)
+    lock = Pacer(speedup=10, lockstep=True, clock=wall)
     lock.anchor(0.0)
-    time.sleep(0.3)
+    wall.t += 0.3
     lock.check_lag(0.0)
     assert lock.slips == 0
     with pytest.raises(ValueError):
@@ -43,10 +53,10 @@ def test_pacer_maps_sim_time_to_wall_time_and_slips_when_late():
 
 
 def test_a_late_loop_catches_up_at_a_bounded_rate():
-    pacer = Pacer(speedup=10)
+    wall = _Wall()
+    pacer = Pacer(speedup=10, clock=wall)
     pacer.anchor(0.0)
-    time.sleep(0.1)  # 1 s of simulation behind
+    wall.t += 0.1  # 1 s of simulation behind
     pacer.step_started()
-    now = time.monotonic()
     # the next 0.1 s step is overdue, but may run only 0.1 / (CATCH_UP * 10) s after the last
-    assert pacer.next_step(0.1, 0.1) == pytest.approx(now + 0.01 / CATCH_UP, abs=0.001)
+    assert pacer.next_step(0.1, 0.1) == pytest.approx(wall.t + 0.01 / CATCH_UP)

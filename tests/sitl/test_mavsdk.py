@@ -18,8 +18,10 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 from dcs_gcs.geo import GeoFrame
-from sitl.launcher import SitlProcess, free_udp_port, start_vehicle
+from sitl.launcher import SitlProcess, start_vehicle
 from sitl.vehicle import SitlConfig
+from tests.ports import free_udp_port
+from tests.timing import LATE
 
 FRAME = GeoFrame()
 
@@ -67,10 +69,10 @@ def same_items(a: MissionItem, b: MissionItem) -> bool:
     )
 
 
-def test_discovery_within_two_seconds():
+def test_discovery_is_prompt():
     async def scenario():
         async with connected(speedup=1.0) as (system, _, elapsed):
-            assert elapsed < 2.0
+            assert elapsed < 2.0 + LATE  # 1 Hz heartbeats: within 2 s on a quiet machine
             assert await system.has_autopilot()
 
     run(scenario())

@@ -10,7 +10,8 @@ from dcs_gcs.link.commands import is_armed
 from dcs_gcs.link.connection import mavlink
 from dcs_gcs.tui.screens.confirm import ConfirmScreen
 from dcs_gcs.tui.screens.pick import FilePicker
-from sitl.launcher import SitlProcess, free_udp_port
+from sitl.launcher import SitlProcess
+from tests.ports import free_udp_port
 
 
 def test_a_vehicle_that_never_answers(tui):
