@@ -283,3 +283,34 @@ def test_the_exact_spectrum_of_a_lazy_flow_is_refused_the_randomised_one_is_not(
         spectrum(lazy, exact=True)
     lazy_s, eager_s = spectrum(lazy).singular_values_, spectrum(s).singular_values_
     np.testing.assert_allclose(lazy_s, eager_s, rtol=0, atol=1e-12 * eager_s[0])
+
+
+def test_the_sizing_design_of_a_huge_domain_is_bounded():
+    """A crossing of a domain 10^6 times the gyre's at half v_max, every SAMPLE_DT: sampled
+    more coarsely, at most MAX_DESIGN_SAMPLES points (was 5e8 samples, a 76 GiB allocation,
+    found by the fuzz target), still from start to goal over the crossing's time."""
+    from dcs_gcs.analysis import MAX_DESIGN_SAMPLES, straight_design
+
+    spec = MissionSpec()
+    spec.trajectory.start, spec.trajectory.goal = [0.0, 0.0], [2e6, 1e6]
+    spec.trajectory.v_max = 0.7
+    t, x, y = straight_design(spec)
+    assert t.size == MAX_DESIGN_SAMPLES
+    assert (x[0], y[0], x[-1], y[-1]) == (0.0, 0.0, 2e6, 1e6)
+    assert t[-1] - t[0] == pytest.approx(np.hypot(2e6, 1e6) / (0.5 * spec.trajectory.v_max))
+
+
+def test_a_flow_that_does_not_change_in_time_is_refused():
+    """A steady or zero flow has nothing to sense: its error figures would be 0 / 0."""
+    from dcs_gcs.analysis import spectrum
+    from dcs_gcs.flow import GriddedFlow
+
+    x, y, t = np.linspace(0, 2, 6), np.linspace(0, 1, 4), np.arange(5.0)
+    steady = np.broadcast_to(np.sin(x)[None, None, :] + y[None, :, None], (5, 4, 6))
+    for u, message in ((steady, "does not change in time"), (0 * steady, "zero everywhere")):
+        snaps = sample(GriddedFlow(x, y, t, u, u, source="steady.npz"))
+        for fit in (fit_pod, spectrum):
+            with pytest.raises(FlowDataError, match=message):
+                fit(snaps)
+    changing = steady * (1 + 1e-6 * t)[:, None, None]  # a fluctuation of 1e-6: kept
+    assert fit_pod(sample(GriddedFlow(x, y, t, changing, changing))).total_energy_ > 0

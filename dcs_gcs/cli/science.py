@@ -165,10 +165,13 @@ def certificate_line(sel: Any) -> str:
             f"certificate: none ({sel.m} locations give {2 * sel.m} rows for {sel.modes} modes: "
             "the relaxation needs 2m >= r)"
         )
-    return (
+    line = (
         f"certificate: log det {c.logdet:.4g}, bound {c.bound:.4g} (convex relaxation), "
         f"gap {c.gap:.3g} nats: D-efficiency >= {c.efficiency:.3g}"
     )
+    if c.status != "optimal":  # e.g. optimal_inaccurate: the bound is the solver's best
+        line += f" (solver status {c.status}: the bound may be off)"
+    return line
 
 
 def cmd_waypoints(args: argparse.Namespace) -> int:
@@ -191,9 +194,11 @@ def cmd_waypoints(args: argparse.Namespace) -> int:
         report(bar, 2, 3, "POD")
         try:
             pod = fit_pod(snaps, args.modes or 2 * args.m)
-        except DcsError as exc:
-            raise DcsError(f"{flow.source}: {exc}") from None
-        sel = selector.fit(snaps, pod=pod, progress=bar).selection_
+            sel = selector.fit(snaps, pod=pod, progress=bar).selection_
+        except DcsError as exc:  # too few locations or modes in this flow: name it
+            named = DcsError(f"{flow.source}: {exc}")
+            named.exit_code = exc.exit_code
+            raise named from None
     if args.figure:
         from dcs_gcs.viz.axes import Units
         from dcs_gcs.viz.flow import plot_selection

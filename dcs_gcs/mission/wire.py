@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from dcs_gcs.errors import shown
 from dcs_gcs.mission.items import GLOBAL_FRAMES, MissionItem
 
 #: Frames whose MISSION_ITEM_INT x/y are not scaled (global: deg * 1e7; mission: raw params).
@@ -50,12 +51,12 @@ def wire_problem(item: MissionItem) -> tuple[str, str] | None:
     float32 params and z (NaN allowed, "unset", except for a position's altitude), lat/lon
     within range for global frames, x/y that fit the message's int32 otherwise."""
     if item.frame not in FRAMES:
-        return "frame", f"{item.frame} is not a MAV_FRAME (0 to {max(FRAMES)})"
+        return "frame", f"{shown(item.frame)} is not a MAV_FRAME (0 to {max(FRAMES)})"
     if not 0 <= item.command <= 65535:
-        return "command", f"{item.command} is not a MAV_CMD (0 to 65535)"
+        return "command", f"{shown(item.command)} is not a MAV_CMD (0 to 65535)"
     for name in ("current", "autocontinue"):
         if getattr(item, name) not in (0, 1):
-            return name, f"expected 0 or 1, got {getattr(item, name)}"
+            return name, f"expected 0 or 1, got {shown(getattr(item, name))}"
     for name in ("param1", "param2", "param3", "param4", "z"):
         value = float(getattr(item, name))
         if math.isnan(value):

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -93,13 +94,15 @@ def relaxation_bound(problem: SensingProblem) -> tuple[float, str, np.ndarray | 
     M = cp.reshape(flat.T @ z, (r, r), order="C")
     M = (M + M.T) / 2
     prob = cp.Problem(cp.Maximize(cp.log_det(M)), [z >= 0, z <= 1, cp.sum(z) == m])
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.SolverError:
+    with warnings.catch_warnings():  # "Solution may be inaccurate": said by the status
+        warnings.simplefilter("ignore", UserWarning)
         try:
-            prob.solve(solver=cp.SCS, eps=1e-6)
+            prob.solve(solver=cp.CLARABEL)
         except cp.SolverError:
-            return float("-inf"), "solver failed", None
+            try:
+                prob.solve(solver=cp.SCS, eps=1e-6)
+            except cp.SolverError:
+                return float("-inf"), "solver failed", None
     if prob.value is None or not np.isfinite(prob.value) or z.value is None:
         return float("-inf"), str(prob.status), None
     zz = np.zeros(problem.n)

@@ -21,7 +21,8 @@ variable, ``dim`` a dimension):
 - ``["scale", name, factor]``;
 - ``.npz`` only: ``["header", name, fields]`` (the member's ``.npy`` header declares other
   ``shape``, ``descr`` or ``fortran_order`` than its data: a huge shape, a pickle, another
-  byte order), ``["twice", name]`` (the member written twice in the zip);
+  byte order), ``["twice", name]`` (the member written twice in the zip), ``["crop",
+  [nt, ny, nx]]`` (axes and velocities cut together: a tiny but consistent grid);
 - NetCDF only: ``["attr", name, attribute, value]`` (``None`` deletes; ``name`` ``""`` is the
   file's own attributes), ``["isel", dim, kind]`` (``empty``, ``one``, ``two``, ``head``:
   the dimension cut to 0, 1, 2 or half its length), ``["flip", dim]`` (data and coordinate
@@ -58,6 +59,8 @@ DTYPES = [
 NC_DTYPES = ["float32", "int8", "int16", "int32", "int64", "uint8", "S1", "str", "float64"]
 SHAPES = ["T", "ravel", "scalar", "empty", "newaxis", "first", "two", "droplast", "tile"]
 ORDERS = ["reverse", "swap", "repeat"]
+#: Grids ``(nt, ny, nx)`` a ``.npz`` is cropped to: degenerate but consistent flows.
+CROPS = [[3, 2, 2], [3, 1, 3], [2, 3, 3], [3, 2, 3], [201, 2, 2], [4, 2, 20], [3, 10, 2]]
 FACTORS = [-1.0, 0.0, 1e-300, 1e300, 1e6, 1e-6, 1e308, 1e-12, 1e12]
 #: What an ``.npy`` header may be made to declare.
 HEADERS: list[dict[str, Any]] = [
@@ -108,7 +111,7 @@ def random_array_ops(
         kinds += ["attr"] * 6 + ["isel", "flip", "transpose", "squeeze", "expand", "rename_dim"]
         kinds += ["grow"]
     else:
-        kinds += ["header", "header", "twice"]
+        kinds += ["header", "header", "twice", "crop", "crop"]
     for _ in range(count):
         kind = rng.choice(kinds)
         name = rng.choice(names)
@@ -137,6 +140,8 @@ def random_array_ops(
             ops.append(["header", name, rng.choice(HEADERS)])
         elif kind == "twice":
             ops.append(["twice", name])
+        elif kind == "crop":
+            ops.append(["crop", rng.choice(CROPS)])
         elif kind == "attr":
             attribute = rng.choice(sorted(ATTRIBUTES))
             target = rng.choice([*names, ""]) if rng.random() < 0.9 else ""
@@ -166,6 +171,8 @@ def change_array(a: np.ndarray, op: list[Any]) -> np.ndarray:
     """``a`` after one of the operations on values, shapes and order (a new array)."""
     kind = op[0]
     a = np.array(a)
+    if kind in ("set", "fill", "slab", "scale") and a.dtype.kind not in "biuf":
+        return a  # values of a number into strings, dates or objects: not this operation
     with np.errstate(all="ignore"):
         if kind == "set" and a.size:
             flat = a.astype(float).ravel() if a.dtype.kind in "iub" else a.ravel().copy()
@@ -236,6 +243,14 @@ def apply_arrays(arrays: dict[str, np.ndarray], ops: list[list[Any]]):
     twice: list[str] = []
     for op in ops:
         kind, name = op[0], op[1]
+        if kind == "crop":  # every array of the grid cut to (nt, ny, nx) together
+            nt, ny, nx = op[1]
+            cuts = {"t": (slice(nt),), "y": (slice(ny),), "x": (slice(nx),)}
+            cuts.update(u=(slice(nt), slice(ny), slice(nx)), v=(slice(nt), slice(ny), slice(nx)))
+            for key, cut in cuts.items():
+                if key in arrays and arrays[key].ndim == len(cut):
+                    arrays[key] = arrays[key][cut]
+            continue
         if kind == "extra":
             arrays[name] = np.array(_value(op[2]))
         elif name not in arrays:

@@ -205,3 +205,26 @@ def test_a_lazy_reference_fits_the_same_model_a_block_at_a_time():
     for name in ("error", "floor", "predicted"):
         assert getattr(reps[1], name) == pytest.approx(getattr(reps[0], name), rel=1e-7), name
     np.testing.assert_allclose(reps[1].error_map, reps[0].error_map, rtol=1e-6, atol=1e-12)
+
+
+def test_a_period_far_beyond_the_record_gives_a_model_not_a_singular_matrix(tmp_path):
+    """A period 10^6 times the record (harmonics a path cannot tell from the mean: the
+    sizing's covariance is singular, to rounding) gives a reference, not a LinAlgError
+    (found by the fuzz target: a .npz whose period was scaled by 10^6, then planned)."""
+    from dcs_gcs.analysis import Reference
+    from dcs_gcs.flow import load_flow, save_npz
+    from dcs_gcs.flow.defaults import fit_to_flow
+    from dcs_gcs.spec import MissionSpec
+
+    path = tmp_path / "gyre.npz"
+    save_npz(path, DoubleGyre(nx=20, ny=10, dt=0.1))
+    arrays = dict(np.load(path))
+    np.savez(path, **{**arrays, "period": arrays["period"] * 1e6})
+    spec = MissionSpec()
+    spec.flow.source = str(path)
+    spec.planner.m = 2
+    flow = load_flow(path)
+    fit_to_flow(spec, flow)
+    reference = Reference.build(spec, flow)
+    assert reference.flow.period == pytest.approx(1e7)
+    assert np.isfinite(reference.sigma) and reference.sigma > 0
