@@ -141,8 +141,8 @@ def select_optimal(
             start = rng.choice(allowed, size=m, replace=False)
         else:  # the incumbent with half its locations moved: a nearby basin
             start = best.copy()
-            out = rng.choice(m, size=max(1, m // 2), replace=False)
-            pool = np.setdiff1d(allowed, best)
+            pool = np.setdiff1d(allowed, best)  # fewer than m // 2 when m nears the allowed
+            out = rng.choice(m, size=min(max(1, m // 2), pool.size), replace=False)
             start[out] = rng.choice(pool, size=out.size, replace=False)
         local = exchange(problem, start, work=work)
         err = float(problem.search_errors(local[None])[0])

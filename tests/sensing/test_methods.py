@@ -130,6 +130,20 @@ def test_restarts_improve_the_local_optimum_and_repeat(multi):
     assert few.size < errs.size
 
 
+@pytest.mark.parametrize("m", [4, 5])
+def test_restarts_on_a_grid_barely_larger_than_m(m):
+    """Six locations for five waypoints: a restart moves what it can (one location, not
+    m // 2 of them; the fuzz target's 2 x 3 grid raised ValueError in numpy's choice)."""
+    from dcs_gcs.flow import GriddedFlow, sample
+
+    rng = np.random.default_rng(0)
+    u, v = rng.standard_normal((2, 8, 2, 3))
+    snaps = sample(GriddedFlow(np.arange(3.0), np.arange(2.0), np.arange(8.0), u, v))
+    problem = SensingProblem(snaps, m, pod=POD(6).fit(snaps.matrix()), noise=0.01)
+    best, errors = select_optimal(problem)
+    assert len(set(best.tolist())) == m and errors.size >= 1
+
+
 def test_qr_is_guarded_by_the_greedy_set(multi):
     snaps, pod = multi
     for m in (2, 3, 4):
