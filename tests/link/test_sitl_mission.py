@@ -27,7 +27,7 @@ from sitl.vehicle import SitlConfig
 from tests.sitl.helpers import FAR_FUTURE, forged, signing_now
 from tests.timing import LATE
 
-SPEEDUP = 10.0  # protocol timeouts on the SITL's clock (link_clock="sim"): 10x faster than spec
+SPEEDUP = 10.0  # the vehicle thread's protocol timeouts run on its clock: 10x faster than spec
 TIMEOUT, ITEM_TIMEOUT, RETRIES = 1.5 / SPEEDUP, 0.25 / SPEEDUP, 5
 KEY = "a5" * 32
 
@@ -39,13 +39,18 @@ def listen(signing_key: str | None = None, port: int = 0) -> MavConnection:
 
 class Sitl:
     """A SITL child process sending to a ground-station link; ``connect()`` opens another
-    link on the same port after the first was closed."""
+    link on the same port after the first was closed.
+
+    Its mission protocol keeps the wall clock (the default): at 10x its re-request waits would
+    be 10x shorter than the spec's, shorter than a busy machine's scheduling delays, and the
+    upload would end in MaxRetryExceeded for want of CPU, not of a working protocol.
+    """
 
     def __init__(self, *args: str, signing_key: str | None = None, gcs_key: str | None = None):
         self.first = listen(gcs_key)
         self.port = self.first.local_port
         argv = ["--connect", f"udpout:127.0.0.1:{self.port}", "--speedup", str(SPEEDUP)]
-        argv += ["--link-clock", "sim", *args]
+        argv += list(args)
         if signing_key:
             argv += ["--signing-key", signing_key]
         self.process = SitlProcess(argv).start()

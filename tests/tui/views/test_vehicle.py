@@ -139,10 +139,14 @@ def test_offboard_stream_then_return_to_launch(tui, tmp_path):
             await tui.until(pilot, lambda: "offboard stream done" in tui.log_text(app), 40)
             result = view.stream_result
             assert result.setpoints > 20 and result.aborted is None
-            track = view.recorder.track()
-            # it followed the stream from the start to near the goal (within 8 m) and holds
-            assert abs(track.x[-1] - goal[0]) < 0.08 and abs(track.y[-1] - goal[1]) < 0.08
             await tui.until(pilot, lambda: view.monitor.status().mode == "LOITER", what="HOLD")
+
+            def at_goal() -> bool:  # within 8 m (a vehicle held back by a busy machine lags)
+                track = view.recorder.track()
+                return abs(track.x[-1] - goal[0]) < 0.08 and abs(track.y[-1] - goal[1]) < 0.08
+
+            # it followed the stream from the start to the goal, and holds there
+            await tui.until(pilot, at_goal, timeout=30, what="the vehicle at the goal")
             await pilot.press("r")
             assert "resume continues a mission" in tui.log_text(app)
             await pilot.press("R")
