@@ -103,6 +103,9 @@ LIMITS = {
 #: The fastest and the most accelerating vehicle a spec may describe (m/s, m/s^2), in
 #: metres and seconds through the geo frame's scales.
 MAX_VEHICLE = {"v_max": 1000.0, "a_max": 1000.0}
+#: The slowest and the least accelerating (m/s, m/s^2): below, times overflow or divide by
+#: zero (a v_max of 5e-324 did), and no vehicle is that slow.
+MIN_VEHICLE = {"v_max": 1e-3, "a_max": 1e-6}
 #: ``planner.c2``: the search alone supplies orderings with ``c2 = 0``.
 C2_RULE = f"an integer from 1 to {LIMITS['c2']} (or 0 with ordering = 'search')"
 #: Smallest ``mission.spacing`` (m): closer path items lie within a GNSS fix's noise.
@@ -459,6 +462,11 @@ class MissionSpec:
                 raise SpecError(
                     f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
                     f"geo frame's scales, more than any vehicle's {MAX_VEHICLE[key]:g} {unit}"
+                )
+            if value is not None and value * scale < MIN_VEHICLE[key]:
+                raise SpecError(
+                    f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
+                    f"geo frame's scales, less than any vehicle's {MIN_VEHICLE[key]:g} {unit}"
                 )
         m, nodes = self.planner.m, self.trajectory.nodes
         if (m + 1) * nodes > LIMITS["nlp_nodes"]:

@@ -52,6 +52,8 @@ def test_partial_file_keeps_defaults(tmp_path):
         ("[trajectory]\nv_max = -1\n", "trajectory.v_max must be a number > 0"),
         ("[trajectory]\nweights = [0, 0, 0]\n", "trajectory.weights"),
         ("[trajectory]\na_max = 0\n", "trajectory.a_max must be a number > 0, got 0.0"),
+        ("[trajectory]\nv_max = 5e-324\n", "trajectory.v_max = 4.94066e-324 is 4.94e-323 m/s"),
+        ("[trajectory]\na_max = 1e-9\n", "less than any vehicle's 1e-06 m/s^2"),
         ("[trajectory]\na_max = -2.0\n", "trajectory.a_max must be a number > 0"),
         ("[trajectory]\na_max = inf\n", "trajectory.a_max: expected a finite number"),
         ("[trajectory]\na_max = 'fast'\n", "trajectory.a_max: expected a number"),

@@ -39,7 +39,10 @@ e.g. 250 ms against a 400 ms round trip), and answering would only echo (counted
 ``crossed``). A vehicle that keeps re-requesting served items without ever asking for a
 new one (more than 2 x (retries + 1) times) is a stalled exchange. Stale items (a seq not
 requested) and a stale ACCEPTED ack before any request (from an earlier transfer) are
-ignored. A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by
+ignored, and so are the echoes of an upload's final ACK: each extra copy of the last item
+sent may be acked again after the upload ended (an error ACK arriving in the next transfer
+on the link would otherwise reject it); at most that many ACKs of that result, within a few
+round trips. A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by
 the vehicle) is started again up to ``attempts`` times in all; silence from the start is
 reported at once. When the final MISSION_ACK of an upload never comes (waited for as for
 an item, since the download settles it), the mission is downloaded and compared: if the
@@ -67,6 +70,7 @@ import contextlib
 import enum
 import math
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -372,6 +376,7 @@ class _Upload(_Machine):
         self.last_legacy = False
         self.stalled = 0  # repeated requests since the last new one
         self.sent_at: dict[int, float] = {}  # monotonic time each item was last sent
+        self.final_copies = 0  # of the last item: each may be acked by the vehicle
         self.result.items = items
         serve = {"MISSION_REQUEST_INT": self.on_request, "MISSION_REQUEST": self.on_request}
         acks = {"MISSION_ACK": self.on_ack}
@@ -405,6 +410,7 @@ class _Upload(_Machine):
         self.last_sent = seq
         self.last_legacy = legacy
         self.sent_at[seq] = time.monotonic()
+        self.final_copies += seq == len(self.items) - 1
 
     def crossed(self, seq: int) -> bool:
         """Whether a repeated request for ``seq`` left the vehicle before our item could
@@ -708,6 +714,19 @@ class MissionClient:
         """Make item ``seq`` the current one (MISSION_SET_CURRENT, confirmed by MISSION_CURRENT)."""
         return self._run(_SetCurrent(self, seq, None))
 
+    def _expect_echoes(self, machine: _Upload, result: str) -> None:
+        """After ``machine`` ended on its final ACK (``result``): expect an ACK for each
+        extra copy of the last item, within 4 RTOs (at least the spec's wait)."""
+        extra = machine.final_copies - 1
+        rto = machine.rtt.rto
+        patience = 4 * max(self.timeout, 0.0 if math.isnan(rto) else rto)
+        code = getattr(mavlink, result, None)
+        if extra <= 0 or code is None:
+            _ECHOES.pop(self.conn, None)
+            return
+        until = time.monotonic() + patience
+        _ECHOES[self.conn] = _Echoes(extra, machine.mission_type, code, until)
+
     def _transfer(self, make: Callable[[], _Machine]) -> TransferResult:
         """Run a transfer, starting it again after transient failures (see ``attempts``)."""
         t0 = time.perf_counter()
@@ -742,6 +761,10 @@ class MissionClient:
                         continue
                     if not _addressed_to(msg, own):
                         continue
+                    echoes = _ECHOES.get(self.conn)
+                    if echoes is not None and echoes.take(msg):
+                        machine.result.reserved += 1  # an echo of the last final ACK
+                        continue
                     handler = machine.handlers.get(machine.state, {}).get(msg.get_type())
                     if handler is not None:
                         handler(msg)
@@ -749,10 +772,41 @@ class MissionClient:
                 if machine.cancellable and not isinstance(exc, MissionRejected):
                     with contextlib.suppress(LinkError, OSError):
                         machine.cancel()
+                final = MissionState.WAIT_FINAL_ACK.value
+                acked = isinstance(exc, MissionRejected) and exc.state == final
                 machine.enter(MissionState.FAILED)
+                if acked:
+                    self._expect_echoes(machine, exc.result)
                 raise
+        if isinstance(machine, _Upload):
+            self._expect_echoes(machine, "MAV_MISSION_ACCEPTED")
         machine.result.seconds = time.perf_counter() - machine.t0
         return machine.result
+
+
+@dataclass
+class _Echoes:
+    """Up to ``count`` repeats of a final MISSION_ACK (``mission_type``, ``result``) until
+    ``until`` (monotonic seconds): the vehicle's answers to the extra copies of the last item."""
+
+    count: int
+    mission_type: int
+    result: int
+    until: float
+
+    def take(self, msg: Any) -> bool:
+        """Whether ``msg`` is one of them (then one fewer is expected)."""
+        if self.count <= 0 or time.monotonic() > self.until or msg.get_type() != "MISSION_ACK":
+            return False
+        kind = getattr(msg, "mission_type", mavlink.MAV_MISSION_TYPE_MISSION)
+        if (kind, msg.type) != (self.mission_type, self.result):
+            return False
+        self.count -= 1
+        return True
+
+
+#: The echoes expected on each link (any client on it may receive them).
+_ECHOES: weakref.WeakKeyDictionary[MavConnection, _Echoes] = weakref.WeakKeyDictionary()
 
 
 def compare_missions(

@@ -75,6 +75,8 @@ def test_a_bad_number_is_one_line_exit_2(tmp_path_factory, text):
         assert err.count("\n") == 1 and err.startswith("dcs-gcs plan: error: argument --vmax: ")
     elif "more than any vehicle's" in err:  # a number, but no vehicle's speed (spec rule)
         assert code == 2 and err.count("\n") == 1 and float(text) * 10 > 1000
+    elif "less than any vehicle's" in err:
+        assert code == 2 and err.count("\n") == 1 and float(text) * 10 < 1e-3
     else:  # a valid v_max: the run goes on to the output directory, which cannot be made
         assert float(text) > 0 and "cannot create the output directory" in err
 

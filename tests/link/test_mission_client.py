@@ -310,3 +310,36 @@ def test_transient_failure_restarts_the_transfer(scripted_peer):
         result = MissionClient(conn, attempts=2).upload(_items(3), verify=False)
     assert result.upload.restarts == 1 and result.restarts == 1
     assert len(peer.of_type("MISSION_COUNT")) == 3
+
+
+def test_an_echo_of_the_final_error_ack_does_not_reject_the_next_download(scripted_peer):
+    """The race under load: the vehicle was slow to reject the last item, we sent it again, it
+    rejected both copies; the second MISSION_ACK arrives once our download has started."""
+
+    def script(peer, msg):
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            peer.copies = 0
+            peer.mav.mission_request_int_send(255, 190, 0, 0)
+        elif kind == "MISSION_ITEM_INT":
+            peer.copies += 1
+            if peer.copies == 2:  # answers the second copy, as if late for the first
+                peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_ERROR, 0)
+        elif kind == "MISSION_REQUEST_LIST" and not hasattr(peer, "listed"):
+            peer.listed = True
+            for _ in range(peer.copies - 1):  # the echoes: one per extra copy answered
+                peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_ERROR, 0)
+            peer.mav.mission_count_send(255, 190, 0, 0)
+        elif kind == "MISSION_REQUEST_LIST":  # a real rejection, later
+            peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_ERROR, 0)
+
+    peer = scripted_peer(script)
+    with connect(peer.url) as conn:
+        client = MissionClient(conn, timeout=0.2, item_timeout=0.05)
+        with pytest.raises(MissionRejected, match="MAV_MISSION_ERROR"):
+            client.upload(_items(1), verify=False)
+        assert len(peer.of_type("MISSION_ITEM_INT")) >= 2
+        other = MissionClient(conn, timeout=0.2)  # the link expects the echoes, any client
+        assert other.download().items == []  # an echo is taken as one, not as a rejection
+        with pytest.raises(MissionRejected):  # only as many as there were extra copies
+            client.download()
