@@ -211,8 +211,10 @@ class MissionInterrupted(LinkError):
 
 class _MissionWatch:
     """MISSION_CURRENT, MISSION_ITEM_REACHED, the mode and STATUSTEXT of the vehicle, from
-    the reader thread. ``left``: the mode a HEARTBEAT reported after the vehicle had been
-    seen in its mission mode since the start (None while it stays in it)."""
+    the reader thread. ``left``: the mode a HEARTBEAT reported after the start that is not the
+    mission mode, once the vehicle was seen in it, or that is neither it nor the mode before
+    the start (``mode_before``): a vehicle can leave its mission (a failsafe) between two
+    heartbeats, so that its mission mode is never seen (None while it stays in it)."""
 
     def __init__(self, conn: MavConnection, start_seq: int):
         self.conn = conn
@@ -224,6 +226,7 @@ class _MissionWatch:
         self.at_start: float | None = None  # vehicle seconds when the start item was reached
         self.stamp: float | None = None
         self.in_mission = False
+        self.mode_before: str | None = None
         self.left: str | None = None
         self.texts: collections.deque[str] = collections.deque(maxlen=5)
 
@@ -234,10 +237,11 @@ class _MissionWatch:
         if kind == "STATUSTEXT":
             self.texts.append(str(msg.text))
         elif kind == "HEARTBEAT" and self.started:
+            mode = mavutil.mode_string_v10(msg)
             if is_mode(msg, "mission"):
                 self.in_mission = True
-            elif self.in_mission and self.left is None:
-                self.left = mavutil.mode_string_v10(msg)
+            elif self.left is None and (self.in_mission or mode != self.mode_before):
+                self.left = mode
         if hasattr(msg, "time_boot_ms"):
             self.stamp = msg.time_boot_ms * 1e-3
         if kind == "MISSION_ITEM_REACHED" and self.started:
@@ -337,6 +341,8 @@ def _fly_mission(
         before_start()
         if arm and not is_armed(conn.last_heartbeat):
             control.arm()
+        if conn.last_heartbeat is not None:
+            watch.mode_before = mavutil.mode_string_v10(conn.last_heartbeat)
         watch.started = True
         control.start_mission()
         started = clock.now()

@@ -145,3 +145,39 @@ def test_bad_requests_are_refused(flight_sitl, plan_factory):
     proc = flight_sitl("--autopilot", "ardupilot")
     with pytest.raises(LinkError, match="for px4 but the vehicle is ArduPilot"):
         fly(plan, proc.gcs_url)
+
+
+def _px4_heartbeat(main_mode: int, sub_mode: int = 0):
+    from dcs_gcs.link.connection import mavlink
+
+    msg = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_SURFACE_BOAT,
+        mavlink.MAV_AUTOPILOT_PX4,
+        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+        (main_mode << 16) | (sub_mode << 24),
+        mavlink.MAV_STATE_ACTIVE,
+        3,
+    )
+    msg._header = mavlink.MAVLink_header(0, srcSystem=1, srcComponent=1)
+    return msg
+
+
+@pytest.mark.parametrize("seen_in_mission", [True, False])
+def test_a_failsafe_between_two_heartbeats_is_seen(seen_in_mission):
+    """PX4 modes: AUTO.LOITER (4, 3) before the start, AUTO.MISSION (4, 4), AUTO.RTL (4, 5).
+    A low battery can send the vehicle home before any heartbeat showed its mission mode."""
+    from types import SimpleNamespace
+
+    from dcs_gcs.link.fly import _MissionWatch
+
+    watch = _MissionWatch(SimpleNamespace(target=(1, 1)), start_seq=0)
+    loiter, rtl = _px4_heartbeat(4, 3), _px4_heartbeat(4, 5)
+    watch.mode_before = mavutil.mode_string_v10(loiter)
+    watch.started = True
+    watch(loiter)  # sent before the start, read after it: not a departure
+    assert watch.left is None
+    if seen_in_mission:
+        watch(_px4_heartbeat(4, 4))
+        assert watch.in_mission and watch.left is None
+    watch(rtl)
+    assert watch.left == mavutil.mode_string_v10(rtl) == "RTL"

@@ -86,6 +86,8 @@ def test_file_dialog(snap_compare, tmp_path):
         while listed != {"flows", "flow.npz"}:  # the tree lists the folder in a worker
             await pilot.pause(0.05)
             listed = {node.data.path.name for node in tree.root.children if node.data}
+        path = pilot.app.screen.query_one("#picker-path")
+        path.cursor_blink = False  # the cursor shown, whenever the picture is taken
         await pilot.pause()
 
     app = DcsApp(workdir=tmp_path, timestamps=False)
