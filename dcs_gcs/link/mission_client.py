@@ -39,11 +39,11 @@ e.g. 250 ms against a 400 ms round trip), and answering would only echo (counted
 ``crossed``). A vehicle that keeps re-requesting served items without ever asking for a
 new one (more than 2 x (retries + 1) times) is a stalled exchange. Stale items (a seq not
 requested) and a stale ACCEPTED ack before any request (from an earlier transfer) are
-ignored, and so are the echoes of an upload's final ACK: each extra copy of the last item
-sent may be acked again after the upload ended (an error ACK arriving in the next transfer
-on the link would otherwise reject it); at most that many ACKs of that result, within a few
-round trips. A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by
-the vehicle) is started again up to ``attempts`` times in all; silence from the start is
+ignored, and so are the echoes of an upload's final error ACK: each extra copy of the last
+item sent may be rejected again after the upload ended (arriving in the next transfer on the
+link, it would reject that one); at most that many ACKs of that result, within 4 RTOs.
+A transfer that fails after the vehicle had answered (lost mid-way, or cancelled by the
+vehicle) is started again up to ``attempts`` times in all; silence from the start is
 reported at once. When the final MISSION_ACK of an upload never comes (waited for as for
 an item, since the download settles it), the mission is downloaded and compared: if the
 vehicle holds it, the upload succeeded (``final_ack`` is False); else it is started again.
@@ -715,11 +715,13 @@ class MissionClient:
         return self._run(_SetCurrent(self, seq, None))
 
     def _expect_echoes(self, machine: _Upload, result: str) -> None:
-        """After ``machine`` ended on its final ACK (``result``): expect an ACK for each
-        extra copy of the last item, within 4 RTOs (at least the spec's wait)."""
+        """After ``machine`` was rejected by its final ACK (``result``): expect that ACK again
+        for each extra copy of the last item, within 4 RTOs (at least 1 s). (An ACCEPTED
+        echo needs no such care: no transfer takes one before it asked for anything, and
+        expecting it would hide a vehicle that accepts too early.)"""
         extra = machine.final_copies - 1
         rto = machine.rtt.rto
-        patience = 4 * max(self.timeout, 0.0 if math.isnan(rto) else rto)
+        patience = max(1.0, 4 * (0.0 if math.isnan(rto) else rto))
         code = getattr(mavlink, result, None)
         if extra <= 0 or code is None:
             _ECHOES.pop(self.conn, None)
@@ -778,8 +780,6 @@ class MissionClient:
                 if acked:
                     self._expect_echoes(machine, exc.result)
                 raise
-        if isinstance(machine, _Upload):
-            self._expect_echoes(machine, "MAV_MISSION_ACCEPTED")
         machine.result.seconds = time.perf_counter() - machine.t0
         return machine.result
 

@@ -343,3 +343,29 @@ def test_an_echo_of_the_final_error_ack_does_not_reject_the_next_download(script
         assert other.download().items == []  # an echo is taken as one, not as a rejection
         with pytest.raises(MissionRejected):  # only as many as there were extra copies
             client.download()
+
+
+def test_an_early_accept_after_a_resent_last_item_is_still_missing_requests(scripted_peer):
+    """No ACCEPTED is taken for an echo: the vehicle that accepts the next upload too early is
+    caught, whatever the upload before it sent twice."""
+
+    def script(peer, msg):
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            peer.count, peer.copies = msg.count, 0
+            peer.mav.mission_request_int_send(255, 190, 0, 0)
+        elif kind == "MISSION_ITEM_INT" and peer.count == 1:
+            peer.copies += 1
+            if peer.copies == 2:  # the first upload: answers the second copy of its one item
+                peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_ACCEPTED, 0)
+        elif kind == "MISSION_ITEM_INT" and not peer.copies:  # the second: accepts, once,
+            peer.copies = 1  # after item 0 of 3
+            peer.mav.mission_ack_send(255, 190, mavlink.MAV_MISSION_ACCEPTED, 0)
+
+    peer = scripted_peer(script)
+    with connect(peer.url) as conn:
+        client = MissionClient(conn, timeout=0.2, item_timeout=0.05)
+        assert client.upload(_items(1), verify=False).items == 1
+        with pytest.raises(MissingRequests) as err:
+            client.upload(_items(3), verify=False)
+    assert err.value.missing == [1, 2]

@@ -267,14 +267,16 @@ def test_write_fault_named_error_and_previous_mission_kept(vehicle_thread, plan_
     with vehicle_thread(mission_fault=fault) as conn:
         mc = client(conn)
         before = mission[:previous]
+        # the set-up and the check around the fault may start again: the vehicle thread's
+        # protocol runs at 10x, and a busy machine can outwait its patience
         if previous:
-            mc.upload(before)  # a mission the fault does not touch
+            client(conn, attempts=3).upload(before)  # a mission the fault does not touch
         t0 = time.monotonic()
         with pytest.raises(error) as err:
             mc.upload(mission, verify=False)
         elapsed = time.monotonic() - t0
         bound = seconds(bound, conn)
-        kept = client(conn).download().items
+        kept = client(conn, attempts=3).download().items
     assert err.value.state == state
     assert elapsed < bound + SLACK
     if error is MissionRejected:
