@@ -73,7 +73,7 @@ def test_mavlogdump_reads_a_recorded_upload(tmp_path, scripted_peer):
     with connect(peer.url, tlog=path) as conn:
         MissionClient(conn).upload([MissionItem(0, 6, 16, x=1, y=2)], verify=False)
     out = subprocess.run(
-        [sys.executable, "-m", "pymavlink.tools.mavlogdump", "--no-timestamps", str(path)],
+        [sys.executable, "-m", "pymavlink.tools.mavlogdump", str(path)],  # a timestamped log
         capture_output=True,
         text=True,
         timeout=60,
