@@ -458,16 +458,17 @@ class MissionSpec:
             ("v_max", t.v_max, "m/s", geo.speed_scale),
             ("a_max", t.a_max, "m/s^2", geo.length_scale / geo.time_scale**2),
         ):
-            if value is not None and value * scale > MAX_VEHICLE[key]:
-                raise SpecError(
-                    f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
-                    f"geo frame's scales, more than any vehicle's {MAX_VEHICLE[key]:g} {unit}"
-                )
-            if value is not None and value * scale < MIN_VEHICLE[key]:
-                raise SpecError(
-                    f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
-                    f"geo frame's scales, less than any vehicle's {MIN_VEHICLE[key]:g} {unit}"
-                )
+            if value is None or MIN_VEHICLE[key] <= value * scale <= MAX_VEHICLE[key]:
+                continue
+            side, limit = (
+                ("more", MAX_VEHICLE[key])
+                if value * scale > MAX_VEHICLE[key]
+                else ("less", MIN_VEHICLE[key])
+            )
+            raise SpecError(
+                f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
+                f"geo frame's scales, {side} than any vehicle's {limit:g} {unit}"
+            )
         m, nodes = self.planner.m, self.trajectory.nodes
         if (m + 1) * nodes > LIMITS["nlp_nodes"]:
             raise SpecError(

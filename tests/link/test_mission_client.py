@@ -269,10 +269,8 @@ def test_stalled_item_exchange_is_max_retry_exceeded(scripted_peer):
         bound = 3 * max(0.1, conn.round_trip.rto)  # (retries + 1) waits of the spec or the RTO
     assert bound <= elapsed < bound + LATE
     assert err.value.state == "SendingItems" and err.value.retries >= 2
-    deadline = time.monotonic() + 2.0
-    while len(peer.of_type("MISSION_ITEM_INT")) < 1 + err.value.retries:
-        assert time.monotonic() < deadline, "the resent items did not arrive"
-        time.sleep(0.01)
+    wanted = 1 + err.value.retries
+    wait_until(lambda: len(peer.of_type("MISSION_ITEM_INT")) >= wanted, 2.0, "the resent items")
     assert {m.seq for m in peer.of_type("MISSION_ITEM_INT")} == {0}  # item 0, on every timeout
 
 
