@@ -458,15 +458,17 @@ class MissionSpec:
             ("v_max", t.v_max, "m/s", geo.speed_scale),
             ("a_max", t.a_max, "m/s^2", geo.length_scale / geo.time_scale**2),
         ):
-            if value is None or MIN_VEHICLE[key] <= value * scale <= MAX_VEHICLE[key]:
+            if value is None:
                 continue
-            side, limit = (
-                ("more", MAX_VEHICLE[key])
-                if value * scale > MAX_VEHICLE[key]
-                else ("less", MIN_VEHICLE[key])
-            )
+            scaled = value * scale
+            if scaled > MAX_VEHICLE[key]:
+                side, limit = "more", MAX_VEHICLE[key]
+            elif scaled >= MIN_VEHICLE[key]:
+                continue
+            else:
+                side, limit = "less", MIN_VEHICLE[key]
             raise SpecError(
-                f"{where}: trajectory.{key} = {value:g} is {value * scale:.3g} {unit} with the "
+                f"{where}: trajectory.{key} = {value:g} is {scaled:.3g} {unit} with the "
                 f"geo frame's scales, {side} than any vehicle's {limit:g} {unit}"
             )
         m, nodes = self.planner.m, self.trajectory.nodes

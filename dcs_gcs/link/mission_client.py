@@ -774,10 +774,9 @@ class MissionClient:
                 if machine.cancellable and not isinstance(exc, MissionRejected):
                     with contextlib.suppress(LinkError, OSError):
                         machine.cancel()
-                final = MissionState.WAIT_FINAL_ACK.value
-                acked = isinstance(exc, MissionRejected) and exc.state == final
                 machine.enter(MissionState.FAILED)
-                if acked:
+                final = MissionState.WAIT_FINAL_ACK.value
+                if isinstance(exc, MissionRejected) and exc.state == final:
                     self._expect_echoes(machine, exc.result)
                 raise
         machine.result.seconds = time.perf_counter() - machine.t0

@@ -149,12 +149,13 @@ def test_bad_requests_are_refused(flight_sitl, plan_factory):
 
 def _px4_heartbeat(main_mode: int, sub_mode: int = 0):
     from dcs_gcs.link.connection import mavlink
+    from sitl.modes import px4_custom_mode
 
     msg = mavlink.MAVLink_heartbeat_message(
         mavlink.MAV_TYPE_SURFACE_BOAT,
         mavlink.MAV_AUTOPILOT_PX4,
         mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-        (main_mode << 16) | (sub_mode << 24),
+        px4_custom_mode(main_mode, sub_mode),
         mavlink.MAV_STATE_ACTIVE,
         3,
     )
